@@ -1,0 +1,42 @@
+cmake_minimum_required(VERSION 3.25)
+project(tricopter_nmpc VERSION 0.1.0 LANGUAGES CXX)
+
+# Code generator for embedded NMPC/NMHE (fixed-size RTI solvers), applied to a
+# tilt-rotor tricopter, with a SUNDIALS host simulator and an Ipopt reference.
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(NMPC_WERROR "Treat warnings as errors (CI)" OFF)
+option(NMPC_BUILD_HOST_TOOLS "Build the generator, simulator, reference and tests (host only)" ON)
+
+add_compile_options(-Wall -Wextra -Wpedantic)
+if(NMPC_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+# The engine: header-only templates sized at compile time.
+add_library(nmpc_engine INTERFACE)
+target_include_directories(nmpc_engine INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(nmpc_engine INTERFACE Eigen3::Eigen)
+
+if(NMPC_BUILD_HOST_TOOLS)
+  enable_testing()
+  add_subdirectory(codegen)
+  include(cmake/NmpcGenerate.cmake)
+  add_subdirectory(config)
+  add_subdirectory(src)
+  add_subdirectory(sim)
+  add_subdirectory(bench)
+  add_subdirectory(tests)
+endif()
+add_subdirectory(firmware)

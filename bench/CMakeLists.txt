@@ -1,0 +1,1 @@
+# nmpc-bench: closed-loop timing and memory of the generated solvers.

@@ -1,0 +1,44 @@
+// nmpc-codegen: turns an OCP file (config/*.yaml) into the C++ model sources of
+// one problem. Usage: nmpc-codegen OCP.yaml -o OUTDIR
+#include "emit.hpp"
+#include "ocp_file.hpp"
+#include "symbolic.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <iostream>
+
+int main(int argc, char** argv) {
+  CLI::App app{"nmpc-codegen: generate fixed-size NMPC/NMHE model code from an OCP file"};
+  std::string ocp_path, out_dir;
+  bool check_only = false;
+  app.add_option("ocp", ocp_path, "OCP file (YAML), e.g. config/h_nmpc.yaml")->required();
+  app.add_option("-o,--output", out_dir, "output folder (created if missing)");
+  app.add_flag("--check", check_only, "validate the OCP file and generate in memory, write nothing");
+  CLI11_PARSE(app, argc, argv);
+  if (out_dir.empty() && !check_only) {
+    std::cerr << "nmpc-codegen: an output folder (-o) is required unless --check is given\n";
+    return 2;
+  }
+  try {
+    const codegen::OcpDescription ocp = codegen::read_ocp_file(ocp_path);
+    const codegen::SymbolicProblem sp = codegen::build_symbolic(ocp);
+    const std::vector<codegen::GeneratedFile> files = codegen::emit_model(ocp, sp);
+    if (!check_only) codegen::write_files_atomically(out_dir, files);
+    std::cout << "nmpc-codegen: " << ocp.name << " (nx=" << ocp.states.size()
+              << ", nu=" << ocp.controls.size() << ", np=" << ocp.parameters.size()
+              << ", nod=" << ocp.online_data.size() << ", N=" << ocp.horizon_N << "): "
+              << (check_only ? "ok, nothing written" : "wrote");
+    if (!check_only) {
+      for (const auto& f : files) std::cout << " " << out_dir << "/" << f.name;
+    }
+    std::cout << "\n";
+    return 0;
+  } catch (const codegen::InputError& e) {
+    std::cerr << "nmpc-codegen: error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "nmpc-codegen: internal error: " << e.what() << "\n";
+    return 3;
+  }
+}

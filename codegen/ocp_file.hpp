@@ -1,0 +1,104 @@
+// Reading and validating an OCP file (config/*.yaml) and the model file it names.
+//
+// The result is a plain OcpDescription: every name declared once, every
+// expression syntactically valid and over declared names, every number checked.
+// Numbers in the files may be written as constant expressions over the model's
+// constants ("0.5*m*g", "-pi/4", "1/0.03"); they are evaluated here.
+// The schema is documented in config/README.md.
+#pragma once
+
+#include <limits>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace codegen {
+
+// A malformed input. what() reads "FILE:LINE: message" (LINE where the YAML
+// parser knows it), ready to print.
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Where a value came from, for messages raised after reading (e.g. by the
+// symbolic stage).
+struct SourceLocation {
+  std::string file;
+  int line = 0;  // 1-based; 0 when unknown
+  std::string str() const;
+};
+
+struct Constant {
+  std::string name;
+  double value = 0.0;
+  std::string unit;
+  std::string doc;
+};
+
+struct Variable {
+  std::string name;
+  std::string unit;
+  std::string doc;
+  double min = -std::numeric_limits<double>::infinity();  // no bound
+  double max = std::numeric_limits<double>::infinity();
+  double scale = 1.0;        // the solver works with value / scale (states only)
+  double default_value = 0.0;  // parameters and online data
+};
+
+struct Expression {
+  std::string text;
+  SourceLocation where;
+};
+
+struct NamedExpression {
+  std::string name;
+  Expression expr;
+};
+
+struct LeastSquaresTerm {
+  std::vector<Expression> outputs;
+  std::vector<double> weights;    // diagonal, >= 0
+  std::vector<double> reference;  // default reference, same size
+};
+
+struct EstimatorSettings {
+  std::vector<double> arrival_weights;        // per state, solver units
+  std::vector<double> arrival_prior;          // per state, SI units
+  std::vector<double> process_noise_weights;  // per state, solver units
+};
+
+enum class ProblemKind { kController, kEstimator };
+
+struct OcpDescription {
+  std::string name;  // C identifier
+  std::string description;
+  ProblemKind kind = ProblemKind::kController;
+  std::string source_file;  // the OCP file as given
+  std::string model_name;
+  std::vector<Constant> constants;
+  std::vector<Variable> states, controls, parameters, online_data;
+  std::vector<NamedExpression> definitions;  // in order; each may use earlier ones
+  std::vector<Expression> dynamics;          // one per state, in state order
+  LeastSquaresTerm stage_cost, terminal_cost;
+  std::optional<EstimatorSettings> estimator;
+  int horizon_N = 0;
+  double interval_s = 0.0;
+  std::string integrator = "rk4";
+  int integrator_steps = 0;
+};
+
+// Reads `ocp_path` and the model file it names (relative to it).
+// Throws InputError on any malformed input.
+OcpDescription read_ocp_file(const std::string& ocp_path);
+
+// The functions an expression may call.
+const std::vector<std::string>& known_functions();
+
+// Checks the syntax of an expression and returns the identifiers it uses
+// (function names excluded). Throws InputError naming `where`, the text and
+// the column of the first error.
+std::vector<std::string> scan_expression(const Expression& e);
+
+}  // namespace codegen

@@ -1,0 +1,102 @@
+#include "symbolic.hpp"
+
+#include <cmath>
+#include <map>
+
+namespace codegen {
+namespace {
+
+GiNaC::symtab constant_table(const std::vector<Constant>& constants) {
+  GiNaC::symtab table;
+  for (const Constant& c : constants) table[c.name] = GiNaC::numeric(c.value);
+  table["pi"] = GiNaC::Pi;
+  return table;
+}
+
+// scan_expression has already checked the syntax and the names; GiNaC may still
+// refuse (e.g. a function called with the wrong number of arguments).
+GiNaC::ex parse(const Expression& e, const GiNaC::symtab& table) {
+  try {
+    GiNaC::parser reader(table, /*strict=*/true);
+    return reader(e.text);
+  } catch (const std::exception& error) {
+    throw InputError(e.where.str() + ": cannot use expression '" + e.text + "': " + error.what());
+  }
+}
+
+SymbolVector make_symbols(const std::string& argument, const std::vector<Variable>& vars,
+                          bool scaled_names) {
+  SymbolVector v;
+  v.argument = argument;
+  for (const Variable& var : vars) {
+    const bool scaled = scaled_names && var.scale != 1.0;
+    const std::string local = scaled ? var.name + "_scaled" : var.name;
+    v.symbols.emplace_back(local);
+    v.local_names.push_back(local);
+  }
+  return v;
+}
+
+}  // namespace
+
+double evaluate_constant(const Expression& e, const std::vector<Constant>& constants) {
+  const GiNaC::ex value = parse(e, constant_table(constants)).evalf();
+  if (!GiNaC::is_a<GiNaC::numeric>(value) || !GiNaC::ex_to<GiNaC::numeric>(value).is_real()) {
+    throw InputError(e.where.str() + ": '" + e.text + "' is not a real constant");
+  }
+  const double d = GiNaC::ex_to<GiNaC::numeric>(value).to_double();
+  if (!std::isfinite(d)) throw InputError(e.where.str() + ": '" + e.text + "' is not finite");
+  return d;
+}
+
+SparseExpressionMatrix jacobian(const std::vector<GiNaC::ex>& f,
+                                const std::vector<GiNaC::realsymbol>& vars) {
+  SparseExpressionMatrix m;
+  m.rows = static_cast<int>(f.size());
+  m.cols = static_cast<int>(vars.size());
+  for (int c = 0; c < m.cols; ++c) {
+    for (int r = 0; r < m.rows; ++r) {
+      const GiNaC::ex d = f[r].diff(vars[c]);
+      if (d.is_zero()) continue;
+      m.nonzeros.emplace_back(r, c);
+      m.values.push_back(d);
+    }
+  }
+  return m;
+}
+
+SymbolicProblem build_symbolic(const OcpDescription& ocp) {
+  SymbolicProblem sp;
+  sp.x = make_symbols("in_x", ocp.states, /*scaled_names=*/true);
+  sp.u = make_symbols("in_u", ocp.controls, false);
+  sp.p = make_symbols("in_p", ocp.parameters, false);
+  sp.od = make_symbols("in_od", ocp.online_data, false);
+
+  GiNaC::symtab table = constant_table(ocp.constants);
+  for (size_t i = 0; i < ocp.states.size(); ++i) {
+    table[ocp.states[i].name] = GiNaC::numeric(ocp.states[i].scale) * sp.x.symbols[i];
+  }
+  auto add = [&table](const std::vector<Variable>& vars, const SymbolVector& syms) {
+    for (size_t i = 0; i < vars.size(); ++i) table[vars[i].name] = syms.symbols[i];
+  };
+  add(ocp.controls, sp.u);
+  add(ocp.parameters, sp.p);
+  add(ocp.online_data, sp.od);
+  for (const NamedExpression& d : ocp.definitions) table[d.name] = parse(d.expr, table);
+
+  for (size_t i = 0; i < ocp.states.size(); ++i) {
+    sp.f.push_back(parse(ocp.dynamics[i], table) / GiNaC::numeric(ocp.states[i].scale));
+  }
+  for (const Expression& e : ocp.stage_cost.outputs) sp.y.push_back(parse(e, table));
+  for (const Expression& e : ocp.terminal_cost.outputs) sp.y_terminal.push_back(parse(e, table));
+
+  sp.f_x = jacobian(sp.f, sp.x.symbols);
+  sp.f_u = jacobian(sp.f, sp.u.symbols);
+  sp.f_p = jacobian(sp.f, sp.p.symbols);
+  sp.y_x = jacobian(sp.y, sp.x.symbols);
+  sp.y_u = jacobian(sp.y, sp.u.symbols);
+  sp.y_terminal_x = jacobian(sp.y_terminal, sp.x.symbols);
+  return sp;
+}
+
+}  // namespace codegen

@@ -1,0 +1,5 @@
+# The shipped problems: one generated model library per OCP file.
+set(model ${CMAKE_CURRENT_SOURCE_DIR}/tricopter.yaml)
+foreach(problem h_nmpc l_nmpc nmhe)
+  nmpc_generate(NAME ${problem} CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/${problem}.yaml DEPENDS ${model})
+endforeach()

@@ -1,0 +1,85 @@
+# NMHE: moving horizon estimation of the full state and of K_F, K_tau
+# (spec section 3). The parameters are appended as constant states; the applied
+# controls are measured, so the measurement is z = [x (12); u (4)].
+# Window: N = 30 intervals, i.e. 30 measurements z at nodes 0..29 plus the state
+# measurement at node 30 (the terminal output).
+name: nmhe
+description: Moving horizon estimator of the tricopter's state, K_F and K_tau
+kind: estimator
+model: tricopter.yaml
+
+states:
+  - {name: x, unit: m}
+  - {name: y, unit: m}
+  - {name: z, unit: m}
+  - {name: u, unit: m/s}
+  - {name: v, unit: m/s}
+  - {name: w, unit: m/s}
+  - {name: phi, unit: rad}
+  - {name: theta, unit: rad}
+  - {name: psi, unit: rad}
+  - {name: p, unit: rad/s}
+  - {name: q, unit: rad/s}
+  - {name: r, unit: rad/s}
+  # The solver works with KF/KF0 and Ktau/Ktau0 (scale), so that the weights
+  # below are on O(1) quantities; estimates are reported in SI units.
+  - {name: KF, unit: N s^2, scale: KF0, min: 4.11e-6, max: 9.59e-6, doc: thrust coefficient}
+  - {name: Ktau, unit: N m s^2, scale: Ktau0, min: 2.47e-7, max: 5.75e-7, doc: drag-moment coefficient}
+controls:
+  - {name: Om1, unit: rad/s, doc: applied rotor-1 speed (measured)}
+  - {name: Om2, unit: rad/s, doc: applied rotor-2 speed (measured)}
+  - {name: Om3, unit: rad/s, doc: applied rotor-3 speed (measured)}
+  - {name: mu, unit: rad, doc: applied tilt (measured)}
+
+definitions:
+  F1: KF*Om1^2
+  F2: KF*Om2^2
+  F3: KF*Om3^2
+  tau_x: F2*l4 - F1*l2
+  tau_y: F3*cos(mu)*l1 - (F1 + F2)*l3 + Ktau*Om3^2*sin(mu)
+  tau_z: Ktau*Om1^2 - Ktau*Om2^2 - Ktau*Om3^2*cos(mu) + F3*sin(mu)*l1
+  A: -p*q*Ixz + q*r*(Iyy - Izz)
+  C: q*r*Ixz + p*q*(Ixx - Iyy)
+  G: Ixx*Izz - Ixz^2
+
+dynamics:
+  x: cos(theta)*cos(psi)*u + (sin(phi)*sin(theta)*cos(psi) - cos(phi)*sin(psi))*v + (cos(phi)*sin(theta)*cos(psi) + sin(phi)*sin(psi))*w
+  y: cos(theta)*sin(psi)*u + (sin(phi)*sin(theta)*sin(psi) + cos(phi)*cos(psi))*v + (cos(phi)*sin(theta)*sin(psi) - sin(phi)*cos(psi))*w
+  z: -sin(theta)*u + sin(phi)*cos(theta)*v + cos(phi)*cos(theta)*w
+  u: r*v - q*w + g*sin(theta)
+  v: p*w - r*u - g*sin(phi)*cos(theta) - F3*sin(mu)/m
+  w: q*u - p*v - g*cos(phi)*cos(theta) + (F1 + F2 + F3*cos(mu))/m
+  phi: p + sin(phi)*tan(theta)*q + cos(phi)*tan(theta)*r
+  theta: cos(phi)*q - sin(phi)*r
+  psi: sin(phi)/cos(theta)*q + cos(phi)/cos(theta)*r
+  p: (A*Izz - C*Ixz + tau_x*Izz - tau_z*Ixz)/G
+  q: ((Izz - Ixx)/Iyy)*p*r - (Ixz/Iyy)*(r^2 - p^2) + tau_y/Iyy
+  r: (C*Ixx - A*Ixz + tau_z*Ixx - tau_x*Ixz)/G
+  KF: 0
+  Ktau: 0
+
+cost:
+  # Measurement residuals z_k - h(x_k, u_k); the weights are the spec's
+  # V = diag(sigma^2)^(-1/2), i.e. 1/sigma per channel.
+  stage:
+    outputs: [x, y, z, u, v, w, phi, theta, psi, p, q, r, Om1, Om2, Om3, mu]
+    weights: [1/0.03, 1/0.03, 1/0.03, 1/0.045, 1/0.045, 1/0.045,
+              1/0.022, 1/0.022, 1/0.022, 1/0.224, 1/0.224, 1/0.224,
+              1/0.003, 1/0.003, 1/0.003, 1/0.002]
+  terminal:
+    outputs: [x, y, z, u, v, w, phi, theta, psi, p, q, r]
+    weights: [1/0.03, 1/0.03, 1/0.03, 1/0.045, 1/0.045, 1/0.045,
+              1/0.022, 1/0.022, 1/0.022, 1/0.224, 1/0.224, 1/0.224]
+
+estimator:
+  # Arrival cost |[x_L; p] - prior|^2 (PL = diag(0.1^2 x12, 0.032^2 x2)^(-1/2)),
+  # in solver units (KF and Ktau scaled); the prior is in SI units.
+  arrival_weights: [10, 10, 10, 10, 10, 10, 10, 10, 10, 10, 10, 10, 1/0.032, 1/0.032]
+  arrival_prior: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5e-6, 3e-7]
+  # Additive process noise w_k on the discrete map, x_{k+1} = f_d(x_k, u_k) + w_k
+  # (W = diag(0.1^2, 0.1^2, 0.14^2 x7, 0.17^2 x3, 0.89^2, 0.89^2)^(-1/2)), solver units.
+  process_noise_weights: [1/0.1, 1/0.1, 1/0.14, 1/0.14, 1/0.14, 1/0.14, 1/0.14, 1/0.14,
+                          1/0.14, 1/0.17, 1/0.17, 1/0.17, 1/0.89, 1/0.89]
+
+horizon: {N: 30, interval_s: 0.01}
+integrator: {method: rk4, steps: 2}

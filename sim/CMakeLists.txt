@@ -1,0 +1,1 @@
+# Host simulator: CVODE plant, noise, scenario runner (tricopter-sim), report and plots.

@@ -1,0 +1,1 @@
+# Engine tests (include/nmpc): QP, integrator, RTI.

@@ -1,0 +1,1 @@
+# Plant and scenario tests (sim/).
