@@ -14,11 +14,6 @@ namespace {
 
 using GiNaC::ex;
 
-bool is_leaf(const ex& e) {
-  return GiNaC::is_a<GiNaC::symbol>(e) || GiNaC::is_a<GiNaC::numeric>(e) ||
-         GiNaC::is_a<GiNaC::constant>(e);
-}
-
 double to_double(const ex& e) { return GiNaC::ex_to<GiNaC::numeric>(e.evalf()).to_double(); }
 
 // A printed C expression and whether it must be parenthesised as an operand of
@@ -30,32 +25,194 @@ struct Printed {
 
 std::string as_operand(const Printed& p) { return p.needs_parens ? "(" + p.text + ")" : p.text; }
 
-// Prints a set of expressions sharing one pool of temporaries.
+constexpr int kNone = -1;  // "no node": the value is a plain number
+
+// A canonical expression DAG built from GiNaC's: operands sorted by a canonical
+// key, and every sum scaled so that its first term is positive (the sign moves
+// to the enclosing product). GiNaC itself may hold -(a - b)*v in one run and
+// (b - a)*v in the next; both become the same node here.
+struct Node {
+  enum class Kind { kSymbol, kNumber, kSum, kProduct, kPower, kFunction } kind;
+  std::string name;                          // symbol or function name
+  double value = 0;                          // number; sum's constant; product's coefficient
+  std::vector<std::pair<double, int>> terms;  // sum: (coefficient, node)
+  std::vector<int> args;                     // product factors, power (base, exponent), function args
+  std::string key;
+};
+
+class Dag {
+ public:
+  // value = first * node(second)
+  std::pair<double, int> convert(const ex& e) {
+    if (GiNaC::is_a<GiNaC::numeric>(e) || GiNaC::is_a<GiNaC::constant>(e)) return {to_double(e), kNone};
+    if (GiNaC::is_a<GiNaC::symbol>(e)) {
+      Node n{Node::Kind::kSymbol, {}, 0, {}, {}, {}};
+      n.name = GiNaC::ex_to<GiNaC::symbol>(e).get_name();
+      n.key = n.name;
+      return {1.0, intern(std::move(n))};
+    }
+    if (GiNaC::is_a<GiNaC::add>(e)) return convert_sum(e);
+    if (GiNaC::is_a<GiNaC::mul>(e)) return convert_product(e);
+    if (GiNaC::is_a<GiNaC::power>(e)) return convert_power(e);
+    if (GiNaC::is_a<GiNaC::function>(e)) {
+      Node n{Node::Kind::kFunction, {}, 0, {}, {}, {}};
+      n.name = GiNaC::ex_to<GiNaC::function>(e).get_name();
+      n.key = n.name + "(";
+      for (size_t i = 0; i < e.nops(); ++i) {
+        n.args.push_back(as_node(convert(e.op(i).expand())));
+        n.key += (i ? "," : "") + nodes_[n.args.back()].key;
+      }
+      n.key += ")";
+      return {1.0, intern(std::move(n))};
+    }
+    std::ostringstream os;
+    os << e;
+    throw std::runtime_error("cannot print expression " + os.str());
+  }
+
+  // A node for c * node.
+  int as_node(std::pair<double, int> v) {
+    if (v.second == kNone) {
+      Node n{Node::Kind::kNumber, {}, 0, {}, {}, {}};
+      n.value = v.first;
+      n.key = format_double(v.first);
+      return intern(std::move(n));
+    }
+    if (v.first == 1.0) return v.second;
+    Node n{Node::Kind::kProduct, {}, 0, {}, {}, {}};
+    n.value = v.first;
+    n.args = {v.second};
+    n.key = "*" + format_double(v.first) + "(" + nodes_[v.second].key + ")";
+    return intern(std::move(n));
+  }
+
+  const Node& operator[](int i) const { return nodes_[i]; }
+
+ private:
+  std::pair<double, int> convert_sum(const ex& e) {
+    double constant = 0;
+    std::map<int, double> by_node;
+    for (size_t i = 0; i < e.nops(); ++i) {
+      const auto [c, n] = convert(e.op(i));
+      if (n == kNone) constant += c;
+      else by_node[n] += c;
+    }
+    Node s{Node::Kind::kSum, {}, 0, {}, {}, {}};
+    for (const auto& [n, c] : by_node) {
+      if (c != 0.0) s.terms.emplace_back(c, n);
+    }
+    if (s.terms.empty()) return {constant, kNone};
+    if (s.terms.size() == 1 && constant == 0.0) return s.terms[0];
+    std::sort(s.terms.begin(), s.terms.end(),
+              [this](const auto& a, const auto& b) { return nodes_[a.second].key < nodes_[b.second].key; });
+    const double sign = s.terms[0].first < 0 ? -1.0 : 1.0;
+    s.key = "+(";
+    for (auto& [c, n] : s.terms) {
+      c *= sign;
+      s.key += format_double(c) + "*" + nodes_[n].key + ",";
+    }
+    s.value = sign * constant;
+    s.key += format_double(s.value) + ")";
+    return {sign, intern(std::move(s))};
+  }
+
+  std::pair<double, int> convert_product(const ex& e) {
+    double coeff = 1;
+    std::vector<int> factors;
+    for (size_t i = 0; i < e.nops(); ++i) {
+      const auto [c, n] = convert(e.op(i));
+      coeff *= c;
+      if (n == kNone) continue;
+      const Node& f = nodes_[n];
+      if (f.kind == Node::Kind::kProduct) {  // flatten (a scaled factor from as_node)
+        coeff *= f.value;
+        factors.insert(factors.end(), f.args.begin(), f.args.end());
+      } else {
+        factors.push_back(n);
+      }
+    }
+    if (factors.empty()) return {coeff, kNone};
+    if (factors.size() == 1) return {coeff, factors[0]};
+    std::sort(factors.begin(), factors.end(), [this](int a, int b) { return nodes_[a].key < nodes_[b].key; });
+    Node p{Node::Kind::kProduct, {}, 0, {}, {}, {}};
+    p.value = 1.0;
+    p.args = factors;
+    p.key = "*(";
+    for (int f : factors) p.key += nodes_[f].key + ",";
+    p.key += ")";
+    return {coeff, intern(std::move(p))};
+  }
+
+  std::pair<double, int> convert_power(const ex& e) {
+    auto [cb, nb] = convert(e.op(0));
+    const bool numeric_exponent = GiNaC::is_a<GiNaC::numeric>(e.op(1));
+    const double n = numeric_exponent ? to_double(e.op(1)) : 0.0;
+    if (numeric_exponent && nb == kNone) return {std::pow(cb, n), kNone};
+    double outer = 1.0;
+    if (numeric_exponent && (cb > 0 || n == std::floor(n))) {
+      outer = std::pow(cb, n);  // (c b)^n = c^n b^n
+    } else {
+      nb = as_node({cb, nb});
+    }
+    Node p{Node::Kind::kPower, {}, 0, {}, {}, {}};
+    p.args = {nb, as_node(convert(e.op(1)))};
+    p.key = "^(" + nodes_[p.args[0]].key + "," + nodes_[p.args[1]].key + ")";
+    return {outer, intern(std::move(p))};
+  }
+
+  int intern(Node&& n) {
+    auto it = ids_.find(n.key);
+    if (it != ids_.end()) return it->second;
+    const int id = static_cast<int>(nodes_.size());
+    ids_.emplace(n.key, id);
+    nodes_.push_back(std::move(n));
+    return id;
+  }
+
+  std::vector<Node> nodes_;
+  std::map<std::string, int> ids_;
+};
+
+// Prints nodes of a Dag, sharing every node used more than once as a temporary.
 class CsePrinter {
  public:
-  void count(const ex& e) {
-    if (is_leaf(e)) return;
-    if (++uses_[canon(e)] > 1) return;
-    for (size_t i = 0; i < e.nops(); ++i) count(e.op(i));
+  explicit CsePrinter(const Dag& dag) : dag_(dag) {}
+
+  void count(int id) {
+    if (id == kNone) return;
+    const Node& n = dag_[id];
+    if (n.kind == Node::Kind::kSymbol || n.kind == Node::Kind::kNumber) return;
+    if (++uses_[id] > 1) return;
+    for (const auto& t : n.terms) count(t.second);
+    for (int a : n.args) count(a);
     // b^2, b^3 and b^1.5 print their base more than once, and a negative power
     // is printed as a division by its base elsewhere: make the base a temporary.
-    if (GiNaC::is_a<GiNaC::power>(e) && GiNaC::is_a<GiNaC::numeric>(e.op(1))) {
-      const double n = to_double(e.op(1));
-      if (n < 0 || n == 2.0 || n == 3.0 || n == 1.5) count(e.op(0));
+    if (n.kind == Node::Kind::kPower && dag_[n.args[1]].kind == Node::Kind::kNumber) {
+      const double e = dag_[n.args[1]].value;
+      if (e < 0 || e == 2.0 || e == 3.0 || e == 1.5) count(n.args[0]);
     }
   }
 
-  Printed print(const ex& e) {
-    if (is_leaf(e)) return print_leaf(e);
-    const std::string& key = canon(e);
-    auto t = temp_of_.find(key);
+  // c * node
+  Printed print_scaled(double c, int id) {
+    if (id == kNone) return {format_double(c), c < 0};
+    const Printed p = print(id);
+    if (c == 1.0) return p;
+    if (c == -1.0) return {"-" + as_operand(p), true};
+    return {format_double(c) + "*" + as_operand(p), c < 0};
+  }
+
+  Printed print(int id) {
+    const Node& n = dag_[id];
+    if (n.kind == Node::Kind::kSymbol) return {n.name, false};
+    if (n.kind == Node::Kind::kNumber) return {format_double(n.value), n.value < 0};
+    auto t = temp_of_.find(id);
     if (t != temp_of_.end()) return {t->second, false};
-    Printed p = print_node(e);
-    auto u = uses_.find(key);
-    if (u != uses_.end() && u->second > 1) {
+    Printed p = print_node(n);
+    if (uses_[id] > 1) {
       const std::string name = "tmp" + std::to_string(temp_of_.size());
       temps_ += "  const double " + name + " = " + p.text + ";\n";
-      temp_of_.emplace(key, name);
+      temp_of_.emplace(id, name);
       return {name, false};
     }
     return p;
@@ -64,130 +221,82 @@ class CsePrinter {
   const std::string& temps() const { return temps_; }
 
  private:
-  const std::string& canon(const ex& e) {
-    auto it = canon_.find(e);
-    if (it != canon_.end()) return it->second;
-    std::string s;
-    if (is_leaf(e)) {
-      std::ostringstream os;
-      os << e;
-      s = os.str();
-    } else {
-      std::vector<std::string> parts;
-      for (size_t i = 0; i < e.nops(); ++i) parts.push_back(canon(e.op(i)));
-      const bool commutative = GiNaC::is_a<GiNaC::add>(e) || GiNaC::is_a<GiNaC::mul>(e);
-      if (commutative) std::sort(parts.begin(), parts.end());
-      if (GiNaC::is_a<GiNaC::add>(e)) s = "+";
-      else if (GiNaC::is_a<GiNaC::mul>(e)) s = "*";
-      else if (GiNaC::is_a<GiNaC::power>(e)) s = "^";
-      else if (GiNaC::is_a<GiNaC::function>(e)) s = GiNaC::ex_to<GiNaC::function>(e).get_name();
-      else s = "?";
-      s += "(";
-      for (size_t i = 0; i < parts.size(); ++i) s += (i ? "," : "") + parts[i];
-      s += ")";
-    }
-    return canon_.emplace(e, std::move(s)).first->second;
-  }
-
-  // Operands in canonical order, so that temporaries are numbered the same way
-  // in every run.
-  std::vector<ex> sorted_operands(const ex& e) {
-    std::vector<ex> ops;
-    for (size_t i = 0; i < e.nops(); ++i) ops.push_back(e.op(i));
-    std::sort(ops.begin(), ops.end(),
-              [this](const ex& a, const ex& b) { return canon(a) < canon(b); });
-    return ops;
-  }
-
-  Printed print_leaf(const ex& e) {
-    if (GiNaC::is_a<GiNaC::symbol>(e)) return {GiNaC::ex_to<GiNaC::symbol>(e).get_name(), false};
-    const double d = to_double(e);
-    return {format_double(d), d < 0};
-  }
-
-  Printed print_node(const ex& e) {
-    if (GiNaC::is_a<GiNaC::add>(e)) return print_sum(e);
-    if (GiNaC::is_a<GiNaC::mul>(e)) return print_product(e);
-    if (GiNaC::is_a<GiNaC::power>(e)) return print_power(e.op(0), e.op(1));
-    if (GiNaC::is_a<GiNaC::function>(e)) return print_function(e);
-    std::ostringstream os;
-    os << e;
-    throw std::runtime_error("cannot print expression " + os.str());
-  }
-
-  Printed print_sum(const ex& e) {
-    std::string s;
-    for (const ex& term : sorted_operands(e)) {
-      const std::string t = print(term).text;
-      if (s.empty()) s = t;
-      else if (t[0] == '-') s += " - " + t.substr(1);
-      else s += " + " + t;
-    }
-    return {s, true};
-  }
-
-  Printed print_product(const ex& e) {
-    GiNaC::numeric coeff(1);
-    std::vector<std::string> num, den;
-    for (const ex& f : sorted_operands(e)) {
-      if (GiNaC::is_a<GiNaC::numeric>(f)) {
-        coeff *= GiNaC::ex_to<GiNaC::numeric>(f);
-      } else if (GiNaC::is_a<GiNaC::power>(f) && GiNaC::is_a<GiNaC::numeric>(f.op(1)) &&
-                 GiNaC::ex_to<GiNaC::numeric>(f.op(1)).is_negative()) {
-        den.push_back(as_operand(print_power(f.op(0), -f.op(1))));
-      } else {
-        num.push_back(as_operand(print(f)));
+  Printed print_node(const Node& n) {
+    switch (n.kind) {
+      case Node::Kind::kSum: {
+        std::string s;
+        for (const auto& [c, t] : n.terms) append_term(s, print_scaled(c, t).text);
+        if (n.value != 0.0) append_term(s, format_double(n.value));
+        return {s, true};
       }
+      case Node::Kind::kProduct: return print_product(n);
+      case Node::Kind::kPower: return print_power(n.args[0], n.args[1], false);
+      case Node::Kind::kFunction: {
+        static const std::map<std::string, std::string> names = {
+            {"sin", "std::sin"},     {"cos", "std::cos"},   {"tan", "std::tan"},   {"asin", "std::asin"},
+            {"acos", "std::acos"},   {"atan", "std::atan"}, {"atan2", "std::atan2"}, {"exp", "std::exp"},
+            {"log", "std::log"},     {"abs", "std::fabs"},  {"sinh", "std::sinh"}, {"cosh", "std::cosh"},
+            {"tanh", "std::tanh"}};
+        auto it = names.find(n.name);
+        if (it == names.end()) throw std::runtime_error("no C++ function for " + n.name);
+        std::string s = it->second + "(";
+        for (size_t i = 0; i < n.args.size(); ++i) s += (i ? ", " : "") + print(n.args[i]).text;
+        return {s + ")", false};
+      }
+      default: throw std::runtime_error("unexpected node");
     }
-    const double c = coeff.to_double();
+  }
+
+  static void append_term(std::string& s, const std::string& t) {
+    if (s.empty()) s = t;
+    else if (t[0] == '-') s += " - " + t.substr(1);
+    else s += " + " + t;
+  }
+
+  Printed print_product(const Node& n) {
+    std::string num, den;
+    for (int f : n.args) {
+      const Node& fn = dag_[f];
+      const bool inverse = fn.kind == Node::Kind::kPower && dag_[fn.args[1]].kind == Node::Kind::kNumber &&
+                           dag_[fn.args[1]].value < 0 && uses_[f] <= 1;
+      std::string& side = inverse ? den : num;
+      const std::string text = inverse ? as_operand(print_power(fn.args[0], fn.args[1], true))
+                                       : as_operand(print(f));
+      side += (side.empty() ? "" : "*") + text;
+    }
+    const double c = n.value;
     std::string s;
     if (std::fabs(c) != 1.0 || num.empty()) s = format_double(std::fabs(c));
-    for (const std::string& n : num) s += (s.empty() ? "" : "*") + n;
-    if (!den.empty()) {
-      std::string d;
-      for (const std::string& f : den) d += (d.empty() ? "" : "*") + f;
-      s += "/" + (d.find_first_of("*/") != std::string::npos ? "(" + d + ")" : d);
-    }
+    if (!num.empty()) s += (s.empty() ? "" : "*") + num;
+    if (!den.empty()) s += "/" + (den.find_first_of("*/") != std::string::npos ? "(" + den + ")" : den);
     if (c < 0) return {"-" + s, true};
     return {s, false};
   }
 
-  Printed print_power(const ex& base, const ex& exponent) {
+  // base^exponent, or base^-exponent where `negate` (the denominator of a product).
+  Printed print_power(int base, int exponent, bool negate) {
     const std::string b = as_operand(print(base));
-    if (GiNaC::is_a<GiNaC::numeric>(exponent)) {
-      const double n = to_double(exponent);
+    const Node& e = dag_[exponent];
+    if (e.kind == Node::Kind::kNumber) {
+      const double n = negate ? -e.value : e.value;
       if (n == 1.0) return {b, false};
       if (n == 2.0) return {b + "*" + b, false};
       if (n == 3.0) return {b + "*" + b + "*" + b, false};
       if (n == 0.5) return {"std::sqrt(" + b + ")", false};
       if (n == 1.5) return {b + "*std::sqrt(" + b + ")", false};
-      if (n < 0 && (n == -1.0 || n == -2.0 || n == -3.0 || n == -0.5 || n == -1.5)) {
-        const Printed pos = print_power(base, -exponent);
-        return {"1.0/" + (pos.text.find('*') != std::string::npos ? "(" + pos.text + ")" : pos.text),
-                false};
+      if (n == -1.0 || n == -2.0 || n == -3.0 || n == -0.5 || n == -1.5) {
+        const std::string pos = print_power(base, exponent, !negate).text;
+        return {"1.0/" + (pos.find('*') != std::string::npos ? "(" + pos + ")" : pos), false};
       }
+      return {"std::pow(" + b + ", " + format_double(n) + ")", false};
     }
-    return {"std::pow(" + b + ", " + print(exponent).text + ")", false};
+    const std::string x = print(exponent).text;
+    return {"std::pow(" + b + ", " + (negate ? "-(" + x + ")" : x) + ")", false};
   }
 
-  Printed print_function(const ex& e) {
-    static const std::map<std::string, std::string> names = {
-        {"sin", "std::sin"},   {"cos", "std::cos"},   {"tan", "std::tan"},
-        {"asin", "std::asin"}, {"acos", "std::acos"}, {"atan", "std::atan"},
-        {"atan2", "std::atan2"}, {"exp", "std::exp"}, {"log", "std::log"},
-        {"abs", "std::fabs"},  {"sinh", "std::sinh"}, {"cosh", "std::cosh"},
-        {"tanh", "std::tanh"}};
-    const std::string name = GiNaC::ex_to<GiNaC::function>(e).get_name();
-    auto it = names.find(name);
-    if (it == names.end()) throw std::runtime_error("no C++ function for " + name);
-    std::string s = it->second + "(";
-    for (size_t i = 0; i < e.nops(); ++i) s += (i ? ", " : "") + print(e.op(i)).text;
-    return {s + ")", false};
-  }
-
-  std::map<ex, std::string, GiNaC::ex_is_less> canon_;
-  std::map<std::string, int> uses_;
-  std::map<std::string, std::string> temp_of_;
+  const Dag& dag_;
+  std::map<int, int> uses_;
+  std::map<int, std::string> temp_of_;
   std::string temps_;
 };
 
@@ -304,11 +413,17 @@ std::string format_double(double value) {
 
 std::string print_function_body(const std::vector<Assignment>& assignments,
                                 const std::vector<const SymbolVector*>& inputs) {
-  CsePrinter printer;
-  for (const Assignment& a : assignments) printer.count(a.value);
+  Dag dag;
+  std::vector<std::pair<double, int>> values;
+  // Expanded sums of products are canonical up to the order of their operands,
+  // which Dag sorts; GiNaC's unexpanded forms depend on its run-dependent order.
+  for (const Assignment& a : assignments) values.push_back(dag.convert(a.value.expand()));
+  CsePrinter printer(dag);
+  for (const auto& v : values) printer.count(v.second);
   std::vector<std::string> lines;
-  for (const Assignment& a : assignments) {
-    lines.push_back("  " + a.target + " = " + printer.print(a.value).text + ";\n");
+  for (size_t i = 0; i < assignments.size(); ++i) {
+    lines.push_back("  " + assignments[i].target + " = " +
+                    printer.print_scaled(values[i].first, values[i].second).text + ";\n");
   }
   std::string locals;
   for (const SymbolVector* in : inputs) {

@@ -1,1 +1,28 @@
 # Host simulator: CVODE plant, noise, scenario runner (tricopter-sim), report and plots.
+
+find_package(SUNDIALS 6.4 REQUIRED COMPONENTS
+  cvode nvecserial sunlinsoldense sunmatrixdense sunnonlinsolfixedpoint)
+find_package(yaml-cpp REQUIRED)
+if(NOT TARGET Eigen3::Eigen)
+  find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+endif()
+
+# tricopter_plant: the hand-written truth model (tricopter_dynamics), its YAML loader,
+# the CVODE plant (ground contact, saturation, disturbance) and the Gaussian noise source.
+# Include as "sim/plant.hpp" / "sim/tricopter_dynamics.hpp" (project root on the path).
+add_library(tricopter_plant STATIC
+  tricopter_dynamics.cpp
+  plant.cpp)
+target_include_directories(tricopter_plant PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/..>)
+target_compile_features(tricopter_plant PUBLIC cxx_std_17)
+target_link_libraries(tricopter_plant
+  PUBLIC
+    Eigen3::Eigen
+  PRIVATE
+    yaml-cpp
+    SUNDIALS::cvode
+    SUNDIALS::nvecserial
+    SUNDIALS::sunlinsoldense
+    SUNDIALS::sunmatrixdense
+    SUNDIALS::sunnonlinsolfixedpoint)

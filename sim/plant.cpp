@@ -254,14 +254,17 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
   bool rest = resting;
   long touch = 0;
   double tl = 0.0;  // local time within the step, [0, dt]
-  constexpr int kMaxPhases = 64;  // touchdown / lift-off alternations within one step
+  // Touchdown / lift-off alternations within one step. A vehicle that keeps bouncing
+  // off the ground (thrust barely above the weight, moments tipping it back down) is
+  // held at rest for the remainder of the step once this many touchdowns occurred.
+  constexpr int kMaxTouchdownsPerStep = 32;
 
-  for (int phase = 0; tl < dt; ++phase) {
-    if (phase >= kMaxPhases) {
-      error = "step: too many touchdowns within one step";
-      return PlantStatus::kIntegratorFailure;
-    }
+  while (tl < dt) {
     if (rest) {
+      if (touch >= kMaxTouchdownsPerStep) break;  // chattering: stay on the ground
+      // Touchdown within rounding of the step's end: too short an interval for CVODE;
+      // the lift-off test is made again at the start of the next step.
+      if (dt - tl <= 1e-9 * dt) break;
       if (!(resting_vertical_acceleration(xw) > 0.0)) break;  // held for the rest of dt
       rest = false;  // lift-off from rest at time tl
     }

@@ -28,6 +28,8 @@
 //     rates := 0, attitude kept; the mode becomes RESTING, and the lift-off test above is
 //     applied at that instant for the remainder of the step (a vehicle that touches down
 //     with thrust > weight restarts from rest; CVODE is re-initialised from there).
+//   * Chattering guard: after 32 touchdowns within one step the vehicle stays at rest
+//     for the remainder of that step.
 //   * The vehicle never sinks: a state with z < 0 is never returned. As a fallback for
 //     a crossing that CVODE's root finder cannot see (z dipping below 0 and back within
 //     one internal step), a step that ends with z < 0 is clamped to RESTING at z = 0.
@@ -62,8 +64,12 @@ enum class IntegrationMethod {
 };
 
 struct PlantOptions {
-  double rtol = 1e-8;   // CVODE relative tolerance
-  double atol = 1e-9;   // CVODE absolute tolerance (all states)
+  // CVODE tolerances. The defaults cost ~25 model evaluations per 10 ms step (CVODE
+  // restarts at every step) and keep a 2 s open-loop flight within ~1e-7 of a converged
+  // reference (tests/sim/test_plant.cpp); the global error scales about linearly with
+  // the tolerance.
+  double rtol = 1e-10;  // relative tolerance
+  double atol = 1e-10;  // absolute tolerance (all states, SI units)
   IntegrationMethod method = IntegrationMethod::kAdamsFixedPoint;
   long max_internal_steps = 20000;  // CVodeSetMaxNumSteps (per CVode call)
   double max_internal_step = 0.0;   // CVodeSetMaxStep; 0 = no limit

@@ -10,6 +10,10 @@ function(nmpc_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
+# Replaces the global allocation functions to count heap use (allocation_counter.hpp).
+add_library(nmpc_test_support STATIC support/allocation_counter.cpp)
+target_include_directories(nmpc_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+
 add_subdirectory(codegen)
 add_subdirectory(engine)
 add_subdirectory(sim)

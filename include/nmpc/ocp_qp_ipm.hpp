@@ -1,0 +1,568 @@
+// Primal-dual interior-point solver for the stage-structured QP OcpQp.
+//
+// OcpQpIpm solves OcpQp<NX, NU, N> (see ocp_qp.hpp) with box bounds on states
+// and controls by Mehrotra's predictor-corrector method, in the manner of HPIPM
+// (Frison & Diehl, "HPIPM: a high-performance quadratic programming framework
+// for model predictive control", IFAC-PapersOnLine 2020). Each Newton system is
+// condensed onto the equality-constrained LQ problem and solved by a backward
+// Riccati recursion, so one iteration costs O(N (NX + NU)^3) and the solver
+// never forms a matrix larger than a stage block. The Riccati factors are reused
+// by the corrector, so an iteration costs one factorisation and two O(N n^2)
+// substitutions. It is meant for the real-time loop of the generated NMPC/MHE.
+//
+// Embedded use: every member is a fixed-size Eigen object, so construction and
+// solve() never allocate, throw or use RTTI; the object may live in static
+// storage or on the stack (sizeof grows as N (NX^2 + NX NU + NU^2); see the
+// tests for figures). It is not thread-safe: one solver per thread.
+//
+// Conventions. With z the stacked x_k and u_k, the Lagrangian is
+//
+//   L = cost + sum_{k=0}^{N-1} pi_k' (A_k x_k + B_k u_k + b_k - x_{k+1})
+//            - lam_lb' (z - lb) - lam_ub' (ub - z),
+//
+// so a solution returned with kSuccess satisfies, up to the tolerance,
+//
+//   R_k u_k + S_k x_k + r_k + B_k' pi_k - lam_lbu_k + lam_ubu_k = 0,  k < N
+//   Q_k x_k + S_k' u_k + q_k + A_k' pi_k - pi_{k-1}
+//                                       - lam_lbx_k + lam_ubx_k = 0,  0 < k < N
+//   Q_N x_N + q_N - pi_{N-1} - lam_lbx_N + lam_ubx_N = 0
+//   (only if !x0_fixed)  Q_0 x_0 + S_0' u_0 + q_0 + A_0' pi_0
+//                                       - lam_lbx_0 + lam_ubx_0 = 0
+//   lam >= 0,  lam_lb .* (z - lb) = 0,  lam_ub .* (ub - z) = 0.
+//
+// Hence pi_k = dJ*/db_k is the gradient of the optimal cost-to-go with respect
+// to x_{k+1}, lam_lb = dJ*/dlb and lam_ub = -dJ*/dub. Multipliers of absent
+// (infinite) bounds are 0. With x0_fixed, x_0 = x0 is not a decision variable:
+// sol.x[0] = x0, its bounds are ignored and lam_lbx[0] = lam_ubx[0] = 0.
+//
+// Preconditions. Data finite (checked: NaN or inf gives kNumericalError). The
+// problem must be convex with a positive definite reduced Hessian: with
+// x0_fixed, R_k + B_k' P_{k+1} B_k > 0 along the Riccati recursion (true if
+// every stage Hessian [Q S'; S R] is positive semidefinite and R_k > 0);
+// without it, additionally the cost on x_0 (the MHE arrival cost) must make the
+// problem strictly convex in x_0. Bounds are absent when infinite; lb = +inf or
+// ub = -inf is infeasible, as is lb > ub; lb == ub is allowed.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+
+#include "nmpc/ocp_qp.hpp"
+
+namespace nmpc {
+
+struct OcpQpIpmOptions {
+  int max_iterations = 30;
+  // Convergence: every residual below tol times its scale, where stationarity
+  // and complementarity (mean lam .* slack) are scaled by max(1, |q|, |r|),
+  // dynamics by max(1, |b|, |x0|) and bound slacks by max(1, |finite bounds|)
+  // (infinity norms over the horizon).
+  double tol = 1e-10;
+  // Cold start: slacks start at least init_slack inside the bounds and each
+  // multiplier at mu0 / slack, so the initial complementarity is mu0.
+  double mu0 = 1.0;
+  double init_slack = 1.0;
+  // Fraction-to-boundary factor: a step goes at most this far to the boundary
+  // of the positive orthant of (slack, lam).
+  double step_fraction = 0.995;
+  // Start from sol.x, sol.u and sol.pi of the previous call (pushed inside the
+  // bounds) instead of zero; multipliers of bounds restart at mu0 / slack.
+  bool warm_start = false;
+};
+
+// Residuals of the last iterate, unscaled infinity norms (see OcpQpIpmOptions).
+struct OcpQpIpmStats {
+  int iterations = 0;
+  double stationarity = 0.0;
+  double dynamics = 0.0;
+  double bounds = 0.0;
+  double complementarity = 0.0;  // mean lam .* slack over the present bounds
+};
+
+template <int NX_, int NU_, int N_>
+class OcpQpIpm {
+ public:
+  static constexpr int NX = NX_;
+  static constexpr int NU = NU_;
+  static constexpr int N = N_;
+  static_assert(NX > 0 && NU > 0 && N > 0, "OcpQpIpm needs NX, NU, N > 0");
+
+  using Qp = OcpQp<NX, NU, N>;
+  using Solution = OcpQpSolution<NX, NU, N>;
+
+  OcpQpIpm() = default;
+  explicit OcpQpIpm(const OcpQpIpmOptions& options) : options_(options) {}
+
+  // Solves qp into sol. kSuccess: converged. kMaxIterations: not converged
+  // within max_iterations, or the step length collapsed; sol holds the last
+  // iterate. kInfeasible: a bound pair is empty (nothing else is detected).
+  // kNumericalError: NaN/inf data or a failed Cholesky factorisation (problem
+  // not convex); sol is then unspecified. The solver keeps no state between
+  // calls apart from options, so it may be reused after any status.
+  QpStatus solve(const Qp& qp, Solution& sol);
+
+  int iterations() const { return stats_.iterations; }
+  const OcpQpIpmStats& stats() const { return stats_; }
+  const OcpQpIpmOptions& options() const { return options_; }
+  OcpQpIpmOptions& options() { return options_; }
+
+ private:
+  using VecX = typename Qp::VecX;
+  using VecU = typename Qp::VecU;
+  using MatXX = typename Qp::MatXX;
+  using MatXU = typename Qp::MatXU;
+  using MatUX = typename Qp::MatUX;
+  using MatUU = typename Qp::MatUU;
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+
+  // The bounds of one x_k or u_k and their slacks and multipliers. An absent
+  // side keeps slack 1 and multiplier 0, so it drops out of the barrier
+  // Hessian lam/t without a mask; only the per-side loops test finiteness.
+  template <int M>
+  struct Block {
+    using Vec = Eigen::Matrix<double, M, 1>;
+    const Vec& lb;
+    const Vec& ub;
+    Vec& z;
+    Vec& t_lb;
+    Vec& t_ub;
+    Vec& lam_lb;
+    Vec& lam_ub;
+  };
+
+  // Which mu-target the condensed right-hand side uses.
+  enum class Rhs { kAffine, kCorrector };
+
+  Block<NX> xBlock(const Qp& qp, Solution& sol, int k) {
+    return {qp.lbx[k], qp.ubx[k], sol.x[k], t_lbx_[k], t_ubx_[k], sol.lam_lbx[k], sol.lam_ubx[k]};
+  }
+  Block<NU> uBlock(const Qp& qp, Solution& sol, int k) {
+    return {qp.lbu[k], qp.ubu[k], sol.u[k], t_lbu_[k], t_ubu_[k], sol.lam_lbu[k], sol.lam_ubu[k]};
+  }
+
+  // f(i, sgn, rd, t, lam) for every present side of the block: sgn = +1 for a
+  // lower bound (slack z - lb), -1 for an upper one (slack ub - z); rd is the
+  // slack residual (z - lb) - t resp. (ub - z) - t.
+  template <int M, class F>
+  static void forEachSide(const Block<M>& b, F&& f) {
+    for (int i = 0; i < M; ++i) {
+      if (b.lb(i) > -kInf) f(i, 1.0, b.z(i) - b.lb(i) - b.t_lb(i), b.t_lb(i), b.lam_lb(i));
+      if (b.ub(i) < kInf) f(i, -1.0, b.ub(i) - b.z(i) - b.t_ub(i), b.t_ub(i), b.lam_ub(i));
+    }
+  }
+
+  // f(block, dz, dz_aff) for every block with at least one present bound.
+  template <class F>
+  void forEachBoundedBlock(const Qp& qp, Solution& sol, F&& f) {
+    for (int k = 0; k <= N; ++k) {
+      if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k]);
+      if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k]);
+    }
+  }
+
+  QpStatus checkData(const Qp& qp);
+  void initialize(const Qp& qp, Solution& sol);
+  bool computeResiduals(const Qp& qp, Solution& sol);
+  bool factorize(const Qp& qp, Solution& sol);
+  template <int M>
+  void addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff, Rhs rhs,
+                        Eigen::Matrix<double, M, 1>& g) const;
+  void solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
+               std::array<VecU, N>& du, bool with_pi);
+  double maxStep(const Qp& qp, Solution& sol, Rhs rhs);
+  double affineComplementarity(const Qp& qp, Solution& sol, double alpha);
+  void takeStep(const Qp& qp, Solution& sol, double alpha);
+
+  // Rhs::kCorrector side: r_m = lam t + dlam_aff dt_aff - sigma mu; dx_aff,
+  // du_aff hold the affine step. Rhs::kAffine: r_m = lam t.
+  double corrector(double sgn, double rd, double t, double lam, double dz_aff) const {
+    const double dt_aff = sgn * dz_aff + rd;
+    const double dlam_aff = -lam * (t + dt_aff) / t;
+    return lam * t + dlam_aff * dt_aff - sigma_mu_;
+  }
+
+  // Lower-triangular Cholesky in place (the strict upper part is left as is).
+  // Fails on a pivot that is not positive or not finite, which catches NaN.
+  template <int M>
+  static bool choleskyInPlace(Eigen::Matrix<double, M, M>& a) {
+    for (int j = 0; j < M; ++j) {
+      double d = a(j, j) - a.row(j).head(j).squaredNorm();
+      if (!(d > 0.0 && d < kInf)) return false;
+      d = std::sqrt(d);
+      a(j, j) = d;
+      const int rest = M - j - 1;
+      if (rest > 0 && j > 0) {
+        a.col(j).tail(rest).noalias() -= a.bottomLeftCorner(rest, j) * a.row(j).head(j).transpose();
+      }
+      if (rest > 0) a.col(j).tail(rest) /= d;
+    }
+    return true;
+  }
+
+  OcpQpIpmOptions options_;
+  OcpQpIpmStats stats_;
+
+  // Riccati factors: P_[k] is the cost-to-go Hessian at x_k (P_[0] only without
+  // x0_fixed, and then overwritten by its Cholesky factor), L_[k] the Cholesky
+  // factor of R_k + B_k' P_{k+1} B_k (+ barrier) and Y_[k] = L_k^{-1} (S_k +
+  // B_k' P_{k+1} A_k), so that du_k = -L_k^{-T} (Y_k dx_k + v_k).
+  std::array<MatXX, N + 1> P_;
+  std::array<MatUU, N> L_;
+  std::array<MatUX, N> Y_;
+  // Residuals of stationarity (x, u) and dynamics at the current iterate.
+  std::array<VecX, N + 1> rgx_;
+  std::array<VecU, N> rgu_;
+  std::array<VecX, N> rb_;
+  // Affine (predictor) and combined steps. dpi_[k] holds p_{k+1}, the
+  // cost-to-go gradient, between the backward and the forward sweep.
+  std::array<VecX, N + 1> dx_, dx_aff_;
+  std::array<VecU, N> du_, du_aff_;
+  std::array<VecX, N> dpi_;
+  VecX p0_;
+  // Bound slacks (the multipliers live in the Solution).
+  std::array<VecX, N + 1> t_lbx_, t_ubx_;
+  std::array<VecU, N> t_lbu_, t_ubu_;
+  std::array<bool, N + 1> has_xb_{};
+  std::array<bool, N> has_ub_{};
+  int num_bounds_ = 0;
+  double sigma_mu_ = 0.0;
+  double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
+};
+
+// Same solver, named by its QP type.
+template <class QpT>
+using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N>;
+
+// ---------------------------------------------------------------------------
+
+template <int NX_, int NU_, int N_>
+QpStatus OcpQpIpm<NX_, NU_, N_>::checkData(const Qp& qp) {
+  num_bounds_ = 0;
+  bool nan = false, empty = false;
+  double bnd = 1.0;
+  auto check = [&](double lb, double ub) {
+    nan |= std::isnan(lb) || std::isnan(ub);
+    empty |= lb > ub || lb == kInf || ub == -kInf;
+    bool any = false;
+    if (lb > -kInf && lb < kInf) { ++num_bounds_; any = true; bnd = std::max(bnd, std::abs(lb)); }
+    if (ub < kInf && ub > -kInf) { ++num_bounds_; any = true; bnd = std::max(bnd, std::abs(ub)); }
+    return any;
+  };
+  for (int k = 0; k <= N; ++k) {
+    has_xb_[k] = false;
+    if (k > 0 || !qp.x0_fixed) {
+      for (int i = 0; i < NX; ++i) has_xb_[k] |= check(qp.lbx[k](i), qp.ubx[k](i));
+    }
+    if (k < N) {
+      has_ub_[k] = false;
+      for (int i = 0; i < NU; ++i) has_ub_[k] |= check(qp.lbu[k](i), qp.ubu[k](i));
+    }
+  }
+  if (nan) return QpStatus::kNumericalError;
+  if (empty) return QpStatus::kInfeasible;
+
+  // NaN in the remaining data shows up in the residuals; these are only scales.
+  double stat = 1.0, eq = 1.0;
+  for (int k = 0; k < N; ++k) {
+    stat = std::max(stat, qp.r[k].cwiseAbs().maxCoeff());
+    eq = std::max(eq, qp.b[k].cwiseAbs().maxCoeff());
+  }
+  for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) stat = std::max(stat, qp.q[k].cwiseAbs().maxCoeff());
+  if (qp.x0_fixed) eq = std::max(eq, qp.x0.cwiseAbs().maxCoeff());
+  scale_stat_ = stat;
+  scale_eq_ = eq;
+  scale_bnd_ = bnd;
+  return QpStatus::kSuccess;
+}
+
+template <int NX_, int NU_, int N_>
+void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
+  if (!options_.warm_start) {
+    for (auto& v : sol.x) v.setZero();
+    for (auto& v : sol.u) v.setZero();
+    for (auto& v : sol.pi) v.setZero();
+  }
+  if (qp.x0_fixed) sol.x[0] = qp.x0;
+  for (int k = 0; k <= N; ++k) {
+    t_lbx_[k].setOnes(); t_ubx_[k].setOnes();
+    sol.lam_lbx[k].setZero(); sol.lam_ubx[k].setZero();
+    if (k < N) {
+      t_lbu_[k].setOnes(); t_ubu_[k].setOnes();
+      sol.lam_lbu[k].setZero(); sol.lam_ubu[k].setZero();
+    }
+  }
+  // Move z at least init_slack inside its bounds so that the slacks start
+  // consistent (rd = 0); an interval narrower than that starts at its middle
+  // with inconsistent slacks, which the infeasible-start method corrects.
+  const double s = options_.init_slack, mu0 = options_.mu0;
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+    for (int i = 0; i < b.z.size(); ++i) {
+      const double lb = b.lb(i), ub = b.ub(i);
+      const bool hl = lb > -kInf, hu = ub < kInf;
+      double& z = b.z(i);
+      if (hl && hu) {
+        if (ub - lb <= 2.0 * s) {
+          z = 0.5 * (lb + ub);
+          b.t_lb(i) = b.t_ub(i) = std::max(0.5 * (ub - lb), 1e-2 * s);
+        } else {
+          z = std::min(std::max(z, lb + s), ub - s);
+          b.t_lb(i) = z - lb;
+          b.t_ub(i) = ub - z;
+        }
+      } else if (hl) {
+        z = std::max(z, lb + s);
+        b.t_lb(i) = z - lb;
+      } else if (hu) {
+        z = std::min(z, ub - s);
+        b.t_ub(i) = ub - z;
+      }
+      if (hl) b.lam_lb(i) = mu0 / b.t_lb(i);
+      if (hu) b.lam_ub(i) = mu0 / b.t_ub(i);
+    }
+  });
+}
+
+template <int NX_, int NU_, int N_>
+bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
+  double rs = 0.0, re = 0.0;
+  for (int k = 0; k < N; ++k) {
+    VecU& gu = rgu_[k];
+    gu = qp.r[k] - sol.lam_lbu[k] + sol.lam_ubu[k];
+    gu.noalias() += qp.R[k] * sol.u[k];
+    gu.noalias() += qp.S[k] * sol.x[k];
+    gu.noalias() += qp.B[k].transpose() * sol.pi[k];
+    rs = std::max(rs, gu.cwiseAbs().maxCoeff());
+
+    VecX& e = rb_[k];
+    e = qp.b[k] - sol.x[k + 1];
+    e.noalias() += qp.A[k] * sol.x[k];
+    e.noalias() += qp.B[k] * sol.u[k];
+    re = std::max(re, e.cwiseAbs().maxCoeff());
+
+    VecX& gx = rgx_[k];
+    if (k == 0 && qp.x0_fixed) {
+      gx.setZero();
+      continue;
+    }
+    gx = qp.q[k] - sol.lam_lbx[k] + sol.lam_ubx[k];
+    if (k > 0) gx -= sol.pi[k - 1];
+    gx.noalias() += qp.Q[k] * sol.x[k];
+    gx.noalias() += qp.S[k].transpose() * sol.u[k];
+    gx.noalias() += qp.A[k].transpose() * sol.pi[k];
+    rs = std::max(rs, gx.cwiseAbs().maxCoeff());
+  }
+  VecX& gN = rgx_[N];
+  gN = qp.q[N] - sol.pi[N - 1] - sol.lam_lbx[N] + sol.lam_ubx[N];
+  gN.noalias() += qp.Q[N] * sol.x[N];
+  rs = std::max(rs, gN.cwiseAbs().maxCoeff());
+
+  double rd_max = 0.0, comp = 0.0;
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+    forEachSide(b, [&](int, double, double rd, double& t, double& lam) {
+      rd_max = std::max(rd_max, std::abs(rd));
+      comp += t * lam;
+    });
+  });
+  stats_.stationarity = rs;
+  stats_.dynamics = re;
+  stats_.bounds = rd_max;
+  stats_.complementarity = num_bounds_ > 0 ? comp / num_bounds_ : 0.0;
+  // max() drops NaN, so test the sums, which propagate it.
+  double sum = 0.0;
+  for (int k = 0; k < N; ++k) sum += rgu_[k].sum() + rb_[k].sum() + rgx_[k].sum();
+  sum += rgx_[N].sum() + comp + rd_max;
+  return std::isfinite(sum);
+}
+
+template <int NX_, int NU_, int N_>
+bool OcpQpIpm<NX_, NU_, N_>::factorize(const Qp& qp, Solution& sol) {
+  // Barrier Hessian of a block: lam/t on each present side (absent: 0/1).
+  auto barrier = [](const auto& b) { return b.lam_lb.cwiseQuotient(b.t_lb) + b.lam_ub.cwiseQuotient(b.t_ub); };
+  P_[N] = qp.Q[N];
+  if (has_xb_[N]) P_[N].diagonal() += barrier(xBlock(qp, sol, N));
+  for (int k = N - 1; k >= 0; --k) {
+    const MatXX& P = P_[k + 1];
+    const MatXU PB = P * qp.B[k];
+    MatUU& L = L_[k];
+    L = qp.R[k];
+    L.noalias() += qp.B[k].transpose() * PB;
+    if (has_ub_[k]) L.diagonal() += barrier(uBlock(qp, sol, k));
+    if (!choleskyInPlace(L)) return false;
+    if (k == 0 && qp.x0_fixed) break;  // x_0 is data: no P_0, Y_0 needed
+
+    MatUX& Y = Y_[k];
+    Y = qp.S[k];
+    Y.noalias() += PB.transpose() * qp.A[k];
+    L.template triangularView<Eigen::Lower>().solveInPlace(Y);
+    const MatXX PA = P * qp.A[k];
+    MatXX& Pk = P_[k];
+    Pk = qp.Q[k];
+    Pk.noalias() += qp.A[k].transpose() * PA;
+    Pk.noalias() -= Y.transpose() * Y;
+    if (has_xb_[k]) Pk.diagonal() += barrier(xBlock(qp, sol, k));
+    // Keep P exactly symmetric so rounding does not build up over the horizon.
+    for (int j = 0; j < NX; ++j) {
+      for (int i = j + 1; i < NX; ++i) Pk(i, j) = Pk(j, i) = 0.5 * (Pk(i, j) + Pk(j, i));
+    }
+  }
+  if (!qp.x0_fixed && !choleskyInPlace(P_[0])) return false;
+  return true;
+}
+
+template <int NX_, int NU_, int N_>
+template <int M>
+void OcpQpIpm<NX_, NU_, N_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
+                                              Rhs rhs, Eigen::Matrix<double, M, 1>& g) const {
+  // Eliminating dt = sgn dz + rd and dlam = -(r_m + lam dt)/t from the Newton
+  // system adds lam/t to the Hessian and sgn (r_m + lam rd)/t to the gradient.
+  forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+    const double rm = rhs == Rhs::kAffine ? lam * t : corrector(sgn, rd, t, lam, dz_aff(i));
+    g(i) += sgn * (rm + lam * rd) / t;
+  });
+}
+
+template <int NX_, int NU_, int N_>
+void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
+                                     std::array<VecU, N>& du, bool with_pi) {
+  // Backward sweep: cost-to-go gradient p_k, and v_k = L_k^{-1} (gu_k + B_k' w)
+  // stored in du[k], with w = P_{k+1} rb_k + p_{k+1}.
+  VecX& pN = dpi_[N - 1];
+  pN = rgx_[N];
+  if (has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
+  for (int k = N - 1; k >= 0; --k) {
+    VecX w = dpi_[k];
+    w.noalias() += P_[k + 1] * rb_[k];
+    VecU& v = du[k];
+    v = rgu_[k];
+    if (has_ub_[k]) addBoundGradient(uBlock(qp, sol, k), du_aff_[k], rhs, v);
+    v.noalias() += qp.B[k].transpose() * w;
+    L_[k].template triangularView<Eigen::Lower>().solveInPlace(v);
+    if (k == 0 && qp.x0_fixed) break;
+    VecX& p = k > 0 ? dpi_[k - 1] : p0_;
+    p = rgx_[k];
+    if (has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
+    p.noalias() += qp.A[k].transpose() * w;
+    p.noalias() -= Y_[k].transpose() * v;
+  }
+
+  // Forward sweep.
+  if (qp.x0_fixed) {
+    dx[0].setZero();
+  } else {
+    dx[0] = -p0_;
+    P_[0].template triangularView<Eigen::Lower>().solveInPlace(dx[0]);
+    P_[0].template triangularView<Eigen::Lower>().transpose().solveInPlace(dx[0]);
+  }
+  for (int k = 0; k < N; ++k) {
+    const bool x_free = k > 0 || !qp.x0_fixed;
+    du[k] = -du[k];
+    if (x_free) du[k].noalias() -= Y_[k] * dx[k];
+    L_[k].template triangularView<Eigen::Lower>().transpose().solveInPlace(du[k]);
+    dx[k + 1] = rb_[k];
+    if (x_free) dx[k + 1].noalias() += qp.A[k] * dx[k];
+    dx[k + 1].noalias() += qp.B[k] * du[k];
+    if (with_pi) dpi_[k].noalias() += P_[k + 1] * dx[k + 1];
+  }
+}
+
+template <int NX_, int NU_, int N_>
+double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
+  double alpha = 1.0;
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
+    forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+      double dt, dlam;
+      if (rhs == Rhs::kAffine) {
+        dt = sgn * dza(i) + rd;
+        dlam = -lam * (t + dt) / t;
+      } else {
+        dt = sgn * dz(i) + rd;
+        dlam = -(corrector(sgn, rd, t, lam, dza(i)) + lam * dt) / t;
+      }
+      if (dt < 0.0) alpha = std::min(alpha, -t / dt);
+      if (dlam < 0.0) alpha = std::min(alpha, -lam / dlam);
+    });
+  });
+  return alpha;
+}
+
+template <int NX_, int NU_, int N_>
+double OcpQpIpm<NX_, NU_, N_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
+  double comp = 0.0;
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza) {
+    forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+      const double dt = sgn * dza(i) + rd;
+      const double dlam = -lam * (t + dt) / t;
+      comp += (t + alpha * dt) * (lam + alpha * dlam);
+    });
+  });
+  return comp / num_bounds_;
+}
+
+template <int NX_, int NU_, int N_>
+void OcpQpIpm<NX_, NU_, N_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
+  // Slacks and multipliers first: their step depends on the old z.
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
+    forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+      const double dt = sgn * dz(i) + rd;
+      const double dlam = -(corrector(sgn, rd, t, lam, dza(i)) + lam * dt) / t;
+      t += alpha * dt;
+      lam += alpha * dlam;
+    });
+  });
+  for (int k = 0; k < N; ++k) {
+    if (k > 0 || !qp.x0_fixed) sol.x[k] += alpha * dx_[k];
+    sol.u[k] += alpha * du_[k];
+    sol.pi[k] += alpha * dpi_[k];
+  }
+  sol.x[N] += alpha * dx_[N];
+}
+
+template <int NX_, int NU_, int N_>
+QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
+  stats_ = OcpQpIpmStats{};
+  const QpStatus data = checkData(qp);
+  if (data != QpStatus::kSuccess) return data;
+  initialize(qp, sol);
+  const double tol = options_.tol;
+  for (int it = 0;; ++it) {
+    stats_.iterations = it;
+    if (!computeResiduals(qp, sol)) return QpStatus::kNumericalError;
+    const double mu = stats_.complementarity;
+    if (stats_.stationarity <= tol * scale_stat_ && stats_.dynamics <= tol * scale_eq_ &&
+        stats_.bounds <= tol * scale_bnd_ && mu <= tol * scale_stat_) {
+      return QpStatus::kSuccess;
+    }
+    if (it >= options_.max_iterations) return QpStatus::kMaxIterations;
+    if (!factorize(qp, sol)) return QpStatus::kNumericalError;
+
+    if (num_bounds_ == 0) {
+      // Plain equality-constrained QP: one Newton step is exact.
+      sigma_mu_ = 0.0;
+      solveLq(qp, sol, Rhs::kAffine, dx_, du_, true);
+      takeStep(qp, sol, 1.0);
+      continue;
+    }
+    // Predictor: affine-scaling direction (no dpi needed).
+    solveLq(qp, sol, Rhs::kAffine, dx_aff_, du_aff_, false);
+    const double alpha_aff = maxStep(qp, sol, Rhs::kAffine);
+    const double mu_aff = affineComplementarity(qp, sol, alpha_aff);
+    const double ratio = std::min(1.0, mu_aff / mu);
+    sigma_mu_ = ratio * ratio * ratio * mu;
+    // Corrector: centred direction with the second-order term of the predictor.
+    solveLq(qp, sol, Rhs::kCorrector, dx_, du_, true);
+    const double alpha = std::min(1.0, options_.step_fraction * maxStep(qp, sol, Rhs::kCorrector));
+    if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
+    takeStep(qp, sol, alpha);
+    if (alpha < 1e-12) {
+      stats_.iterations = it + 1;
+      computeResiduals(qp, sol);
+      return QpStatus::kMaxIterations;
+    }
+  }
+}
+
+}  // namespace nmpc

@@ -1,0 +1,219 @@
+// nmpc-codegen as a user runs it: deterministic output, and every malformed
+// input refused with a message naming the file and line, a non-zero exit, and
+// an earlier output left untouched.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CodegenRun {
+  int exit_code;
+  std::string out;  // stdout and stderr
+};
+
+std::string read(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+void write(const fs::path& p, const std::string& text) { std::ofstream(p, std::ios::binary) << text; }
+
+CodegenRun run_codegen(const std::string& args) {
+  const fs::path log = fs::temp_directory_path() / ("codegen_log_" + std::to_string(::getpid()));
+  const std::string cmd = std::string(NMPC_CODEGEN_EXE) + " " + args + " > " + log.string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  CodegenRun r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, read(log)};
+  fs::remove(log);
+  return r;
+}
+
+class CodegenCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("codegen_test_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    write(dir_ / "model.yaml", "name: toy\nconstants:\n  k: {value: 2.0, unit: 1/s}\n  m: 3.0\n");
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // A valid one-state problem; each bad-input case edits one line of it.
+  static std::string base() {
+    return "name: toy\n"                                   // 1
+           "kind: controller\n"                            // 2
+           "model: model.yaml\n"                           // 3
+           "states:\n"                                     // 4
+           "  - {name: a, unit: m}\n"                      // 5
+           "controls:\n"                                   // 6
+           "  - {name: b, unit: N, min: -m, max: m}\n"     // 7
+           "dynamics:\n"                                   // 8
+           "  a: -k*a + b/m\n"                             // 9
+           "cost:\n"                                       // 10
+           "  stage:\n"                                    // 11
+           "    outputs: [a, b]\n"                         // 12
+           "    weights: [1, 0.5*k]\n"                     // 13
+           "  terminal: {outputs: [a], weights: [2]}\n"    // 14
+           "horizon: {N: 10, interval_s: 0.01}\n"          // 15
+           "integrator: {method: rk4, steps: 2}\n";        // 16
+  }
+
+  static std::string replace(std::string text, const std::string& from, const std::string& to) {
+    const size_t at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return text.replace(at, from.size(), to);
+  }
+
+  // Runs the generator on `ocp` into an output folder that already holds a
+  // good generation, and checks that it is refused with `message` at `line`.
+  void expect_refused(const std::string& ocp, const std::string& message, int line) {
+    const fs::path out = dir_ / "out";
+    write(dir_ / "good.yaml", base());
+    ASSERT_EQ(run_codegen((dir_ / "good.yaml").string() + " -o " + out.string()).exit_code, 0);
+    const std::string before = read(out / "toy_model.cpp");
+
+    write(dir_ / "bad.yaml", ocp);
+    const CodegenRun r = run_codegen((dir_ / "bad.yaml").string() + " -o " + out.string());
+    EXPECT_EQ(r.exit_code, 1) << r.out;
+    const std::string where = (dir_ / "bad.yaml").string() + (line > 0 ? ":" + std::to_string(line) + ":" : ":");
+    EXPECT_NE(r.out.find(where), std::string::npos) << "expected '" << where << "' in:\n" << r.out;
+    EXPECT_NE(r.out.find(message), std::string::npos) << "expected '" << message << "' in:\n" << r.out;
+    EXPECT_EQ(r.out.find("internal error"), std::string::npos) << r.out;
+    EXPECT_EQ(read(out / "toy_model.cpp"), before);
+    int files = 0;
+    for (const auto& e : fs::directory_iterator(out)) {
+      (void)e;
+      ++files;
+    }
+    EXPECT_EQ(files, 2) << "left a temporary behind";
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(CodegenCli, ValidToyProblemGenerates) {
+  write(dir_ / "toy.yaml", base());
+  const CodegenRun r = run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string());
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const std::string src = read(dir_ / "out" / "toy_model.cpp");
+  EXPECT_NE(src.find("out_f[0] = "), std::string::npos);
+  const std::string hdr = read(dir_ / "out" / "toy_model.hpp");
+  EXPECT_NE(hdr.find("kControlMin = {{-3.0}}"), std::string::npos) << hdr;
+  EXPECT_NE(hdr.find("kStageWeight = {{1.0, 1.0}}"), std::string::npos) << hdr;
+}
+
+TEST_F(CodegenCli, TwoRunsGiveIdenticalBytes) {
+  for (const char* problem : {"h_nmpc", "l_nmpc", "nmhe"}) {
+    const std::string cfg = std::string(NMPC_CONFIG_DIR) + "/" + problem + ".yaml";
+    ASSERT_EQ(run_codegen(cfg + " -o " + (dir_ / "one").string()).exit_code, 0);
+    ASSERT_EQ(run_codegen(cfg + " -o " + (dir_ / "two").string()).exit_code, 0);
+    for (const char* suffix : {"_model.hpp", "_model.cpp"}) {
+      const std::string name = std::string(problem) + suffix;
+      const std::string a = read(dir_ / "one" / name), b = read(dir_ / "two" / name);
+      EXPECT_FALSE(a.empty());
+      EXPECT_EQ(a, b) << name;
+    }
+  }
+}
+
+TEST_F(CodegenCli, UnknownKey) { expect_refused(base() + "horizn: 3\n", "unknown key 'horizn'", 17); }
+TEST_F(CodegenCli, UnknownKeyInVariable) {
+  expect_refused(replace(base(), "unit: m}", "unit: m, mn: 0}"), "unknown key 'mn'", 5);
+}
+TEST_F(CodegenCli, MissingKey) {
+  expect_refused(replace(base(), "horizon: {N: 10, interval_s: 0.01}\n", ""), "missing key 'horizon'", 1);
+}
+TEST_F(CodegenCli, WrongType) { expect_refused(replace(base(), "N: 10", "N: ten"), "horizon N must be an integer", 15); }
+TEST_F(CodegenCli, WrongTypeList) {
+  expect_refused(replace(base(), "outputs: [a, b]", "outputs: a"), "outputs must be a non-empty list", 12);
+}
+TEST_F(CodegenCli, UndeclaredName) {
+  expect_refused(replace(base(), "-k*a + b/m", "-k*a + c/m"), "uses 'c', which is not declared", 9);
+}
+TEST_F(CodegenCli, DuplicateName) {
+  expect_refused(replace(base(), "{name: b, unit: N,", "{name: a, unit: N,"), "duplicate name 'a'", 7);
+}
+TEST_F(CodegenCli, NameClashesWithModelConstant) {
+  expect_refused(replace(base(), "{name: b, unit: N,", "{name: k, unit: N,"), "duplicate name 'k'", 7);
+}
+TEST_F(CodegenCli, ExpressionDoesNotParse) {
+  expect_refused(replace(base(), "-k*a + b/m", "-k*a + * b"), "unexpected '*' at column 8 of expression '-k*a + * b'", 9);
+}
+TEST_F(CodegenCli, UnbalancedParenthesis) {
+  expect_refused(replace(base(), "-k*a + b/m", "-k*(a + b/m"), "missing ')'", 9);
+}
+TEST_F(CodegenCli, UnknownFunction) {
+  expect_refused(replace(base(), "-k*a + b/m", "-k*sn(a)"), "unknown function 'sn'", 9);
+}
+TEST_F(CodegenCli, PythonPowerOperator) {
+  expect_refused(replace(base(), "-k*a + b/m", "-k*a**2"), "'**' is not an operator", 9);
+}
+TEST_F(CodegenCli, WeightOfWrongSize) {
+  expect_refused(replace(base(), "weights: [1, 0.5*k]", "weights: [1]"), "stage cost weights has 1 entries, expected 2", 13);
+}
+TEST_F(CodegenCli, NegativeWeight) {
+  expect_refused(replace(base(), "weights: [1, 0.5*k]", "weights: [1, -0.5*k]"), "weight 1 is negative", 13);
+}
+TEST_F(CodegenCli, LowerBoundAboveUpperBound) {
+  expect_refused(replace(base(), "min: -m, max: m", "min: m, max: -m"), "lower bound of b", 7);
+}
+TEST_F(CodegenCli, HorizonNotPositive) {
+  expect_refused(replace(base(), "N: 10", "N: 0"), "horizon N must be positive", 15);
+}
+TEST_F(CodegenCli, IntervalNotPositive) {
+  expect_refused(replace(base(), "interval_s: 0.01", "interval_s: -0.01"), "interval_s must be positive", 15);
+}
+TEST_F(CodegenCli, TerminalCostUsesControl) {
+  expect_refused(replace(base(), "terminal: {outputs: [a]", "terminal: {outputs: [b]"), "uses control 'b'", 14);
+}
+TEST_F(CodegenCli, DynamicsOfUnknownState) {
+  expect_refused(replace(base(), "  a: -k*a + b/m\n", "  a: -k*a + b/m\n  c: 1\n"), "'c', which is not a state", 10);
+}
+TEST_F(CodegenCli, MissingDynamics) {
+  expect_refused(replace(base(), "  a: -k*a + b/m\n", "  {}\n"), "missing dynamics of state 'a'", 0);
+}
+TEST_F(CodegenCli, YamlSyntaxError) {
+  expect_refused(replace(base(), "outputs: [a, b]", "outputs: [a, b"), "YAML syntax error", 0);
+}
+TEST_F(CodegenCli, BoundUsesUnknownName) {
+  expect_refused(replace(base(), "max: m}", "max: mass}"), "uses 'mass', which is not a model constant", 7);
+}
+TEST_F(CodegenCli, UnknownIntegrator) {
+  expect_refused(replace(base(), "method: rk4", "method: euler"), "integrator method must be 'rk4'", 16);
+}
+TEST_F(CodegenCli, MissingModelFile) {
+  const fs::path out = dir_ / "out";
+  write(dir_ / "bad.yaml", replace(base(), "model.yaml", "nowhere.yaml"));
+  const CodegenRun r = run_codegen((dir_ / "bad.yaml").string() + " -o " + out.string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("nowhere.yaml: cannot open file"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(out));
+}
+TEST_F(CodegenCli, BadModelConstant) {
+  write(dir_ / "model.yaml", "name: toy\nconstants:\n  k: {value: fast}\n  m: 3.0\n");
+  const CodegenRun r = run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string());
+  write(dir_ / "toy.yaml", base());
+  const CodegenRun r2 = run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string());
+  EXPECT_EQ(r2.exit_code, 1);
+  EXPECT_NE(r2.out.find("model.yaml:3:"), std::string::npos) << r2.out;
+  EXPECT_NE(r2.out.find("'fast', which is not a model constant"), std::string::npos) << r2.out;
+  (void)r;
+}
+TEST_F(CodegenCli, EstimatorSectionChecked) {
+  write(dir_ / "est.yaml", replace(base(), "kind: controller", "kind: estimator") +
+                               "estimator: {arrival_weights: [1], arrival_prior: [0, 1], process_noise_weights: [1]}\n");
+  const CodegenRun r = run_codegen((dir_ / "est.yaml").string() + " -o " + (dir_ / "out").string());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.out.find("arrival_prior has 2 entries, expected 1"), std::string::npos) << r.out;
+}
+
+}  // namespace

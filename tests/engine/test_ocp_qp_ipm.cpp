@@ -1,0 +1,599 @@
+// Tests of OcpQpIpm against a dense KKT solve, plus status and allocation checks.
+//
+// The dense reference stacks all decision variables, treats the bounds the IPM
+// found active as equalities and solves the resulting KKT system by LU; the KKT
+// conditions are also checked from the solution alone, with dense matrices that
+// do not share code with the structured solver.
+
+// Eigen's own malloc guard, on top of the counting allocator below.
+#define EIGEN_RUNTIME_NO_MALLOC
+
+#include "nmpc/ocp_qp_ipm.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <limits>
+#include <memory>
+#include <new>
+#include <random>
+#include <vector>
+
+// ---------------------------------------------------------------------------
+// Counting allocator: every operator new and (on glibc) every malloc family
+// call bumps g_allocations, so a test can assert that a region allocates none.
+
+namespace {
+std::atomic<long> g_allocations{0};
+}  // namespace
+
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+#define NMPC_COUNT_MALLOC 1
+extern "C" {
+void* __libc_malloc(std::size_t);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void* __libc_memalign(std::size_t, std::size_t);
+void __libc_free(void*);
+
+void* malloc(std::size_t n) {
+  ++g_allocations;
+  return __libc_malloc(n);
+}
+void* calloc(std::size_t n, std::size_t s) {
+  ++g_allocations;
+  return __libc_calloc(n, s);
+}
+void* realloc(void* p, std::size_t n) {
+  ++g_allocations;
+  return __libc_realloc(p, n);
+}
+void* memalign(std::size_t a, std::size_t n) {
+  ++g_allocations;
+  return __libc_memalign(a, n);
+}
+void* aligned_alloc(std::size_t a, std::size_t n) {
+  ++g_allocations;
+  return __libc_memalign(a, n);
+}
+int posix_memalign(void** p, std::size_t a, std::size_t n) {
+  ++g_allocations;
+  *p = __libc_memalign(a, n);
+  return *p ? 0 : 12;  // ENOMEM
+}
+void free(void* p) { __libc_free(p); }
+}
+#endif
+
+namespace {
+void* countedNew(std::size_t n, std::size_t align) {
+  ++g_allocations;
+  if (n == 0) n = 1;
+#ifdef NMPC_COUNT_MALLOC
+  void* p = align <= alignof(std::max_align_t) ? __libc_malloc(n) : __libc_memalign(align, n);
+#else
+  void* p = nullptr;
+  if (align <= alignof(std::max_align_t)) p = std::malloc(n);
+  else if (posix_memalign(&p, align, n) != 0) p = nullptr;
+#endif
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+}  // namespace
+
+void* operator new(std::size_t n) { return countedNew(n, 0); }
+void* operator new[](std::size_t n) { return countedNew(n, 0); }
+void* operator new(std::size_t n, std::align_val_t a) { return countedNew(n, static_cast<std::size_t>(a)); }
+void* operator new[](std::size_t n, std::align_val_t a) { return countedNew(n, static_cast<std::size_t>(a)); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+namespace nmpc {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+double infNorm(const VectorXd& v) { return v.size() ? v.lpNorm<Eigen::Infinity>() : 0.0; }
+
+// ---------------------------------------------------------------------------
+// Random instances.
+
+template <int NX, int NU, int N>
+struct Case {
+  using Qp = OcpQp<NX, NU, N>;
+  using Sol = OcpQpSolution<NX, NU, N>;
+  using Ipm = OcpQpIpm<NX, NU, N>;
+};
+
+MatrixXd randn(std::mt19937& rng, int rows, int cols) {
+  std::normal_distribution<double> nd(0.0, 1.0);
+  MatrixXd m(rows, cols);
+  for (int j = 0; j < cols; ++j)
+    for (int i = 0; i < rows; ++i) m(i, j) = nd(rng);
+  return m;
+}
+
+// Generic stage: mildly stable random dynamics, random positive definite stage
+// Hessian (full coupling S), random linear terms.
+template <int NX, int NU, int N>
+void randomQp(OcpQp<NX, NU, N>& qp, std::mt19937& rng, bool x0_fixed) {
+  qp.clear();
+  qp.x0_fixed = x0_fixed;
+  for (int k = 0; k <= N; ++k) {
+    const MatrixXd w = randn(rng, NX + NU, NX + NU);
+    MatrixXd h = w * w.transpose() / (NX + NU) + 0.1 * MatrixXd::Identity(NX + NU, NX + NU);
+    qp.Q[k] = h.topLeftCorner(NX, NX);
+    qp.q[k] = randn(rng, NX, 1);
+    if (k == N) break;
+    qp.S[k] = h.bottomLeftCorner(NU, NX);
+    qp.R[k] = h.bottomRightCorner(NU, NU);
+    qp.r[k] = randn(rng, NU, 1);
+    qp.A[k] = 0.95 * MatrixXd::Identity(NX, NX) + 0.3 / std::sqrt(double(NX)) * randn(rng, NX, NX);
+    qp.B[k] = 0.5 * randn(rng, NX, NU);
+    qp.b[k] = 0.1 * randn(rng, NX, 1);
+  }
+  qp.x0 = 2.0 * randn(rng, NX, 1);
+}
+
+// MHE-shaped stage: measurement cost C'C of rank < NX (so Q_N is singular),
+// diagonal noise weights, S = 0, arrival cost on x_0 only.
+template <int NX, int NU, int N>
+void mheQp(OcpQp<NX, NU, N>& qp, std::mt19937& rng) {
+  qp.clear();
+  qp.x0_fixed = false;
+  const int ny = NX / 2;
+  for (int k = 0; k <= N; ++k) {
+    const MatrixXd c = randn(rng, ny, NX);
+    qp.Q[k] = c.transpose() * c;
+    qp.q[k] = -c.transpose() * randn(rng, ny, 1);
+    if (k == N) break;
+    qp.R[k] = (1.0 + randn(rng, NU, 1).array().abs()).matrix().asDiagonal();
+    qp.A[k] = MatrixXd::Identity(NX, NX) + 0.1 / std::sqrt(double(NX)) * randn(rng, NX, NX);
+    qp.B[k] = 0.3 * randn(rng, NX, NU);
+    qp.b[k] = 0.05 * randn(rng, NX, 1);
+  }
+  const MatrixXd w = randn(rng, NX, NX);
+  qp.Q[0] += w * w.transpose() / NX + 0.5 * MatrixXd::Identity(NX, NX);  // arrival cost
+}
+
+// Bounds that cut the unconstrained optimum: on every input component (both
+// sides, or one side, per component) at frac of its largest magnitude, and on
+// the first n_state_bounded states the same way.
+template <int NX, int NU, int N>
+void addBounds(OcpQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU, N>& unc, std::mt19937& rng, double frac,
+               int n_state_bounded) {
+  std::uniform_int_distribution<int> kind(0, 3);
+  for (int i = 0; i < NU; ++i) {
+    double m = 0.0;
+    for (int k = 0; k < N; ++k) m = std::max(m, std::abs(unc.u[k](i)));
+    const int t = kind(rng);
+    for (int k = 0; k < N; ++k) {
+      if (t != 2) qp.lbu[k](i) = -frac * m;
+      if (t != 1) qp.ubu[k](i) = frac * m;
+    }
+  }
+  for (int i = 0; i < n_state_bounded; ++i) {
+    double m = 0.0;
+    for (int k = 1; k <= N; ++k) m = std::max(m, std::abs(unc.x[k](i)));
+    for (int k = 0; k <= N; ++k) {
+      qp.lbx[k](i) = -frac * m;
+      qp.ubx[k](i) = frac * m;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------
+// Dense reference. Variables w = [x_0 (if free), u_0, x_1, u_1, ..., x_N].
+
+template <int NX, int NU, int N>
+struct DenseQp {
+  using Qp = OcpQp<NX, NU, N>;
+  using Sol = OcpQpSolution<NX, NU, N>;
+  int n = 0;
+  std::vector<int> xo, uo;  // offsets, xo[0] = -1 with x0_fixed
+  MatrixXd H, C;            // cost Hessian; dynamics rows C w = d
+  VectorXd g, d;
+
+  explicit DenseQp(const Qp& qp) : xo(N + 1, -1), uo(N, -1) {
+    for (int k = 0; k < N; ++k) {
+      if (k > 0 || !qp.x0_fixed) { xo[k] = n; n += NX; }
+      uo[k] = n; n += NU;
+    }
+    xo[N] = n; n += NX;
+    H = MatrixXd::Zero(n, n);
+    g = VectorXd::Zero(n);
+    C = MatrixXd::Zero(N * NX, n);
+    d = VectorXd::Zero(N * NX);
+    for (int k = 0; k < N; ++k) {
+      const int u = uo[k], x = xo[k];
+      H.block(u, u, NU, NU) += qp.R[k];
+      g.segment(u, NU) += qp.r[k];
+      if (x >= 0) {
+        H.block(x, x, NX, NX) += qp.Q[k];
+        H.block(u, x, NU, NX) += qp.S[k];
+        H.block(x, u, NX, NU) += qp.S[k].transpose();
+        g.segment(x, NX) += qp.q[k];
+        C.block(k * NX, x, NX, NX) = qp.A[k];
+      } else {
+        g.segment(u, NU) += qp.S[k] * qp.x0;
+      }
+      C.block(k * NX, u, NX, NU) = qp.B[k];
+      C.block(k * NX, xo[k + 1], NX, NX) = -MatrixXd::Identity(NX, NX);
+      d.segment(k * NX, NX) = -qp.b[k];
+      if (x < 0) d.segment(k * NX, NX) -= qp.A[k] * qp.x0;
+    }
+    H.block(xo[N], xo[N], NX, NX) += qp.Q[N];
+    g.segment(xo[N], NX) += qp.q[N];
+  }
+
+  // Stacked bound data and the solver's values, in the order of w.
+  struct Stacked { VectorXd w, lb, ub, lam_lb, lam_ub, pi; };
+  Stacked stack(const Qp& qp, const Sol& sol) const {
+    Stacked s{VectorXd(n), VectorXd(n), VectorXd(n), VectorXd(n), VectorXd(n), VectorXd(N * NX)};
+    for (int k = 0; k <= N; ++k) {
+      if (xo[k] >= 0) {
+        s.w.segment(xo[k], NX) = sol.x[k];
+        s.lb.segment(xo[k], NX) = qp.lbx[k];
+        s.ub.segment(xo[k], NX) = qp.ubx[k];
+        s.lam_lb.segment(xo[k], NX) = sol.lam_lbx[k];
+        s.lam_ub.segment(xo[k], NX) = sol.lam_ubx[k];
+      }
+      if (k < N) {
+        s.w.segment(uo[k], NU) = sol.u[k];
+        s.lb.segment(uo[k], NU) = qp.lbu[k];
+        s.ub.segment(uo[k], NU) = qp.ubu[k];
+        s.lam_lb.segment(uo[k], NU) = sol.lam_lbu[k];
+        s.lam_ub.segment(uo[k], NU) = sol.lam_ubu[k];
+        s.pi.segment(k * NX, NX) = sol.pi[k];
+      }
+    }
+    return s;
+  }
+};
+
+struct DenseResult {
+  VectorXd w, pi, lam_lb, lam_ub;
+  int active = 0;
+};
+
+// Equality-constrained KKT solve with the bounds in `active_lb/ub` as equalities.
+template <class D>
+DenseResult denseSolve(const D& dq, const VectorXd& lb, const VectorXd& ub, const std::vector<bool>& active_lb,
+                       const std::vector<bool>& active_ub) {
+  const int n = dq.n, me = static_cast<int>(dq.C.rows());
+  std::vector<std::pair<int, int>> rows;  // (variable, +1 lower / -1 upper)
+  for (int i = 0; i < n; ++i) {
+    if (active_lb[i]) rows.push_back({i, 1});
+    if (active_ub[i]) rows.push_back({i, -1});
+  }
+  const int ma = static_cast<int>(rows.size()), m = me + ma;
+  MatrixXd K = MatrixXd::Zero(n + m, n + m);
+  VectorXd rhs = VectorXd::Zero(n + m);
+  K.topLeftCorner(n, n) = dq.H;
+  K.block(0, n, n, me) = dq.C.transpose();
+  K.block(n, 0, me, n) = dq.C;
+  rhs.head(n) = -dq.g;
+  rhs.segment(n, me) = dq.d;
+  for (int j = 0; j < ma; ++j) {
+    const int i = rows[j].first;
+    K(i, n + me + j) = K(n + me + j, i) = 1.0;
+    rhs(n + me + j) = rows[j].second > 0 ? lb(i) : ub(i);
+  }
+  const VectorXd sol = K.partialPivLu().solve(rhs);
+  DenseResult r;
+  r.w = sol.head(n);
+  r.pi = sol.segment(n, me);
+  r.lam_lb = VectorXd::Zero(n);
+  r.lam_ub = VectorXd::Zero(n);
+  // L = f + nu'(e_i'w - bound): nu = -lam_lb for a lower, +lam_ub for an upper.
+  for (int j = 0; j < ma; ++j) {
+    const double nu = sol(n + me + j);
+    if (rows[j].second > 0) r.lam_lb(rows[j].first) = -nu;
+    else r.lam_ub(rows[j].first) = nu;
+  }
+  r.active = ma;
+  return r;
+}
+
+// KKT conditions of the solver's output, from the dense data alone.
+template <class D, class S>
+void expectKkt(const D& dq, const S& s, double tol) {
+  const VectorXd stat = dq.H * s.w + dq.g + dq.C.transpose() * s.pi - s.lam_lb + s.lam_ub;
+  EXPECT_LE(infNorm(stat), tol) << "stationarity";
+  EXPECT_LE(infNorm(dq.C * s.w - dq.d), tol) << "dynamics";
+  for (int i = 0; i < dq.n; ++i) {
+    EXPECT_GE(s.lam_lb(i), 0.0);
+    EXPECT_GE(s.lam_ub(i), 0.0);
+    if (std::isfinite(s.lb(i))) {
+      EXPECT_GE(s.w(i) - s.lb(i), -tol) << "lower bound " << i;
+      EXPECT_LE(s.lam_lb(i) * std::abs(s.w(i) - s.lb(i)), tol) << "complementarity " << i;
+    } else {
+      EXPECT_EQ(s.lam_lb(i), 0.0);
+    }
+    if (std::isfinite(s.ub(i))) {
+      EXPECT_GE(s.ub(i) - s.w(i), -tol) << "upper bound " << i;
+      EXPECT_LE(s.lam_ub(i) * std::abs(s.ub(i) - s.w(i)), tol) << "complementarity " << i;
+    } else {
+      EXPECT_EQ(s.lam_ub(i), 0.0);
+    }
+  }
+}
+
+// Solves qp with the IPM, checks KKT, rebuilds the dense solution on the IPM's
+// active set and compares primal and dual values. Returns the active count.
+template <int NX, int NU, int N>
+int checkAgainstDense(const OcpQp<NX, NU, N>& qp, const char* name, double tol = 1e-8) {
+  auto ipm = std::make_unique<OcpQpIpm<NX, NU, N>>();
+  auto sol = std::make_unique<OcpQpSolution<NX, NU, N>>();
+  const QpStatus st = ipm->solve(qp, *sol);
+  EXPECT_EQ(st, QpStatus::kSuccess) << name;
+  std::cout << "[ipm] " << name << ": " << ipm->iterations() << " iterations\n";
+  if (qp.x0_fixed) {
+    EXPECT_EQ(sol->x[0], qp.x0);
+    EXPECT_EQ(sol->lam_lbx[0].norm() + sol->lam_ubx[0].norm(), 0.0);
+  }
+
+  const DenseQp<NX, NU, N> dq(qp);
+  const auto s = dq.stack(qp, *sol);
+  expectKkt(dq, s, tol);
+
+  std::vector<bool> alb(dq.n), aub(dq.n);
+  for (int i = 0; i < dq.n; ++i) {
+    alb[i] = std::isfinite(s.lb(i)) && s.lam_lb(i) > s.w(i) - s.lb(i);
+    aub[i] = std::isfinite(s.ub(i)) && s.lam_ub(i) > s.ub(i) - s.w(i);
+  }
+  const DenseResult r = denseSolve(dq, s.lb, s.ub, alb, aub);
+  EXPECT_LE(infNorm(r.w - s.w), tol) << name << " primal";
+  EXPECT_LE(infNorm(r.pi - s.pi), tol) << name << " pi";
+  EXPECT_LE(infNorm(r.lam_lb - s.lam_lb), tol) << name << " lam_lb";
+  EXPECT_LE(infNorm(r.lam_ub - s.lam_ub), tol) << name << " lam_ub";
+  // The dense point must itself be optimal: multipliers of the active set >= 0.
+  EXPECT_GE(r.lam_lb.minCoeff(), 0.0) << name;
+  EXPECT_GE(r.lam_ub.minCoeff(), 0.0) << name;
+  return r.active;
+}
+
+template <int NX, int NU, int N>
+void randomBoundedCase(unsigned seed, bool x0_fixed, int n_state_bounded, bool mhe, int min_active) {
+  std::mt19937 rng(seed);
+  auto qp = std::make_unique<OcpQp<NX, NU, N>>();
+  if (mhe) mheQp(*qp, rng);
+  else randomQp(*qp, rng, x0_fixed);
+  auto unc = std::make_unique<OcpQpSolution<NX, NU, N>>();
+  auto ipm = std::make_unique<OcpQpIpm<NX, NU, N>>();
+  ASSERT_EQ(ipm->solve(*qp, *unc), QpStatus::kSuccess);
+  addBounds(*qp, *unc, rng, 0.5, n_state_bounded);
+  char name[96];
+  std::snprintf(name, sizeof name, "%d/%d/%d seed %u %s%s", NX, NU, N, seed, x0_fixed ? "x0 fixed" : "x0 free",
+                mhe ? " (MHE)" : "");
+  const int active = checkAgainstDense(*qp, name);
+  EXPECT_GE(active, min_active) << name;
+  std::cout << "[ipm]   active bounds: " << active << "\n";
+}
+
+// ---------------------------------------------------------------------------
+
+TEST(OcpQpIpm, RandomBoundedSmall) {
+  for (unsigned seed : {1u, 2u, 3u}) {
+    randomBoundedCase<3, 2, 5>(seed, true, 0, false, 2);
+    randomBoundedCase<3, 2, 5>(seed, false, 1, false, 2);
+  }
+}
+
+TEST(OcpQpIpm, RandomBoundedNmpcSize) {
+  randomBoundedCase<6, 4, 30>(11, true, 0, false, 10);
+  randomBoundedCase<6, 4, 30>(12, false, 0, false, 10);
+  randomBoundedCase<6, 4, 30>(13, false, 2, false, 10);
+}
+
+TEST(OcpQpIpm, RandomBoundedMheSize) {
+  randomBoundedCase<14, 18, 30>(21, true, 2, false, 10);
+  randomBoundedCase<14, 18, 30>(22, false, 2, true, 10);
+}
+
+TEST(OcpQpIpm, UnconstrainedMatchesDense) {
+  std::mt19937 rng(5);
+  auto qp = std::make_unique<OcpQp<6, 4, 30>>();
+  for (bool fixed : {true, false}) {
+    randomQp(*qp, rng, fixed);
+    auto sol = std::make_unique<OcpQpSolution<6, 4, 30>>();
+    OcpQpIpm<6, 4, 30> ipm;
+    ASSERT_EQ(ipm.solve(*qp, *sol), QpStatus::kSuccess);
+    EXPECT_LE(ipm.iterations(), 2);
+    const DenseQp<6, 4, 30> dq(*qp);
+    const auto s = dq.stack(*qp, *sol);
+    const std::vector<bool> none(dq.n, false);
+    const DenseResult r = denseSolve(dq, s.lb, s.ub, none, none);
+    EXPECT_LE(infNorm(r.w - s.w), 1e-10);
+    EXPECT_LE(infNorm(r.pi - s.pi), 1e-10);
+  }
+}
+
+TEST(OcpQpIpm, EqualAndOneSidedBoundsAndX0Bounds) {
+  std::mt19937 rng(7);
+  auto qp = std::make_unique<OcpQp<3, 2, 5>>();
+  randomQp(*qp, rng, false);
+  qp->lbu[2](0) = qp->ubu[2](0) = 0.25;     // fixed input
+  qp->lbx[0](1) = qp->ubx[0](1) = -0.5;     // fixed component of the free x_0
+  qp->ubx[0](0) = -1.0;                     // x_0 bounds apply when x_0 is free
+  qp->lbx[3](2) = 0.8;
+  checkAgainstDense(*qp, "3/2/5 equal bounds");
+  // The same bounds on x_0 are ignored when x_0 is fixed.
+  qp->x0_fixed = true;
+  qp->x0 << 5.0, 5.0, 5.0;
+  checkAgainstDense(*qp, "3/2/5 equal bounds, x0 fixed");
+}
+
+TEST(OcpQpIpm, ErrorStatusesAndRecovery) {
+  using C = Case<6, 4, 30>;
+  std::mt19937 rng(3);
+  auto good = std::make_unique<C::Qp>();
+  randomQp(*good, rng, true);
+  auto sol = std::make_unique<C::Sol>();
+  auto ipm = std::make_unique<C::Ipm>();
+  ASSERT_EQ(ipm->solve(*good, *sol), QpStatus::kSuccess);
+  addBounds(*good, *sol, rng, 0.5, 0);
+
+  auto bad = std::make_unique<C::Qp>(*good);
+  bad->lbu[4](1) = 1.0;
+  bad->ubu[4](1) = 0.5;
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kInfeasible);
+  *bad = *good;
+  bad->lbx[7](0) = kInf;
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kInfeasible);
+  // Bounds on a fixed x_0 are ignored, even empty ones.
+  *bad = *good;
+  bad->lbx[0](0) = 1.0;
+  bad->ubx[0](0) = 0.0;
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kSuccess);
+
+  // Non-convex: negative definite input weight, no bounds.
+  *bad = *good;
+  for (int k = 0; k < C::Qp::N; ++k) {
+    bad->lbu[k].setConstant(-kInf);
+    bad->ubu[k].setConstant(kInf);
+  }
+  bad->R[10] = -10.0 * C::Qp::MatUU::Identity();
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kNumericalError);
+
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  *bad = *good;
+  bad->Q[5](2, 2) = nan;
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kNumericalError);
+  *bad = *good;
+  bad->A[29](0, 3) = nan;
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kNumericalError);
+  *bad = *good;
+  bad->ubu[3](0) = nan;
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kNumericalError);
+  *bad = *good;
+  bad->x0(1) = kInf;
+  EXPECT_EQ(ipm->solve(*bad, *sol), QpStatus::kNumericalError);
+
+  // Iteration limit: last iterate returned, status says so.
+  ipm->options().max_iterations = 2;
+  EXPECT_EQ(ipm->solve(*good, *sol), QpStatus::kMaxIterations);
+  EXPECT_EQ(ipm->iterations(), 2);
+  ipm->options().max_iterations = 30;
+
+  // The same object still solves a good instance correctly.
+  auto ref = std::make_unique<C::Sol>();
+  ASSERT_EQ(C::Ipm().solve(*good, *ref), QpStatus::kSuccess);
+  ASSERT_EQ(ipm->solve(*good, *sol), QpStatus::kSuccess);
+  for (int k = 0; k < C::Qp::N; ++k) {
+    EXPECT_LE(infNorm(sol->u[k] - ref->u[k]), 1e-12);
+    EXPECT_LE(infNorm(sol->pi[k] - ref->pi[k]), 1e-12);
+  }
+  checkAgainstDense(*good, "6/4/30 after errors");
+}
+
+TEST(OcpQpIpm, WarmStartConverges) {
+  using C = Case<6, 4, 30>;
+  std::mt19937 rng(4);
+  auto qp = std::make_unique<C::Qp>();
+  randomQp(*qp, rng, true);
+  auto sol = std::make_unique<C::Sol>();
+  C::Ipm ipm;
+  ASSERT_EQ(ipm.solve(*qp, *sol), QpStatus::kSuccess);
+  addBounds(*qp, *sol, rng, 0.5, 0);
+  ASSERT_EQ(ipm.solve(*qp, *sol), QpStatus::kSuccess);
+  const int cold = ipm.iterations();
+  // Shift the problem a little, as between two control periods.
+  qp->x0 *= 1.05;
+  auto ref = std::make_unique<C::Sol>();
+  ASSERT_EQ(C::Ipm().solve(*qp, *ref), QpStatus::kSuccess);
+  ipm.options().warm_start = true;
+  ASSERT_EQ(ipm.solve(*qp, *sol), QpStatus::kSuccess);
+  std::cout << "[ipm] warm start: " << ipm.iterations() << " iterations (cold " << cold << ")\n";
+  for (int k = 0; k < C::Qp::N; ++k) EXPECT_LE(infNorm(sol->u[k] - ref->u[k]), 1e-8);
+}
+
+// ---------------------------------------------------------------------------
+// No allocation in construction or solve.
+
+template <int NX, int NU, int N>
+long allocationsOfSolve(const OcpQp<NX, NU, N>& qp, OcpQpSolution<NX, NU, N>& sol, QpStatus& status,
+                        int& iterations) {
+  using Ipm = OcpQpIpm<NX, NU, N>;
+  alignas(Ipm) static unsigned char storage[sizeof(Ipm)];  // static storage, as in firmware
+  Eigen::internal::set_is_malloc_allowed(false);
+  const long before = g_allocations.load();
+  Ipm* ipm = new (storage) Ipm();
+  status = ipm->solve(qp, sol);
+  status = ipm->solve(qp, sol);  // and again, reusing the object
+  iterations = ipm->iterations();
+  ipm->~Ipm();
+  {
+    Ipm on_stack;
+    on_stack.solve(qp, sol);
+  }
+  const long after = g_allocations.load();
+  Eigen::internal::set_is_malloc_allowed(true);
+  return after - before;
+}
+
+TEST(OcpQpIpm, NoAllocation) {
+#ifndef NMPC_COUNT_MALLOC
+  std::cout << "[ipm] malloc not counted on this platform; operator new only\n";
+#endif
+  {
+    // The counter works at all.
+    const long before = g_allocations.load();
+    auto p = std::make_unique<int>(1);
+    void* m = std::malloc(16);
+    std::free(m);
+#ifdef NMPC_COUNT_MALLOC
+    EXPECT_EQ(g_allocations.load() - before, 2);
+#else
+    EXPECT_EQ(g_allocations.load() - before, 1);
+#endif
+  }
+  {
+    std::mt19937 rng(31);
+    auto qp = std::make_unique<OcpQp<6, 4, 30>>();
+    auto sol = std::make_unique<OcpQpSolution<6, 4, 30>>();
+    randomQp(*qp, rng, true);
+    ASSERT_EQ((OcpQpIpm<6, 4, 30>().solve(*qp, *sol)), QpStatus::kSuccess);
+    addBounds(*qp, *sol, rng, 0.5, 0);
+    QpStatus st;
+    int it = 0;
+    EXPECT_EQ(allocationsOfSolve(*qp, *sol, st, it), 0);
+    EXPECT_EQ(st, QpStatus::kSuccess);
+  }
+  {
+    std::mt19937 rng(32);
+    auto qp = std::make_unique<OcpQp<14, 18, 30>>();
+    auto sol = std::make_unique<OcpQpSolution<14, 18, 30>>();
+    mheQp(*qp, rng);
+    ASSERT_EQ((OcpQpIpm<14, 18, 30>().solve(*qp, *sol)), QpStatus::kSuccess);
+    addBounds(*qp, *sol, rng, 0.5, 2);
+    QpStatus st;
+    int it = 0;
+    EXPECT_EQ(allocationsOfSolve(*qp, *sol, st, it), 0);
+    EXPECT_EQ(st, QpStatus::kSuccess);
+  }
+}
+
+TEST(OcpQpIpm, ReportSizes) {
+  std::cout << "[ipm] sizeof OcpQpIpm<3,2,5>    = " << sizeof(OcpQpIpm<3, 2, 5>) << " B\n"
+            << "[ipm] sizeof OcpQpIpm<6,4,30>   = " << sizeof(OcpQpIpm<6, 4, 30>) << " B\n"
+            << "[ipm] sizeof OcpQpIpm<14,18,30> = " << sizeof(OcpQpIpm<14, 18, 30>) << " B\n";
+  EXPECT_LT(sizeof(OcpQpIpm<6, 4, 30>), 40u * 1024u);
+}
+
+}  // namespace
+}  // namespace nmpc
