@@ -35,9 +35,11 @@ double vertical_velocity(const State& x) noexcept {
   return -sth * x[kU] + sph * cth * x[kV] + cph * cth * x[kW];
 }
 
-// The resting state derived from x: on the ground, no motion, attitude kept.
-State rest_state(const State& x) noexcept {
+// The resting state derived from x: on the ground, no motion, yaw kept, roll and pitch
+// kept or levelled.
+State rest_state(const State& x, bool level) noexcept {
   State r = x;
+  if (level) r[kPhi] = r[kTheta] = 0.0;
   r[kZ] = 0.0;
   r[kU] = r[kV] = r[kW] = 0.0;
   r[kP] = r[kQ] = r[kR] = 0.0;
@@ -293,7 +295,7 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
       return PlantStatus::kIntegratorFailure;
     }
     if (flag == CV_ROOT_RETURN) {
-      xw = rest_state(xw);  // inelastic touchdown
+      xw = rest_state(xw, options.level_on_touchdown);  // inelastic touchdown
       rest = true;
       ++touch;
       tl = std::min(static_cast<double>(tret), dt);
@@ -303,7 +305,7 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
   }
 
   if (!rest && xw[kZ] < 0.0) {  // fallback: a crossing the root finder did not see
-    xw = rest_state(xw);
+    xw = rest_state(xw, options.level_on_touchdown);
     rest = true;
     ++touch;
   }
@@ -348,7 +350,7 @@ PlantStatus Plant::reset(const State& x0) noexcept {
   if (x[kZ] <= 0.0) {
     x[kZ] = 0.0;
     if (vertical_velocity(x) <= 0.0) {
-      s.x = rest_state(x);
+      s.x = rest_state(x, false);
       s.resting = true;
     } else {
       s.x = x;

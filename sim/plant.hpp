@@ -12,7 +12,8 @@
 //   Integrator: CV_ADAMS with the fixed-point nonlinear solver by default (the system is
 //   not stiff); CV_BDF with Newton and a dense linear solver is available.
 //
-// Ground contact model (z up, ground plane z = 0; the vehicle is a point at z = 0 on it)
+// Ground contact model (z up, flat ground plane z = 0; the vehicle is a rigid body whose
+// reference point sits at z = 0 when it stands on its landing gear)
 //   * Two modes: FLYING and RESTING.
 //   * RESTING: the ground holds the whole state: z = 0, u = v = w = 0, p = q = r = 0,
 //     x, y and the attitude (phi, theta, psi) frozen. Friction and the landing gear take
@@ -22,20 +23,25 @@
 //     vertical acceleration is strictly positive, i.e. iff the vertical component of the
 //     thrust (plus disturbance) exceeds the weight. Otherwise the state is held for the
 //     whole step (input and disturbance are constant over it, so the test holds for it).
+//     Position-rate components of a ProcessDisturbance do not move a resting vehicle.
 //   * FLYING: free flight, integrated by CVODE with a root function g = z and root
 //     direction "decreasing" (CVodeRootInit). At a touchdown the integration stops at the
-//     crossing, the impact is perfectly inelastic: z := 0, all linear velocities and body
-//     rates := 0, attitude kept; the mode becomes RESTING, and the lift-off test above is
-//     applied at that instant for the remainder of the step (a vehicle that touches down
-//     with thrust > weight restarts from rest; CVODE is re-initialised from there).
+//     crossing, and the impact is perfectly inelastic: z := 0, all linear velocities and
+//     body rates := 0, yaw and x, y kept; with PlantOptions::level_on_touchdown (default)
+//     the vehicle settles on its gear, phi := theta := 0, otherwise the attitude is kept.
+//     The mode becomes RESTING and the lift-off test above is applied at that instant for
+//     the remainder of the step (a vehicle that touches down with thrust > weight
+//     restarts from rest; CVODE is re-initialised from there).
 //   * Chattering guard: after 32 touchdowns within one step the vehicle stays at rest
 //     for the remainder of that step.
 //   * The vehicle never sinks: a state with z < 0 is never returned. As a fallback for
 //     a crossing that CVODE's root finder cannot see (z dipping below 0 and back within
-//     one internal step), a step that ends with z < 0 is clamped to RESTING at z = 0.
+//     one internal step), a step that ends with z < 0 is treated as a touchdown there.
 //   * reset(x): z < 0 is clamped to 0. With z = 0 (or clamped) and an earth-frame
-//     vertical velocity <= 0 the plant starts RESTING (velocities and rates zeroed);
-//     otherwise FLYING.
+//     vertical velocity <= 0 the plant starts RESTING (velocities and rates zeroed, the
+//     attitude as given: reset never levels); otherwise FLYING.
+//   * Not modelled: bouncing, sliding, tipping over, ground effect, crashes (a vehicle
+//     that lands upside down is levelled like any other).
 //
 // Error handling: step() and reset() never throw. They return a PlantStatus; on any
 // failure the state, the mode and the time are left exactly as they were before the call
@@ -64,7 +70,7 @@ enum class IntegrationMethod {
 };
 
 struct PlantOptions {
-  // CVODE tolerances. The defaults cost ~25 model evaluations per 10 ms step (CVODE
+  // CVODE tolerances. The defaults cost ~30 model evaluations per 10 ms step (CVODE
   // restarts at every step) and keep a 2 s open-loop flight within ~1e-7 of a converged
   // reference (tests/sim/test_plant.cpp); the global error scales about linearly with
   // the tolerance.
@@ -73,6 +79,7 @@ struct PlantOptions {
   IntegrationMethod method = IntegrationMethod::kAdamsFixedPoint;
   long max_internal_steps = 20000;  // CVodeSetMaxNumSteps (per CVode call)
   double max_internal_step = 0.0;   // CVodeSetMaxStep; 0 = no limit
+  bool level_on_touchdown = true;   // settle level (phi = theta = 0) at a touchdown
 };
 
 enum class PlantStatus {

@@ -58,7 +58,7 @@ namespace nmpc {
 struct OcpQpIpmOptions {
   int max_iterations = 30;
   // Convergence: every residual below tol times its scale, where stationarity
-  // and complementarity (mean lam .* slack) are scaled by max(1, |q|, |r|),
+  // and complementarity (max of lam .* slack) are scaled by max(1, |q|, |r|),
   // dynamics by max(1, |b|, |x0|) and bound slacks by max(1, |finite bounds|)
   // (infinity norms over the horizon).
   double tol = 1e-10;
@@ -66,8 +66,8 @@ struct OcpQpIpmOptions {
   // multiplier at mu0 / slack, so the initial complementarity is mu0.
   double mu0 = 1.0;
   double init_slack = 1.0;
-  // Fraction-to-boundary factor: a step goes at most this far to the boundary
-  // of the positive orthant of (slack, lam).
+  // Fraction-to-boundary factor: a step goes at most max(step_fraction, 1 - mu)
+  // of the way to the boundary of the positive orthant of (slack, lam).
   double step_fraction = 0.995;
   // Start from sol.x, sol.u and sol.pi of the previous call (pushed inside the
   // bounds) instead of zero; multipliers of bounds restart at mu0 / slack.
@@ -80,7 +80,7 @@ struct OcpQpIpmStats {
   double stationarity = 0.0;
   double dynamics = 0.0;
   double bounds = 0.0;
-  double complementarity = 0.0;  // mean lam .* slack over the present bounds
+  double complementarity = 0.0;  // max of lam .* slack over the present bounds
 };
 
 template <int NX_, int NU_, int N_>
@@ -229,6 +229,7 @@ class OcpQpIpm {
   std::array<bool, N + 1> has_xb_{};
   std::array<bool, N> has_ub_{};
   int num_bounds_ = 0;
+  double mu_ = 0.0;  // mean complementarity
   double sigma_mu_ = 0.0;
   double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
 };
@@ -360,17 +361,19 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
   gN.noalias() += qp.Q[N] * sol.x[N];
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
-  double rd_max = 0.0, comp = 0.0;
+  double rd_max = 0.0, comp = 0.0, comp_max = 0.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     forEachSide(b, [&](int, double, double rd, double& t, double& lam) {
       rd_max = std::max(rd_max, std::abs(rd));
       comp += t * lam;
+      comp_max = std::max(comp_max, t * lam);
     });
   });
   stats_.stationarity = rs;
   stats_.dynamics = re;
   stats_.bounds = rd_max;
-  stats_.complementarity = num_bounds_ > 0 ? comp / num_bounds_ : 0.0;
+  stats_.complementarity = comp_max;
+  mu_ = num_bounds_ > 0 ? comp / num_bounds_ : 0.0;
   // max() drops NaN, so test the sums, which propagate it.
   double sum = 0.0;
   for (int k = 0; k < N; ++k) sum += rgu_[k].sum() + rb_[k].sum() + rgx_[k].sum();
@@ -531,9 +534,9 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
   for (int it = 0;; ++it) {
     stats_.iterations = it;
     if (!computeResiduals(qp, sol)) return QpStatus::kNumericalError;
-    const double mu = stats_.complementarity;
+    const double mu = mu_;
     if (stats_.stationarity <= tol * scale_stat_ && stats_.dynamics <= tol * scale_eq_ &&
-        stats_.bounds <= tol * scale_bnd_ && mu <= tol * scale_stat_) {
+        stats_.bounds <= tol * scale_bnd_ && stats_.complementarity <= tol * scale_stat_) {
       return QpStatus::kSuccess;
     }
     if (it >= options_.max_iterations) return QpStatus::kMaxIterations;
@@ -554,7 +557,9 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
     sigma_mu_ = ratio * ratio * ratio * mu;
     // Corrector: centred direction with the second-order term of the predictor.
     solveLq(qp, sol, Rhs::kCorrector, dx_, du_, true);
-    const double alpha = std::min(1.0, options_.step_fraction * maxStep(qp, sol, Rhs::kCorrector));
+    // Let the fraction to the boundary tend to 1 as mu -> 0 (superlinear tail).
+    const double tau = std::max(options_.step_fraction, 1.0 - mu);
+    const double alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));
     if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
     takeStep(qp, sol, alpha);
     if (alpha < 1e-12) {

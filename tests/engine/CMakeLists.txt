@@ -1,1 +1,5 @@
 # Engine tests (include/nmpc): QP, integrator, RTI.
+nmpc_add_test(test_rk4 SOURCES test_rk4.cpp
+  LIBS h_nmpc_model l_nmpc_model nmhe_model nmpc_engine nmpc_test_support)
+nmpc_add_test(test_rti SOURCES test_rti.cpp
+  LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)

@@ -450,6 +450,25 @@ TEST(PlantGround, FallingStopsAtGround) {
   EXPECT_EQ(plant.touchdown_count(), 1);
 }
 
+TEST(PlantGround, TouchdownLevelsUnlessAskedNotTo) {
+  State x0{};
+  x0[sim::kZ] = 0.5;
+  x0[sim::kPhi] = 0.2;
+  x0[sim::kTheta] = -0.1;
+  x0[sim::kPsi] = 0.7;
+  for (bool level : {true, false}) {
+    PlantOptions opt;
+    opt.level_on_touchdown = level;
+    Plant plant(params(), opt);
+    ASSERT_EQ(plant.reset(x0), PlantStatus::kOk);
+    for (int k = 0; k < 50; ++k) ASSERT_EQ(plant.step(Input{0, 0, 0, 0}, 0.01), PlantStatus::kOk);
+    ASSERT_TRUE(plant.on_ground());
+    EXPECT_EQ(plant.state()[sim::kPhi], level ? 0.0 : 0.2);
+    EXPECT_EQ(plant.state()[sim::kTheta], level ? 0.0 : -0.1);
+    EXPECT_EQ(plant.state()[sim::kPsi], 0.7);
+  }
+}
+
 TEST(PlantGround, TouchdownWithThrustRestartsFromRest) {
   const Trim tr = exact_trim();
   Plant plant(params());

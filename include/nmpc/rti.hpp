@@ -1,0 +1,312 @@
+// Real-time iteration (RTI) solver for a generated multiple-shooting NMPC
+// problem: one Gauss-Newton SQP step per sample, split into a preparation phase
+// (integration, linearisation, QP construction: everything that does not need
+// the new state) and a feedback phase (new state in, QP solve, first control out).
+//
+// The NLP, with the model, weights and bounds of the generated Model:
+//
+//   min  1/2 sum_{k<N} |y(x_k,u_k,p,od_k) - yref_k|^2_W + 1/2 |yN(x_N,p,od_N) - yNref|^2_WN
+//   s.t. x_0 = x0,  x_{k+1} = F(x_k, u_k, p, od_k)   (RK4, Model::kIntegratorSteps per interval)
+//        umin <= u_k <= umax,  xmin <= x_k <= xmax (k >= 1)
+//
+// Units are those of the Model (SI; scaled states in solver units).
+// The object holds all of its workspace: no heap allocation, no exceptions,
+// so it may live in static storage or on the stack. Not thread-safe.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <array>
+#include <cmath>
+
+#include "nmpc/ocp_qp.hpp"
+#include "nmpc/ocp_qp_ipm.hpp"
+#include "nmpc/rk4.hpp"
+#include "nmpc/status.hpp"
+
+namespace nmpc {
+
+template <class Model, class QpSolver = OcpQpIpm<Model::kNx, Model::kNu, Model::kN>>
+class RtiSolver {
+ public:
+  static constexpr int NX = Model::kNx;
+  static constexpr int NU = Model::kNu;
+  static constexpr int NP = Model::kNp;
+  static constexpr int NOD = Model::kNod;
+  static constexpr int NY = Model::kNy;
+  static constexpr int NYN = Model::kNyN;
+  static constexpr int N = Model::kN;
+
+  using VecX = Eigen::Matrix<double, NX, 1>;
+  using VecU = Eigen::Matrix<double, NU, 1>;
+  using VecP = Eigen::Matrix<double, NP, 1>;
+  using VecOd = Eigen::Matrix<double, NOD, 1>;
+  using VecY = Eigen::Matrix<double, NY, 1>;
+  using VecYN = Eigen::Matrix<double, NYN, 1>;
+  using Qp = OcpQp<NX, NU, N>;
+  using QpSolution = OcpQpSolution<NX, NU, N>;
+
+  RtiSolver() { reset(); }
+
+  // Back to the state after construction: config defaults for references,
+  // parameters, online data and bounds; zero state trajectory; controls at the
+  // stage reference's control part where the output is a control, else 0, clipped
+  // to the bounds.
+  void reset() {
+    for (int i = 0; i < NY; ++i) W_(i) = Model::kStageWeight[i];
+    for (int i = 0; i < NYN; ++i) WN_(i) = Model::kTerminalWeight[i];
+    for (int k = 0; k < N; ++k) {
+      for (int i = 0; i < NY; ++i) yref_[k](i) = Model::kStageReference[i];
+    }
+    for (int i = 0; i < NYN; ++i) yrefN_(i) = Model::kTerminalReference[i];
+    for (int i = 0; i < NP; ++i) p_(i) = Model::kParameterDefault[i];
+    for (int k = 0; k <= N; ++k) {
+      for (int i = 0; i < NOD; ++i) od_[k](i) = Model::kOnlineDataDefault[i];
+    }
+    for (int i = 0; i < NU; ++i) {
+      lbu_(i) = Model::kControlMin[i];
+      ubu_(i) = Model::kControlMax[i];
+    }
+    for (int i = 0; i < NX; ++i) {
+      lbx_(i) = Model::kStateMin[i];
+      ubx_(i) = Model::kStateMax[i];
+    }
+    for (auto& x : X_) x.setZero();
+    for (auto& u : U_) u = lbu_.cwiseMax(VecU::Zero()).cwiseMin(ubu_);
+    Jx_.setZero();
+    Ju_.setZero();
+    JNx_.setZero();
+    qp_.clear();
+    qp_.x0_fixed = true;
+    qp_sol_.setZero();
+    prepared_ = false;
+    status_ = SolverStatus::kSuccess;
+    objective_ = 0.0;
+    step_norm_ = 0.0;
+  }
+
+  // --- Inputs. Each returns kInvalidInput (and changes nothing) for a NaN or
+  // infinite value or an index out of range.
+
+  // Stage reference yref_k (NY values), k in [0, N).
+  SolverStatus set_reference(int k, const VecY& yref) {
+    if (k < 0 || k >= N || !yref.allFinite()) return SolverStatus::kInvalidInput;
+    yref_[k] = yref;
+    return SolverStatus::kSuccess;
+  }
+  // The same stage reference on every stage.
+  SolverStatus set_reference(const VecY& yref) {
+    if (!yref.allFinite()) return SolverStatus::kInvalidInput;
+    for (auto& y : yref_) y = yref;
+    return SolverStatus::kSuccess;
+  }
+  SolverStatus set_terminal_reference(const VecYN& yref) {
+    if (!yref.allFinite()) return SolverStatus::kInvalidInput;
+    yrefN_ = yref;
+    return SolverStatus::kSuccess;
+  }
+  // Online data of node k in [0, N].
+  SolverStatus set_online_data(int k, const VecOd& od) {
+    if (k < 0 || k > N || !od.allFinite()) return SolverStatus::kInvalidInput;
+    od_[k] = od;
+    return SolverStatus::kSuccess;
+  }
+  // The same online data on every node.
+  SolverStatus set_online_data(const VecOd& od) {
+    if (!od.allFinite()) return SolverStatus::kInvalidInput;
+    for (auto& o : od_) o = od;
+    return SolverStatus::kSuccess;
+  }
+  SolverStatus set_parameters(const VecP& p) {
+    if (!p.allFinite()) return SolverStatus::kInvalidInput;
+    p_ = p;
+    return SolverStatus::kSuccess;
+  }
+  // Bounds on every u_k; +-infinity for none. Requires lb <= ub.
+  SolverStatus set_control_bounds(const VecU& lb, const VecU& ub) {
+    if (!bounds_valid(lb, ub)) return SolverStatus::kInvalidInput;
+    lbu_ = lb;
+    ubu_ = ub;
+    return SolverStatus::kSuccess;
+  }
+  // Bounds on every x_k, k >= 1; +-infinity for none. Requires lb <= ub.
+  SolverStatus set_state_bounds(const VecX& lb, const VecX& ub) {
+    if (!bounds_valid(lb, ub)) return SolverStatus::kInvalidInput;
+    lbx_ = lb;
+    ubx_ = ub;
+    return SolverStatus::kSuccess;
+  }
+  // Initial guess of node k (state in [0, N], control in [0, N)).
+  SolverStatus set_state_guess(int k, const VecX& x) {
+    if (k < 0 || k > N || !x.allFinite()) return SolverStatus::kInvalidInput;
+    X_[k] = x;
+    prepared_ = false;
+    return SolverStatus::kSuccess;
+  }
+  SolverStatus set_control_guess(int k, const VecU& u) {
+    if (k < 0 || k >= N || !u.allFinite()) return SolverStatus::kInvalidInput;
+    U_[k] = u;
+    prepared_ = false;
+    return SolverStatus::kSuccess;
+  }
+  // Initial guess from a state: every node at x (a vehicle at rest), the
+  // controls unchanged.
+  SolverStatus initialize_state(const VecX& x) {
+    if (!x.allFinite()) return SolverStatus::kInvalidInput;
+    for (auto& xk : X_) xk = x;
+    prepared_ = false;
+    return SolverStatus::kSuccess;
+  }
+
+  // --- The RTI step.
+
+  // Linearises at the current guess and builds the QP. Uses the references,
+  // online data, parameters and bounds set so far.
+  SolverStatus preparation() {
+    prepared_ = false;
+    objective_ = 0.0;
+    for (int k = 0; k < N; ++k) {
+      integrator_.integrate(X_[k], U_[k], p_, od_[k], x_next_, qp_.A[k], qp_.B[k]);
+      qp_.b[k] = x_next_ - X_[k + 1];
+      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y_.data(),
+                          Jx_.data(), Ju_.data());
+      residual_ = y_ - yref_[k];
+      objective_ += 0.5 * residual_.dot(W_.cwiseProduct(residual_));
+      WJx_ = W_.asDiagonal() * Jx_;
+      WJu_ = W_.asDiagonal() * Ju_;
+      qp_.Q[k].noalias() = Jx_.transpose() * WJx_;
+      qp_.S[k].noalias() = Ju_.transpose() * WJx_;
+      qp_.R[k].noalias() = Ju_.transpose() * WJu_;
+      qp_.q[k].noalias() = WJx_.transpose() * residual_;
+      qp_.r[k].noalias() = WJu_.transpose() * residual_;
+      qp_.lbu[k] = lbu_ - U_[k];
+      qp_.ubu[k] = ubu_ - U_[k];
+      qp_.lbx[k] = lbx_ - X_[k];
+      qp_.ubx[k] = ubx_ - X_[k];
+    }
+    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN_.data(), JNx_.data());
+    residualN_ = yN_ - yrefN_;
+    objective_ += 0.5 * residualN_.dot(WN_.cwiseProduct(residualN_));
+    WJNx_ = WN_.asDiagonal() * JNx_;
+    qp_.Q[N].noalias() = JNx_.transpose() * WJNx_;
+    qp_.q[N].noalias() = WJNx_.transpose() * residualN_;
+    qp_.lbx[N] = lbx_ - X_[N];
+    qp_.ubx[N] = ubx_ - X_[N];
+    if (!std::isfinite(objective_) || !linearisation_finite()) {
+      status_ = SolverStatus::kNumericalError;
+      return status_;
+    }
+    prepared_ = true;
+    status_ = SolverStatus::kSuccess;
+    return status_;
+  }
+
+  // Solves the QP for the measured state x0 and applies the full step.
+  // The first control is u(0) afterwards.
+  SolverStatus feedback(const VecX& x0) {
+    if (!x0.allFinite()) return SolverStatus::kInvalidInput;
+    if (!prepared_) return SolverStatus::kNotPrepared;
+    qp_.x0 = x0 - X_[0];
+    const QpStatus qs = qp_solver_.solve(qp_, qp_sol_);
+    if (qs == QpStatus::kNumericalError || qs == QpStatus::kInfeasible) {
+      status_ = SolverStatus::kQpFailure;
+      return status_;
+    }
+    step_norm_ = 0.0;
+    for (int k = 0; k <= N; ++k) {
+      X_[k] += qp_sol_.x[k];
+      step_norm_ = std::max(step_norm_, qp_sol_.x[k].template lpNorm<Eigen::Infinity>());
+    }
+    for (int k = 0; k < N; ++k) {
+      U_[k] += qp_sol_.u[k];
+      step_norm_ = std::max(step_norm_, qp_sol_.u[k].template lpNorm<Eigen::Infinity>());
+    }
+    X_[0] = x0;
+    prepared_ = false;
+    status_ = qs == QpStatus::kSuccess ? SolverStatus::kSuccess : SolverStatus::kQpMaxIterations;
+    return status_;
+  }
+
+  // Moves the trajectory one interval ahead as the next initial guess; the new
+  // last node is the model's prediction from the old one with the last control.
+  void shift() {
+    for (int k = 0; k < N; ++k) X_[k] = X_[k + 1];
+    for (int k = 0; k + 1 < N; ++k) U_[k] = U_[k + 1];
+    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], X_[N]);
+    prepared_ = false;
+  }
+
+  // --- Outputs (const: reading never changes the solver).
+  const VecX& x(int k) const { return X_[k]; }  // k in [0, N]
+  const VecU& u(int k) const { return U_[k]; }  // k in [0, N)
+  SolverStatus status() const { return status_; }
+  // The cost at the last linearisation point (computed by preparation()).
+  double objective() const { return objective_; }
+  // Infinity norm of the last applied step (for iterating to convergence).
+  double step_norm() const { return step_norm_; }
+  int qp_iterations() const { return qp_solver_.iterations(); }
+  const VecY& reference(int k) const { return yref_[k]; }
+  const VecYN& terminal_reference() const { return yrefN_; }
+  const VecOd& online_data(int k) const { return od_[k]; }
+  const VecP& parameters() const { return p_; }
+  const VecU& control_lower_bound() const { return lbu_; }
+  const VecU& control_upper_bound() const { return ubu_; }
+  const VecX& state_lower_bound() const { return lbx_; }
+  const VecX& state_upper_bound() const { return ubx_; }
+  bool prepared() const { return prepared_; }
+  QpSolver& qp_solver() { return qp_solver_; }
+  const Qp& qp() const { return qp_; }
+
+ private:
+  template <class V>
+  static bool bounds_valid(const V& lb, const V& ub) {
+    for (int i = 0; i < lb.size(); ++i) {
+      if (std::isnan(lb(i)) || std::isnan(ub(i)) || lb(i) > ub(i) || lb(i) == INFINITY ||
+          ub(i) == -INFINITY) {
+        return false;
+      }
+    }
+    return true;
+  }
+
+  bool linearisation_finite() const {
+    for (int k = 0; k < N; ++k) {
+      if (!qp_.A[k].allFinite() || !qp_.B[k].allFinite() || !qp_.b[k].allFinite() ||
+          !qp_.q[k].allFinite() || !qp_.r[k].allFinite()) {
+        return false;
+      }
+    }
+    return qp_.q[N].allFinite() && qp_.Q[N].allFinite();
+  }
+
+  // Trajectory (linearisation point) and inputs.
+  std::array<VecX, N + 1> X_;
+  std::array<VecU, N> U_;
+  std::array<VecY, N> yref_;
+  VecYN yrefN_;
+  std::array<VecOd, N + 1> od_;
+  VecP p_;
+  VecU lbu_, ubu_;
+  VecX lbx_, ubx_;
+  Eigen::Matrix<double, NY, 1> W_;
+  Eigen::Matrix<double, NYN, 1> WN_;
+
+  // Workspace.
+  Rk4Integrator<Model> integrator_;
+  VecX x_next_;
+  VecY y_, residual_;
+  VecYN yN_, residualN_;
+  Eigen::Matrix<double, NY, NX> Jx_, WJx_;
+  Eigen::Matrix<double, NY, NU> Ju_, WJu_;
+  Eigen::Matrix<double, NYN, NX> JNx_, WJNx_;
+  Qp qp_;
+  QpSolution qp_sol_;
+  QpSolver qp_solver_;
+
+  bool prepared_ = false;
+  SolverStatus status_ = SolverStatus::kSuccess;
+  double objective_ = 0.0;
+  double step_norm_ = 0.0;
+};
+
+}  // namespace nmpc

@@ -1,0 +1,34 @@
+// Status codes of the generated solvers (shared by the C++ classes and the C API).
+#pragma once
+
+namespace nmpc {
+
+enum class SolverStatus : int {
+  kSuccess = 0,
+  kQpMaxIterations = 1,  // the QP did not converge in its iteration limit; its last
+                         // iterate was applied (usable, not optimal)
+  kQpFailure = 2,        // the QP failed (not convex, infeasible bounds); nothing applied
+  kInvalidInput = 3,     // an input was rejected (NaN/inf, index out of range, a lower
+                         // bound above its upper bound); the solver is unchanged
+  kNotPrepared = 4,      // feedback() without preparation() since the last feedback
+  kNumericalError = 5,   // NaN/inf while integrating or linearising; nothing applied
+};
+
+inline const char* to_string(SolverStatus s) {
+  switch (s) {
+    case SolverStatus::kSuccess: return "success";
+    case SolverStatus::kQpMaxIterations: return "qp_max_iterations";
+    case SolverStatus::kQpFailure: return "qp_failure";
+    case SolverStatus::kInvalidInput: return "invalid_input";
+    case SolverStatus::kNotPrepared: return "not_prepared";
+    case SolverStatus::kNumericalError: return "numerical_error";
+  }
+  return "unknown";
+}
+
+// True for statuses after which the returned control may be applied.
+inline bool usable(SolverStatus s) {
+  return s == SolverStatus::kSuccess || s == SolverStatus::kQpMaxIterations;
+}
+
+}  // namespace nmpc
