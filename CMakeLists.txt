@@ -28,6 +28,9 @@ target_include_directories(nmpc_engine INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)
 target_link_libraries(nmpc_engine INTERFACE Eigen3::Eigen)
+include(GNUInstallDirs)
+install(TARGETS nmpc_engine EXPORT nmpc-targets)
+install(DIRECTORY include/nmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 
 if(NMPC_BUILD_HOST_TOOLS)
   enable_testing()
@@ -40,3 +43,9 @@ if(NMPC_BUILD_HOST_TOOLS)
   add_subdirectory(tests)
 endif()
 add_subdirectory(firmware)
+
+if(NMPC_BUILD_HOST_TOOLS)
+  # find_package(tricopter_nmpc) for users of the installed solvers.
+  install(EXPORT nmpc-targets NAMESPACE nmpc:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tricopter_nmpc
+          FILE tricopter_nmpcConfig.cmake)
+endif()

@@ -26,3 +26,16 @@ target_link_libraries(tricopter_plant
     SUNDIALS::sunlinsoldense
     SUNDIALS::sunmatrixdense
     SUNDIALS::sunnonlinsolfixedpoint)
+
+# nmpc_ipopt_reference: header-only Ipopt solver of the multiple-shooting NMPC NLP
+# (sim/ipopt_reference.hpp), the reference the RTI solver is checked against.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+# Ipopt's headers trip -Wextra/-Wpedantic: mark them as system headers for consumers.
+set_property(TARGET PkgConfig::IPOPT APPEND PROPERTY
+  INTERFACE_SYSTEM_INCLUDE_DIRECTORIES ${IPOPT_INCLUDE_DIRS})
+add_library(nmpc_ipopt_reference INTERFACE)
+target_include_directories(nmpc_ipopt_reference INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/..>)
+target_compile_features(nmpc_ipopt_reference INTERFACE cxx_std_17)
+target_link_libraries(nmpc_ipopt_reference INTERFACE nmpc_engine PkgConfig::IPOPT)

@@ -155,12 +155,13 @@ class OcpQpIpm {
     }
   }
 
-  // f(block, dz, dz_aff) for every block with at least one present bound.
+  // f(block, dz, dz_aff, rg) for every block with at least one present bound;
+  // rg is the block of the stationarity residual.
   template <class F>
   void forEachBoundedBlock(const Qp& qp, Solution& sol, F&& f) {
     for (int k = 0; k <= N; ++k) {
-      if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k]);
-      if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k]);
+      if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k], rgx_[k]);
+      if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k], rgu_[k]);
     }
   }
 
@@ -173,9 +174,17 @@ class OcpQpIpm {
                         Eigen::Matrix<double, M, 1>& g) const;
   void solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                std::array<VecU, N>& du, bool with_pi);
+  void stepStationarity(const Qp& qp);
+  // f(i, dt_lb, dlam_lb, dt_ub, dlam_ub) for each bounded component of the
+  // block, for the combined step; s is its step stationarity (see below).
+  template <int M, class F>
+  void forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
+                            const Eigen::Matrix<double, M, 1>& dz_aff, const Eigen::Matrix<double, M, 1>& s,
+                            F&& f) const;
   double maxStep(const Qp& qp, Solution& sol, Rhs rhs);
   double affineComplementarity(const Qp& qp, Solution& sol, double alpha);
   void takeStep(const Qp& qp, Solution& sol, double alpha);
+  void netEqualityMultipliers(const Qp& qp, Solution& sol);
 
   // Rhs::kCorrector side: r_m = lam t + dlam_aff dt_aff - sigma mu; dx_aff,
   // du_aff hold the affine step. Rhs::kAffine: r_m = lam t.
@@ -300,7 +309,7 @@ void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
   // consistent (rd = 0); an interval narrower than that starts at its middle
   // with inconsistent slacks, which the infeasible-start method corrects.
   const double s = options_.init_slack, mu0 = options_.mu0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       const double lb = b.lb(i), ub = b.ub(i);
       const bool hl = lb > -kInf, hu = ub < kInf;
@@ -362,7 +371,7 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
   double rd_max = 0.0, comp = 0.0, comp_max = 0.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&, const auto&) {
     forEachSide(b, [&](int, double, double rd, double& t, double& lam) {
       rd_max = std::max(rd_max, std::abs(rd));
       comp += t * lam;
@@ -473,21 +482,84 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
 }
 
 template <int NX_, int NU_, int N_>
+void OcpQpIpm<NX_, NU_, N_>::stepStationarity(const Qp& qp) {
+  // rg += H dz + (dynamics)' dpi on the bounded blocks, i.e. the stationarity
+  // residual the bound multipliers' step must cancel.
+  for (int k = 0; k <= N; ++k) {
+    if (has_xb_[k]) {
+      VecX& s = rgx_[k];
+      s.noalias() += qp.Q[k] * dx_[k];
+      if (k < N) {
+        s.noalias() += qp.S[k].transpose() * du_[k];
+        s.noalias() += qp.A[k].transpose() * dpi_[k];
+      }
+      if (k > 0) s -= dpi_[k - 1];
+    }
+    if (k < N && has_ub_[k]) {
+      VecU& s = rgu_[k];
+      s.noalias() += qp.R[k] * du_[k];
+      s.noalias() += qp.S[k] * dx_[k];
+      s.noalias() += qp.B[k].transpose() * dpi_[k];
+    }
+  }
+}
+
+template <int NX_, int NU_, int N_>
+template <int M, class F>
+void OcpQpIpm<NX_, NU_, N_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
+                                                  const Eigen::Matrix<double, M, 1>& dz_aff,
+                                                  const Eigen::Matrix<double, M, 1>& s, F&& f) const {
+  for (int i = 0; i < M; ++i) {
+    const bool hl = b.lb(i) > -kInf, hu = b.ub(i) < kInf;
+    if (!hl && !hu) continue;
+    double dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0, wl = 0.0, wu = 0.0;
+    if (hl) {
+      const double t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lb(i) - t;
+      dtl = dz(i) + rd;
+      dll = -(corrector(1.0, rd, t, lam, dz_aff(i)) + lam * dtl) / t;
+      wl = lam / t;
+    }
+    if (hu) {
+      const double t = b.t_ub(i), lam = b.lam_ub(i), rd = b.ub(i) - b.z(i) - t;
+      dtu = -dz(i) + rd;
+      dlu = -(corrector(-1.0, rd, t, lam, dz_aff(i)) + lam * dtu) / t;
+      wu = lam / t;
+    }
+    // Both rows of the Newton system hold in exact arithmetic. On an active
+    // side (lam/t large) the complementarity row amplifies the rounding error
+    // of dz by lam/t, which would stall stationarity near 1e-9; take dlam from
+    // the stationarity row -dlam_lb + dlam_ub + s = 0 there instead, which
+    // moves the error into complementarity, scaled down by t.
+    if (wl >= wu && wl > 1.0) {
+      dll = s(i) + dlu;
+    } else if (wu > wl && wu > 1.0) {
+      dlu = dll - s(i);
+    }
+    f(i, dtl, dll, dtu, dlu);
+  }
+}
+
+template <int NX_, int NU_, int N_>
 double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
   double alpha = 1.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
-    forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
-      double dt, dlam;
-      if (rhs == Rhs::kAffine) {
-        dt = sgn * dza(i) + rd;
-        dlam = -lam * (t + dt) / t;
-      } else {
-        dt = sgn * dz(i) + rd;
-        dlam = -(corrector(sgn, rd, t, lam, dza(i)) + lam * dt) / t;
-      }
-      if (dt < 0.0) alpha = std::min(alpha, -t / dt);
-      if (dlam < 0.0) alpha = std::min(alpha, -lam / dlam);
-    });
+  auto limit = [&alpha](double v, double dv) {
+    if (dv < 0.0) alpha = std::min(alpha, -v / dv);
+  };
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza, const auto& s) {
+    if (rhs == Rhs::kAffine) {
+      forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+        const double dt = sgn * dza(i) + rd;
+        limit(t, dt);
+        limit(lam, -lam * (t + dt) / t);
+      });
+    } else {
+      forEachComponentStep(b, dz, dza, s, [&](int i, double dtl, double dll, double dtu, double dlu) {
+        limit(b.t_lb(i), dtl);
+        limit(b.lam_lb(i), dll);
+        limit(b.t_ub(i), dtu);
+        limit(b.lam_ub(i), dlu);
+      });
+    }
   });
   return alpha;
 }
@@ -495,7 +567,7 @@ double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
 template <int NX_, int NU_, int N_>
 double OcpQpIpm<NX_, NU_, N_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
   double comp = 0.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza, const auto&) {
     forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
       const double dt = sgn * dza(i) + rd;
       const double dlam = -lam * (t + dt) / t;
@@ -507,13 +579,14 @@ double OcpQpIpm<NX_, NU_, N_>::affineComplementarity(const Qp& qp, Solution& sol
 
 template <int NX_, int NU_, int N_>
 void OcpQpIpm<NX_, NU_, N_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
-  // Slacks and multipliers first: their step depends on the old z.
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
-    forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
-      const double dt = sgn * dz(i) + rd;
-      const double dlam = -(corrector(sgn, rd, t, lam, dza(i)) + lam * dt) / t;
-      t += alpha * dt;
-      lam += alpha * dlam;
+  // Slacks and multipliers first: their step depends on the old z. Absent
+  // sides get a zero step, so they stay at t = 1, lam = 0.
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza, const auto& s) {
+    forEachComponentStep(b, dz, dza, s, [&](int i, double dtl, double dll, double dtu, double dlu) {
+      b.t_lb(i) += alpha * dtl;
+      b.lam_lb(i) += alpha * dll;
+      b.t_ub(i) += alpha * dtu;
+      b.lam_ub(i) += alpha * dlu;
     });
   });
   for (int k = 0; k < N; ++k) {
@@ -522,6 +595,20 @@ void OcpQpIpm<NX_, NU_, N_>::takeStep(const Qp& qp, Solution& sol, double alpha)
     sol.pi[k] += alpha * dpi_[k];
   }
   sol.x[N] += alpha * dx_[N];
+}
+
+template <int NX_, int NU_, int N_>
+void OcpQpIpm<NX_, NU_, N_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
+  // With lb == ub only lam_lb - lam_ub is determined, and the iterates let
+  // both grow; report the net value on one side.
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&, const auto&) {
+    for (int i = 0; i < b.z.size(); ++i) {
+      if (b.lb(i) != b.ub(i)) continue;
+      const double net = b.lam_lb(i) - b.lam_ub(i);
+      b.lam_lb(i) = std::max(net, 0.0);
+      b.lam_ub(i) = std::max(-net, 0.0);
+    }
+  });
 }
 
 template <int NX_, int NU_, int N_>
@@ -537,9 +624,13 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
     const double mu = mu_;
     if (stats_.stationarity <= tol * scale_stat_ && stats_.dynamics <= tol * scale_eq_ &&
         stats_.bounds <= tol * scale_bnd_ && stats_.complementarity <= tol * scale_stat_) {
+      netEqualityMultipliers(qp, sol);
       return QpStatus::kSuccess;
     }
-    if (it >= options_.max_iterations) return QpStatus::kMaxIterations;
+    if (it >= options_.max_iterations) {
+      netEqualityMultipliers(qp, sol);
+      return QpStatus::kMaxIterations;
+    }
     if (!factorize(qp, sol)) return QpStatus::kNumericalError;
 
     if (num_bounds_ == 0) {
@@ -557,14 +648,21 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
     sigma_mu_ = ratio * ratio * ratio * mu;
     // Corrector: centred direction with the second-order term of the predictor.
     solveLq(qp, sol, Rhs::kCorrector, dx_, du_, true);
+    stepStationarity(qp);  // rgx_, rgu_ are not needed as such any more
     // Let the fraction to the boundary tend to 1 as mu -> 0 (superlinear tail).
     const double tau = std::max(options_.step_fraction, 1.0 - mu);
     const double alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));
     if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
+#ifdef NMPC_IPM_TRACE
+    { double mdx = 0; for (auto& v : dx_) mdx = std::max(mdx, v.cwiseAbs().maxCoeff());
+      double mdp = 0; for (auto& v : dpi_) mdp = std::max(mdp, v.cwiseAbs().maxCoeff());
+      std::printf("  it %d mu %.2e alpha_aff %.3f sigma %.2e alpha %.6f |dx| %.2e |dpi| %.2e\n", it, mu, alpha_aff, sigma_mu_ / mu, alpha, mdx, mdp); }
+#endif
     takeStep(qp, sol, alpha);
     if (alpha < 1e-12) {
       stats_.iterations = it + 1;
       computeResiduals(qp, sol);
+      netEqualityMultipliers(qp, sol);
       return QpStatus::kMaxIterations;
     }
   }

@@ -1,6 +1,8 @@
 // Status codes of the generated solvers (shared by the C++ classes and the C API).
 #pragma once
 
+#include "nmpc/status.h"
+
 namespace nmpc {
 
 enum class SolverStatus : int {
@@ -25,6 +27,14 @@ inline const char* to_string(SolverStatus s) {
   }
   return "unknown";
 }
+
+static_assert(static_cast<int>(SolverStatus::kNumericalError) == NMPC_NUMERICAL_ERROR &&
+                  static_cast<int>(SolverStatus::kNotPrepared) == NMPC_NOT_PREPARED &&
+                  static_cast<int>(SolverStatus::kInvalidInput) == NMPC_INVALID_INPUT &&
+                  static_cast<int>(SolverStatus::kQpFailure) == NMPC_QP_FAILURE &&
+                  static_cast<int>(SolverStatus::kQpMaxIterations) == NMPC_QP_MAX_ITERATIONS &&
+                  static_cast<int>(SolverStatus::kSuccess) == NMPC_SUCCESS,
+              "status.h and SolverStatus must agree");
 
 // True for statuses after which the returned control may be applied.
 inline bool usable(SolverStatus s) {

@@ -277,6 +277,10 @@ DenseResult denseSolve(const D& dq, const VectorXd& lb, const VectorXd& ub, cons
   const int n = dq.n, me = static_cast<int>(dq.C.rows());
   std::vector<std::pair<int, int>> rows;  // (variable, +1 lower / -1 upper)
   for (int i = 0; i < n; ++i) {
+    if (lb(i) == ub(i) && (active_lb[i] || active_ub[i])) {
+      rows.push_back({i, 0});  // one equality; the sign of nu picks the side
+      continue;
+    }
     if (active_lb[i]) rows.push_back({i, 1});
     if (active_ub[i]) rows.push_back({i, -1});
   }
@@ -291,7 +295,7 @@ DenseResult denseSolve(const D& dq, const VectorXd& lb, const VectorXd& ub, cons
   for (int j = 0; j < ma; ++j) {
     const int i = rows[j].first;
     K(i, n + me + j) = K(n + me + j, i) = 1.0;
-    rhs(n + me + j) = rows[j].second > 0 ? lb(i) : ub(i);
+    rhs(n + me + j) = rows[j].second >= 0 ? lb(i) : ub(i);
   }
   const VectorXd sol = K.partialPivLu().solve(rhs);
   DenseResult r;
@@ -302,8 +306,10 @@ DenseResult denseSolve(const D& dq, const VectorXd& lb, const VectorXd& ub, cons
   // L = f + nu'(e_i'w - bound): nu = -lam_lb for a lower, +lam_ub for an upper.
   for (int j = 0; j < ma; ++j) {
     const double nu = sol(n + me + j);
-    if (rows[j].second > 0) r.lam_lb(rows[j].first) = -nu;
-    else r.lam_ub(rows[j].first) = nu;
+    const int i = rows[j].first;
+    if (rows[j].second > 0) r.lam_lb(i) = -nu;
+    else if (rows[j].second < 0) r.lam_ub(i) = nu;
+    else (nu < 0 ? r.lam_lb(i) : r.lam_ub(i)) = std::abs(nu);
   }
   r.active = ma;
   return r;

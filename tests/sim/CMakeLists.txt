@@ -4,3 +4,7 @@ nmpc_add_test(test_plant
   SOURCES test_plant.cpp
   LIBS tricopter_plant)
 target_compile_definitions(test_plant PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+
+nmpc_add_test(test_ipopt_reference
+  SOURCES test_ipopt_reference.cpp
+  LIBS nmpc_ipopt_reference h_nmpc_model l_nmpc_model)
