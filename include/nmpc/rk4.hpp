@@ -13,6 +13,8 @@
 
 #include <Eigen/Core>
 
+#include <utility>
+
 namespace nmpc {
 
 template <class Model>
@@ -80,13 +82,23 @@ class Rk4Integrator {
              const MatXU& Su, const MatXP& Sp, VecX& k, MatXX& Kx, MatXU& Ku, MatXP& Kp) {
     Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), k.data(), fx_.data(),
                              fu_.data(), fp_.data());
-    Kx.noalias() = fx_ * Sx;
+    Kx.setZero();
+    add_fx_times(Sx, Kx, std::make_index_sequence<Model::kFxNnz>{});
     Ku = fu_;
-    Ku.noalias() += fx_ * Su;
+    add_fx_times(Su, Ku, std::make_index_sequence<Model::kFxNnz>{});
     if constexpr (kParams && NP > 0) {
       Kp = fp_;
-      Kp.noalias() += fx_ * Sp;
+      add_fx_times(Sp, Kp, std::make_index_sequence<Model::kFxNnz>{});
     }
+  }
+
+  // out += f_x * S over the structural non-zeros of f_x only, unrolled at
+  // compile time (f_x of these models is 40-60 % zeros).
+  template <class MatS, class MatOut, std::size_t... I>
+  void add_fx_times(const MatS& S, MatOut& out, std::index_sequence<I...>) const {
+    ((out.row(Model::kFxRows[I]).noalias() +=
+      fx_(Model::kFxRows[I], Model::kFxCols[I]) * S.row(Model::kFxCols[I])),
+     ...);
   }
 
   template <bool kParams>

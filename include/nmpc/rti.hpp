@@ -19,14 +19,29 @@
 #include <array>
 #include <cmath>
 
+#include <type_traits>
+#include <utility>
+
 #include "nmpc/ocp_qp.hpp"
-#include "nmpc/ocp_qp_ipm.hpp"
+#include "nmpc/ocp_qp_active_set.hpp"
 #include "nmpc/rk4.hpp"
 #include "nmpc/status.hpp"
 
 namespace nmpc {
 
-template <class Model, class QpSolver = OcpQpIpm<Model::kNx, Model::kNu, Model::kN>>
+namespace detail {
+// QP solvers with a prepare(qp) step (factorisations without x0) get it called
+// in the preparation phase.
+template <class T, class = void>
+struct HasPrepare : std::false_type {};
+template <class T>
+struct HasPrepare<T, std::void_t<decltype(std::declval<T&>().prepare(std::declval<const typename T::Qp&>()))>>
+    : std::true_type {};
+}  // namespace detail
+
+// QpSolver: OcpQpActiveSetRiccati (default; fast when the active set persists)
+// or OcpQpIpm, or any class with the same solve()/iterations() interface.
+template <class Model, class QpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN>>
 class RtiSolver {
  public:
   static constexpr int NX = Model::kNx;
@@ -196,6 +211,7 @@ class RtiSolver {
       status_ = SolverStatus::kNumericalError;
       return status_;
     }
+    if constexpr (detail::HasPrepare<QpSolver>::value) qp_solver_.prepare(qp_);
     prepared_ = true;
     status_ = SolverStatus::kSuccess;
     return status_;
