@@ -1,0 +1,287 @@
+// nmpc-bench: closed-loop timing and memory of the generated solvers.
+//
+// Each solver runs >= 5000 RTI steps in closed loop on its own model (RK4 of
+// the generated dynamics) with reference changes that move the active set, and
+// reports preparation, feedback and total time per step (median, p99, max), QP
+// iterations, one Ipopt solve of the same NLP in the same run, the solver
+// object's size and the peak stack of one preparation + feedback.
+//   nmpc-bench [--steps N] [--json FILE]
+#include "h_nmpc_model.hpp"
+#include "h_nmpc_solver.h"
+#include "l_nmpc_model.hpp"
+#include "l_nmpc_solver.h"
+#include "nmpc/clock.hpp"
+#include "nmpc/rti.hpp"
+#include "sim/ipopt_reference.hpp"
+
+#include <CLI/CLI.hpp>
+#include <pthread.h>
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+struct Stats {
+  double median = 0, p99 = 0, max = 0;
+};
+
+Stats stats(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))]; };
+  return {at(0.5), at(0.99), v.back()};
+}
+
+// Peak stack of fn(), measured by running it on a thread whose stack we painted.
+size_t peak_stack_bytes(const std::function<void()>& fn) {
+  constexpr size_t kSize = 1 << 20;
+  void* mem = mmap(nullptr, kSize, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (mem == MAP_FAILED) return 0;
+  std::memset(mem, 0xA5, kSize);
+  pthread_attr_t attr;
+  pthread_attr_init(&attr);
+  pthread_attr_setstack(&attr, mem, kSize);
+  struct Ctx {
+    const std::function<void()>* fn;
+  } ctx{&fn};
+  pthread_t thread;
+  pthread_create(&thread, &attr, [](void* c) -> void* {
+    (*static_cast<Ctx*>(c)->fn)();
+    return nullptr;
+  }, &ctx);
+  pthread_join(thread, nullptr);
+  pthread_attr_destroy(&attr);
+  const auto* bytes = static_cast<const unsigned char*>(mem);
+  size_t untouched = 0;
+  while (untouched < kSize && bytes[untouched] == 0xA5) ++untouched;
+  munmap(mem, kSize);
+  return kSize - untouched;
+}
+
+// Peak stack of an empty thread body, subtracted from the measurements above.
+size_t thread_baseline_stack() {
+  return peak_stack_bytes([] {});
+}
+
+struct SolverFigures {
+  std::string name;
+  int steps = 0;
+  Stats preparation_us, feedback_us, total_us;
+  double qp_median = 0, qp_max = 0;
+  double fast_path_fraction = 0;
+  double ipopt_us = 0;
+  int ipopt_iterations = 0;
+  double ipopt_objective = 0, rti_objective = 0;
+  size_t object_bytes = 0, stack_bytes = 0;
+  int failures = 0;
+};
+
+// The C API of one generated controller, as function pointers.
+struct Api {
+  int (*init)();
+  int (*set_reference)(int, const double*);
+  int (*set_terminal_reference)(const double*);
+  int (*set_online_data)(int, const double*);
+  int (*set_parameters)(const double*);
+  int (*preparation)();
+  int (*feedback)(const double*, double*);
+  void (*shift)();
+  int (*qp_iterations)();
+  double (*objective)();
+};
+
+// Closed loop of one controller against its own model. `reference(step, y, yN)`
+// sets the references of each step.
+template <class Model>
+SolverFigures run(const char* name, const Api& api, int steps, const std::vector<double>& od,
+                  const std::vector<double>& p,
+                  const std::function<void(int, std::vector<double>&, std::vector<double>&)>& reference) {
+  using Integrator = nmpc::Rk4Integrator<Model>;
+  SolverFigures fig;
+  fig.name = name;
+  fig.steps = steps;
+  api.init();
+  api.set_online_data(-1, od.data());
+  api.set_parameters(p.data());
+  std::vector<double> y(Model::kStageReference.begin(), Model::kStageReference.end());
+  std::vector<double> yN(Model::kTerminalReference.begin(), Model::kTerminalReference.end());
+  typename Integrator::VecX x = Integrator::VecX::Zero();
+  typename Integrator::VecU u;
+  const Eigen::Map<const typename Integrator::VecP> pv(p.data());
+  const Eigen::Map<const typename Integrator::VecOd> odv(od.data());
+  std::vector<double> prep, fb, total, qp;
+  int fast = 0;
+  for (int s = 0; s < steps; ++s) {
+    reference(s, y, yN);
+    api.set_reference(-1, y.data());
+    api.set_terminal_reference(yN.data());
+    const std::uint64_t t0 = nmpc::now_ns();
+    const int ps = api.preparation();
+    const std::uint64_t t1 = nmpc::now_ns();
+    const int fs = api.feedback(x.data(), u.data());
+    const std::uint64_t t2 = nmpc::now_ns();
+    if (ps != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++fig.failures;
+    prep.push_back(1e-3 * double(t1 - t0));
+    fb.push_back(1e-3 * double(t2 - t1));
+    total.push_back(1e-3 * double(t2 - t0));
+    qp.push_back(api.qp_iterations());
+    if (api.qp_iterations() == 0) ++fast;
+    Integrator::simulate(x, u, pv, odv, x);
+    api.shift();
+  }
+  fig.preparation_us = stats(prep);
+  fig.feedback_us = stats(fb);
+  fig.total_us = stats(total);
+  const Stats q = stats(qp);
+  fig.qp_median = q.median;
+  fig.qp_max = q.max;
+  fig.fast_path_fraction = double(fast) / steps;
+
+  // One Ipopt solve of the NLP of the first step after a reference change
+  // (cold start from x0), and RTI iterated to convergence on it for the cost.
+  reference(0, y, yN);
+  nmpc::sim::IpoptReference<Model> ipopt;
+  ipopt.set_initial_state(Integrator::VecX::Zero());
+  ipopt.set_parameters(pv);
+  ipopt.set_online_data(typename Integrator::VecOd(odv));
+  ipopt.set_stage_references(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecY>(y.data()));
+  ipopt.set_terminal_reference(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecYN>(yN.data()));
+  const auto result = ipopt.solve();
+  fig.ipopt_us = result.solve_time_us;
+  fig.ipopt_iterations = result.iterations;
+  fig.ipopt_objective = result.objective;
+
+  api.init();
+  api.set_online_data(-1, od.data());
+  api.set_parameters(p.data());
+  api.set_reference(-1, y.data());
+  api.set_terminal_reference(yN.data());
+  x.setZero();
+  for (int i = 0; i < 50; ++i) {
+    api.preparation();
+    api.feedback(x.data(), u.data());
+  }
+  api.preparation();
+  fig.rti_objective = api.objective();
+
+  fig.object_bytes = sizeof(nmpc::RtiSolver<Model>);
+  const size_t base = thread_baseline_stack();
+  const size_t used = peak_stack_bytes([&] {
+    api.preparation();
+    api.feedback(x.data(), u.data());
+  });
+  fig.stack_bytes = used > base ? used - base : 0;
+  return fig;
+}
+
+std::string machine() {
+  std::ifstream cpu("/proc/cpuinfo");
+  std::string line, model = "unknown cpu";
+  while (std::getline(cpu, line)) {
+    if (line.rfind("model name", 0) == 0) {
+      model = line.substr(line.find(':') + 2);
+      break;
+    }
+  }
+  return model + ", " + std::to_string(std::thread::hardware_concurrency()) + " threads, g++ " + __VERSION__;
+}
+
+void print_table(const std::vector<SolverFigures>& figs) {
+  std::printf("%-8s %-13s %9s %9s %9s\n", "solver", "time [us]", "median", "p99", "max");
+  for (const auto& f : figs) {
+    const Stats* rows[] = {&f.preparation_us, &f.feedback_us, &f.total_us};
+    const char* names[] = {"preparation", "feedback", "total"};
+    for (int i = 0; i < 3; ++i) {
+      std::printf("%-8s %-13s %9.2f %9.2f %9.2f\n", i == 0 ? f.name.c_str() : "", names[i], rows[i]->median,
+                  rows[i]->p99, rows[i]->max);
+    }
+  }
+  std::printf("\n%-8s %6s %8s %8s %10s %10s %8s %12s %12s %9s %9s\n", "solver", "steps", "qp_med", "qp_max",
+              "fast_path", "ipopt_us", "ipopt_it", "ipopt/total", "obj_rel_err", "object_B", "stack_B");
+  for (const auto& f : figs) {
+    std::printf("%-8s %6d %8.0f %8.0f %9.1f%% %10.0f %8d %12.0f %12.1e %9zu %9zu\n", f.name.c_str(), f.steps,
+                f.qp_median, f.qp_max, 100 * f.fast_path_fraction, f.ipopt_us, f.ipopt_iterations,
+                f.ipopt_us / f.total_us.median,
+                std::fabs(f.rti_objective - f.ipopt_objective) / std::max(1e-12, std::fabs(f.ipopt_objective)),
+                f.object_bytes, f.stack_bytes);
+  }
+}
+
+std::string json_stats(const Stats& s) {
+  std::ostringstream o;
+  o << "{\"median\": " << s.median << ", \"p99\": " << s.p99 << ", \"max\": " << s.max << "}";
+  return o.str();
+}
+
+void write_json(const std::string& path, const std::vector<SolverFigures>& figs) {
+  std::ofstream out(path);
+  out << "{\n  \"machine\": \"" << machine() << "\",\n";
+  for (size_t i = 0; i < figs.size(); ++i) {
+    const auto& f = figs[i];
+    out << "  \"" << f.name << "\": {\n"
+        << "    \"steps\": " << f.steps << ",\n"
+        << "    \"preparation_us\": " << json_stats(f.preparation_us) << ",\n"
+        << "    \"feedback_us\": " << json_stats(f.feedback_us) << ",\n"
+        << "    \"total_us\": " << json_stats(f.total_us) << ",\n"
+        << "    \"qp_iterations\": {\"median\": " << f.qp_median << ", \"max\": " << f.qp_max << "},\n"
+        << "    \"predicted_active_set_fraction\": " << f.fast_path_fraction << ",\n"
+        << "    \"ipopt_us\": " << f.ipopt_us << ",\n"
+        << "    \"ipopt_iterations\": " << f.ipopt_iterations << ",\n"
+        << "    \"failures\": " << f.failures << ",\n"
+        << "    \"memory_bytes\": {\"object\": " << f.object_bytes << ", \"stack\": " << f.stack_bytes << "}\n"
+        << "  }" << (i + 1 < figs.size() ? "," : "") << "\n";
+  }
+  out << "}\n";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"nmpc-bench: closed-loop timing and memory of the generated solvers"};
+  int steps = 5000;
+  std::string json;
+  app.add_option("--steps", steps, "closed-loop RTI steps per solver (>= 5000 for reported figures)");
+  app.add_option("--json", json, "also write the figures as JSON to this file");
+  CLI11_PARSE(app, argc, argv);
+
+  const double share[3] = {839.795 / M_SQRT2, 853.402 / M_SQRT2, 769.928 / M_SQRT2};
+  std::vector<SolverFigures> figs;
+
+  // H-NMPC: way points of a 1.5 m square, a new one every 2 s.
+  const Api h{h_nmpc_init, h_nmpc_set_reference, h_nmpc_set_terminal_reference, h_nmpc_set_online_data,
+              h_nmpc_set_parameters, h_nmpc_preparation, h_nmpc_feedback, h_nmpc_shift,
+              h_nmpc_get_qp_iterations, h_nmpc_get_objective};
+  figs.push_back(run<nmpc_generated::h_nmpc::Model>(
+      "h_nmpc", h, steps, {0, 0, 0, 0.1414, share[0], share[1], share[2]}, {6.85e-6},
+      [](int s, std::vector<double>& y, std::vector<double>& yN) {
+        static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
+        const double* w = wp[(s / 200) % 4];
+        for (int i = 0; i < 3; ++i) y[i] = yN[i] = w[i];
+      }));
+
+  // L-NMPC: attitude steps of 0.3 rad, a new one every second.
+  const Api l{l_nmpc_init, l_nmpc_set_reference, l_nmpc_set_terminal_reference, l_nmpc_set_online_data,
+              l_nmpc_set_parameters, l_nmpc_preparation, l_nmpc_feedback, l_nmpc_shift,
+              l_nmpc_get_qp_iterations, l_nmpc_get_objective};
+  figs.push_back(run<nmpc_generated::l_nmpc::Model>(
+      "l_nmpc", l, steps, {share[0], share[1], share[2]}, {6.85e-6, 3.35e-7},
+      [](int s, std::vector<double>& y, std::vector<double>& yN) {
+        static const double att[4][3] = {{0.3, 0, 0}, {0, -0.3, 0}, {0, 0, 0.3}, {0, 0, 0}};
+        const double* a = att[(s / 100) % 4];
+        for (int i = 0; i < 3; ++i) y[i] = yN[i] = a[i];
+      }));
+
+  std::printf("nmpc-bench on %s\n\n", machine().c_str());
+  print_table(figs);
+  if (!json.empty()) write_json(json, figs);
+  return 0;
+}
