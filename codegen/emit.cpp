@@ -6,7 +6,9 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
+#include <set>
 #include <sstream>
 #include <unistd.h>
 
@@ -177,12 +179,15 @@ class Dag {
 // Prints nodes of a Dag, sharing every node used more than once as a temporary.
 class CsePrinter {
  public:
-  explicit CsePrinter(const Dag& dag) : dag_(dag) {}
+  // `external`: nodes computed elsewhere, printed as the given name.
+  explicit CsePrinter(const Dag& dag, std::map<int, std::string> external = {})
+      : dag_(dag), temp_of_(std::move(external)) {}
 
   void count(int id) {
     if (id == kNone) return;
     const Node& n = dag_[id];
     if (n.kind == Node::Kind::kSymbol || n.kind == Node::Kind::kNumber) return;
+    if (temp_of_.count(id) && !uses_.count(id)) return;  // external
     if (++uses_[id] > 1) return;
     for (const auto& t : n.terms) count(t.second);
     for (int a : n.args) count(a);
@@ -205,13 +210,16 @@ class CsePrinter {
 
   Printed print(int id) {
     const Node& n = dag_[id];
-    if (n.kind == Node::Kind::kSymbol) return {n.name, false};
+    if (n.kind == Node::Kind::kSymbol) {
+      used_symbols_.insert(n.name);
+      return {n.name, false};
+    }
     if (n.kind == Node::Kind::kNumber) return {format_double(n.value), n.value < 0};
     auto t = temp_of_.find(id);
     if (t != temp_of_.end()) return {t->second, false};
     Printed p = print_node(n);
     if (uses_[id] > 1) {
-      const std::string name = "tmp" + std::to_string(temp_of_.size());
+      const std::string name = "tmp" + std::to_string(temps_count_++);
       temps_ += "  const double " + name + " = " + p.text + ";\n";
       temp_of_.emplace(id, name);
       return {name, false};
@@ -220,6 +228,7 @@ class CsePrinter {
   }
 
   const std::string& temps() const { return temps_; }
+  const std::set<std::string>& used_symbols() const { return used_symbols_; }
 
  private:
   Printed print_node(const Node& n) {
@@ -299,6 +308,29 @@ class CsePrinter {
   std::map<int, int> uses_;
   std::map<int, std::string> temp_of_;
   std::string temps_;
+  int temps_count_ = 0;
+  std::set<std::string> used_symbols_;
+};
+
+// Whether each node depends on any of `symbols` (memoised over the DAG).
+class Dependence {
+ public:
+  Dependence(const Dag& dag, const std::set<std::string>& symbols) : dag_(dag), symbols_(symbols) {}
+  bool operator()(int id) {
+    if (id == kNone) return false;
+    auto it = memo_.find(id);
+    if (it != memo_.end()) return it->second;
+    const Node& n = dag_[id];
+    bool d = n.kind == Node::Kind::kSymbol && symbols_.count(n.name);
+    for (const auto& t : n.terms) d = d || (*this)(t.second);
+    for (int a : n.args) d = d || (*this)(a);
+    return memo_[id] = d;
+  }
+
+ private:
+  const Dag& dag_;
+  const std::set<std::string>& symbols_;
+  std::map<int, bool> memo_;
 };
 
 std::string cpp_string(const std::string& s) {
@@ -412,34 +444,92 @@ std::string format_double(double value) {
   return s;
 }
 
-std::string print_function_body(const std::vector<Assignment>& assignments,
-                                const std::vector<const SymbolVector*>& inputs) {
-  Dag dag;
-  std::vector<std::pair<double, int>> values;
-  // Expanded sums of products are canonical up to the order of their operands,
-  // which Dag sorts; GiNaC's unexpanded forms depend on its run-dependent order.
-  for (const Assignment& a : assignments) values.push_back(dag.convert(a.value.expand()));
-  CsePrinter printer(dag);
-  for (const auto& v : values) printer.count(v.second);
-  std::vector<std::string> lines;
-  for (size_t i = 0; i < assignments.size(); ++i) {
-    lines.push_back("  " + assignments[i].target + " = " +
-                    printer.print_scaled(values[i].first, values[i].second).text + ";\n");
-  }
+namespace {
+
+std::string locals_for(const std::set<std::string>& used, const std::vector<const SymbolVector*>& inputs) {
   std::string locals;
   for (const SymbolVector* in : inputs) {
     for (size_t i = 0; i < in->symbols.size(); ++i) {
-      const bool used = std::any_of(assignments.begin(), assignments.end(),
-                                    [&](const Assignment& a) { return a.value.has(in->symbols[i]); });
-      if (used) {
-        locals += "  const double " + in->local_names[i] + " = " + in->argument + "[" +
-                  std::to_string(i) + "];\n";
+      if (used.count(in->local_names[i])) {
+        locals += "  const double " + in->local_names[i] + " = " + in->argument + "[" + std::to_string(i) + "];\n";
       }
     }
   }
-  std::string body = locals + printer.temps();
-  for (const std::string& l : lines) body += l;
-  return body;
+  return locals;
+}
+
+// Converts the assignments into one Dag. Expanded sums of products are
+// canonical up to the order of their operands, which Dag sorts; GiNaC's
+// unexpanded forms depend on its run-dependent order.
+std::vector<std::pair<double, int>> convert_all(Dag& dag, const std::vector<Assignment>& assignments) {
+  std::vector<std::pair<double, int>> values;
+  for (const Assignment& a : assignments) values.push_back(dag.convert(a.value.expand()));
+  return values;
+}
+
+std::string print_assignments(const Dag& dag, const std::vector<Assignment>& assignments,
+                              const std::vector<std::pair<double, int>>& values,
+                              const std::vector<const SymbolVector*>& inputs,
+                              std::map<int, std::string> external = {}) {
+  CsePrinter printer(dag, std::move(external));
+  for (const auto& v : values) printer.count(v.second);
+  std::string lines;
+  for (size_t i = 0; i < assignments.size(); ++i) {
+    lines += "  " + assignments[i].target + " = " + printer.print_scaled(values[i].first, values[i].second).text + ";\n";
+  }
+  return locals_for(printer.used_symbols(), inputs) + printer.temps() + lines;
+}
+
+}  // namespace
+
+std::string print_function_body(const std::vector<Assignment>& assignments,
+                                const std::vector<const SymbolVector*>& inputs) {
+  Dag dag;
+  const auto values = convert_all(dag, assignments);
+  return print_assignments(dag, assignments, values, inputs);
+}
+
+HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
+                                   const std::vector<const SymbolVector*>& inputs,
+                                   const SymbolVector& varying) {
+  Dag dag;
+  const auto values = convert_all(dag, assignments);
+  std::set<std::string> varying_names(varying.local_names.begin(), varying.local_names.end());
+  Dependence depends(dag, varying_names);
+  // The largest non-trivial subexpressions free of the varying inputs, in the
+  // (canonical) order the printer meets them.
+  std::vector<int> hoisted;
+  std::set<int> seen;
+  std::function<void(int)> visit = [&](int id) {
+    if (id == kNone || !seen.insert(id).second) return;
+    const Node& n = dag[id];
+    if (n.kind == Node::Kind::kSymbol || n.kind == Node::Kind::kNumber) return;
+    if (!depends(id)) {
+      hoisted.push_back(id);
+      return;
+    }
+    for (const auto& t : n.terms) visit(t.second);
+    for (int a : n.args) visit(a);
+  };
+  for (const auto& v : values) visit(v.second);
+
+  HoistedBodies out;
+  out.count = static_cast<int>(hoisted.size());
+  std::map<int, std::string> external;
+  std::vector<Assignment> constant_assignments;
+  std::vector<std::pair<double, int>> constant_values;
+  for (size_t i = 0; i < hoisted.size(); ++i) {
+    external.emplace(hoisted[i], "in_c[" + std::to_string(i) + "]");
+    constant_assignments.push_back({"out_c[" + std::to_string(i) + "]", GiNaC::ex()});
+    constant_values.emplace_back(1.0, hoisted[i]);
+  }
+  std::vector<const SymbolVector*> constant_inputs;
+  for (const SymbolVector* in : inputs) {
+    if (in != &varying) constant_inputs.push_back(in);
+  }
+  out.constants = print_assignments(dag, constant_assignments, constant_values, constant_inputs);
+  out.main = print_assignments(dag, assignments, values, inputs, external);
+  return out;
 }
 
 std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicProblem& sp) {
@@ -448,6 +538,21 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
   const std::string banner = "// Generated by nmpc-codegen from " +
                              std::filesystem::path(ocp.source_file).filename().string() +
                              " (model " + ocp.model_name + "). Do not edit: regenerate.\n";
+
+  const std::vector<const SymbolVector*> all = {&sp.x, &sp.u, &sp.p, &sp.od};
+  const std::vector<const SymbolVector*> terminal = {&sp.x, &sp.p, &sp.od};
+  std::vector<Assignment> f, fj, y, yN;
+  add_vector(f, "out_f", sp.f);
+  add_vector(fj, "out_f", sp.f);
+  add_matrix(fj, "out_f_x", sp.f_x);
+  add_matrix(fj, "out_f_u", sp.f_u);
+  add_matrix(fj, "out_f_p", sp.f_p);
+  add_vector(y, "out_y", sp.y);
+  add_matrix(y, "out_y_x", sp.y_x);
+  add_matrix(y, "out_y_u", sp.y_u);
+  add_vector(yN, "out_y", sp.y_terminal);
+  add_matrix(yN, "out_y_x", sp.y_terminal_x);
+  const HoistedBodies hoisted = print_hoisted_bodies(fj, all, sp.x);
 
   std::ostringstream h;
   h << banner
@@ -509,6 +614,15 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
     << "  static void dynamics_jacobian(const double* in_x, const double* in_u, const double* in_p,\n"
     << "                                const double* in_od, double* out_f, double* out_f_x,\n"
     << "                                double* out_f_u, double* out_f_p);\n"
+    << "  // The same split for integrators: interval_constants() computes the parts that\n"
+    << "  // depend on u, p and od only (constant over a shooting interval) into\n"
+    << "  // c[kNumIntervalConstants]; dynamics_jacobian() with c reuses them at every stage.\n"
+    << "  static constexpr int kNumIntervalConstants = " << hoisted.count << ";\n"
+    << "  static void interval_constants(const double* in_u, const double* in_p, const double* in_od,\n"
+    << "                                 double* out_c);\n"
+    << "  static void dynamics_jacobian(const double* in_x, const double* in_u, const double* in_p,\n"
+    << "                                const double* in_od, const double* in_c, double* out_f,\n"
+    << "                                double* out_f_x, double* out_f_u, double* out_f_p);\n"
     << "  // y (kNy) and d y/d x (kNy x kNx), d y/d u (kNy x kNu)\n"
     << "  static void stage_output(const double* in_x, const double* in_u, const double* in_p,\n"
     << "                           const double* in_od, double* out_y, double* out_y_x,\n"
@@ -518,27 +632,20 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
     << "                              double* out_y, double* out_y_x);\n"
     << "};\n\n}  // namespace " << ns << "\n";
 
-  const std::vector<const SymbolVector*> all = {&sp.x, &sp.u, &sp.p, &sp.od};
-  const std::vector<const SymbolVector*> terminal = {&sp.x, &sp.p, &sp.od};
-  std::vector<Assignment> f, fj, y, yN;
-  add_vector(f, "out_f", sp.f);
-  add_vector(fj, "out_f", sp.f);
-  add_matrix(fj, "out_f_x", sp.f_x);
-  add_matrix(fj, "out_f_u", sp.f_u);
-  add_matrix(fj, "out_f_p", sp.f_p);
-  add_vector(y, "out_y", sp.y);
-  add_matrix(y, "out_y_x", sp.y_x);
-  add_matrix(y, "out_y_u", sp.y_u);
-  add_vector(yN, "out_y", sp.y_terminal);
-  add_matrix(yN, "out_y_x", sp.y_terminal_x);
-
   std::ostringstream c;
   c << banner << "#include \"" << ocp.name << "_model.hpp\"\n\n#include <cmath>\n\n"
     << "namespace " << ns << " {\n\n"
     << function("dynamics(" + params({"in_x", "in_u", "in_p", "in_od", "out_f"}) + ")", f, all)
-    << function("dynamics_jacobian(" +
-                    params({"in_x", "in_u", "in_p", "in_od", "out_f", "out_f_x", "out_f_u",
-                            "out_f_p"}) + ")", fj, all)
+    << "void Model::dynamics_jacobian(" +
+           params({"in_x", "in_u", "in_p", "in_od", "out_f", "out_f_x", "out_f_u", "out_f_p"}) + ") {\n"
+    << "  double c[kNumIntervalConstants > 0 ? kNumIntervalConstants : 1];\n"
+    << "  interval_constants(in_u, in_p, in_od, c);\n"
+    << "  dynamics_jacobian(in_x, in_u, in_p, in_od, c, out_f, out_f_x, out_f_u, out_f_p);\n}\n\n"
+    << "void Model::interval_constants(" + params({"in_u", "in_p", "in_od", "out_c"}) + ") {\n"
+    << hoisted.constants << "}\n\n"
+    << "void Model::dynamics_jacobian(" +
+           params({"in_x", "in_u", "in_p", "in_od", "in_c", "out_f", "out_f_x", "out_f_u", "out_f_p"}) + ") {\n"
+    << hoisted.main << "}\n\n"
     << function("stage_output(" + params({"in_x", "in_u", "in_p", "in_od", "out_y", "out_y_x",
                                           "out_y_u"}) + ")", y, all)
     << function("terminal_output(" + params({"in_x", "in_p", "in_od", "out_y", "out_y_x"}) + ")",

@@ -24,6 +24,19 @@ struct Assignment {
 std::string print_function_body(const std::vector<Assignment>& assignments,
                                 const std::vector<const SymbolVector*>& inputs);
 
+// Bodies of a function split for loop-invariant code motion: `constants`
+// computes every maximal subexpression that does not depend on `varying` into
+// out_c[0..count), `main` reads them from in_c (the integrator calls the first
+// once per shooting interval, where u, p and od are constant).
+struct HoistedBodies {
+  std::string constants;
+  std::string main;
+  int count = 0;
+};
+HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
+                                   const std::vector<const SymbolVector*>& inputs,
+                                   const SymbolVector& varying);
+
 // A double as the shortest literal that reads back to the same value.
 std::string format_double(double value);
 

@@ -28,8 +28,13 @@
 // (block diagonal in the stages, relative error ~1e-10): the generated code has
 // no second derivatives. Its error only affects the rate of convergence, never
 // the point Ipopt converges to, because the KKT residuals Ipopt tests are exact.
-// HessianMode::kLimitedMemory uses Ipopt's L-BFGS instead (slower and less
-// reliable at tol = 1e-12; kept as an independent cross-check).
+// One Hessian costs 2 (kNx + kNu) integrations per stage (~1 ms for N = 30);
+// Ipopt then needs 10-25 iterations on the shipped problems.
+// HessianMode::kLimitedMemory uses Ipopt's L-BFGS instead. Measured on the
+// shipped problems it is not fit for a reference: on the L-NMPC (controls ~600
+// rad/s next to angles ~0.3 rad) it does not converge in 3000 iterations even
+// at tol = 1e-8 (histories 6, 20, 50), and on the H-NMPC it stops at
+// Solved_To_Acceptable_Level after ~1400 iterations (~8 s).
 //
 // Variable order inside Ipopt (interleaved, so that the KKT matrix is banded):
 //   [X_0, U_0, X_1, U_1, ..., X_{N-1}, U_{N-1}, X_N];
@@ -85,7 +90,7 @@ enum class HessianMode {
 
 struct IpoptReferenceOptions {
   double tol = 1e-12;                 // Ipopt "tol" (scaled overall NLP error)
-  int max_iter = 3000;                // Ipopt "max_iter"
+  int max_iter = 500;                 // Ipopt "max_iter"
   int print_level = 0;                // Ipopt "print_level" (0..12)
   HessianMode hessian = HessianMode::kFiniteDifference;
   double bound_relax_factor = 0.0;    // Ipopt "bound_relax_factor"

@@ -72,6 +72,8 @@ struct OcpQpIpmOptions {
   // Start from sol.x, sol.u and sol.pi of the previous call (pushed inside the
   // bounds) instead of zero; multipliers of bounds restart at mu0 / slack.
   bool warm_start = false;
+  // At most this many iterative-refinement corrections per step.
+  int refinement_steps = 2;
 };
 
 // Residuals of the last iterate, unscaled infinity norms (see OcpQpIpmOptions).
@@ -135,7 +137,8 @@ class OcpQpIpm {
   };
 
   // Which mu-target the condensed right-hand side uses.
-  enum class Rhs { kAffine, kCorrector };
+  // kResidual: the gradient is rgx_/rgu_ as stored (iterative refinement).
+  enum class Rhs { kAffine, kCorrector, kResidual };
 
   Block<NX> xBlock(const Qp& qp, Solution& sol, int k) {
     return {qp.lbx[k], qp.ubx[k], sol.x[k], t_lbx_[k], t_ubx_[k], sol.lam_lbx[k], sol.lam_ubx[k]};
@@ -155,13 +158,12 @@ class OcpQpIpm {
     }
   }
 
-  // f(block, dz, dz_aff, rg) for every block with at least one present bound;
-  // rg is the block of the stationarity residual.
+  // f(block, dz, dz_aff) for every block with at least one present bound.
   template <class F>
   void forEachBoundedBlock(const Qp& qp, Solution& sol, F&& f) {
     for (int k = 0; k <= N; ++k) {
-      if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k], rgx_[k]);
-      if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k], rgu_[k]);
+      if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k]);
+      if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k]);
     }
   }
 
@@ -173,14 +175,14 @@ class OcpQpIpm {
   void addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff, Rhs rhs,
                         Eigen::Matrix<double, M, 1>& g) const;
   void solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
-               std::array<VecU, N>& du, bool with_pi);
-  void stepStationarity(const Qp& qp);
+               std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi);
+  double newtonResidual(const Qp& qp, Solution& sol, bool first);
+  void refine(const Qp& qp, Solution& sol);
   // f(i, dt_lb, dlam_lb, dt_ub, dlam_ub) for each bounded component of the
-  // block, for the combined step; s is its step stationarity (see below).
+  // block, for the combined step; absent sides get zeros.
   template <int M, class F>
   void forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
-                            const Eigen::Matrix<double, M, 1>& dz_aff, const Eigen::Matrix<double, M, 1>& s,
-                            F&& f) const;
+                            const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const;
   double maxStep(const Qp& qp, Solution& sol, Rhs rhs);
   double affineComplementarity(const Qp& qp, Solution& sol, double alpha);
   void takeStep(const Qp& qp, Solution& sol, double alpha);
@@ -232,6 +234,10 @@ class OcpQpIpm {
   std::array<VecU, N> du_, du_aff_;
   std::array<VecX, N> dpi_;
   VecX p0_;
+  // Correction of the step in iterative refinement.
+  std::array<VecX, N + 1> ddx_;
+  std::array<VecU, N> ddu_;
+  std::array<VecX, N> ddpi_;
   // Bound slacks (the multipliers live in the Solution).
   std::array<VecX, N + 1> t_lbx_, t_ubx_;
   std::array<VecU, N> t_lbu_, t_ubu_;
@@ -309,7 +315,7 @@ void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
   // consistent (rd = 0); an interval narrower than that starts at its middle
   // with inconsistent slacks, which the infeasible-start method corrects.
   const double s = options_.init_slack, mu0 = options_.mu0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&, const auto&) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       const double lb = b.lb(i), ub = b.ub(i);
       const bool hl = lb > -kInf, hu = ub < kInf;
@@ -371,7 +377,7 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
   double rd_max = 0.0, comp = 0.0, comp_max = 0.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&, const auto&) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     forEachSide(b, [&](int, double, double rd, double& t, double& lam) {
       rd_max = std::max(rd_max, std::abs(rd));
       comp += t * lam;
@@ -403,7 +409,12 @@ bool OcpQpIpm<NX_, NU_, N_>::factorize(const Qp& qp, Solution& sol) {
     L = qp.R[k];
     L.noalias() += qp.B[k].transpose() * PB;
     if (has_ub_[k]) L.diagonal() += barrier(uBlock(qp, sol, k));
-    if (!choleskyInPlace(L)) return false;
+    if (!choleskyInPlace(L)) {
+#ifdef NMPC_IPM_TRACE
+      std::printf("  chol fail stage %d\n", k);
+#endif
+      return false;
+    }
     if (k == 0 && qp.x0_fixed) break;  // x_0 is data: no P_0, Y_0 needed
 
     MatUX& Y = Y_[k];
@@ -439,24 +450,25 @@ void OcpQpIpm<NX_, NU_, N_>::addBoundGradient(const Block<M>& b, const Eigen::Ma
 
 template <int NX_, int NU_, int N_>
 void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
-                                     std::array<VecU, N>& du, bool with_pi) {
+                                     std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi) {
   // Backward sweep: cost-to-go gradient p_k, and v_k = L_k^{-1} (gu_k + B_k' w)
   // stored in du[k], with w = P_{k+1} rb_k + p_{k+1}.
-  VecX& pN = dpi_[N - 1];
+  const bool bounds = rhs != Rhs::kResidual;
+  VecX& pN = dpi[N - 1];
   pN = rgx_[N];
-  if (has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
+  if (bounds && has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
   for (int k = N - 1; k >= 0; --k) {
-    VecX w = dpi_[k];
+    VecX w = dpi[k];
     w.noalias() += P_[k + 1] * rb_[k];
     VecU& v = du[k];
     v = rgu_[k];
-    if (has_ub_[k]) addBoundGradient(uBlock(qp, sol, k), du_aff_[k], rhs, v);
+    if (bounds && has_ub_[k]) addBoundGradient(uBlock(qp, sol, k), du_aff_[k], rhs, v);
     v.noalias() += qp.B[k].transpose() * w;
     L_[k].template triangularView<Eigen::Lower>().solveInPlace(v);
     if (k == 0 && qp.x0_fixed) break;
-    VecX& p = k > 0 ? dpi_[k - 1] : p0_;
+    VecX& p = k > 0 ? dpi[k - 1] : p0_;
     p = rgx_[k];
-    if (has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
+    if (bounds && has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
     p.noalias() += qp.A[k].transpose() * w;
     p.noalias() -= Y_[k].transpose() * v;
   }
@@ -477,63 +489,94 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
     dx[k + 1] = rb_[k];
     if (x_free) dx[k + 1].noalias() += qp.A[k] * dx[k];
     dx[k + 1].noalias() += qp.B[k] * du[k];
-    if (with_pi) dpi_[k].noalias() += P_[k + 1] * dx[k + 1];
+    if (with_pi) dpi[k].noalias() += P_[k + 1] * dx[k + 1];
   }
 }
 
 template <int NX_, int NU_, int N_>
-void OcpQpIpm<NX_, NU_, N_>::stepStationarity(const Qp& qp) {
-  // rg += H dz + (dynamics)' dpi on the bounded blocks, i.e. the stationarity
-  // residual the bound multipliers' step must cancel.
+double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol, bool first) {
+  // Residual of the condensed Newton system at (dz, dpi) = (ddx_, ddu_, ddpi_)
+  // if !first, else (dx_, du_, dpi_), accumulated in place into rgx_, rgu_,
+  // rb_: first, they still hold the right-hand side (plus the corrector's
+  // bound terms); later, the previous residual that the correction solved for.
+  const auto& dx = first ? dx_ : ddx_;
+  const auto& du = first ? du_ : ddu_;
+  const auto& dpi = first ? dpi_ : ddpi_;
+  auto barrier = [](const auto& b) { return b.lam_lb.cwiseQuotient(b.t_lb) + b.lam_ub.cwiseQuotient(b.t_ub); };
+  double e = 0.0;
   for (int k = 0; k <= N; ++k) {
-    if (has_xb_[k]) {
-      VecX& s = rgx_[k];
-      s.noalias() += qp.Q[k] * dx_[k];
-      if (k < N) {
-        s.noalias() += qp.S[k].transpose() * du_[k];
-        s.noalias() += qp.A[k].transpose() * dpi_[k];
+    if (k > 0 || !qp.x0_fixed) {
+      VecX& g = rgx_[k];
+      if (has_xb_[k]) {
+        const auto b = xBlock(qp, sol, k);
+        if (first) addBoundGradient(b, dx_aff_[k], Rhs::kCorrector, g);
+        g += barrier(b).cwiseProduct(dx[k]);
       }
-      if (k > 0) s -= dpi_[k - 1];
+      g.noalias() += qp.Q[k] * dx[k];
+      if (k < N) {
+        g.noalias() += qp.S[k].transpose() * du[k];
+        g.noalias() += qp.A[k].transpose() * dpi[k];
+      }
+      if (k > 0) g -= dpi[k - 1];
+      e = std::max(e, g.cwiseAbs().maxCoeff());
     }
-    if (k < N && has_ub_[k]) {
-      VecU& s = rgu_[k];
-      s.noalias() += qp.R[k] * du_[k];
-      s.noalias() += qp.S[k] * dx_[k];
-      s.noalias() += qp.B[k].transpose() * dpi_[k];
+    if (k == N) break;
+    VecU& g = rgu_[k];
+    if (has_ub_[k]) {
+      const auto b = uBlock(qp, sol, k);
+      if (first) addBoundGradient(b, du_aff_[k], Rhs::kCorrector, g);
+      g += barrier(b).cwiseProduct(du[k]);
     }
+    g.noalias() += qp.R[k] * du[k];
+    g.noalias() += qp.S[k] * dx[k];
+    g.noalias() += qp.B[k].transpose() * dpi[k];
+    e = std::max(e, g.cwiseAbs().maxCoeff());
+    VecX& c = rb_[k];
+    c -= dx[k + 1];
+    c.noalias() += qp.A[k] * dx[k];
+    c.noalias() += qp.B[k] * du[k];
+    e = std::max(e, c.cwiseAbs().maxCoeff());
+  }
+  return e;
+}
+
+template <int NX_, int NU_, int N_>
+void OcpQpIpm<NX_, NU_, N_>::refine(const Qp& qp, Solution& sol) {
+  // Iterative refinement of the corrector step with the same factors. The
+  // barrier lam/t of active state bounds reaches 1e10 and more near the
+  // solution; the Riccati sweeps then lose about eps * lam/t * |dz| in dpi,
+  // which would stall stationarity long before the tolerance.
+  const double target = 0.1 * options_.tol * std::min(scale_stat_, scale_eq_);
+  for (int r = 0; r < options_.refinement_steps; ++r) {
+    const double e = newtonResidual(qp, sol, r == 0);
+    if (!(e > target)) return;
+    solveLq(qp, sol, Rhs::kResidual, ddx_, ddu_, ddpi_, true);
+    for (int k = 0; k < N; ++k) {
+      dx_[k] += ddx_[k];
+      du_[k] += ddu_[k];
+      dpi_[k] += ddpi_[k];
+    }
+    dx_[N] += ddx_[N];
   }
 }
 
 template <int NX_, int NU_, int N_>
 template <int M, class F>
 void OcpQpIpm<NX_, NU_, N_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
-                                                  const Eigen::Matrix<double, M, 1>& dz_aff,
-                                                  const Eigen::Matrix<double, M, 1>& s, F&& f) const {
+                                                  const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const {
   for (int i = 0; i < M; ++i) {
     const bool hl = b.lb(i) > -kInf, hu = b.ub(i) < kInf;
     if (!hl && !hu) continue;
-    double dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0, wl = 0.0, wu = 0.0;
+    double dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0;
     if (hl) {
       const double t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lb(i) - t;
       dtl = dz(i) + rd;
       dll = -(corrector(1.0, rd, t, lam, dz_aff(i)) + lam * dtl) / t;
-      wl = lam / t;
     }
     if (hu) {
       const double t = b.t_ub(i), lam = b.lam_ub(i), rd = b.ub(i) - b.z(i) - t;
       dtu = -dz(i) + rd;
       dlu = -(corrector(-1.0, rd, t, lam, dz_aff(i)) + lam * dtu) / t;
-      wu = lam / t;
-    }
-    // Both rows of the Newton system hold in exact arithmetic. On an active
-    // side (lam/t large) the complementarity row amplifies the rounding error
-    // of dz by lam/t, which would stall stationarity near 1e-9; take dlam from
-    // the stationarity row -dlam_lb + dlam_ub + s = 0 there instead, which
-    // moves the error into complementarity, scaled down by t.
-    if (wl >= wu && wl > 1.0) {
-      dll = s(i) + dlu;
-    } else if (wu > wl && wu > 1.0) {
-      dlu = dll - s(i);
     }
     f(i, dtl, dll, dtu, dlu);
   }
@@ -545,7 +588,7 @@ double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
   auto limit = [&alpha](double v, double dv) {
     if (dv < 0.0) alpha = std::min(alpha, -v / dv);
   };
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza, const auto& s) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
     if (rhs == Rhs::kAffine) {
       forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
         const double dt = sgn * dza(i) + rd;
@@ -553,7 +596,7 @@ double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
         limit(lam, -lam * (t + dt) / t);
       });
     } else {
-      forEachComponentStep(b, dz, dza, s, [&](int i, double dtl, double dll, double dtu, double dlu) {
+      forEachComponentStep(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
         limit(b.t_lb(i), dtl);
         limit(b.lam_lb(i), dll);
         limit(b.t_ub(i), dtu);
@@ -567,7 +610,7 @@ double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
 template <int NX_, int NU_, int N_>
 double OcpQpIpm<NX_, NU_, N_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
   double comp = 0.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza, const auto&) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza) {
     forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
       const double dt = sgn * dza(i) + rd;
       const double dlam = -lam * (t + dt) / t;
@@ -581,8 +624,8 @@ template <int NX_, int NU_, int N_>
 void OcpQpIpm<NX_, NU_, N_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
   // Slacks and multipliers first: their step depends on the old z. Absent
   // sides get a zero step, so they stay at t = 1, lam = 0.
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza, const auto& s) {
-    forEachComponentStep(b, dz, dza, s, [&](int i, double dtl, double dll, double dtu, double dlu) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
+    forEachComponentStep(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
       b.t_lb(i) += alpha * dtl;
       b.lam_lb(i) += alpha * dll;
       b.t_ub(i) += alpha * dtu;
@@ -601,7 +644,7 @@ template <int NX_, int NU_, int N_>
 void OcpQpIpm<NX_, NU_, N_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
   // With lb == ub only lam_lb - lam_ub is determined, and the iterates let
   // both grow; report the net value on one side.
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&, const auto&) {
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       if (b.lb(i) != b.ub(i)) continue;
       const double net = b.lam_lb(i) - b.lam_ub(i);
@@ -631,24 +674,31 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
       netEqualityMultipliers(qp, sol);
       return QpStatus::kMaxIterations;
     }
+#ifdef NMPC_IPM_TRACE
+    { double dmax = 0; forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) { forEachSide(b, [&](int, double, double, double& t, double& lam) { dmax = std::max(dmax, lam / t); }); });
+      std::printf("  it %d Dmax %.2e\n", it, dmax); }
+#endif
     if (!factorize(qp, sol)) return QpStatus::kNumericalError;
 
     if (num_bounds_ == 0) {
       // Plain equality-constrained QP: one Newton step is exact.
       sigma_mu_ = 0.0;
-      solveLq(qp, sol, Rhs::kAffine, dx_, du_, true);
+      solveLq(qp, sol, Rhs::kAffine, dx_, du_, dpi_, true);
       takeStep(qp, sol, 1.0);
       continue;
     }
     // Predictor: affine-scaling direction (no dpi needed).
-    solveLq(qp, sol, Rhs::kAffine, dx_aff_, du_aff_, false);
+    solveLq(qp, sol, Rhs::kAffine, dx_aff_, du_aff_, dpi_, false);
     const double alpha_aff = maxStep(qp, sol, Rhs::kAffine);
     const double mu_aff = affineComplementarity(qp, sol, alpha_aff);
     const double ratio = std::min(1.0, mu_aff / mu);
-    sigma_mu_ = ratio * ratio * ratio * mu;
+    // Never aim below a tenth of the tolerance: overshooting slacks only
+    // inflate lam/t (it reaches 1e16 otherwise), and with it the rounding of
+    // the Riccati recursion, without making the result any more accurate.
+    sigma_mu_ = std::max(ratio * ratio * ratio * mu, 0.1 * tol * scale_stat_);
     // Corrector: centred direction with the second-order term of the predictor.
-    solveLq(qp, sol, Rhs::kCorrector, dx_, du_, true);
-    stepStationarity(qp);  // rgx_, rgu_ are not needed as such any more
+    solveLq(qp, sol, Rhs::kCorrector, dx_, du_, dpi_, true);
+    refine(qp, sol);
     // Let the fraction to the boundary tend to 1 as mu -> 0 (superlinear tail).
     const double tau = std::max(options_.step_fraction, 1.0 - mu);
     const double alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));

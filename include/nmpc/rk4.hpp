@@ -13,6 +13,7 @@
 
 #include <Eigen/Core>
 
+#include <array>
 #include <utility>
 
 namespace nmpc {
@@ -80,8 +81,8 @@ class Rk4Integrator {
   template <bool kParams>
   void stage(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, const MatXX& Sx,
              const MatXU& Su, const MatXP& Sp, VecX& k, MatXX& Kx, MatXU& Ku, MatXP& Kp) {
-    Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), k.data(), fx_.data(),
-                             fu_.data(), fp_.data());
+    Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), c_.data(), k.data(),
+                             fx_.data(), fu_.data(), fp_.data());
     Kx.setZero();
     add_fx_times(Sx, Kx, std::make_index_sequence<Model::kFxNnz>{});
     Ku = fu_;
@@ -105,6 +106,8 @@ class Rk4Integrator {
   void run(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next, MatXX& A,
            MatXU& B, MatXP* P) {
     constexpr double h = kIntervalS / kSteps;
+    // u, p and od are held over the interval: their subexpressions once.
+    Model::interval_constants(u.data(), p.data(), od.data(), c_.data());
     VecX xi = x;
     A.setIdentity();
     B.setZero();
@@ -144,6 +147,7 @@ class Rk4Integrator {
     if constexpr (kParams && NP > 0) *P = Sp_;
   }
 
+  std::array<double, (Model::kNumIntervalConstants > 0 ? Model::kNumIntervalConstants : 1)> c_{};
   MatXX fx_;
   MatXU fu_;
   MatXP fp_;

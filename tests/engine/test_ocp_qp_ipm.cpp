@@ -339,21 +339,29 @@ void expectKkt(const D& dq, const S& s, double tol) {
   }
 }
 
-// Solves qp with the IPM, checks KKT, rebuilds the dense solution on the IPM's
-// active set and compares primal and dual values. Returns the active count.
+// Solves qp with the IPM at the default tolerance and checks KKT; then, at a
+// tighter tolerance, rebuilds the dense solution on the IPM's active set and
+// compares primal and dual values. (An IPM iterate is off the exact solution
+// by about its slack on each active bound, i.e. complementarity / lam, so
+// with weakly active bounds (lam ~ 1e-3) the default tol = 1e-10 on
+// complementarity guarantees ~1e-7 there, not 1e-8.) Returns the active count.
 template <int NX, int NU, int N>
 int checkAgainstDense(const OcpQp<NX, NU, N>& qp, const char* name, double tol = 1e-8) {
   auto ipm = std::make_unique<OcpQpIpm<NX, NU, N>>();
   auto sol = std::make_unique<OcpQpSolution<NX, NU, N>>();
-  const QpStatus st = ipm->solve(qp, *sol);
-  EXPECT_EQ(st, QpStatus::kSuccess) << name;
-  std::cout << "[ipm] " << name << ": " << ipm->iterations() << " iterations\n";
+  EXPECT_EQ(ipm->solve(qp, *sol), QpStatus::kSuccess) << name;
+  const int it_default = ipm->iterations();
+  const DenseQp<NX, NU, N> dq(qp);
+  expectKkt(dq, dq.stack(qp, *sol), tol);
+
+  ipm->options().tol = 1e-13;
+  EXPECT_EQ(ipm->solve(qp, *sol), QpStatus::kSuccess) << name;
+  std::cout << "[ipm] " << name << ": " << it_default << " iterations (tol 1e-10), " << ipm->iterations()
+            << " (tol 1e-13)\n";
   if (qp.x0_fixed) {
     EXPECT_EQ(sol->x[0], qp.x0);
     EXPECT_EQ(sol->lam_lbx[0].norm() + sol->lam_ubx[0].norm(), 0.0);
   }
-
-  const DenseQp<NX, NU, N> dq(qp);
   const auto s = dq.stack(qp, *sol);
   expectKkt(dq, s, tol);
 
@@ -395,8 +403,8 @@ void randomBoundedCase(unsigned seed, bool x0_fixed, int n_state_bounded, bool m
 
 TEST(OcpQpIpm, RandomBoundedSmall) {
   for (unsigned seed : {1u, 2u, 3u}) {
-    randomBoundedCase<3, 2, 5>(seed, true, 0, false, 2);
-    randomBoundedCase<3, 2, 5>(seed, false, 1, false, 2);
+    randomBoundedCase<3, 2, 5>(seed, true, 0, false, 1);
+    randomBoundedCase<3, 2, 5>(seed, false, 1, false, 1);
   }
 }
 
