@@ -124,11 +124,11 @@ class OcpQpActiveSetRiccati {
         R(i, i) = 1.0;
         r(i) = -c;
       }
-      PB_.noalias() = P_[k + 1] * B;
-      G_ = R;
-      G_.noalias() += B.transpose() * PB_;
-      H_ = S;
-      H_.noalias() += PB_.transpose() * qp.A[k];
+      // lazyProduct throughout: Eigen would send these small fixed sizes through
+      // its general (GEMM) kernel.
+      PB_ = P_[k + 1].lazyProduct(B);
+      G_ = R + B.transpose().lazyProduct(PB_);
+      H_ = S + PB_.transpose().lazyProduct(qp.A[k]);
       w_ = P_[k + 1] * b + p_[k + 1];
       g_ = r;
       g_.noalias() += B.transpose() * w_;
@@ -136,10 +136,8 @@ class OcpQpActiveSetRiccati {
       if (llt_.info() != Eigen::Success) return false;
       K_[k] = -llt_.solve(H_);
       kff_[k] = -llt_.solve(g_);
-      PA_.noalias() = P_[k + 1] * qp.A[k];
-      P_[k] = qp.Q[k];
-      P_[k].noalias() += qp.A[k].transpose() * PA_;
-      P_[k].noalias() += H_.transpose() * K_[k];
+      PA_ = P_[k + 1].lazyProduct(qp.A[k]);
+      P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA_) + H_.transpose().lazyProduct(K_[k]);
       P_[k] = 0.5 * (P_[k] + P_[k].transpose()).eval();
       p_[k] = q;
       p_[k].noalias() += qp.A[k].transpose() * w_;

@@ -134,6 +134,12 @@ class OcpQpIpm {
     Vec& t_ub;
     Vec& lam_lb;
     Vec& lam_ub;
+    double delta;
+    // The bounds the barrier uses: an interval narrower than 2 delta (lb == ub
+    // in particular) is widened to that about its middle, so that it has an
+    // interior; delta is a tenth of the bound tolerance.
+    double lo(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) - delta : lb(i); }
+    double hi(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) + delta : ub(i); }
   };
 
   // Which mu-target the condensed right-hand side uses.
@@ -141,10 +147,10 @@ class OcpQpIpm {
   enum class Rhs { kAffine, kCorrector, kResidual };
 
   Block<NX> xBlock(const Qp& qp, Solution& sol, int k) {
-    return {qp.lbx[k], qp.ubx[k], sol.x[k], t_lbx_[k], t_ubx_[k], sol.lam_lbx[k], sol.lam_ubx[k]};
+    return {qp.lbx[k], qp.ubx[k], sol.x[k], t_lbx_[k], t_ubx_[k], sol.lam_lbx[k], sol.lam_ubx[k], delta_};
   }
   Block<NU> uBlock(const Qp& qp, Solution& sol, int k) {
-    return {qp.lbu[k], qp.ubu[k], sol.u[k], t_lbu_[k], t_ubu_[k], sol.lam_lbu[k], sol.lam_ubu[k]};
+    return {qp.lbu[k], qp.ubu[k], sol.u[k], t_lbu_[k], t_ubu_[k], sol.lam_lbu[k], sol.lam_ubu[k], delta_};
   }
 
   // f(i, sgn, rd, t, lam) for every present side of the block: sgn = +1 for a
@@ -153,8 +159,8 @@ class OcpQpIpm {
   template <int M, class F>
   static void forEachSide(const Block<M>& b, F&& f) {
     for (int i = 0; i < M; ++i) {
-      if (b.lb(i) > -kInf) f(i, 1.0, b.z(i) - b.lb(i) - b.t_lb(i), b.t_lb(i), b.lam_lb(i));
-      if (b.ub(i) < kInf) f(i, -1.0, b.ub(i) - b.z(i) - b.t_ub(i), b.t_ub(i), b.lam_ub(i));
+      if (b.lb(i) > -kInf) f(i, 1.0, b.z(i) - b.lo(i) - b.t_lb(i), b.t_lb(i), b.lam_lb(i));
+      if (b.ub(i) < kInf) f(i, -1.0, b.hi(i) - b.z(i) - b.t_ub(i), b.t_ub(i), b.lam_ub(i));
     }
   }
 
@@ -247,6 +253,7 @@ class OcpQpIpm {
   double mu_ = 0.0;  // mean complementarity
   double sigma_mu_ = 0.0;
   double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
+  double delta_ = 0.0;  // see Block::lo()
 };
 
 // Same solver, named by its QP type.
@@ -292,6 +299,7 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::checkData(const Qp& qp) {
   scale_stat_ = stat;
   scale_eq_ = eq;
   scale_bnd_ = bnd;
+  delta_ = 0.1 * options_.tol * bnd;
   return QpStatus::kSuccess;
 }
 
@@ -317,7 +325,7 @@ void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
   const double s = options_.init_slack, mu0 = options_.mu0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
-      const double lb = b.lb(i), ub = b.ub(i);
+      const double lb = b.lo(i), ub = b.hi(i);
       const bool hl = lb > -kInf, hu = ub < kInf;
       double& z = b.z(i);
       if (hl && hu) {
@@ -569,12 +577,12 @@ void OcpQpIpm<NX_, NU_, N_>::forEachComponentStep(const Block<M>& b, const Eigen
     if (!hl && !hu) continue;
     double dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0;
     if (hl) {
-      const double t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lb(i) - t;
+      const double t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lo(i) - t;
       dtl = dz(i) + rd;
       dll = -(corrector(1.0, rd, t, lam, dz_aff(i)) + lam * dtl) / t;
     }
     if (hu) {
-      const double t = b.t_ub(i), lam = b.lam_ub(i), rd = b.ub(i) - b.z(i) - t;
+      const double t = b.t_ub(i), lam = b.lam_ub(i), rd = b.hi(i) - b.z(i) - t;
       dtu = -dz(i) + rd;
       dlu = -(corrector(-1.0, rd, t, lam, dz_aff(i)) + lam * dtu) / t;
     }
@@ -642,11 +650,11 @@ void OcpQpIpm<NX_, NU_, N_>::takeStep(const Qp& qp, Solution& sol, double alpha)
 
 template <int NX_, int NU_, int N_>
 void OcpQpIpm<NX_, NU_, N_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
-  // With lb == ub only lam_lb - lam_ub is determined, and the iterates let
-  // both grow; report the net value on one side.
+  // On a (widened) interval narrower than 2 delta, lb == ub in particular,
+  // only lam_lb - lam_ub is determined; report the net value on one side.
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
-      if (b.lb(i) != b.ub(i)) continue;
+      if (!(b.ub(i) - b.lb(i) < 2.0 * b.delta)) continue;
       const double net = b.lam_lb(i) - b.lam_ub(i);
       b.lam_lb(i) = std::max(net, 0.0);
       b.lam_ub(i) = std::max(-net, 0.0);

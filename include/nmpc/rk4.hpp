@@ -97,9 +97,14 @@ class Rk4Integrator {
   // compile time (f_x of these models is 40-60 % zeros).
   template <class MatS, class MatOut, std::size_t... I>
   void add_fx_times(const MatS& S, MatOut& out, std::index_sequence<I...>) const {
-    ((out.row(Model::kFxRows[I]).noalias() +=
-      fx_(Model::kFxRows[I], Model::kFxCols[I]) * S.row(Model::kFxCols[I])),
-     ...);
+    (add_scaled_row<Model::kFxRows[I], Model::kFxCols[I]>(S, out), ...);
+  }
+  // out.row(R) += f_x(R, C) * S.row(C), as scalar code (rows of column-major
+  // matrices are strided; Eigen's row expressions would not be inlined).
+  template <int R, int C, class MatS, class MatOut>
+  void add_scaled_row(const MatS& S, MatOut& out) const {
+    const double a = fx_(R, C);
+    for (int j = 0; j < MatS::ColsAtCompileTime; ++j) out(R, j) += a * S(C, j);
   }
 
   template <bool kParams>

@@ -189,9 +189,11 @@ class RtiSolver {
       objective_ += 0.5 * residual_.dot(W_.cwiseProduct(residual_));
       WJx_ = W_.asDiagonal() * Jx_;
       WJu_ = W_.asDiagonal() * Ju_;
-      qp_.Q[k].noalias() = Jx_.transpose() * WJx_;
-      qp_.S[k].noalias() = Ju_.transpose() * WJx_;
-      qp_.R[k].noalias() = Ju_.transpose() * WJu_;
+      // Gauss-Newton blocks. lazyProduct: Eigen would route these small fixed
+      // sizes through its general (GEMM) kernel.
+      qp_.Q[k] = Jx_.transpose().lazyProduct(WJx_);
+      qp_.S[k] = Ju_.transpose().lazyProduct(WJx_);
+      qp_.R[k] = Ju_.transpose().lazyProduct(WJu_);
       qp_.q[k].noalias() = WJx_.transpose() * residual_;
       qp_.r[k].noalias() = WJu_.transpose() * residual_;
       qp_.lbu[k] = lbu_ - U_[k];
@@ -203,7 +205,7 @@ class RtiSolver {
     residualN_ = yN_ - yrefN_;
     objective_ += 0.5 * residualN_.dot(WN_.cwiseProduct(residualN_));
     WJNx_ = WN_.asDiagonal() * JNx_;
-    qp_.Q[N].noalias() = JNx_.transpose() * WJNx_;
+    qp_.Q[N] = JNx_.transpose().lazyProduct(WJNx_);
     qp_.q[N].noalias() = WJNx_.transpose() * residualN_;
     qp_.lbx[N] = lbx_ - X_[N];
     qp_.ubx[N] = ubx_ - X_[N];
