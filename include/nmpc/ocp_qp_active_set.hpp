@@ -18,7 +18,6 @@
 // (ocp_qp_ipm.hpp).
 #pragma once
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include <array>
@@ -26,6 +25,7 @@
 
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
+#include "nmpc/small_cholesky.hpp"
 
 namespace nmpc {
 
@@ -132,10 +132,11 @@ class OcpQpActiveSetRiccati {
       w_ = P_[k + 1] * b + p_[k + 1];
       g_ = r;
       g_.noalias() += B.transpose() * w_;
-      llt_.compute(G_);
-      if (llt_.info() != Eigen::Success) return false;
-      K_[k] = -llt_.solve(H_);
-      kff_[k] = -llt_.solve(g_);
+      if (!cholesky_in_place(G_)) return false;
+      K_[k] = -H_;
+      cholesky_solve_in_place(G_, K_[k]);
+      kff_[k] = -g_;
+      cholesky_solve_in_place(G_, kff_[k]);
       PA_ = P_[k + 1].lazyProduct(qp.A[k]);
       P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA_) + H_.transpose().lazyProduct(K_[k]);
       P_[k] = 0.5 * (P_[k] + P_[k].transpose()).eval();
@@ -150,9 +151,10 @@ class OcpQpActiveSetRiccati {
     if (qp.x0_fixed) {
       sol.x[0] = qp.x0;
     } else {
-      Eigen::LLT<MatXX> llt0(P_[0]);
-      if (llt0.info() != Eigen::Success) return false;
-      sol.x[0] = -llt0.solve(p_[0]);
+      MatXX L = P_[0];
+      if (!cholesky_in_place(L)) return false;
+      sol.x[0] = -p_[0];
+      cholesky_solve_in_place(L, sol.x[0]);
     }
     for (int k = 0; k < N; ++k) {
       sol.u[k].noalias() = K_[k] * sol.x[k];
@@ -217,7 +219,6 @@ class OcpQpActiveSetRiccati {
   MatUX H_;
   VecX w_;
   VecU g_;
-  Eigen::LLT<MatUU> llt_;
   bool prepared_ = false;
   Path path_ = Path::kNone;
   int iterations_ = 0;
