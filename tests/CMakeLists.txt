@@ -17,3 +17,4 @@ target_include_directories(nmpc_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 add_subdirectory(codegen)
 add_subdirectory(engine)
 add_subdirectory(sim)
+add_subdirectory(src)

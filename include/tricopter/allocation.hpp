@@ -1,0 +1,24 @@
+// Control allocation of the cascade (spec eq. 19) and the combination of the
+// two levels' rotor commands (spec section 3).
+//
+// The H-NMPC commands a collective thrust share Fz* [N]; the allocation turns
+// it into rotor speeds with the estimated thrust coefficient and the current
+// tilt, so that each rotor carries a third of it along z_B:
+//   Omega*_1 = Omega*_2 = sqrt(Fz* / (3 K_F)),  Omega*_3 = sqrt(Fz* / (3 K_F cos mu)).
+// The L-NMPC adds its own share Omega+; thrusts add, so
+//   Omega_i = sqrt(Omega*_i^2 + Omega+_i^2).
+#pragma once
+
+#include <array>
+
+namespace tricopter {
+
+using RotorSpeeds = std::array<double, 3>;  // [rad/s], rotors 1 (right), 2 (left), 3 (back)
+
+// Preconditions: KF_N_s2 > 0, |tilt_rad| < pi/2. A negative thrust is treated as 0.
+RotorSpeeds allocate_thrust(double thrust_N, double KF_N_s2, double tilt_rad);
+
+// Rotor speeds whose thrusts are the sums of the two shares' thrusts.
+RotorSpeeds combine_shares(const RotorSpeeds& high_rad_s, const RotorSpeeds& low_rad_s);
+
+}  // namespace tricopter

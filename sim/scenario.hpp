@@ -1,0 +1,46 @@
+// A simulation scenario (config/square.yaml): time line of position set-points,
+// the in-flight variation of K_F and K_tau, noise levels and seed, solver rates
+// and plant tolerances. SI units.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace nmpc::sim {
+
+struct Waypoint {
+  double t_s = 0.0;                       // active from this time on
+  std::array<double, 3> position_m{};    // F_E, z up
+};
+
+struct Scenario {
+  std::string name;
+  std::string model_file;  // tricopter.yaml beside the scenario
+  double duration_s = 60.0;
+  double sample_s = 0.01;
+  std::vector<Waypoint> waypoints;  // sorted by time, first at t = 0
+  double nominal_until_s = 10.0;
+  double variation_period_s = 20.0;
+  double variation_amplitude = 0.2;
+  int nmhe_rate_hz = 100, h_nmpc_rate_hz = 100, l_nmpc_rate_hz = 100;
+  std::uint64_t seed = 0;
+  // Measurement noise: position, velocity, attitude, rates, rotor speeds, tilt.
+  double sigma_position_m = 0.03, sigma_velocity_m_s = 0.045, sigma_attitude_rad = 0.022;
+  double sigma_rate_rad_s = 0.224, sigma_rotor_speed_rad_s = 0.003, sigma_tilt_rad = 0.002;
+  // Process noise: body force and moment disturbances.
+  double sigma_force_N = 0.0, sigma_moment_N_m = 0.0;
+  double plant_rtol = 1e-8, plant_atol = 1e-8;
+
+  // Position set-point at time t.
+  std::array<double, 3> setpoint(double t_s) const;
+  // K(t) / K_nominal: 1 until nominal_until_s, then 1 +- amplitude, + first.
+  double parameter_factor(double t_s) const;
+};
+
+// Reads and validates a scenario file; throws std::runtime_error with
+// "FILE:LINE: message" on malformed input.
+Scenario load_scenario(const std::string& path);
+
+}  // namespace nmpc::sim
