@@ -47,5 +47,6 @@ add_subdirectory(firmware)
 if(NMPC_BUILD_HOST_TOOLS)
   # find_package(tricopter_nmpc) for users of the installed solvers.
   install(EXPORT nmpc-targets NAMESPACE nmpc:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tricopter_nmpc
-          FILE tricopter_nmpcConfig.cmake)
+          FILE tricopter_nmpcTargets.cmake)
+  install(FILES cmake/tricopter_nmpcConfig.cmake DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tricopter_nmpc)
 endif()

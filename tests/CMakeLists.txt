@@ -18,3 +18,7 @@ add_subdirectory(codegen)
 add_subdirectory(engine)
 add_subdirectory(sim)
 add_subdirectory(src)
+
+# cmake --install, then a separate C project links the installed H-NMPC solver.
+add_test(NAME InstallAndLink
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${CMAKE_BINARY_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/install)
