@@ -39,3 +39,19 @@ target_include_directories(nmpc_ipopt_reference INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/..>)
 target_compile_features(nmpc_ipopt_reference INTERFACE cxx_std_17)
 target_link_libraries(nmpc_ipopt_reference INTERFACE nmpc_engine PkgConfig::IPOPT)
+
+# The scenario runner (library, so that the acceptance test runs it in-process)
+# and tricopter-sim.
+find_package(CLI11 REQUIRED)
+add_library(tricopter_scenario STATIC scenario.cpp scenario_runner.cpp)
+target_link_libraries(tricopter_scenario PUBLIC tricopter_plant tricopter_flight_loop PRIVATE yaml-cpp)
+add_executable(tricopter-sim tricopter_sim.cpp)
+target_link_libraries(tricopter-sim PRIVATE tricopter_scenario CLI11::CLI11)
+target_compile_definitions(tricopter-sim PRIVATE
+  NMPC_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot_results.py")
+
+# nmpc_ipopt_mhe_reference: header-only Ipopt solver of the moving-horizon-estimation NLP
+# (sim/ipopt_mhe_reference.hpp, built on ipopt_reference.hpp), the reference nmpc::MheSolver
+# is checked against.
+add_library(nmpc_ipopt_mhe_reference INTERFACE)
+target_link_libraries(nmpc_ipopt_mhe_reference INTERFACE nmpc_ipopt_reference)

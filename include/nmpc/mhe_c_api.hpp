@@ -1,0 +1,106 @@
+// The C API of a generated moving horizon estimator, written once: a generated
+// <name>_estimator.cpp holds one MheCApi<MheSolver<Model>> in static storage and
+// forwards its extern "C" functions to it (as rti_c_api.hpp does for the
+// controllers). Arrays are plain double pointers in the Model's order; every
+// function that can fail returns an nmpc::SolverStatus as int.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <cstdint>
+
+#include "nmpc/clock.hpp"
+#include "nmpc/mhe.hpp"
+#include "nmpc/status.hpp"
+
+namespace nmpc {
+
+template <class Solver>
+class MheCApi {
+ public:
+  static constexpr int NX = Solver::NX, NU = Solver::NU, NY = Solver::NY, NYN = Solver::NYN;
+  static constexpr int N = Solver::N, NPAR = Solver::NPAR;
+
+  int init() {
+    solver_.reset();
+    preparation_us_ = feedback_us_ = 0.0;
+    return ok();
+  }
+
+  // z: NY values, SI, the Model's output order (see MheSolver).
+  int push_measurement(const double* z) {
+    if (z == nullptr) return invalid();
+    return code(solver_.push_measurement(Eigen::Map<const typename Solver::VecY>(z)));
+  }
+  int set_measurement_bounds(const double* lb, const double* ub) {
+    if (lb == nullptr || ub == nullptr) return invalid();
+    return code(solver_.set_measurement_bounds(Eigen::Map<const typename Solver::VecY>(lb),
+                                               Eigen::Map<const typename Solver::VecY>(ub)));
+  }
+  // Solver units, NX values each.
+  int set_state_bounds(const double* lb, const double* ub) {
+    if (lb == nullptr || ub == nullptr) return invalid();
+    return code(solver_.set_state_bounds(Eigen::Map<const typename Solver::VecX>(lb),
+                                         Eigen::Map<const typename Solver::VecX>(ub)));
+  }
+  int set_arrival_prior(const double* xbar) {
+    if (xbar == nullptr) return invalid();
+    return code(solver_.set_arrival_prior(Eigen::Map<const typename Solver::VecX>(xbar)));
+  }
+  // 0: fixed weights (default), 1: filter update (MheArrival).
+  int set_arrival_update(int mode) {
+    if (mode != 0 && mode != 1) return invalid();
+    solver_.set_arrival_update(mode == 0 ? MheArrival::kFixedWeights : MheArrival::kFilter);
+    return ok();
+  }
+
+  int preparation() {
+    const std::uint64_t t0 = now_ns();
+    const SolverStatus s = solver_.preparation();
+    preparation_us_ = 1e-3 * static_cast<double>(now_ns() - t0);
+    return code(s);
+  }
+  // x_si (NX values, may be null): the newest state estimate in SI units.
+  int feedback(double* x_si) {
+    const std::uint64_t t0 = now_ns();
+    const SolverStatus s = solver_.feedback();
+    feedback_us_ = 1e-3 * static_cast<double>(now_ns() - t0);
+    if (x_si != nullptr && usable(s)) Eigen::Map<typename Solver::VecX>{x_si} = solver_.state_si();
+    return code(s);
+  }
+
+  // Node in [0, window_intervals()], solver units.
+  int get_state(int node, double* x) const {
+    if (x == nullptr || node < 0 || node > solver_.window_intervals()) return invalid();
+    Eigen::Map<typename Solver::VecX>{x} = solver_.x(node);
+    return ok();
+  }
+  int get_state_si(double* x) const {
+    if (x == nullptr) return invalid();
+    Eigen::Map<typename Solver::VecX>{x} = solver_.state_si();
+    return ok();
+  }
+  int get_parameters_si(double* p) const {
+    if (p == nullptr) return invalid();
+    Eigen::Map<typename Solver::VecPar>{p} = solver_.parameters_si();
+    return ok();
+  }
+  int window_intervals() const { return solver_.window_intervals(); }
+  int status() const { return code(solver_.status()); }
+  int qp_iterations() const { return solver_.qp_iterations(); }
+  double preparation_us() const { return preparation_us_; }
+  double feedback_us() const { return feedback_us_; }
+
+  Solver& solver() { return solver_; }
+
+ private:
+  static int code(SolverStatus s) { return static_cast<int>(s); }
+  static int ok() { return code(SolverStatus::kSuccess); }
+  static int invalid() { return code(SolverStatus::kInvalidInput); }
+
+  Solver solver_;
+  double preparation_us_ = 0.0;
+  double feedback_us_ = 0.0;
+};
+
+}  // namespace nmpc

@@ -1,0 +1,252 @@
+#include "sim/scenario_runner.hpp"
+
+#include "sim/plant.hpp"
+#include "sim/tricopter_dynamics.hpp"
+#include "tricopter/flight_loop.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+namespace nmpc::sim {
+namespace {
+
+TimingStats timing(std::vector<double> v) {
+  if (v.empty()) return {};
+  std::sort(v.begin(), v.end());
+  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))]; };
+  return {at(0.5), at(0.99), v.back()};
+}
+
+// One log row as text: every column but the *_us ones is deterministic.
+class Log {
+ public:
+  void header(std::ostream& out) const {
+    static const char* state[] = {"x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r"};
+    out << "t";
+    for (const char* s : state) out << "," << s;
+    for (const char* s : state) out << "," << s << "_est";
+    out << ",x_ref,y_ref,z_ref,phi_cmd,theta_cmd,psi_cmd,Fz_cmd,Om1_hi,Om2_hi,Om3_hi,Om1_lo,Om2_lo,Om3_lo,mu_lo"
+           ",Om1,Om2,Om3,mu,KF_true,KF_est,Ktau_true,Ktau_est,estimator_running"
+           ",nmhe_status,h_nmpc_status,l_nmpc_status,nmhe_qp_it,h_nmpc_qp_it,l_nmpc_qp_it"
+           ",nmhe_us,h_nmpc_us,l_nmpc_us,loop_us\n";
+  }
+};
+
+std::string g(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.10g", v);
+  return buf;
+}
+
+std::string json_timing(const TimingStats& t) {
+  std::ostringstream o;
+  o << "{\"median\": " << g(t.median) << ", \"p99\": " << g(t.p99) << ", \"max\": " << g(t.max) << "}";
+  return o.str();
+}
+
+std::string json_bounds(const std::array<std::array<double, 2>, 4>& b) {
+  std::ostringstream o;
+  o << "[";
+  for (int i = 0; i < 4; ++i) {
+    o << (i ? ", " : "") << "[";
+    for (int j = 0; j < 2; ++j) o << (j ? ", " : "") << (std::isfinite(b[i][j]) ? g(b[i][j]) : "null");
+    o << "]";
+  }
+  return o.str() + "]";
+}
+
+template <class Model>
+std::array<std::array<double, 2>, 4> control_bounds() {
+  std::array<std::array<double, 2>, 4> b{};
+  for (int i = 0; i < 4; ++i) b[i] = {Model::kControlMin[i], Model::kControlMax[i]};
+  return b;
+}
+
+void write_summary(const std::string& path, const Scenario& s, const RunSummary& r) {
+  std::ofstream out(path);
+  out << "{\n"
+      << "  \"scenario\": \"" << s.name << "\",\n"
+      << "  \"samples\": " << r.samples << ",\n"
+      << "  \"liftoff_time_s\": " << g(r.liftoff_time_s) << ",\n"
+      << "  \"rmse_position_m\": {\"x\": " << g(r.rmse_position_m[0]) << ", \"y\": " << g(r.rmse_position_m[1])
+      << ", \"z\": " << g(r.rmse_position_m[2]) << "},\n"
+      << "  \"rmse_attitude_deg\": {\"phi\": " << g(r.rmse_attitude_deg[0]) << ", \"theta\": "
+      << g(r.rmse_attitude_deg[1]) << ", \"psi\": " << g(r.rmse_attitude_deg[2]) << "},\n"
+      << "  \"param_error_after_settle\": {\"K_F\": " << g(r.KF_error_after_settle) << ", \"K_tau\": "
+      << g(r.Ktau_error_after_settle) << "},\n"
+      << "  \"bound_violations\": " << r.bound_violations << ",\n"
+      << "  \"solver_failures\": " << r.solver_failures << ",\n"
+      << "  \"qp_max_iterations\": " << r.qp_max_iterations << ",\n"
+      << "  \"timing_us\": {\"nmhe\": " << json_timing(r.nmhe_us) << ", \"h_nmpc\": " << json_timing(r.h_nmpc_us)
+      << ", \"l_nmpc\": " << json_timing(r.l_nmpc_us) << ", \"loop\": " << json_timing(r.loop_us) << "},\n"
+      << "  \"paper\": {\"rmse_position_m\": {\"x\": 0.3494, \"y\": 0.3071, \"z\": 0.2848}, "
+         "\"rmse_attitude_deg\": {\"phi\": 3.92, \"theta\": 5.74, \"psi\": 2.32}},\n"
+      << "  \"bounds\": {\"h_nmpc_controls\": " << json_bounds(control_bounds<nmpc_generated::h_nmpc::Model>())
+      << ", \"l_nmpc_controls\": " << json_bounds(control_bounds<nmpc_generated::l_nmpc::Model>()) << "}\n"
+      << "}\n";
+  if (!out) throw std::runtime_error("cannot write " + path);
+}
+
+template <class Model>
+bool controls_within_bounds(const double* u) {
+  for (int i = 0; i < Model::kNu; ++i) {
+    const double tol = 1e-6 * std::max(1.0, std::fabs(u[i]));
+    if (u[i] < Model::kControlMin[i] - tol || u[i] > Model::kControlMax[i] + tol) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
+  const TricopterParams params = load_tricopter_params(s.model_file);
+  PlantOptions plant_options;
+  plant_options.rtol = s.plant_rtol;
+  plant_options.atol = s.plant_atol;
+  Plant plant(params, plant_options);
+  if (plant.reset(State{}) != PlantStatus::kOk) throw std::runtime_error("plant reset failed: " + plant.last_error());
+
+  tricopter::FlightLoopSettings settings;
+  const int sample_hz = static_cast<int>(std::lround(1.0 / s.sample_s));
+  settings.nmhe_every = sample_hz / s.nmhe_rate_hz;
+  settings.h_nmpc_every = sample_hz / s.h_nmpc_rate_hz;
+  settings.l_nmpc_every = sample_hz / s.l_nmpc_rate_hz;
+  settings.rotor_speed_max_rad_s = params.limits.rotor_speed_max;
+  settings.tilt_max_rad = params.limits.tilt_max;
+  auto loop = std::make_unique<tricopter::FlightLoop>(settings);  // ~1 MB of solvers: not on the stack
+
+  GaussianNoise measurement_noise(s.seed), process_noise(s.seed ^ 0x9e3779b97f4a7c15ULL);
+  const std::array<double, 16> sigma = {
+      s.sigma_position_m,    s.sigma_position_m,    s.sigma_position_m,    s.sigma_velocity_m_s,
+      s.sigma_velocity_m_s,  s.sigma_velocity_m_s,  s.sigma_attitude_rad,  s.sigma_attitude_rad,
+      s.sigma_attitude_rad,  s.sigma_rate_rad_s,    s.sigma_rate_rad_s,    s.sigma_rate_rad_s,
+      s.sigma_rotor_speed_rad_s, s.sigma_rotor_speed_rad_s, s.sigma_rotor_speed_rad_s, s.sigma_tilt_rad};
+
+  std::unique_ptr<std::ofstream> log;
+  if (!options.out_dir.empty()) {
+    std::filesystem::create_directories(options.out_dir);
+    log = std::make_unique<std::ofstream>(std::filesystem::path(options.out_dir) / "log.csv");
+    Log().header(*log);
+  }
+
+  RunSummary r;
+  const int steps = static_cast<int>(std::lround(s.duration_s / s.sample_s));
+  std::vector<double> t_nmhe, t_high, t_low, t_loop;
+  t_nmhe.reserve(steps);
+  t_high.reserve(steps);
+  t_low.reserve(steps);
+  t_loop.reserve(steps);
+  std::array<double, 3> sq_pos{}, sq_att{};
+  int airborne_samples = 0;
+  Input applied{};
+  for (int k = 0; k <= steps; ++k) {
+    const double t = k * s.sample_s;
+    const double factor = s.parameter_factor(t);
+    const double KF = params.KF0 * factor, Ktau = params.Ktau0 * factor;
+    const std::array<double, 3> ref = s.setpoint(t);
+
+    // Measurement of the state and of the input applied over the last sample.
+    std::array<double, 16> z{};
+    for (int i = 0; i < 12; ++i) z[i] = plant.state()[i];
+    for (int i = 0; i < 4; ++i) z[12 + i] = applied[i];
+    measurement_noise.add(z, sigma);
+    tricopter::Measurement m;
+    std::copy(z.begin(), z.begin() + 12, m.state.begin());
+    std::copy(z.begin() + 12, z.end(), m.applied_input.begin());
+
+    const tricopter::LoopOutput& out = loop->step(m, ref);
+
+    // Figures of merit.
+    const State& x = plant.state();
+    for (int i = 0; i < 3; ++i) sq_pos[i] += (x[i] - ref[i]) * (x[i] - ref[i]);
+    if (!plant.on_ground()) {
+      ++airborne_samples;
+      for (int i = 0; i < 3; ++i) sq_att[i] += std::pow(x[6 + i] - out.high_command[i], 2);
+      if (r.liftoff_time_s < 0) r.liftoff_time_s = t;
+    }
+    const double since_change = t < s.nominal_until_s ? t - std::max(0.0, r.liftoff_time_s)
+                                                      : std::fmod(t - s.nominal_until_s, 0.5 * s.variation_period_s);
+    if (r.liftoff_time_s >= 0 && since_change > 2.0 && out.estimator_running) {
+      r.KF_error_after_settle = std::max(r.KF_error_after_settle, std::fabs(out.KF_estimate - KF) / KF);
+      r.Ktau_error_after_settle = std::max(r.Ktau_error_after_settle, std::fabs(out.Ktau_estimate - Ktau) / Ktau);
+    }
+    const double hc[4] = {out.high_command[0], out.high_command[1], out.high_command[2], out.high_command[3]};
+    const double lc[4] = {out.low_share[0], out.low_share[1], out.low_share[2], out.low_tilt_rad};
+    if (!controls_within_bounds<nmpc_generated::h_nmpc::Model>(hc)) ++r.bound_violations;
+    if (!controls_within_bounds<nmpc_generated::l_nmpc::Model>(lc)) ++r.bound_violations;
+    if (out.estimator_running) {
+      using E = nmpc_generated::nmhe::Model;
+      const double kf = out.KF_estimate / E::kStateScale[12], kt = out.Ktau_estimate / E::kStateScale[13];
+      const double tol = 1e-6;
+      if (kf < E::kStateMin[12] - tol || kf > E::kStateMax[12] + tol || kt < E::kStateMin[13] - tol ||
+          kt > E::kStateMax[13] + tol) {
+        ++r.bound_violations;
+      }
+    }
+    for (nmpc::SolverStatus st : {out.nmhe_status, out.h_nmpc_status, out.l_nmpc_status}) {
+      if (!nmpc::usable(st)) ++r.solver_failures;
+      if (st == nmpc::SolverStatus::kQpMaxIterations) ++r.qp_max_iterations;
+    }
+    t_nmhe.push_back(out.nmhe_us);
+    t_high.push_back(out.h_nmpc_us);
+    t_low.push_back(out.l_nmpc_us);
+    t_loop.push_back(out.loop_us);
+
+    if (log) {
+      std::ostream& o = *log;
+      o << g(t);
+      for (double v : x) o << "," << g(v);
+      for (double v : out.state_estimate) o << "," << g(v);
+      for (double v : ref) o << "," << g(v);
+      for (double v : out.high_command) o << "," << g(v);
+      for (double v : out.high_share) o << "," << g(v);
+      for (double v : out.low_share) o << "," << g(v);
+      o << "," << g(out.low_tilt_rad);
+      for (double v : out.command) o << "," << g(v);
+      o << "," << g(KF) << "," << g(out.KF_estimate) << "," << g(Ktau) << "," << g(out.Ktau_estimate) << ","
+        << (out.estimator_running ? 1 : 0) << "," << static_cast<int>(out.nmhe_status) << ","
+        << static_cast<int>(out.h_nmpc_status) << "," << static_cast<int>(out.l_nmpc_status) << ","
+        << out.nmhe_qp_iterations << "," << out.h_nmpc_qp_iterations << "," << out.l_nmpc_qp_iterations << ","
+        << g(out.nmhe_us) << "," << g(out.h_nmpc_us) << "," << g(out.l_nmpc_us) << "," << g(out.loop_us) << "\n";
+    }
+    if (options.progress && k % static_cast<int>(std::lround(5.0 / s.sample_s)) == 0) {
+      std::fprintf(stderr, "\rtricopter-sim: t = %5.1f s of %.1f s", t, s.duration_s);
+      std::fflush(stderr);
+    }
+    if (k == steps) break;
+
+    // The plant: the command held over the sample, with a body force/moment disturbance.
+    ProcessDisturbance d;
+    for (int i = 0; i < 3; ++i) {
+      d.force_B[i] = process_noise.sample(s.sigma_force_N);
+      d.moment_B[i] = process_noise.sample(s.sigma_moment_N_m);
+    }
+    if (plant.step(out.command, KF, Ktau, s.sample_s, d) != PlantStatus::kOk) {
+      throw std::runtime_error("plant step failed at t = " + std::to_string(t) + ": " + plant.last_error());
+    }
+    applied = plant.applied_input();
+  }
+  if (options.progress) std::fprintf(stderr, "\n");
+
+  r.samples = steps + 1;
+  for (int i = 0; i < 3; ++i) {
+    r.rmse_position_m[i] = std::sqrt(sq_pos[i] / r.samples);
+    r.rmse_attitude_deg[i] = airborne_samples ? std::sqrt(sq_att[i] / airborne_samples) * 180.0 / M_PI : 0.0;
+  }
+  r.nmhe_us = timing(t_nmhe);
+  r.h_nmpc_us = timing(t_high);
+  r.l_nmpc_us = timing(t_low);
+  r.loop_us = timing(t_loop);
+  if (!options.out_dir.empty()) write_summary((std::filesystem::path(options.out_dir) / "summary.json").string(), s, r);
+  return r;
+}
+
+}  // namespace nmpc::sim

@@ -1,0 +1,68 @@
+// tricopter-sim: flies a scenario (config/square.yaml) with the learning-based
+// cascade against the CVODE plant and reports how well it did.
+//   tricopter-sim --scenario config/square.yaml --out DIR [--no-plots] [--quiet]
+// Writes DIR/log.csv, DIR/summary.json and, through sim/plot_results.py, PNG plots.
+#include "sim/scenario.hpp"
+#include "sim/scenario_runner.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+
+namespace {
+
+void print_summary(const nmpc::sim::RunSummary& r) {
+  std::printf("\n%-34s %10s %10s %10s\n", "", "x / phi", "y / theta", "z / psi");
+  std::printf("%-34s %10.4f %10.4f %10.4f\n", "position RMSE [m]", r.rmse_position_m[0], r.rmse_position_m[1],
+              r.rmse_position_m[2]);
+  std::printf("%-34s %10.4f %10.4f %10.4f\n", "  paper", 0.3494, 0.3071, 0.2848);
+  std::printf("%-34s %10.3f %10.3f %10.3f\n", "attitude RMSE (L-NMPC) [deg]", r.rmse_attitude_deg[0],
+              r.rmse_attitude_deg[1], r.rmse_attitude_deg[2]);
+  std::printf("%-34s %10.3f %10.3f %10.3f\n", "  paper", 3.92, 5.74, 2.32);
+  std::printf("\n%-34s %10.4f\n", "K_F error > 2 s after a change", r.KF_error_after_settle);
+  std::printf("%-34s %10.4f\n", "K_tau error > 2 s after a change", r.Ktau_error_after_settle);
+  std::printf("%-34s %10d\n", "bound violations", r.bound_violations);
+  std::printf("%-34s %10d\n", "solver failures", r.solver_failures);
+  std::printf("%-34s %10d\n", "QP iteration limits (usable)", r.qp_max_iterations);
+  std::printf("%-34s %10.2f\n", "lift-off [s]", r.liftoff_time_s);
+  std::printf("\n%-34s %10s %10s %10s\n", "time per sample [us]", "median", "p99", "max");
+  const std::pair<const char*, const nmpc::sim::TimingStats*> rows[] = {
+      {"NMHE", &r.nmhe_us}, {"H-NMPC", &r.h_nmpc_us}, {"L-NMPC", &r.l_nmpc_us}, {"whole loop", &r.loop_us}};
+  for (const auto& [name, t] : rows) std::printf("%-34s %10.1f %10.1f %10.1f\n", name, t->median, t->p99, t->max);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"tricopter-sim: the learning-based NMHE/NMPC cascade against a SUNDIALS plant"};
+  std::string scenario_path = "config/square.yaml", out_dir = "out/square";
+  bool no_plots = false, quiet = false;
+  app.add_option("--scenario", scenario_path, "scenario file")->capture_default_str();
+  app.add_option("--out", out_dir, "output folder for log.csv, summary.json and plots")->capture_default_str();
+  app.add_flag("--no-plots", no_plots, "do not draw the PNG plots");
+  app.add_flag("--quiet", quiet, "no progress line");
+  CLI11_PARSE(app, argc, argv);
+  try {
+    const nmpc::sim::Scenario scenario = nmpc::sim::load_scenario(scenario_path);
+    nmpc::sim::RunOptions options;
+    options.out_dir = out_dir;
+    options.progress = !quiet;
+    const nmpc::sim::RunSummary r = nmpc::sim::run_scenario(scenario, options);
+    print_summary(r);
+    std::printf("\nresults: %s/summary.json, %s/log.csv\n", out_dir.c_str(), out_dir.c_str());
+    if (!no_plots) {
+      const std::string cmd = std::string("python3 ") + NMPC_PLOT_SCRIPT + " '" + out_dir + "'";
+      if (std::system(cmd.c_str()) != 0) {
+        std::fprintf(stderr, "tricopter-sim: plotting failed (%s)\n", cmd.c_str());
+        return 2;
+      }
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "tricopter-sim: error: %s\n", e.what());
+    return 1;
+  }
+}
