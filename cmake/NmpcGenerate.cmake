@@ -3,7 +3,8 @@
 # Runs nmpc-codegen on an OCP file into ${NMPC_GENERATED_DIR}/<name>/ whenever the
 # file, the files it depends on or the generator change, and builds
 #   <name>_model   the generated model functions (include "<name>_model.hpp")
-#   <name>_solver  with SOLVER (controllers): the RTI solver and its C API
+#   <name>_solver  with SOLVER: the RTI solver (controllers) or the MHE (estimators)
+#                  and its C API
 #                  (include "<name>_solver.h")
 # The target `regenerate` reruns the generator for every problem unconditionally.
 set(NMPC_GENERATED_DIR ${CMAKE_BINARY_DIR}/generated CACHE PATH "Where nmpc-codegen writes")

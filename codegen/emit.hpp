@@ -49,8 +49,9 @@ struct GeneratedFile {
 // declarations) and <name>_model.cpp (the functions).
 std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicProblem& sp);
 
-// The solver files of a controller: <name>_solver.h (the C API) and
-// <name>_solver.cpp (the engine's RtiSolver instantiated for the Model).
+// The solver files: <name>_solver.h (the C API) and <name>_solver.cpp (the
+// engine's RtiSolver, or MheSolver for an estimator, instantiated for the Model
+// behind extern "C" forwards).
 std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp);
 
 // Writes all files or none: each goes to a temporary in `dir` first and is

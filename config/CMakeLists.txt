@@ -1,7 +1,6 @@
-# The shipped problems: one generated model library per OCP file, and an RTI
-# solver with its C API per controller.
+# The shipped problems: one generated model library and one solver with its C
+# API (RTI for the controllers, MHE for the estimator) per OCP file.
 set(model ${CMAKE_CURRENT_SOURCE_DIR}/tricopter.yaml)
-foreach(problem h_nmpc l_nmpc)
+foreach(problem h_nmpc l_nmpc nmhe)
   nmpc_generate(NAME ${problem} CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/${problem}.yaml SOLVER DEPENDS ${model})
 endforeach()
-nmpc_generate(NAME nmhe CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/nmhe.yaml DEPENDS ${model})

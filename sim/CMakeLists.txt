@@ -47,7 +47,12 @@ add_library(tricopter_scenario STATIC scenario.cpp scenario_runner.cpp)
 target_link_libraries(tricopter_scenario PUBLIC tricopter_plant tricopter_flight_loop PRIVATE yaml-cpp)
 add_executable(tricopter-sim tricopter_sim.cpp)
 target_link_libraries(tricopter-sim PRIVATE tricopter_scenario CLI11::CLI11)
+# Debian's python3 first: that is where apt installs python3-matplotlib (a
+# python3 earlier on PATH, e.g. pyenv's, may not have it).
+find_program(NMPC_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)
+find_program(NMPC_PYTHON3 python3 REQUIRED)
 target_compile_definitions(tricopter-sim PRIVATE
+  NMPC_PYTHON3="${NMPC_PYTHON3}"
   NMPC_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot_results.py")
 
 # nmpc_ipopt_mhe_reference: header-only Ipopt solver of the moving-horizon-estimation NLP

@@ -54,7 +54,7 @@ int main(int argc, char** argv) {
     print_summary(r);
     std::printf("\nresults: %s/summary.json, %s/log.csv\n", out_dir.c_str(), out_dir.c_str());
     if (!no_plots) {
-      const std::string cmd = std::string("python3 ") + NMPC_PLOT_SCRIPT + " '" + out_dir + "'";
+      const std::string cmd = std::string(NMPC_PYTHON3) + " " + NMPC_PLOT_SCRIPT + " '" + out_dir + "'";
       if (std::system(cmd.c_str()) != 0) {
         std::fprintf(stderr, "tricopter-sim: plotting failed (%s)\n", cmd.c_str());
         return 2;

@@ -117,7 +117,6 @@ TEST_F(CodegenCli, TwoRunsGiveIdenticalBytes) {
     ASSERT_EQ(run_codegen(cfg + " -o " + (dir_ / "one").string()).exit_code, 0);
     ASSERT_EQ(run_codegen(cfg + " -o " + (dir_ / "two").string()).exit_code, 0);
     for (const char* suffix : {"_model.hpp", "_model.cpp", "_solver.h", "_solver.cpp"}) {
-      if (std::string(problem) == "nmhe" && suffix[1] == 's') continue;  // estimator: no RTI C API
       const std::string name = std::string(problem) + suffix;
       const std::string a = read(dir_ / "one" / name), b = read(dir_ / "two" / name);
       EXPECT_FALSE(a.empty());
