@@ -1,0 +1,75 @@
+// Acceptance of the whole cascade on the spec's 60 s square trajectory
+// (config/square.yaml) against the CVODE plant: issue #5's figures.
+#include "sim/scenario.hpp"
+#include "sim/scenario_runner.hpp"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// log.csv without the measured-time columns (*_us), which differ run to run.
+std::string deterministic_columns(const fs::path& csv) {
+  std::ifstream in(csv);
+  std::string line, out;
+  std::vector<bool> keep;
+  bool header = true;
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::string cell;
+    std::vector<std::string> cells;
+    while (std::getline(ss, cell, ',')) cells.push_back(cell);
+    if (header) {
+      for (const auto& c : cells) keep.push_back(c.size() < 3 || c.compare(c.size() - 3, 3, "_us") != 0);
+      header = false;
+    }
+    for (size_t i = 0; i < cells.size() && i < keep.size(); ++i) {
+      if (keep[i]) out += cells[i] + ",";
+    }
+    out += "\n";
+  }
+  return out;
+}
+
+TEST(SquareScenario, CascadeMeetsTheAcceptanceFigures) {
+  const nmpc::sim::Scenario s = nmpc::sim::load_scenario(std::string(NMPC_CONFIG_DIR) + "/square.yaml");
+  const fs::path dir = fs::temp_directory_path() / ("square_" + std::to_string(::getpid()));
+  nmpc::sim::RunOptions options;
+  options.out_dir = (dir / "one").string();
+  const nmpc::sim::RunSummary r = nmpc::sim::run_scenario(s, options);
+  std::cout << "position RMSE [m] " << r.rmse_position_m[0] << " " << r.rmse_position_m[1] << " "
+            << r.rmse_position_m[2] << "\nattitude RMSE [deg] " << r.rmse_attitude_deg[0] << " "
+            << r.rmse_attitude_deg[1] << " " << r.rmse_attitude_deg[2] << "\nK_F, K_tau error after settle "
+            << r.KF_error_after_settle << " " << r.Ktau_error_after_settle << "\nbound violations "
+            << r.bound_violations << ", solver failures " << r.solver_failures << ", lift-off at "
+            << r.liftoff_time_s << " s\nloop median " << r.loop_us.median << " us\n";
+  EXPECT_LE(r.rmse_position_m[0], 0.25);
+  EXPECT_LE(r.rmse_position_m[1], 0.25);
+  EXPECT_LE(r.rmse_position_m[2], 0.17);
+  EXPECT_LE(r.rmse_attitude_deg[0], 3.92);
+  EXPECT_LE(r.rmse_attitude_deg[1], 5.74);
+  EXPECT_LE(r.rmse_attitude_deg[2], 2.32);
+  EXPECT_EQ(r.bound_violations, 0);
+  EXPECT_EQ(r.solver_failures, 0);
+  EXPECT_LE(r.KF_error_after_settle, 0.05);
+  EXPECT_LE(r.Ktau_error_after_settle, 0.05);
+  EXPECT_TRUE(fs::exists(dir / "one" / "summary.json"));
+
+  // Same seed, same log (all but the measured times).
+  options.out_dir = (dir / "two").string();
+  nmpc::sim::run_scenario(s, options);
+  const std::string a = deterministic_columns(dir / "one" / "log.csv");
+  const std::string b = deterministic_columns(dir / "two" / "log.csv");
+  EXPECT_GT(a.size(), 100000u);
+  EXPECT_TRUE(a == b) << "log.csv differs between two runs with the same seed";
+  fs::remove_all(dir);
+}
+
+}  // namespace
