@@ -12,6 +12,11 @@ waypoints:
   - {t_s: 30.0, position_m: [0.0, 1.5, 1.5]}
   - {t_s: 40.0, position_m: [0.0, 0.0, 1.5]}
 
+# The mission is known ahead: the H-NMPC's stage k tracks the set-point due
+# k intervals from now (its 0.3 s horizon sees a step coming). false: every
+# stage tracks the current set-point.
+reference_preview: true
+
 # K_F and K_tau: nominal (tricopter.yaml) until `nominal_until_s`, then a square
 # wave of the given period and relative amplitude, +amplitude first.
 parameter_variation:

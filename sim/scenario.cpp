@@ -77,7 +77,8 @@ Scenario load_scenario(const std::string& path) {
     throw std::runtime_error(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
   }
   r.keys(root, "the scenario",
-         {"name", "model", "duration_s", "sample_s", "waypoints", "parameter_variation", "rates_hz", "noise", "plant"},
+         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "parameter_variation", "rates_hz",
+          "noise", "plant"},
          {"name", "duration_s", "sample_s", "waypoints", "parameter_variation", "noise", "plant"});
   Scenario s;
   s.name = root["name"].Scalar();
@@ -99,6 +100,10 @@ Scenario load_scenario(const std::string& path) {
     s.waypoints.push_back(p);
   }
   if (s.waypoints.front().t_s != 0.0) r.fail(wps, "the first waypoint must be at t_s = 0");
+
+  if (const YAML::Node rp = root["reference_preview"]) {
+    if (!rp.IsScalar() || !YAML::convert<bool>::decode(rp, s.reference_preview)) r.fail(rp, "reference_preview must be true or false");
+  }
 
   const YAML::Node pv = root["parameter_variation"];
   r.keys(pv, "parameter_variation", {"nominal_until_s", "period_s", "amplitude"}, {"nominal_until_s", "period_s", "amplitude"});

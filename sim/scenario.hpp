@@ -32,6 +32,9 @@ struct Scenario {
   // Process noise: body force and moment disturbances.
   double sigma_force_N = 0.0, sigma_moment_N_m = 0.0;
   double plant_rtol = 1e-8, plant_atol = 1e-8;
+  // The H-NMPC's stage k tracks the set-point due at t + k * interval (the
+  // mission is known ahead); false: every stage tracks the current set-point.
+  bool reference_preview = true;
 
   // Position set-point at time t.
   std::array<double, 3> setpoint(double t_s) const;

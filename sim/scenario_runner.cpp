@@ -162,7 +162,11 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     std::copy(z.begin(), z.begin() + 12, m.state.begin());
     std::copy(z.begin() + 12, z.end(), m.applied_input.begin());
 
-    const tricopter::LoopOutput& out = loop->step(m, ref);
+    tricopter::FlightLoop::PositionPreview preview;
+    for (size_t j = 0; j < preview.size(); ++j) {
+      preview[j] = s.setpoint(s.reference_preview ? t + j * nmpc_generated::h_nmpc::Model::kIntervalS : t);
+    }
+    const tricopter::LoopOutput& out = loop->step(m, preview);
 
     // Figures of merit.
     const State& x = plant.state();

@@ -66,19 +66,24 @@ void FlightLoop::estimate(const Measurement& z) {
   // Otherwise the last estimate is held (the NMHE refused the sample or failed).
 }
 
-void FlightLoop::run_high(const std::array<double, 3>& position_setpoint_m) {
+void FlightLoop::run_high(const PositionPreview& setpoints_m) {
   if (tick_ % settings_.h_nmpc_every != 0) return;
   const State& x = out_.state_estimate;
   high_.set_parameters(HighSolver::VecP(out_.KF_estimate));
   HighSolver::VecOd od;
   od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2];
   high_.set_online_data(od);
+  // Stage k tracks the set-point due k intervals ahead (the mission is known in
+  // advance, so the controller sees a step coming over its horizon).
   HighSolver::VecY y;
   for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
+  for (int k = 0; k < HModel::kN; ++k) {
+    for (int i = 0; i < 3; ++i) y(i) = setpoints_m[k][i];
+    high_.set_reference(k, y);
+  }
   HighSolver::VecYN yN;
   for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
-  for (int i = 0; i < 3; ++i) y(i) = yN(i) = position_setpoint_m[i];
-  high_.set_reference(y);
+  for (int i = 0; i < 3; ++i) yN(i) = setpoints_m[HModel::kN][i];
   high_.set_terminal_reference(yN);
   const HighSolver::VecX x0 = Eigen::Map<const HighSolver::VecX>(x.data());
   out_.h_nmpc_status = high_.preparation();
@@ -121,12 +126,12 @@ void FlightLoop::run_low() {
   }
 }
 
-const LoopOutput& FlightLoop::step(const Measurement& z, const std::array<double, 3>& position_setpoint_m) {
+const LoopOutput& FlightLoop::step(const Measurement& z, const PositionPreview& setpoints_m) {
   const std::uint64_t t0 = nmpc::now_ns();
   estimate(z);
   const std::uint64_t t1 = nmpc::now_ns();
   out_.nmhe_us = 1e-3 * static_cast<double>(t1 - t0);
-  run_high(position_setpoint_m);
+  run_high(setpoints_m);
   const std::uint64_t t2 = nmpc::now_ns();
   out_.h_nmpc_us = 1e-3 * static_cast<double>(t2 - t1);
   // Allocation with the estimated K_F and the current tilt (the last command's).

@@ -7,8 +7,9 @@
 //   -> rotor command Omega_i = sqrt(Omega*_i^2 + Omega+_i^2), mu
 //
 // Each solver runs a full real-time iteration (preparation with the freshest
-// data, then feedback) every `*_every` samples and is shifted after it; the
-// L-NMPC's stage references are the H-NMPC's planned attitude, stage by stage.
+// data, then feedback) every `*_every` samples and is shifted after it. The
+// H-NMPC's stage references preview the position set-points over its horizon;
+// the L-NMPC's stage references are the H-NMPC's planned attitude, stage by stage.
 //
 // Start-up on the ground: a vehicle resting on the ground produces samples the
 // NMHE's free-flight model cannot explain (thrust without acceleration), which
@@ -87,8 +88,12 @@ class FlightLoop {
   // Back to the state after construction (vehicle on the ground, at rest).
   void reset();
 
-  // One control sample. `position_setpoint_m` in F_E (z up).
-  const LoopOutput& step(const Measurement& z, const std::array<double, 3>& position_setpoint_m);
+  // Position set-points [m, F_E, z up] at the H-NMPC's nodes: entry k is due
+  // k intervals (k * kIntervalS) from now; entry 0 is the current one.
+  using PositionPreview = std::array<std::array<double, 3>, nmpc_generated::h_nmpc::Model::kN + 1>;
+
+  // One control sample.
+  const LoopOutput& step(const Measurement& z, const PositionPreview& setpoints_m);
 
   const LoopOutput& output() const { return out_; }
   const FlightLoopSettings& settings() const { return settings_; }
@@ -98,7 +103,7 @@ class FlightLoop {
 
  private:
   void estimate(const Measurement& z);
-  void run_high(const std::array<double, 3>& position_setpoint_m);
+  void run_high(const PositionPreview& setpoints_m);
   void run_low();
 
   FlightLoopSettings settings_;
