@@ -4,15 +4,22 @@
 // the generated dynamics) with reference changes that move the active set, and
 // reports preparation, feedback and total time per step (median, p99, max), QP
 // iterations, one Ipopt solve of the same NLP in the same run, the solver
-// object's size and the peak stack of one preparation + feedback.
+// object's size and the peak stack of one preparation + feedback. The NMHE
+// estimates the state of its own model flown by a PD hover controller on the
+// estimate, with the spec's measurement noise and K_F, K_tau square waves.
 //   nmpc-bench [--steps N] [--json FILE]
 #include "h_nmpc_model.hpp"
 #include "h_nmpc_solver.h"
 #include "l_nmpc_model.hpp"
 #include "l_nmpc_solver.h"
+#include "nmhe_model.hpp"
 #include "nmpc/clock.hpp"
+#include "nmpc/mhe_c_api.hpp"
 #include "nmpc/rti.hpp"
+#include "sim/ipopt_mhe_reference.hpp"
 #include "sim/ipopt_reference.hpp"
+
+#include <Eigen/LU>
 
 #include <CLI/CLI.hpp>
 #include <pthread.h>
@@ -24,6 +31,7 @@
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <random>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -183,6 +191,127 @@ SolverFigures run(const char* name, const Api& api, int steps, const std::vector
   return fig;
 }
 
+// The NMHE in the loop: its own model (RK4 of the generated dynamics, the
+// parameters held as states) at hover, a PD controller on the estimate
+// (altitude and position through thrust and attitude set-points, mapped to
+// rotor speeds and tilt by the inverse of the model's input Jacobian at the
+// trim), measurements with the spec's noise, and K_F, K_tau square waves of
+// +-20 % (period 4 s, K_tau a quarter period behind).
+SolverFigures run_nmhe(int steps) {
+  using Model = nmpc_generated::nmhe::Model;
+  using Solver = nmpc::MheSolver<Model>;
+  using Integrator = nmpc::Rk4Integrator<Model>;
+  using VecX = Solver::VecX;
+  using VecU = Solver::VecU;
+  static nmpc::MheCApi<Solver> api;
+  SolverFigures fig;
+  fig.name = "nmhe";
+  fig.steps = steps;
+
+  const VecU u_trim(839.7951, 853.4021, 769.9278, 0.141417);
+  const double phi_trim = -0.041330, g = 9.81;
+  VecX x = VecX::Zero();
+  x(2) = 1.5;
+  x(6) = phi_trim;
+  x(12) = x(13) = 1.0;
+  // d(wdot, pdot, qdot, rdot)/du at the trim.
+  Eigen::Matrix4d J;
+  {
+    std::array<double, Model::kNumIntervalConstants> c{};
+    Eigen::Matrix<double, 14, 1> f;
+    Eigen::Matrix<double, 14, 14> fx = Eigen::Matrix<double, 14, 14>::Zero();
+    Eigen::Matrix<double, 14, 4> fu = Eigen::Matrix<double, 14, 4>::Zero();
+    Model::interval_constants(u_trim.data(), nullptr, nullptr, c.data());
+    Model::dynamics_jacobian(x.data(), u_trim.data(), nullptr, nullptr, c.data(), f.data(), fx.data(), fu.data(),
+                             nullptr);
+    J << fu.row(5), fu.row(9), fu.row(10), fu.row(11);
+  }
+  const Eigen::Matrix4d Jinv = J.inverse();
+  const auto control = [&](const VecX& e) {
+    Eigen::Vector3d acc;
+    for (int i = 0; i < 3; ++i) {  // near hover, body velocities ~ earth-frame rates
+      const double kp = i < 2 ? 1.0 : 4.0, kd = i < 2 ? 2.0 : 4.0;
+      acc(i) = kp * ((i == 2 ? 1.5 : 0.0) - e(i)) - kd * e(3 + i);
+    }
+    const Eigen::Vector3d att(phi_trim - std::clamp(acc(1) / g, -0.2, 0.2), std::clamp(acc(0) / g, -0.2, 0.2), 0.0);
+    Eigen::Vector4d a;
+    a(0) = acc(2);
+    for (int i = 0; i < 3; ++i) a(1 + i) = 100.0 * (att(i) - e(6 + i)) - 20.0 * e(9 + i);
+    return VecU(u_trim + Jinv * a);
+  };
+  const double sigma[16] = {0.03, 0.03, 0.03, 0.045, 0.045, 0.045, 0.022, 0.022,
+                            0.022, 0.224, 0.224, 0.224, 0.003, 0.003, 0.003, 0.002};
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> normal;
+  const auto square = [](double t, double phase) { return std::fmod(t + phase, 4.0) < 2.0 ? 1.2 : 0.8; };
+
+  api.init();
+  VecU u = u_trim, u_prev = u_trim;
+  Solver::VecY z;
+  VecX x_hat;
+  std::vector<double> prep, fb, total, qp;
+  int fast = 0;
+  for (int s = 0; s < steps; ++s) {
+    const double t = s * Model::kIntervalS;
+    for (int i = 0; i < 12; ++i) z(i) = x(i) + sigma[i] * normal(rng);
+    for (int i = 0; i < 4; ++i) z(12 + i) = u_prev(i) + sigma[12 + i] * normal(rng);
+    const std::uint64_t t0 = nmpc::now_ns();
+    const int ps = api.preparation();
+    const std::uint64_t t1 = nmpc::now_ns();
+    const int ms = api.push_measurement(z.data());
+    const int fs = api.feedback(x_hat.data());
+    const std::uint64_t t2 = nmpc::now_ns();
+    if (ps != NMPC_SUCCESS || ms != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++fig.failures;
+    prep.push_back(1e-3 * double(t1 - t0));
+    fb.push_back(1e-3 * double(t2 - t1));
+    total.push_back(1e-3 * double(t2 - t0));
+    qp.push_back(api.qp_iterations());
+    if (api.qp_iterations() == 0) ++fast;
+    // The controller sees the estimate (solver units = SI for the 12 states).
+    u = control(Solver::to_solver_units(x_hat));
+    x(12) = t < 2.0 ? 1.0 : square(t, 0.0);
+    x(13) = t < 3.0 ? 1.0 : square(t, 1.0);
+    Integrator::simulate(x, u, Integrator::VecP(), Integrator::VecOd(), x);
+    u_prev = u;
+  }
+  fig.preparation_us = stats(prep);
+  fig.feedback_us = stats(fb);
+  fig.total_us = stats(total);
+  const Stats q = stats(qp);
+  fig.qp_median = q.median;
+  fig.qp_max = q.max;
+  fig.fast_path_fraction = double(fast) / steps;
+
+  // Ipopt on the last window's NLP; RTI iterated to convergence on it.
+  Solver& mhe = api.solver();
+  nmpc::sim::IpoptMheReference<Model> ipopt;
+  for (int k = 0; k < Model::kN; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
+  ipopt.set_terminal_measurement(mhe.node_measurement(Model::kN));
+  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight().diagonal());
+  nmpc::sim::IpoptReferenceOptions options;
+  options.tol = 1e-10;
+  ipopt.set_options(options);
+  const auto result = ipopt.solve();
+  fig.ipopt_us = result.solve_time_us;
+  fig.ipopt_iterations = result.iterations;
+  fig.ipopt_objective = result.objective;
+  for (int i = 0; i < 50 && !(i > 0 && mhe.step_norm() < 1e-12); ++i) {
+    mhe.preparation(Solver::Window::kKeep);
+    mhe.feedback();
+  }
+  fig.rti_objective = mhe.cost();
+
+  fig.object_bytes = sizeof(Solver);
+  const size_t base = thread_baseline_stack();
+  const size_t used = peak_stack_bytes([&] {
+    api.preparation();
+    api.push_measurement(z.data());
+    api.feedback(x_hat.data());
+  });
+  fig.stack_bytes = used > base ? used - base : 0;
+  return fig;
+}
+
 std::string machine() {
   std::ifstream cpu("/proc/cpuinfo");
   std::string line, model = "unknown cpu";
@@ -279,6 +408,8 @@ int main(int argc, char** argv) {
         const double* a = att[(s / 100) % 4];
         for (int i = 0; i < 3; ++i) y[i] = yN[i] = a[i];
       }));
+
+  figs.push_back(run_nmhe(steps));
 
   std::printf("nmpc-bench on %s\n\n", machine().c_str());
   print_table(figs);

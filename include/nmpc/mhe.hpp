@@ -23,8 +23,9 @@
 //    forward, from the arrival cost to the newest node (the information form of
 //    a Kalman filter), so that the newest measurement enters last: after
 //    prepare(), a solve() with new gradients of the last stage and node costs a
-//    few matrix-vector products per stage. When the solution violates a state
-//    bound, OcpQpIpm solves the same OcpQp.
+//    few matrix-vector products per stage. State bounds (the parameters') are
+//    handled by an active-set iteration on the same factorisation, with
+//    OcpQpIpm on the same OcpQp as the last resort.
 //  - MheSolver<Model> runs the estimator: push_measurement(), preparation(),
 //    feedback(), estimates in solver and SI units.
 //
@@ -71,21 +72,36 @@ namespace nmpc {
 //   H_k = [P_k Su'; Su Ru],  g_k = [p_k; ru_k],  C_k = [A_k Bu_k],
 //   W_k = diag(rw_k),  e_k = b_k - W_k^{-1} rw-part of r_k.
 //
-// With M_k = H_k + C'WC = L L' and Y_k = L^{-1} C'W:
-//   P_{k+1} = W - Y_k'Y_k + Q_{k+1},   p_{k+1} = Y_k'v_k - (W - Y_k'Y_k) e_k + q_{k+1},
-//   v_k = L^{-1} g_k;  then dx_n = -P_n^{-1} p_n and, backwards,
-//   [dx_k; du_k] = L^{-T} (Y_k (dx_{k+1} - e_k) - v_k).
-// The matrices depend on A, B, Q, R, S only. prepare() computes them and every
+// With M_k = H_k + C'WC = L L', Y_k = L^{-1} C'W and G_k = L^{-T} Y_k:
+//   P_{k+1} = W - Y_k'Y_k + Q_{k+1},   p_{k+1} = G_k'g_k - (W - Y_k'Y_k) e_k + q_{k+1};
+//   then dx_n = -P_n^{-1} p_n and, backwards,
+//   [dx_k; du_k] = G_k (dx_{k+1} - e_k) - M_k^{-1} g_k.
+// The matrices depend on A, B, Q, R, S only. prepare() computes them (L^{-1}
+// explicitly, so that solves are matrix-vector products) and every
 // linear term that does not involve the last stage's q_{n-1}, r_{n-1}, b_{n-1}
 // or the newest node's q_n; solve() takes those as they are then (the newest
 // measurement), which costs O(n (NX + NU)^2). Its result is the exact QP
-// solution whenever it satisfies the state bounds; otherwise OcpQpIpm solves
-// the QP (cold start).
+// solution whenever it satisfies the state bounds.
 //
-// Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp). On the Riccati path:
-// x, u (= [du; dw]) and pi on the first n stages; x_k = x_n and u_k = 0 beyond;
-// bound multipliers 0.
-template <int NX_, int NU_, int N_>
+// State bounds. When it does not (an estimated parameter at its bound), a
+// primal-dual active-set iteration (Hintermueller, Ito & Kunisch, SIAM J.
+// Optim. 13(3), 2003) on the same factorisation adds the violated bounds as
+// equalities and drops those whose multiplier has the wrong sign: with a bound
+// multiplier nu_j on component j the solution is x_unc + sum_j r_j nu_j, where
+// the response r_j (the solution for the gradient -e_j alone) costs one more
+// forward and backward sweep, independent of the measurement. prepare()
+// computes the responses of the bounds the linearisation point sits on (where
+// the last step ended on a bound) and starts the iteration from them, so that
+// solve() computes only those of bounds that become active anew. It needs at
+// most MaxBounded bounded state components in the window (the NMHE: 2 per
+// node) and max_active_set_iterations iterations; otherwise, or if a
+// factorisation failed, OcpQpIpm solves the QP (cold start). Both give the
+// exact QP solution.
+//
+// Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
+// and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
+// beyond (on the Riccati and active-set paths).
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1)>
 class MheQpRiccati {
  public:
   static constexpr int NX = NX_;   // states (incl. appended parameters)
@@ -97,12 +113,12 @@ class MheQpRiccati {
   using Solution = OcpQpSolution<NX, NV, N>;
   using Fallback = OcpQpIpm<NX, NV, N>;
 
-  enum class Path { kNone, kRiccati, kInteriorPoint };
+  enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
 
   MheQpRiccati() = default;
 
   // Factorises the first n stages of qp (0 <= n <= N). Call when all data but
-  // q[n-1], r[n-1], b[n-1], q[n] is final. Returns false (and solve() uses the
+  // q[n-1], r[n-1], b[n-1], q[n] is final (the bounds included). Returns false (and solve() uses the
   // fallback) if a factorisation fails, i.e. the QP is not strictly convex or
   // the data are not finite.
   bool prepare(const Qp& qp, int n) {
@@ -114,23 +130,22 @@ class MheQpRiccati {
     for (int k = 0; k < n; ++k) {
       const VecX wd = qp.R[k].diagonal().template tail<NX>();
       if (!(wd.minCoeff() > 0.0)) return false;
-      const VecX sw = wd.cwiseSqrt();
-      // Cs = W^{1/2} C; M = H + Cs'Cs.
-      Cs_.template leftCols<NX>() = sw.asDiagonal() * qp.A[k];
-      Cs_.template rightCols<NU>() = sw.asDiagonal() * qp.B[k].template leftCols<NU>();
-      MatZZ& L = L_[k];
-      L = Cs_.transpose().lazyProduct(Cs_);
+      // M = H + C'WC; Y = L^{-1} C'W.
+      C_.template leftCols<NX>() = qp.A[k];
+      C_.template rightCols<NU>() = qp.B[k].template leftCols<NU>();
+      WC_ = wd.asDiagonal() * C_;
+      MatZZ& L = M_;
+      L = C_.transpose().lazyProduct(WC_);
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.R[k].template topLeftCorner<NU, NU>();
       L.template bottomLeftCorner<NU, NX>() += qp.S[k].template topRows<NU>();
       if (!cholesky_in_place(L)) return false;
-      // Y = L^{-1} Cs' W^{1/2} = L^{-1} C'W.
-      MatZX& Y = Y_[k];
-      Y = Cs_.transpose();
-      L.template triangularView<Eigen::Lower>().solveInPlace(Y);
-      Y = Y * sw.asDiagonal();
-      Pt_ = -Y.transpose().lazyProduct(Y);
+      MatZZ& Li = Linv_[k];
+      lower_triangular_inverse(L, Li);
+      Y_.noalias() = Li * WC_.transpose();
+      Pt_ = -Y_.transpose().lazyProduct(Y_);
       Pt_.diagonal() += wd;
+      G_[k] = Li.transpose().lazyProduct(Y_);
       if (k + 1 < n) {
         e_[k] = noise_offset(qp, k, wd);
         pt = pt_next(qp, k, pt);
@@ -144,20 +159,28 @@ class MheQpRiccati {
     }
     Pn_ = P;
     if (!cholesky_in_place(Pn_)) return false;
+    predict_active_set(qp);
     prepared_ = true;
     return true;
   }
 
-  // Solves qp (see prepare() for which data may have changed since). Without a
-  // successful prepare() since the last solve(), or when the Riccati solution
-  // violates a state bound, the interior-point fallback solves qp.
+  // Solves qp (see prepare() for which data may have changed since): the
+  // Riccati solution if it meets the state bounds, else the active-set
+  // iteration's; the interior-point fallback without a successful prepare()
+  // since the last solve() or when the active-set iteration gives up.
   QpStatus solve(const Qp& qp, Solution& sol) {
     const bool prepared = prepared_;
     prepared_ = false;
-    if (prepared && riccati(qp, sol) && within_bounds(qp, sol)) {
-      path_ = Path::kRiccati;
-      iterations_ = 0;
-      return QpStatus::kSuccess;
+    if (prepared && riccati(qp, sol)) {
+      if (within_bounds(qp, sol)) {
+        path_ = Path::kRiccati;
+        iterations_ = 0;
+        return QpStatus::kSuccess;
+      }
+      if (active_set(qp, sol)) {
+        path_ = Path::kActiveSet;
+        return QpStatus::kSuccess;
+      }
     }
     path_ = Path::kInteriorPoint;
     const QpStatus s = ipm_.solve(qp, sol);
@@ -167,8 +190,10 @@ class MheQpRiccati {
 
   // Window length of the last prepare().
   int intervals() const { return n_; }
-  // Interior-point iterations of the last solve (0 on the Riccati path).
+  // Iterations of the last solve: 0 on the Riccati path, active-set
+  // iterations (one per change of the active set) or interior-point iterations.
   int iterations() const { return iterations_; }
+  int& max_active_set_iterations() { return max_active_set_iterations_; }
   Path last_path() const { return path_; }
   // The cost of the first node and stage given x_1, 1/2 dx_1'Pt dx_1 + pt'dx_1
   // (without node 1's own cost), from the last prepare() and solve() with n >= 1:
@@ -187,21 +212,36 @@ class MheQpRiccati {
   using MatZX = Eigen::Matrix<double, NXI, NX>;
   using MatXZ = Eigen::Matrix<double, NX, NXI>;
 
+  // Li = L^{-1} for L from cholesky_in_place (lower triangle), row by row so
+  // that the inner loops run along contiguous columns of Li.
+  static void lower_triangular_inverse(const MatZZ& L, MatZZ& Li) {
+    Li.setIdentity();
+    for (int k = 0; k < NXI; ++k) {
+      const double inv = 1.0 / L(k, k);
+      for (int j = 0; j <= k; ++j) Li(k, j) *= inv;
+      for (int i = k + 1; i < NXI; ++i) {
+        const double l = L(i, k);
+        for (int j = 0; j <= k; ++j) Li(i, j) -= l * Li(k, j);
+      }
+    }
+  }
+
   // e_k = b_k - W^{-1} rw_k: the residual of x_{k+1} = C xi + e that the
   // noise cost pulls towards.
   static VecX noise_offset(const Qp& qp, int k, const VecX& wd) {
     return qp.b[k] - qp.r[k].template tail<NX>().cwiseQuotient(wd);
   }
 
-  // v_k = L^{-1} g_k and p~_k = Y'v - (W - Y'Y) e for P_k's linear term
-  // p_k = pt_prev + q_k; returns p~_k. Needs e_[k] and Pt_ = W - Y'Y of stage k.
+  // For P_k's linear term p_k = pt_prev + q_k: h_k = M_k^{-1} g_k and
+  // p~_k = G'g - (W - Y'Y) e; returns p~_k. Needs e_[k] and Pt_ = W - Y'Y of stage k.
   VecX pt_next(const Qp& qp, int k, const VecX& pt_prev) {
-    VecXi& v = v_[k];
-    v.template head<NX>() = pt_prev + qp.q[k];
-    v.template tail<NU>() = qp.r[k].template head<NU>();
-    L_[k].template triangularView<Eigen::Lower>().solveInPlace(v);
+    VecXi g;
+    g.template head<NX>() = pt_prev + qp.q[k];
+    g.template tail<NU>() = qp.r[k].template head<NU>();
+    const VecXi v = Linv_[k] * g;
+    h_[k].noalias() = Linv_[k].transpose() * v;
     VecX pt;
-    pt.noalias() = Y_[k].transpose() * v;
+    pt.noalias() = G_[k].transpose() * g;
     pt.noalias() -= Pt_ * e_[k];
     return pt;
   }
@@ -221,9 +261,8 @@ class MheQpRiccati {
     sol.x[n] = -pn;
     cholesky_solve_in_place(Pn_, sol.x[n]);
     for (int k = n - 1; k >= 0; --k) {
-      VecXi xi = -v_[k];
-      xi.noalias() += Y_[k] * (sol.x[k + 1] - e_[k]);
-      L_[k].template triangularView<Eigen::Lower>().transpose().solveInPlace(xi);
+      VecXi xi = -h_[k];
+      xi.noalias() += G_[k] * (sol.x[k + 1] - e_[k]);
       sol.x[k] = xi.template head<NX>();
       auto du = sol.u[k].template head<NU>();
       auto dw = sol.u[k].template tail<NX>();
@@ -242,6 +281,182 @@ class MheQpRiccati {
     bool finite = true;
     for (int k = 0; k <= n; ++k) finite = finite && sol.x[k].allFinite();
     return finite;
+  }
+
+  // The change of the solution when gx_k (k >= k0) is added to q_k, all other
+  // data zero: the forward sweep from k0 and the backward one, with the
+  // prepared factors. Into dx_, dxi_ (nodes and stages 0..n).
+  void response(const std::array<VecX, N + 1>& gx, int k0) {
+    const int n = n_;
+    VecX p = VecX::Zero();
+    for (int k = k0; k < n; ++k) {  // g_k = [p_k; 0]
+      p += gx[k];
+      const VecXi v = Linv_[k].template leftCols<NX>() * p;
+      dh_[k].noalias() = Linv_[k].transpose() * v;
+      p = G_[k].template topRows<NX>().transpose() * p;
+    }
+    dx_[n] = -(p + gx[n]);
+    cholesky_solve_in_place(Pn_, dx_[n]);
+    for (int k = n - 1; k >= 0; --k) {
+      VecXi& xi = dxi_[k];
+      xi.noalias() = G_[k] * dx_[k + 1];
+      if (k >= k0) xi -= dh_[k];
+      dx_[k] = xi.template head<NX>();
+    }
+  }
+
+  // The bounded components of the window and the bounds predicted active:
+  // those the linearisation point sits on (delta bound ~ 0, as after a step
+  // that ended on them). Their responses need no measurement: computed here.
+  void predict_active_set(const Qp& qp) {
+    const auto scale = [](double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; };
+    m_ = 0;
+    columns_ = 0;
+    bounded_fit_ = true;
+    for (int k = 0; k <= n_; ++k) {
+      for (int i = 0; i < NX; ++i) {
+        const double lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+        if (!std::isfinite(lb) && !std::isfinite(ub)) continue;
+        if (m_ == MaxBounded) {
+          bounded_fit_ = false;
+          return;
+        }
+        node_[m_] = k;
+        comp_[m_] = i;
+        column_[m_] = -1;
+        side_[m_] = 0;
+        if (std::fabs(lb) <= active_tolerance_ * scale(lb)) side_[m_] = -1;
+        else if (std::fabs(ub) <= active_tolerance_ * scale(ub)) side_[m_] = 1;
+        ++m_;
+      }
+    }
+    for (int c = 0; c < m_; ++c)
+      if (side_[c] != 0) add_column(c);
+  }
+
+  // The response to bound c's multiplier, at every bounded component: column
+  // column_[c] of R_.
+  void add_column(int c) {
+    for (auto& g : gx_) g.setZero();
+    gx_[node_[c]](comp_[c]) = -1.0;
+    response(gx_, node_[c]);
+    for (int r = 0; r < m_; ++r) R_(r, columns_) = dx_[node_[r]](comp_[r]);
+    column_[c] = columns_++;
+  }
+
+  // The primal-dual active-set iteration of the class comment, from the
+  // Riccati solution in sol. False if it does not apply or converge.
+  bool active_set(const Qp& qp, Solution& sol) {
+    if (!bounded_fit_) return false;
+    const int m = m_;
+    const double tol = bound_tolerance_;
+    const auto scale = [](double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; };
+    for (int c = 0; c < m; ++c) {
+      xu_[c] = sol.x[node_[c]](comp_[c]);
+      nu_[c] = 0.0;
+    }
+    const auto bound = [&](int c) { return side_[c] < 0 ? qp.lbx[node_[c]](comp_[c]) : qp.ubx[node_[c]](comp_[c]); };
+    for (int it = 0; it < max_active_set_iterations_; ++it) {
+      // The active set implied by the current values and multipliers: add the
+      // violated bounds, drop those with a wrong-signed multiplier (lower:
+      // nu = lam_lb >= 0, upper: nu = -lam_ub <= 0), all at once. The first
+      // pass keeps the predicted set.
+      for (int c = 0; c < m; ++c) {
+        z_[c] = xu_[c];
+        for (int a = 0; a < m; ++a)
+          if (side_[a] != 0) z_[c] += R_(c, column_[a]) * nu_[a];
+      }
+      bool changed = false;
+      for (int c = 0; c < m; ++c) {
+        const double lb = qp.lbx[node_[c]](comp_[c]), ub = qp.ubx[node_[c]](comp_[c]);
+        if (side_[c] == 0) {
+          if (z_[c] < lb - tol * scale(lb)) side_[c] = -1, changed = true;
+          else if (z_[c] > ub + tol * scale(ub)) side_[c] = 1, changed = true;
+        } else if (nu_[c] * side_[c] > tol * std::max(1.0, std::fabs(nu_[c]))) {
+          side_[c] = 0, changed = true;
+        }
+      }
+      if (!changed && it > 0) {
+        iterations_ = it;
+        return finish(qp, sol, m);
+      }
+      // Responses of the newly active components, then the multipliers.
+      int na = 0;
+      for (int c = 0; c < m; ++c) {
+        if (side_[c] == 0) continue;
+        if (column_[c] < 0) add_column(c);
+        active_[na++] = c;
+      }
+      for (int c = 0; c < m; ++c) nu_[c] = 0.0;
+      if (na == 0) continue;  // all dropped: the violated ones come back next
+      auto& G = Gram_;
+      auto& rhs = rhs_;
+      for (int a = 0; a < na; ++a) {
+        for (int b = 0; b < na; ++b) G(a, b) = R_(active_[a], column_[active_[b]]);
+        rhs[a] = bound(active_[a]) - xu_[active_[a]];
+      }
+      if (!cholesky_in_place_dynamic(G, na)) return false;
+      for (int a = 0; a < na; ++a) {  // G nu = rhs by the factor
+        double v = rhs[a];
+        for (int b = 0; b < a; ++b) v -= G(a, b) * rhs[b];
+        rhs[a] = v / G(a, a);
+      }
+      for (int a = na - 1; a >= 0; --a) {
+        double v = rhs[a];
+        for (int b = a + 1; b < na; ++b) v -= G(b, a) * rhs[b];
+        rhs[a] = v / G(a, a);
+      }
+      for (int a = 0; a < na; ++a) nu_[active_[a]] = rhs[a];
+    }
+    return false;
+  }
+
+  // Adds the response to the multipliers nu_ to the Riccati solution in sol.
+  bool finish(const Qp& qp, Solution& sol, int m) {
+    for (auto& g : gx_) g.setZero();
+    int k0 = n_ + 1;
+    for (int c = 0; c < m; ++c) {
+      if (side_[c] == 0) continue;
+      gx_[node_[c]](comp_[c]) = -nu_[c];
+      k0 = std::min(k0, node_[c]);
+    }
+    if (k0 > n_) return false;
+    response(gx_, k0);
+    for (int k = 0; k <= n_; ++k) sol.x[k] += dx_[k];
+    for (int k = 0; k < n_; ++k) {
+      const auto du = dxi_[k].template tail<NU>();
+      VecX dw = dx_[k + 1];
+      dw.noalias() -= qp.A[k] * dx_[k];
+      dw.noalias() -= qp.B[k].template leftCols<NU>() * du;
+      sol.u[k].template head<NU>() += du;
+      sol.u[k].template tail<NX>() += dw;
+      sol.pi[k] -= qp.R[k].diagonal().template tail<NX>().cwiseProduct(dw);
+    }
+    for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
+    if (!within_bounds(qp, sol)) return false;
+    for (int c = 0; c < m; ++c) {
+      if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c]) = std::max(0.0, nu_[c]);
+      if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c]) = std::max(0.0, -nu_[c]);
+    }
+    return true;
+  }
+
+  // Cholesky of the leading na x na block of a bounded dynamic matrix.
+  template <class M>
+  static bool cholesky_in_place_dynamic(M& A, int na) {
+    for (int j = 0; j < na; ++j) {
+      double d = A(j, j);
+      for (int k = 0; k < j; ++k) d -= A(j, k) * A(j, k);
+      if (!(d > 0.0)) return false;
+      const double l = std::sqrt(d);
+      A(j, j) = l;
+      for (int i = j + 1; i < na; ++i) {
+        double v = A(i, j);
+        for (int k = 0; k < j; ++k) v -= A(i, k) * A(j, k);
+        A(i, j) = v / l;
+      }
+    }
+    return true;
   }
 
   bool within_bounds(const Qp& qp, Solution& sol) const {
@@ -263,18 +478,32 @@ class MheQpRiccati {
     return true;
   }
 
-  // Factors of stage k: L_[k] (lower triangle) and Y_[k]; v_[k], e_[k] its
-  // linear terms; Pn_ the Cholesky factor of P_n.
-  std::array<MatZZ, N> L_;
-  std::array<MatZX, N> Y_;
-  std::array<VecXi, N> v_;
+  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular), G_[k]; h_[k],
+  // e_[k] its linear terms; Pn_ the Cholesky factor of P_n.
+  std::array<MatZZ, N> Linv_;
+  std::array<MatZX, N> G_;
+  std::array<VecXi, N> h_;
   std::array<VecX, N> e_;
+  MatZZ M_;
+  MatZX Y_;
+  MatXZ C_, WC_;
   MatXX Pn_ = MatXX::Identity();
   MatXX Pt_, Pt_last_;
   MatXX Pt0_ = MatXX::Zero();
   VecX pt0_ = VecX::Zero();
   VecX pbase_ = VecX::Zero();
-  MatXZ Cs_;
+  // Active-set workspace: bounded components (node, component), their
+  // unconstrained values, side (-1 lower, +1 upper, 0 inactive), multiplier and
+  // column of their response in R_ (values at every bounded component).
+  std::array<int, MaxBounded> node_{}, comp_{}, side_{}, column_{}, active_{};
+  std::array<double, MaxBounded> xu_{}, nu_{}, z_{}, rhs_{};
+  Eigen::Matrix<double, MaxBounded, MaxBounded> R_, Gram_;
+  std::array<VecX, N + 1> gx_, dx_;
+  std::array<VecXi, N> dh_, dxi_;
+  int m_ = 0, columns_ = 0;
+  bool bounded_fit_ = true;
+  int max_active_set_iterations_ = 20;
+  double active_tolerance_ = 1e-7;
   Fallback ipm_;
   double bound_tolerance_ = 1e-9;
   int n_ = 0;
@@ -306,6 +535,10 @@ enum class MheArrival {
 //   mhe.push_measurement(z);  // z = [state outputs measured now; controls applied since the last sample]
 //   mhe.feedback();           // cheap: the newest gradients, one QP solve, full step
 //   x = mhe.state_si();
+//
+// push_measurement() may as well come before preparation(); what counts is one
+// measurement per feedback(). More Gauss-Newton iterations on the same window:
+// preparation(Window::kKeep); feedback(); (no new measurement needed).
 //
 // A measurement z (kNy values, SI, the Model's output order) holds the state
 // outputs at the sample time t_j (the newest node's terminal output) and the
@@ -485,7 +718,9 @@ class MheSolver {
     if (arrival_ == MheArrival::kFilter && n_ >= 1) filter_prior();
     step_norm_ = 0.0;
     for (int k = 0; k <= n_; ++k) {
-      X_[k] += sol_.x[k];
+      // The QP solution meets the bounds up to the solver's tolerance (1e-9
+      // relative); the clamp takes off that and the rounding of X + dX.
+      X_[k] = (X_[k] + sol_.x[k]).cwiseMax(lbx_).cwiseMin(ubx_);
       step_norm_ = std::max(step_norm_, sol_.x[k].template lpNorm<Eigen::Infinity>());
     }
     for (int k = 0; k < n_; ++k) {
@@ -498,12 +733,16 @@ class MheSolver {
 
   // --- Outputs (const: reading never changes the solver).
 
-  // Estimate of the newest node (the current state), solver units.
-  const VecX& state() const { return X_[n_]; }
+  // Estimate of the newest measured node (the current state), solver units.
+  // Between preparation() and feedback() that is still the last sample's.
+  const VecX& state() const { return X_[estimate_node()]; }
   // The same in SI units.
-  VecX state_si() const { return to_si(X_[n_]); }
-  // The appended parameters of the newest node in SI units (KF, Ktau).
+  VecX state_si() const { return to_si(state()); }
+  // The appended parameters of the newest measured node in SI units (KF, Ktau).
   VecPar parameters_si() const { return state_si().template tail<NPAR>(); }
+  // The window node state() refers to: window_intervals(), or one less while
+  // the newest node awaits its measurement.
+  int estimate_node() const { return newest_measured_ || n_ == 0 ? n_ : n_ - 1; }
   // Node k in [0, window_intervals()] of the window (oldest first), solver units.
   const VecX& x(int k) const { return X_[k]; }
   // Estimated controls of interval k in [0, window_intervals()).
@@ -522,13 +761,15 @@ class MheSolver {
   int qp_iterations() const { return qp_solver_.iterations(); }
   // Infinity norm of the last applied step (for iterating to convergence).
   double step_norm() const { return step_norm_; }
-  // The NLP's cost at the current estimate (evaluates the model: not for the loop).
+  // The NLP's cost at the current estimate, over the window up to
+  // estimate_node() (evaluates the model: not for the loop).
   double cost() const {
+    const int m = estimate_node();
     double f = 0.5 * (X_[0] - xbar_).dot(PL_ * (X_[0] - xbar_));
     VecY y;
     Eigen::Matrix<double, NY, NX> yx = Eigen::Matrix<double, NY, NX>::Zero();
     Eigen::Matrix<double, NY, NU> yu = Eigen::Matrix<double, NY, NU>::Zero();
-    for (int k = 0; k < n_; ++k) {
+    for (int k = 0; k < m; ++k) {
       Model::stage_output(X_[k].data(), U_[k].data(), nullptr, nullptr, y.data(), yx.data(), yu.data());
       const VecY r = y - stage_measurement(k);
       f += 0.5 * r.dot(V_.cwiseProduct(r));
@@ -537,8 +778,8 @@ class MheSolver {
     }
     VecYN yN;
     Eigen::Matrix<double, NYN, NX> ynx = Eigen::Matrix<double, NYN, NX>::Zero();
-    Model::terminal_output(X_[n_].data(), nullptr, nullptr, yN.data(), ynx.data());
-    const VecYN rN = yN - zy_[n_];
+    Model::terminal_output(X_[m].data(), nullptr, nullptr, yN.data(), ynx.data());
+    const VecYN rN = yN - zy_[m];
     return f + 0.5 * rN.dot(VN_.cwiseProduct(rN));
   }
   // Measurements in the window: z_k of stage k, the state outputs of node k.

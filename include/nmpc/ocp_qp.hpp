@@ -62,9 +62,13 @@ struct OcpQp {
   }
 };
 
-// Primal-dual solution of an OcpQp. pi[k] is the multiplier of the dynamics
-// x_{k+1} = A_k x_k + B_k u_k + b_k (KKT: ... - pi_{k-1} + A_k' pi_k ...);
-// lam_* are the non-negative multipliers of the lower/upper bounds.
+// Primal-dual solution of an OcpQp, for the Lagrangian
+//   L = cost + sum_k pi_k' (A_k x_k + B_k u_k + b_k - x_{k+1})
+//            - lam_lb' (z - lb) - lam_ub' (ub - z),   z = all x_k, u_k,
+// so stationarity in x_k reads Q_k x_k + S_k' u_k + q_k + A_k' pi_k - pi_{k-1}
+// - lam_lbx_k + lam_ubx_k = 0 (in u_k: R_k u_k + S_k x_k + r_k + B_k' pi_k
+// - lam_lbu_k + lam_ubu_k = 0). pi_k = dJ*/db_k; lam_* >= 0, zero for absent
+// bounds and, with x0_fixed, for x_0. See ocp_qp_ipm.hpp.
 template <int NX_, int NU_, int N_>
 struct OcpQpSolution {
   static constexpr int NX = NX_, NU = NU_, N = N_;

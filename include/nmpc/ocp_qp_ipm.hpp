@@ -8,7 +8,9 @@
 // Riccati recursion, so one iteration costs O(N (NX + NU)^3) and the solver
 // never forms a matrix larger than a stage block. The Riccati factors are reused
 // by the corrector, so an iteration costs one factorisation and two O(N n^2)
-// substitutions. It is meant for the real-time loop of the generated NMPC/MHE.
+// substitutions (plus, near the solution with active state bounds, one or two
+// for iterative refinement). It is meant for the real-time loop of the
+// generated NMPC/MHE.
 //
 // Embedded use: every member is a fixed-size Eigen object, so construction and
 // solve() never allocate, throw or use RTTI; the object may live in static
@@ -41,7 +43,17 @@
 // every stage Hessian [Q S'; S R] is positive semidefinite and R_k > 0);
 // without it, additionally the cost on x_0 (the MHE arrival cost) must make the
 // problem strictly convex in x_0. Bounds are absent when infinite; lb = +inf or
-// ub = -inf is infeasible, as is lb > ub; lb == ub is allowed.
+// ub = -inf is infeasible, as is lb > ub. lb == ub is allowed: the barrier
+// widens intervals narrower than 0.2 tol scale (see OcpQpIpmOptions) about
+// their middle, so such a bound holds to within 0.1 tol scale, and only the
+// net multiplier lam_lb - lam_ub is reported. Infeasibility between bounds and
+// dynamics is not detected: it ends in kMaxIterations.
+//
+// Numerics. Near the solution lam/t of active bounds reaches ~1e10; with state
+// bounds the Riccati sweeps then lose about eps lam/t of the step in pi, so the
+// corrector step is refined iteratively with the same factors when that could
+// matter. The centring target never goes below a tenth of the tolerance, which
+// keeps lam/t from overshooting further.
 #pragma once
 
 #include <Eigen/Core>
@@ -62,17 +74,19 @@ struct OcpQpIpmOptions {
   // dynamics by max(1, |b|, |x0|) and bound slacks by max(1, |finite bounds|)
   // (infinity norms over the horizon).
   double tol = 1e-10;
-  // Cold start: slacks start at least init_slack inside the bounds and each
-  // multiplier at mu0 / slack, so the initial complementarity is mu0.
+  // Start: slacks at least init_slack inside the bounds, each multiplier at
+  // mu0 sqrt(G) / slack with G = max(1, |cost gradient at the start|), so the
+  // initial complementarity follows the cost scale.
   double mu0 = 1.0;
   double init_slack = 1.0;
   // Fraction-to-boundary factor: a step goes at most max(step_fraction, 1 - mu)
   // of the way to the boundary of the positive orthant of (slack, lam).
   double step_fraction = 0.995;
-  // Start from sol.x, sol.u and sol.pi of the previous call (pushed inside the
-  // bounds) instead of zero; multipliers of bounds restart at mu0 / slack.
+  // Start from sol.x, sol.u and sol.pi (e.g. the previous, shifted solution),
+  // pushed inside the bounds, instead of zero; the bound multipliers restart
+  // as above. Ignored if sol holds a non-finite value.
   bool warm_start = false;
-  // At most this many iterative-refinement corrections per step.
+  // At most this many iterative-refinement corrections per step (0: none).
   int refinement_steps = 2;
 };
 
@@ -164,6 +178,12 @@ class OcpQpIpm {
     }
   }
 
+  // Barrier Hessian lam/t of a block (an absent side adds 0/1).
+  template <int M>
+  static Eigen::Matrix<double, M, 1> barrierOf(const Block<M>& b) {
+    return b.lam_lb.cwiseQuotient(b.t_lb) + b.lam_ub.cwiseQuotient(b.t_ub);
+  }
+
   // f(block, dz, dz_aff) for every block with at least one present bound.
   template <class F>
   void forEachBoundedBlock(const Qp& qp, Solution& sol, F&& f) {
@@ -182,7 +202,7 @@ class OcpQpIpm {
                         Eigen::Matrix<double, M, 1>& g) const;
   void solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi);
-  double newtonResidual(const Qp& qp, Solution& sol, bool first);
+  double newtonResidual(const Qp& qp, Solution& sol);
   void refine(const Qp& qp, Solution& sol);
   // f(i, dt_lb, dlam_lb, dt_ub, dlam_ub) for each bounded component of the
   // block, for the combined step; absent sides get zeros.
@@ -194,42 +214,92 @@ class OcpQpIpm {
   void takeStep(const Qp& qp, Solution& sol, double alpha);
   void netEqualityMultipliers(const Qp& qp, Solution& sol);
 
-  // Rhs::kCorrector side: r_m = lam t + dlam_aff dt_aff - sigma mu; dx_aff,
-  // du_aff hold the affine step. Rhs::kAffine: r_m = lam t.
-  double corrector(double sgn, double rd, double t, double lam, double dz_aff) const {
+  // r_m of one side for the corrector: lam t + dlam_aff dt_aff - sigma mu,
+  // with the affine step of the side from dz_aff (one division per side and
+  // pass: inv_t = 1/t is passed in).
+  double corrector(double sgn, double rd, double t, double inv_t, double lam, double dz_aff) const {
     const double dt_aff = sgn * dz_aff + rd;
-    const double dlam_aff = -lam * (t + dt_aff) / t;
-    return lam * t + dlam_aff * dt_aff - sigma_mu_;
+    const double dlam_aff = -lam * (t + dt_aff) * inv_t;
+    return lam * t + corr_scale_ * dlam_aff * dt_aff - sigma_mu_;
+  }
+  // alpha := largest step <= alpha with v + alpha dv >= 0 (a division only
+  // when the side actually limits the step).
+  static void limitStep(double v, double dv, double& alpha) {
+    if (v + alpha * dv < 0.0) alpha = -v / dv;
   }
 
-  // Lower-triangular Cholesky in place (the strict upper part is left as is).
-  // Fails on a pivot that is not positive or not finite, which catches NaN.
-  template <int M>
-  static bool choleskyInPlace(Eigen::Matrix<double, M, M>& a) {
-    for (int j = 0; j < M; ++j) {
-      double d = a(j, j) - a.row(j).head(j).squaredNorm();
-      if (!(d > 0.0 && d < kInf)) return false;
-      d = std::sqrt(d);
-      a(j, j) = d;
-      const int rest = M - j - 1;
-      if (rest > 0 && j > 0) {
-        a.col(j).tail(rest).noalias() -= a.bottomLeftCorner(rest, j) * a.row(j).head(j).transpose();
-      }
-      if (rest > 0) a.col(j).tail(rest) /= d;
+  // Small dense kernels. Eigen's generic triangular solvers are tuned for
+  // large dynamic matrices; at stage sizes the factorisation and substitutions
+  // below, on whole fixed-size columns, are several times faster.
+  // c += s a b (s = +-1) for fixed-size column-major a, one column of c at a
+  // time held in registers. At stage sizes this beats Eigen's blocked GEMM,
+  // whose packing dominates, and stays clear of it (and of a GCC 12 AVX-512
+  // false -Wmaybe-uninitialized in its kernels).
+  template <class C, class A, class B>
+  static void addProduct(C& c, const A& a, const B& b, double s) {
+    for (int j = 0; j < c.cols(); ++j) {
+      Eigen::Matrix<double, C::RowsAtCompileTime, 1> acc = c.col(j);
+      for (int k = 0; k < a.cols(); ++k) acc += (s * b(k, j)) * a.col(k);
+      c.col(j) = acc;
     }
+  }
+
+  // Cholesky factor L of a in place, stored as its strictly lower part with
+  // the reciprocals of its diagonal on the diagonal (no division in the
+  // substitutions) and a zero strict upper part (the column updates below
+  // rely on it). Fails on a pivot that is not positive or not finite, which
+  // also catches NaN.
+  template <int M>
+  static bool cholesky(Eigen::Matrix<double, M, M>& a) {
+    for (int j = 0; j < M; ++j) {
+      const double d = a(j, j);
+      if (!(d > 0.0 && d < kInf)) return false;
+      const double inv = 1.0 / std::sqrt(d);
+      a.col(j) *= inv;  // rows above j are scratch until zeroed below
+      a(j, j) = inv;
+      for (int c = j + 1; c < M; ++c) a.col(c) -= a(c, j) * a.col(j);
+    }
+    for (int j = 1; j < M; ++j) a.col(j).head(j).setZero();
     return true;
+  }
+  // v := L^{-1} v.
+  template <int M>
+  static void solveLower(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
+    for (int j = 0; j < M; ++j) {
+      const double t = v(j) * l(j, j);
+      v -= t * l.col(j);  // also hits v(j), which is set next
+      v(j) = t;
+    }
+  }
+  // v := L^{-T} v.
+  template <int M>
+  static void solveLowerT(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
+    for (int j = M - 1; j >= 0; --j) {
+      double s = v(j);
+      for (int r = j + 1; r < M; ++r) s -= l(r, j) * v(r);
+      v(j) = s * l(j, j);
+    }
+  }
+  // y := y L^{-T} (the columns of y' are right-hand sides).
+  template <int R, int M>
+  static void solveLowerRight(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, R, M>& y) {
+    for (int j = 0; j < M; ++j) {
+      y.col(j) *= l(j, j);
+      for (int c = j + 1; c < M; ++c) y.col(c) -= l(c, j) * y.col(j);
+    }
   }
 
   OcpQpIpmOptions options_;
   OcpQpIpmStats stats_;
 
-  // Riccati factors: P_[k] is the cost-to-go Hessian at x_k (P_[0] only without
-  // x0_fixed, and then overwritten by its Cholesky factor), L_[k] the Cholesky
-  // factor of R_k + B_k' P_{k+1} B_k (+ barrier) and Y_[k] = L_k^{-1} (S_k +
-  // B_k' P_{k+1} A_k), so that du_k = -L_k^{-T} (Y_k dx_k + v_k).
+  // Riccati factors. P_[k]: cost-to-go Hessian at x_k (P_[0] only without
+  // x0_fixed, and then overwritten by its Cholesky factor). L_[k]: Cholesky
+  // factor, stored as cholesky() says, of R_k + B_k' P_{k+1} B_k (+ barrier).
+  // Yt_[k] = (S_k + B_k' P_{k+1} A_k)' L_k^{-T}. Then P_k = Q_k + A_k' P_{k+1}
+  // A_k - Yt_k Yt_k' (+ barrier) and du_k = -L_k^{-T} (Yt_k' dx_k + v_k).
   std::array<MatXX, N + 1> P_;
   std::array<MatUU, N> L_;
-  std::array<MatUX, N> Y_;
+  std::array<MatXU, N> Yt_;
   // Residuals of stationarity (x, u) and dynamics at the current iterate.
   std::array<VecX, N + 1> rgx_;
   std::array<VecU, N> rgu_;
@@ -240,9 +310,7 @@ class OcpQpIpm {
   std::array<VecU, N> du_, du_aff_;
   std::array<VecX, N> dpi_;
   VecX p0_;
-  // Correction of the step in iterative refinement.
-  std::array<VecX, N + 1> ddx_;
-  std::array<VecU, N> ddu_;
+  // Multiplier part of an iterative-refinement correction.
   std::array<VecX, N> ddpi_;
   // Bound slacks (the multipliers live in the Solution).
   std::array<VecX, N + 1> t_lbx_, t_ubx_;
@@ -251,7 +319,9 @@ class OcpQpIpm {
   std::array<bool, N> has_ub_{};
   int num_bounds_ = 0;
   double mu_ = 0.0;  // mean complementarity
+  double barrier_max_ = 0.0;  // largest lam/t in the last factorisation
   double sigma_mu_ = 0.0;
+  double corr_scale_ = 1.0;  // weight of the corrector's second-order term
   double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
   double delta_ = 0.0;  // see Block::lo()
 };
@@ -305,7 +375,13 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::checkData(const Qp& qp) {
 
 template <int NX_, int NU_, int N_>
 void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
-  if (!options_.warm_start) {
+  bool warm = options_.warm_start;
+  if (warm) {  // an iterate left by a kNumericalError may hold NaN
+    double sum = 0.0;
+    for (int k = 0; k < N; ++k) sum += sol.x[k].sum() + sol.u[k].sum() + sol.pi[k].sum();
+    warm = std::isfinite(sum + sol.x[N].sum());
+  }
+  if (!warm) {
     for (auto& v : sol.x) v.setZero();
     for (auto& v : sol.u) v.setZero();
     for (auto& v : sol.pi) v.setZero();
@@ -322,7 +398,7 @@ void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
   // Move z at least init_slack inside its bounds so that the slacks start
   // consistent (rd = 0); an interval narrower than that starts at its middle
   // with inconsistent slacks, which the infeasible-start method corrects.
-  const double s = options_.init_slack, mu0 = options_.mu0;
+  const double s = options_.init_slack;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       const double lb = b.lo(i), ub = b.hi(i);
@@ -344,8 +420,28 @@ void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
         z = std::min(z, ub - s);
         b.t_ub(i) = ub - z;
       }
-      if (hl) b.lam_lb(i) = mu0 / b.t_lb(i);
-      if (hu) b.lam_ub(i) = mu0 / b.t_ub(i);
+    }
+  });
+  // Multipliers at mu / t, with mu = mu0 sqrt(G) and G the cost gradient at
+  // the start (at least 1): multipliers end up at the scale of the gradient
+  // and slacks at that of z, and the geometric mean keeps the iteration count
+  // flat over cost scalings of 1e-3 to 1e4.
+  double g = 1.0;
+  for (int k = 0; k <= N; ++k) {
+    if (k < N) {
+      g = std::max(g, (qp.R[k].lazyProduct(sol.u[k]) + qp.S[k].lazyProduct(sol.x[k]) + qp.r[k]).cwiseAbs().maxCoeff());
+    }
+    if (k == 0 && qp.x0_fixed) continue;
+    VecX gx = qp.Q[k].lazyProduct(sol.x[k]) + qp.q[k];
+    if (k < N) gx.noalias() += qp.S[k].transpose().lazyProduct(sol.u[k]);
+    g = std::max(g, gx.cwiseAbs().maxCoeff());
+  }
+  if (!(g < kInf)) g = 1.0;  // NaN data: caught by the first residual
+  const double mu0 = options_.mu0 * std::sqrt(g);
+  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+    for (int i = 0; i < b.z.size(); ++i) {
+      if (b.lb(i) > -kInf) b.lam_lb(i) = mu0 / b.t_lb(i);
+      if (b.ub(i) < kInf) b.lam_ub(i) = mu0 / b.t_ub(i);
     }
   });
 }
@@ -356,15 +452,15 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
   for (int k = 0; k < N; ++k) {
     VecU& gu = rgu_[k];
     gu = qp.r[k] - sol.lam_lbu[k] + sol.lam_ubu[k];
-    gu.noalias() += qp.R[k] * sol.u[k];
-    gu.noalias() += qp.S[k] * sol.x[k];
-    gu.noalias() += qp.B[k].transpose() * sol.pi[k];
+    gu.noalias() += qp.R[k].lazyProduct(sol.u[k]);
+    gu.noalias() += qp.S[k].lazyProduct(sol.x[k]);
+    gu.noalias() += qp.B[k].transpose().lazyProduct(sol.pi[k]);
     rs = std::max(rs, gu.cwiseAbs().maxCoeff());
 
     VecX& e = rb_[k];
     e = qp.b[k] - sol.x[k + 1];
-    e.noalias() += qp.A[k] * sol.x[k];
-    e.noalias() += qp.B[k] * sol.u[k];
+    e.noalias() += qp.A[k].lazyProduct(sol.x[k]);
+    e.noalias() += qp.B[k].lazyProduct(sol.u[k]);
     re = std::max(re, e.cwiseAbs().maxCoeff());
 
     VecX& gx = rgx_[k];
@@ -374,14 +470,14 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
     }
     gx = qp.q[k] - sol.lam_lbx[k] + sol.lam_ubx[k];
     if (k > 0) gx -= sol.pi[k - 1];
-    gx.noalias() += qp.Q[k] * sol.x[k];
-    gx.noalias() += qp.S[k].transpose() * sol.u[k];
-    gx.noalias() += qp.A[k].transpose() * sol.pi[k];
+    gx.noalias() += qp.Q[k].lazyProduct(sol.x[k]);
+    gx.noalias() += qp.S[k].transpose().lazyProduct(sol.u[k]);
+    gx.noalias() += qp.A[k].transpose().lazyProduct(sol.pi[k]);
     rs = std::max(rs, gx.cwiseAbs().maxCoeff());
   }
   VecX& gN = rgx_[N];
   gN = qp.q[N] - sol.pi[N - 1] - sol.lam_lbx[N] + sol.lam_ubx[N];
-  gN.noalias() += qp.Q[N] * sol.x[N];
+  gN.noalias() += qp.Q[N].lazyProduct(sol.x[N]);
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
   double rd_max = 0.0, comp = 0.0, comp_max = 0.0;
@@ -406,41 +502,50 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
 
 template <int NX_, int NU_, int N_>
 bool OcpQpIpm<NX_, NU_, N_>::factorize(const Qp& qp, Solution& sol) {
-  // Barrier Hessian of a block: lam/t on each present side (absent: 0/1).
-  auto barrier = [](const auto& b) { return b.lam_lb.cwiseQuotient(b.t_lb) + b.lam_ub.cwiseQuotient(b.t_ub); };
+  barrier_max_ = 0.0;
+  auto barrier = [this](const auto& b) {
+    const auto d = barrierOf(b);
+    barrier_max_ = std::max(barrier_max_, d.maxCoeff());
+    return d;
+  };
   P_[N] = qp.Q[N];
   if (has_xb_[N]) P_[N].diagonal() += barrier(xBlock(qp, sol, N));
   for (int k = N - 1; k >= 0; --k) {
     const MatXX& P = P_[k + 1];
-    const MatXU PB = P * qp.B[k];
+    const MatXX& A = qp.A[k];
+    const MatXU& B = qp.B[k];
+    MatXU PB = MatXU::Zero();
+    addProduct(PB, P, B, 1.0);
     MatUU& L = L_[k];
     L = qp.R[k];
-    L.noalias() += qp.B[k].transpose() * PB;
+    const MatUX Bt = B.transpose();  // column-major operands for addProduct
+    addProduct(L, Bt, PB, 1.0);
     if (has_ub_[k]) L.diagonal() += barrier(uBlock(qp, sol, k));
-    if (!choleskyInPlace(L)) {
-#ifdef NMPC_IPM_TRACE
-      std::printf("  chol fail stage %d\n", k);
-#endif
-      return false;
-    }
-    if (k == 0 && qp.x0_fixed) break;  // x_0 is data: no P_0, Y_0 needed
-
-    MatUX& Y = Y_[k];
-    Y = qp.S[k];
-    Y.noalias() += PB.transpose() * qp.A[k];
-    L.template triangularView<Eigen::Lower>().solveInPlace(Y);
-    const MatXX PA = P * qp.A[k];
+    const bool x_free = k > 0 || !qp.x0_fixed;  // else x_0 is data: no P_0, Yt_0
     MatXX& Pk = P_[k];
-    Pk = qp.Q[k];
-    Pk.noalias() += qp.A[k].transpose() * PA;
-    Pk.noalias() -= Y.transpose() * Y;
+    MatXU& Yt = Yt_[k];
+    if (x_free) {
+      // Independent of the factorisation below, so issued first to overlap
+      // with its sqrt/division latency chain.
+      MatXX PA = MatXX::Zero();
+      addProduct(PA, P, A, 1.0);
+      const MatXX At = A.transpose();
+      Pk = qp.Q[k];
+      addProduct(Pk, At, PA, 1.0);
+      Yt = qp.S[k].transpose();
+      addProduct(Yt, At, PB, 1.0);
+    }
+    if (!cholesky(L)) return false;
+    if (!x_free) break;
+    solveLowerRight(L, Yt);
+    addProduct(Pk, Yt, Yt.transpose(), -1.0);
     if (has_xb_[k]) Pk.diagonal() += barrier(xBlock(qp, sol, k));
     // Keep P exactly symmetric so rounding does not build up over the horizon.
     for (int j = 0; j < NX; ++j) {
       for (int i = j + 1; i < NX; ++i) Pk(i, j) = Pk(j, i) = 0.5 * (Pk(i, j) + Pk(j, i));
     }
   }
-  if (!qp.x0_fixed && !choleskyInPlace(P_[0])) return false;
+  if (!qp.x0_fixed && !cholesky(P_[0])) return false;
   return true;
 }
 
@@ -451,8 +556,9 @@ void OcpQpIpm<NX_, NU_, N_>::addBoundGradient(const Block<M>& b, const Eigen::Ma
   // Eliminating dt = sgn dz + rd and dlam = -(r_m + lam dt)/t from the Newton
   // system adds lam/t to the Hessian and sgn (r_m + lam rd)/t to the gradient.
   forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
-    const double rm = rhs == Rhs::kAffine ? lam * t : corrector(sgn, rd, t, lam, dz_aff(i));
-    g(i) += sgn * (rm + lam * rd) / t;
+    const double inv_t = 1.0 / t;
+    const double rm = rhs == Rhs::kAffine ? lam * t : corrector(sgn, rd, t, inv_t, lam, dz_aff(i));
+    g(i) += sgn * (rm + lam * rd) * inv_t;
   });
 }
 
@@ -467,18 +573,18 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
   if (bounds && has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
   for (int k = N - 1; k >= 0; --k) {
     VecX w = dpi[k];
-    w.noalias() += P_[k + 1] * rb_[k];
+    w.noalias() += P_[k + 1].lazyProduct(rb_[k]);
     VecU& v = du[k];
     v = rgu_[k];
     if (bounds && has_ub_[k]) addBoundGradient(uBlock(qp, sol, k), du_aff_[k], rhs, v);
-    v.noalias() += qp.B[k].transpose() * w;
-    L_[k].template triangularView<Eigen::Lower>().solveInPlace(v);
+    v.noalias() += qp.B[k].transpose().lazyProduct(w);
+    solveLower(L_[k], v);
     if (k == 0 && qp.x0_fixed) break;
     VecX& p = k > 0 ? dpi[k - 1] : p0_;
     p = rgx_[k];
     if (bounds && has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
-    p.noalias() += qp.A[k].transpose() * w;
-    p.noalias() -= Y_[k].transpose() * v;
+    p.noalias() += qp.A[k].transpose().lazyProduct(w);
+    p.noalias() -= Yt_[k].lazyProduct(v);
   }
 
   // Forward sweep.
@@ -486,44 +592,42 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
     dx[0].setZero();
   } else {
     dx[0] = -p0_;
-    P_[0].template triangularView<Eigen::Lower>().solveInPlace(dx[0]);
-    P_[0].template triangularView<Eigen::Lower>().transpose().solveInPlace(dx[0]);
+    solveLower(P_[0], dx[0]);
+    solveLowerT(P_[0], dx[0]);
   }
   for (int k = 0; k < N; ++k) {
     const bool x_free = k > 0 || !qp.x0_fixed;
     du[k] = -du[k];
-    if (x_free) du[k].noalias() -= Y_[k] * dx[k];
-    L_[k].template triangularView<Eigen::Lower>().transpose().solveInPlace(du[k]);
+    if (x_free) du[k].noalias() -= Yt_[k].transpose().lazyProduct(dx[k]);
+    solveLowerT(L_[k], du[k]);
     dx[k + 1] = rb_[k];
-    if (x_free) dx[k + 1].noalias() += qp.A[k] * dx[k];
-    dx[k + 1].noalias() += qp.B[k] * du[k];
-    if (with_pi) dpi[k].noalias() += P_[k + 1] * dx[k + 1];
+    if (x_free) dx[k + 1].noalias() += qp.A[k].lazyProduct(dx[k]);
+    dx[k + 1].noalias() += qp.B[k].lazyProduct(du[k]);
+    if (with_pi) dpi[k].noalias() += P_[k + 1].lazyProduct(dx[k + 1]);
   }
 }
 
 template <int NX_, int NU_, int N_>
-double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol, bool first) {
-  // Residual of the condensed Newton system at (dz, dpi) = (ddx_, ddu_, ddpi_)
-  // if !first, else (dx_, du_, dpi_), accumulated in place into rgx_, rgu_,
-  // rb_: first, they still hold the right-hand side (plus the corrector's
-  // bound terms); later, the previous residual that the correction solved for.
-  const auto& dx = first ? dx_ : ddx_;
-  const auto& du = first ? du_ : ddu_;
-  const auto& dpi = first ? dpi_ : ddpi_;
-  auto barrier = [](const auto& b) { return b.lam_lb.cwiseQuotient(b.t_lb) + b.lam_ub.cwiseQuotient(b.t_ub); };
+double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol) {
+  // Residual of the condensed Newton system at the step (dx_, du_, dpi_),
+  // accumulated in place into rgx_, rgu_, rb_, which hold the residuals of
+  // the iterate on entry (the corrector's bound terms are added here).
+  const auto& dx = dx_;
+  const auto& du = du_;
+  const auto& dpi = dpi_;
   double e = 0.0;
   for (int k = 0; k <= N; ++k) {
     if (k > 0 || !qp.x0_fixed) {
       VecX& g = rgx_[k];
       if (has_xb_[k]) {
         const auto b = xBlock(qp, sol, k);
-        if (first) addBoundGradient(b, dx_aff_[k], Rhs::kCorrector, g);
-        g += barrier(b).cwiseProduct(dx[k]);
+        addBoundGradient(b, dx_aff_[k], Rhs::kCorrector, g);
+        g += barrierOf(b).cwiseProduct(dx[k]);
       }
-      g.noalias() += qp.Q[k] * dx[k];
+      g.noalias() += qp.Q[k].lazyProduct(dx[k]);
       if (k < N) {
-        g.noalias() += qp.S[k].transpose() * du[k];
-        g.noalias() += qp.A[k].transpose() * dpi[k];
+        g.noalias() += qp.S[k].transpose().lazyProduct(du[k]);
+        g.noalias() += qp.A[k].transpose().lazyProduct(dpi[k]);
       }
       if (k > 0) g -= dpi[k - 1];
       e = std::max(e, g.cwiseAbs().maxCoeff());
@@ -532,17 +636,17 @@ double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol, bool 
     VecU& g = rgu_[k];
     if (has_ub_[k]) {
       const auto b = uBlock(qp, sol, k);
-      if (first) addBoundGradient(b, du_aff_[k], Rhs::kCorrector, g);
-      g += barrier(b).cwiseProduct(du[k]);
+      addBoundGradient(b, du_aff_[k], Rhs::kCorrector, g);
+      g += barrierOf(b).cwiseProduct(du[k]);
     }
-    g.noalias() += qp.R[k] * du[k];
-    g.noalias() += qp.S[k] * dx[k];
-    g.noalias() += qp.B[k].transpose() * dpi[k];
+    g.noalias() += qp.R[k].lazyProduct(du[k]);
+    g.noalias() += qp.S[k].lazyProduct(dx[k]);
+    g.noalias() += qp.B[k].transpose().lazyProduct(dpi[k]);
     e = std::max(e, g.cwiseAbs().maxCoeff());
     VecX& c = rb_[k];
     c -= dx[k + 1];
-    c.noalias() += qp.A[k] * dx[k];
-    c.noalias() += qp.B[k] * du[k];
+    c.noalias() += qp.A[k].lazyProduct(dx[k]);
+    c.noalias() += qp.B[k].lazyProduct(du[k]);
     e = std::max(e, c.cwiseAbs().maxCoeff());
   }
   return e;
@@ -555,16 +659,25 @@ void OcpQpIpm<NX_, NU_, N_>::refine(const Qp& qp, Solution& sol) {
   // solution; the Riccati sweeps then lose about eps * lam/t * |dz| in dpi,
   // which would stall stationarity long before the tolerance.
   const double target = 0.1 * options_.tol * std::min(scale_stat_, scale_eq_);
+  double dz = 0.0;
+  for (int k = 0; k < N; ++k) {
+    dz = std::max(dz, std::max(dx_[k + 1].cwiseAbs().maxCoeff(), du_[k].cwiseAbs().maxCoeff()));
+  }
+  // Cheap a-priori bound (with a margin for the conditioning of the stage
+  // blocks) that skips the residual while the barrier is still mild.
+  if (1e3 * std::numeric_limits<double>::epsilon() * barrier_max_ * dz < target) return;
   for (int r = 0; r < options_.refinement_steps; ++r) {
-    const double e = newtonResidual(qp, sol, r == 0);
-    if (!(e > target)) return;
-    solveLq(qp, sol, Rhs::kResidual, ddx_, ddu_, ddpi_, true);
+    if (r > 0) computeResiduals(qp, sol);  // same iterate: same values
+    if (!(newtonResidual(qp, sol) > target)) return;
+    // The correction (dx, du) goes into rgx_, rgu_: the backward sweep has
+    // consumed each block before the forward sweep writes it.
+    solveLq(qp, sol, Rhs::kResidual, rgx_, rgu_, ddpi_, true);
     for (int k = 0; k < N; ++k) {
-      dx_[k] += ddx_[k];
-      du_[k] += ddu_[k];
+      dx_[k] += rgx_[k];
+      du_[k] += rgu_[k];
       dpi_[k] += ddpi_[k];
     }
-    dx_[N] += ddx_[N];
+    dx_[N] += rgx_[N];
   }
 }
 
@@ -578,13 +691,15 @@ void OcpQpIpm<NX_, NU_, N_>::forEachComponentStep(const Block<M>& b, const Eigen
     double dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0;
     if (hl) {
       const double t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lo(i) - t;
+      const double inv_t = 1.0 / t;
       dtl = dz(i) + rd;
-      dll = -(corrector(1.0, rd, t, lam, dz_aff(i)) + lam * dtl) / t;
+      dll = -(corrector(1.0, rd, t, inv_t, lam, dz_aff(i)) + lam * dtl) * inv_t;
     }
     if (hu) {
       const double t = b.t_ub(i), lam = b.lam_ub(i), rd = b.hi(i) - b.z(i) - t;
+      const double inv_t = 1.0 / t;
       dtu = -dz(i) + rd;
-      dlu = -(corrector(-1.0, rd, t, lam, dz_aff(i)) + lam * dtu) / t;
+      dlu = -(corrector(-1.0, rd, t, inv_t, lam, dz_aff(i)) + lam * dtu) * inv_t;
     }
     f(i, dtl, dll, dtu, dlu);
   }
@@ -593,22 +708,19 @@ void OcpQpIpm<NX_, NU_, N_>::forEachComponentStep(const Block<M>& b, const Eigen
 template <int NX_, int NU_, int N_>
 double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
   double alpha = 1.0;
-  auto limit = [&alpha](double v, double dv) {
-    if (dv < 0.0) alpha = std::min(alpha, -v / dv);
-  };
   forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
     if (rhs == Rhs::kAffine) {
       forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
         const double dt = sgn * dza(i) + rd;
-        limit(t, dt);
-        limit(lam, -lam * (t + dt) / t);
+        limitStep(t, dt, alpha);
+        limitStep(lam, -lam * (t + dt) / t, alpha);
       });
     } else {
       forEachComponentStep(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
-        limit(b.t_lb(i), dtl);
-        limit(b.lam_lb(i), dll);
-        limit(b.t_ub(i), dtu);
-        limit(b.lam_ub(i), dlu);
+        limitStep(b.t_lb(i), dtl, alpha);
+        limitStep(b.lam_lb(i), dll, alpha);
+        limitStep(b.t_ub(i), dtu, alpha);
+        limitStep(b.lam_ub(i), dlu, alpha);
       });
     }
   });
@@ -682,10 +794,6 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
       netEqualityMultipliers(qp, sol);
       return QpStatus::kMaxIterations;
     }
-#ifdef NMPC_IPM_TRACE
-    { double dmax = 0; forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) { forEachSide(b, [&](int, double, double, double& t, double& lam) { dmax = std::max(dmax, lam / t); }); });
-      std::printf("  it %d Dmax %.2e\n", it, dmax); }
-#endif
     if (!factorize(qp, sol)) return QpStatus::kNumericalError;
 
     if (num_bounds_ == 0) {
@@ -704,6 +812,10 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
     // inflate lam/t (it reaches 1e16 otherwise), and with it the rounding of
     // the Riccati recursion, without making the result any more accurate.
     sigma_mu_ = std::max(ratio * ratio * ratio * mu, 0.1 * tol * scale_stat_);
+    // Mehrotra's second-order term is that of the full affine step; when only
+    // a short affine step is possible it overshoots and the iteration can
+    // cycle, so damp it then.
+    corr_scale_ = std::min(1.0, 4.0 * alpha_aff);
     // Corrector: centred direction with the second-order term of the predictor.
     solveLq(qp, sol, Rhs::kCorrector, dx_, du_, dpi_, true);
     refine(qp, sol);
@@ -711,11 +823,6 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
     const double tau = std::max(options_.step_fraction, 1.0 - mu);
     const double alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));
     if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
-#ifdef NMPC_IPM_TRACE
-    { double mdx = 0; for (auto& v : dx_) mdx = std::max(mdx, v.cwiseAbs().maxCoeff());
-      double mdp = 0; for (auto& v : dpi_) mdp = std::max(mdp, v.cwiseAbs().maxCoeff());
-      std::printf("  it %d mu %.2e alpha_aff %.3f sigma %.2e alpha %.6f |dx| %.2e |dpi| %.2e\n", it, mu, alpha_aff, sigma_mu_ / mu, alpha, mdx, mdp); }
-#endif
     takeStep(qp, sol, alpha);
     if (alpha < 1e-12) {
       stats_.iterations = it + 1;

@@ -4,4 +4,7 @@ nmpc_add_test(test_rk4 SOURCES test_rk4.cpp
 nmpc_add_test(test_rti SOURCES test_rti.cpp
   LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)
 nmpc_add_test(test_c_api SOURCES test_c_api.cpp LIBS h_nmpc_solver l_nmpc_solver)
+nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine)
 nmpc_add_test(test_ocp_qp_active_set SOURCES test_ocp_qp_active_set.cpp LIBS nmpc_engine nmpc_test_support)
+nmpc_add_test(test_mhe SOURCES test_mhe.cpp
+  LIBS nmhe_model nmpc_engine nmpc_test_support nmpc_ipopt_mhe_reference tricopter_plant)

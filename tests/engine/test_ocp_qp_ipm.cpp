@@ -85,20 +85,36 @@ void* countedNew(std::size_t n, std::size_t align) {
   if (!p) throw std::bad_alloc();
   return p;
 }
+// GCC knows std::free and warns about pairing it with operator new once the
+// replacement is inlined; the pairing is what a replacement is for.
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 11
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+void countedDelete(void* p) noexcept {
+#ifdef NMPC_COUNT_MALLOC
+  __libc_free(p);
+#else
+  std::free(p);
+#endif
+}
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 11
+#pragma GCC diagnostic pop
+#endif
 }  // namespace
 
 void* operator new(std::size_t n) { return countedNew(n, 0); }
 void* operator new[](std::size_t n) { return countedNew(n, 0); }
 void* operator new(std::size_t n, std::align_val_t a) { return countedNew(n, static_cast<std::size_t>(a)); }
 void* operator new[](std::size_t n, std::align_val_t a) { return countedNew(n, static_cast<std::size_t>(a)); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p) noexcept { countedDelete(p); }
+void operator delete[](void* p) noexcept { countedDelete(p); }
+void operator delete(void* p, std::size_t) noexcept { countedDelete(p); }
+void operator delete[](void* p, std::size_t) noexcept { countedDelete(p); }
+void operator delete(void* p, std::align_val_t) noexcept { countedDelete(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { countedDelete(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { countedDelete(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { countedDelete(p); }
 
 namespace nmpc {
 namespace {
@@ -272,8 +288,8 @@ struct DenseResult {
 
 // Equality-constrained KKT solve with the bounds in `active_lb/ub` as equalities.
 template <class D>
-DenseResult denseSolve(const D& dq, const VectorXd& lb, const VectorXd& ub, const std::vector<bool>& active_lb,
-                       const std::vector<bool>& active_ub) {
+DenseResult denseSolve(const D& dq, const VectorXd& lb, const VectorXd& ub,
+                       const std::vector<bool>& active_lb, const std::vector<bool>& active_ub) {
   const int n = dq.n, me = static_cast<int>(dq.C.rows());
   std::vector<std::pair<int, int>> rows;  // (variable, +1 lower / -1 upper)
   for (int i = 0; i < n; ++i) {
@@ -392,8 +408,8 @@ void randomBoundedCase(unsigned seed, bool x0_fixed, int n_state_bounded, bool m
   ASSERT_EQ(ipm->solve(*qp, *unc), QpStatus::kSuccess);
   addBounds(*qp, *unc, rng, 0.5, n_state_bounded);
   char name[96];
-  std::snprintf(name, sizeof name, "%d/%d/%d seed %u %s%s", NX, NU, N, seed, x0_fixed ? "x0 fixed" : "x0 free",
-                mhe ? " (MHE)" : "");
+  std::snprintf(name, sizeof name, "%d/%d/%d seed %u %s%s", NX, NU, N, seed,
+                x0_fixed ? "x0 fixed" : "x0 free", mhe ? " (MHE)" : "");
   const int active = checkAgainstDense(*qp, name);
   EXPECT_GE(active, min_active) << name;
   std::cout << "[ipm]   active bounds: " << active << "\n";
@@ -513,6 +529,68 @@ TEST(OcpQpIpm, ErrorStatusesAndRecovery) {
     EXPECT_LE(infNorm(sol->pi[k] - ref->pi[k]), 1e-12);
   }
   checkAgainstDense(*good, "6/4/30 after errors");
+}
+
+// The solution moves far from where the bounds put the start (unconstrained
+// optimum ~30 inside [0, 50], start 1 above 0): Mehrotra's corrector used to
+// overshoot and cycle here.
+TEST(OcpQpIpm, OptimumFarFromStart) {
+  for (unsigned seed : {14u, 17u, 19u, 23u}) {
+    for (bool fixed : {true, false}) {
+      std::mt19937 rng(seed);
+      auto qp = std::make_unique<OcpQp<3, 2, 5>>();
+      randomQp(*qp, rng, fixed);
+      std::bernoulli_distribution coin(0.4);
+      for (int k = 0; k < 5; ++k) {
+        for (int i = 0; i < 2; ++i) {
+          qp->lbu[k](i) = coin(rng) ? 0.0 : -50.0;
+          qp->ubu[k](i) = 50.0;
+          qp->r[k](i) = -20.0;
+        }
+      }
+      checkAgainstDense(*qp, fixed ? "3/2/5 far optimum, x0 fixed" : "3/2/5 far optimum, x0 free");
+    }
+  }
+}
+
+// Scaling the cost scales the multipliers and nothing else; the iteration
+// count should not care much either. (Residuals are scaled by max(1, |q|, |r|),
+// so a cost far below 1 needs a tolerance scaled with it for the same relative
+// accuracy.)
+TEST(OcpQpIpm, CostScaling) {
+  using C = Case<6, 4, 30>;
+  std::mt19937 rng(8);
+  auto qp = std::make_unique<C::Qp>();
+  randomQp(*qp, rng, true);
+  auto ref = std::make_unique<C::Sol>();
+  ASSERT_EQ(C::Ipm().solve(*qp, *ref), QpStatus::kSuccess);
+  addBounds(*qp, *ref, rng, 0.5, 0);
+  C::Ipm ipm;
+  ipm.options().tol = 1e-12;  // so that the comparison below is about scaling only
+  ASSERT_EQ(ipm.solve(*qp, *ref), QpStatus::kSuccess);
+  const int base = ipm.iterations();
+  for (double scale : {1e-3, 1e3}) {
+    auto scaled = std::make_unique<C::Qp>(*qp);
+    for (int k = 0; k <= C::Qp::N; ++k) {
+      scaled->Q[k] *= scale;
+      scaled->q[k] *= scale;
+      if (k == C::Qp::N) break;
+      scaled->R[k] *= scale;
+      scaled->S[k] *= scale;
+      scaled->r[k] *= scale;
+    }
+    auto sol = std::make_unique<C::Sol>();
+    ipm.options().tol = 1e-12 * std::min(1.0, scale);
+    ASSERT_EQ(ipm.solve(*scaled, *sol), QpStatus::kSuccess) << scale;
+    std::cout << "[ipm] cost x " << scale << ": " << ipm.iterations() << " iterations (x 1: " << base << ")\n";
+    EXPECT_LE(ipm.iterations(), base + 4) << scale;
+    for (int k = 0; k < C::Qp::N; ++k) {
+      EXPECT_LE(infNorm(sol->u[k] - ref->u[k]), 1e-8) << scale;
+      EXPECT_LE(infNorm(sol->pi[k] / scale - ref->pi[k]), 1e-8) << scale;
+      EXPECT_LE(infNorm(sol->lam_lbu[k] / scale - ref->lam_lbu[k]), 1e-8) << scale;
+      EXPECT_LE(infNorm(sol->lam_ubu[k] / scale - ref->lam_ubu[k]), 1e-8) << scale;
+    }
+  }
 }
 
 TEST(OcpQpIpm, WarmStartConverges) {

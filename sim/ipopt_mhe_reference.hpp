@@ -1,0 +1,506 @@
+// Ipopt reference solver for the moving-horizon-estimation NLP of a generated
+// estimator model (the NLP of include/nmpc/mhe.hpp, full window).
+//
+// IpoptMheReference<Model> solves, to a tight tolerance, the NLP that
+// nmpc::MheSolver iterates on, so that the two can be compared point for point
+// (host-only: it allocates, throws and links Ipopt).
+//
+// The NLP. Variables X_0..X_N (kNx), U_0..U_{N-1} (kNu, the measured controls)
+// and W_0..W_{N-1} (kNx, process noise), N = Model::kN, solver units:
+//
+//   min  1/2 |X_0 - xbar|^2_PL + 1/2 sum_{k<N} |y(X_k, U_k) - z_k|^2_V
+//        + 1/2 |yN(X_N) - zN|^2_VN + 1/2 sum_{k<N} |W_k|^2_Wp
+//   s.t. X_{k+1} = F(X_k, U_k) + W_k,   k = 0..N-1   (nmpc::Rk4Integrator::simulate)
+//        xmin <= X_k <= xmax,            k = 0..N     (X_0 is free: no equality on it)
+//        umin <= U_k <= umax
+//
+// with |r|^2_V = r'diag(V)r; PL, V, VN, Wp default to the Model's
+// kArrivalWeight, kStageWeight, kTerminalWeight, kProcessNoiseWeight, xbar to
+// kArrivalPrior, the bounds to kStateMin/Max and kControlMin/Max; measurements
+// default to zero.
+//
+// Derivatives as in IpoptReference (sim/ipopt_reference.hpp): exact gradients
+// and constraint Jacobian (Rk4Integrator::integrate), and by default a Hessian
+// of the Lagrangian from central differences of the exact stage Lagrangian
+// gradients in (X_k, U_k); the noise block is the exact constant diag(Wp).
+// The options (IpoptReferenceOptions) and their defaults are IpoptReference's.
+//
+// Variable order (interleaved, banded KKT matrix):
+//   [X_0, U_0, W_0, X_1, U_1, W_1, ..., X_{N-1}, U_{N-1}, W_{N-1}, X_N];
+// constraint k: F(X_k, U_k) + W_k - X_{k+1} = 0. Result::lambda[k] is its
+// multiplier in Ipopt's convention (f + lambda'g).
+//
+// Default starting point: X_k = the measured states (zero where unmeasured,
+// xbar for the states after the kNyN measured ones), U_k = the measured
+// controls, W_k consistent with the dynamics. The stage outputs must have the
+// structure MheSolver asks for ([first kNyN states; controls]) for that guess.
+#pragma once
+
+#include "sim/ipopt_reference.hpp"
+
+namespace nmpc::sim {
+
+template <class Model>
+class IpoptMheReference {
+ public:
+  static constexpr int NX = Model::kNx;
+  static constexpr int NU = Model::kNu;
+  static constexpr int NY = Model::kNy;
+  static constexpr int NYN = Model::kNyN;
+  static constexpr int N = Model::kN;
+  static constexpr int NS = NX + NU;       // (X_k, U_k): the finite-difference block
+  static constexpr int NZ = NX + NU + NX;  // one stage's variables (X_k, U_k, W_k)
+  static_assert(Model::kNp == 0 && Model::kNod == 0, "IpoptMheReference: no parameters or online data");
+
+  using VecX = Eigen::Matrix<double, NX, 1>;
+  using VecU = Eigen::Matrix<double, NU, 1>;
+  using VecY = Eigen::Matrix<double, NY, 1>;
+  using VecYN = Eigen::Matrix<double, NYN, 1>;
+  using Options = IpoptReferenceOptions;
+
+  struct Result {
+    int status = 0;          // Ipopt::ApplicationReturnStatus (0 = Solve_Succeeded)
+    bool converged = false;  // status == Solve_Succeeded
+    std::vector<VecX> X;     // N + 1 states (solver units)
+    std::vector<VecU> U;     // N controls
+    std::vector<VecX> W;     // N process noise vectors
+    std::vector<VecX> lambda;  // N dynamics multipliers
+    double objective = 0.0;
+    int iterations = 0;
+    double solve_time_us = 0.0;
+    double dual_infeasibility = 0.0;
+    double constraint_violation = 0.0;
+    double complementarity = 0.0;
+    double kkt_error = 0.0;
+  };
+
+  IpoptMheReference() {
+    for (int i = 0; i < NY; ++i) v_(i) = Model::kStageWeight[i];
+    for (int i = 0; i < NYN; ++i) vn_(i) = Model::kTerminalWeight[i];
+    for (int i = 0; i < NX; ++i) {
+      pl_(i) = Model::kArrivalWeight[i];
+      wp_(i) = Model::kProcessNoiseWeight[i];
+      xbar_(i) = Model::kArrivalPrior[i];
+      xmin_(i) = Model::kStateMin[i];
+      xmax_(i) = Model::kStateMax[i];
+    }
+    for (int i = 0; i < NU; ++i) {
+      umin_(i) = Model::kControlMin[i];
+      umax_(i) = Model::kControlMax[i];
+    }
+    z_.assign(N, VecY::Zero());
+    zn_.setZero();
+  }
+
+  // ---- problem data -------------------------------------------------------
+  void set_stage_measurement(int k, const VecY& z) {
+    if (k < 0 || k >= N) throw std::out_of_range("IpoptMheReference: stage index out of range");
+    z_[k] = z;
+  }
+  void set_terminal_measurement(const VecYN& zn) { zn_ = zn; }
+  void set_arrival(const VecX& xbar, const VecX& weight) {
+    xbar_ = xbar;
+    pl_ = weight;
+  }
+  void set_state_bounds(const VecX& xmin, const VecX& xmax) {
+    xmin_ = xmin;
+    xmax_ = xmax;
+  }
+  // Starting point X (N + 1), U (N); W follows from the dynamics.
+  void set_initial_guess(const std::vector<VecX>& X, const std::vector<VecU>& U) {
+    if (X.size() != static_cast<std::size_t>(N + 1) || U.size() != static_cast<std::size_t>(N))
+      throw std::invalid_argument("IpoptMheReference: initial guess of the wrong size");
+    guess_x_ = X;
+    guess_u_ = U;
+  }
+  void set_options(const Options& options) { options_ = options; }
+  const Options& options() const { return options_; }
+
+  // The objective at (X, U, W) (independent of Ipopt).
+  double objective(const std::vector<VecX>& X, const std::vector<VecU>& U, const std::vector<VecX>& W) const {
+    double f = 0.5 * (X[0] - xbar_).cwiseAbs2().dot(pl_);
+    VecY y;
+    Eigen::Matrix<double, NY, NX> yx = Eigen::Matrix<double, NY, NX>::Zero();
+    Eigen::Matrix<double, NY, NU> yu = Eigen::Matrix<double, NY, NU>::Zero();
+    for (int k = 0; k < N; ++k) {
+      Model::stage_output(X[k].data(), U[k].data(), nullptr, nullptr, y.data(), yx.data(), yu.data());
+      f += 0.5 * (y - z_[k]).cwiseAbs2().dot(v_) + 0.5 * W[k].cwiseAbs2().dot(wp_);
+    }
+    VecYN yn;
+    Eigen::Matrix<double, NYN, NX> ynx = Eigen::Matrix<double, NYN, NX>::Zero();
+    Model::terminal_output(X[N].data(), nullptr, nullptr, yn.data(), ynx.data());
+    return f + 0.5 * (yn - zn_).cwiseAbs2().dot(vn_);
+  }
+
+  // Solves the NLP. Throws std::runtime_error if Ipopt cannot be initialised;
+  // any other failure is reported in Result::status (converged false).
+  Result solve() {
+    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
+    if (!Ipopt::IsValid(app)) throw std::runtime_error("IpoptMheReference: no IpoptApplication");
+    auto* opts = Ipopt::GetRawPtr(app->Options());
+    bool ok = true;
+    ok &= opts->SetStringValue("sb", "yes");
+    ok &= opts->SetIntegerValue("print_level", options_.print_level);
+    ok &= opts->SetNumericValue("tol", options_.tol);
+    ok &= opts->SetIntegerValue("max_iter", options_.max_iter);
+    ok &= opts->SetNumericValue("bound_relax_factor", options_.bound_relax_factor);
+    ok &= opts->SetStringValue("linear_solver", options_.linear_solver);
+    ok &= opts->SetNumericValue("nlp_lower_bound_inf", -1e19);
+    ok &= opts->SetNumericValue("nlp_upper_bound_inf", 1e19);
+    ok &= opts->SetStringValue("hessian_approximation",
+                               options_.hessian == HessianMode::kLimitedMemory ? "limited-memory" : "exact");
+    for (const auto& [name, value] : options_.extra_string) ok &= opts->SetStringValue(name, value);
+    for (const auto& [name, value] : options_.extra_numeric) ok &= opts->SetNumericValue(name, value);
+    for (const auto& [name, value] : options_.extra_integer) ok &= opts->SetIntegerValue(name, value);
+    if (!ok) throw std::runtime_error("IpoptMheReference: an Ipopt option was rejected");
+    std::istringstream no_option_file;
+    if (app->Initialize(no_option_file) != Ipopt::Solve_Succeeded)
+      throw std::runtime_error("IpoptMheReference: IpoptApplication::Initialize failed");
+
+    Result result;
+    Ipopt::SmartPtr<Nlp> nlp = new Nlp(*this, result);
+    const auto t0 = std::chrono::steady_clock::now();
+    const Ipopt::ApplicationReturnStatus status =
+        app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(Ipopt::GetRawPtr(nlp)));
+    const auto t1 = std::chrono::steady_clock::now();
+    result.solve_time_us = std::chrono::duration<double, std::micro>(t1 - t0).count();
+    result.status = static_cast<int>(status);
+    result.converged = status == Ipopt::Solve_Succeeded;
+    Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics();
+    if (Ipopt::IsValid(stats)) {
+      result.iterations = stats->IterationCount();
+      stats->Infeasibilities(result.dual_infeasibility, result.constraint_violation, result.complementarity,
+                             result.kkt_error);
+    }
+    return result;
+  }
+
+ private:
+  using Integrator = nmpc::Rk4Integrator<Model>;
+  using MatXX = typename Integrator::MatXX;
+  using MatXU = typename Integrator::MatXU;
+  using VecS = Eigen::Matrix<double, NS, 1>;
+  using MatSS = Eigen::Matrix<double, NS, NS>;
+  using VecP = typename Integrator::VecP;
+  using VecOd = typename Integrator::VecOd;
+
+  static constexpr int kNumVars = N * NZ + NX;
+  static constexpr int kNumCons = N * NX;
+  static constexpr int kJacNnz = N * (NX * NS + 2 * NX);
+  static constexpr int kHessNnz = N * (NS * (NS + 1) / 2 + NX) + NX * (NX + 1) / 2;
+  static constexpr double kIpoptInf = 1e20;
+
+  static double to_ipopt(double bound) {
+    if (std::isinf(bound)) return bound > 0 ? kIpoptInf : -kIpoptInf;
+    return bound;
+  }
+  static constexpr int x_offset(int k) { return k * NZ; }
+  static constexpr int u_offset(int k) { return k * NZ + NX; }
+  static constexpr int w_offset(int k) { return k * NZ + NX + NU; }
+
+  class Nlp : public Ipopt::TNLP {
+   public:
+    Nlp(const IpoptMheReference& data, Result& result) : d_(data), result_(result) {
+      yx_.setZero();
+      yu_.setZero();
+      ynx_.setZero();
+      next_.resize(N);
+      a_.resize(N);
+      b_.resize(N);
+    }
+
+    bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g, Ipopt::Index& nnz_h_lag,
+                      IndexStyleEnum& index_style) override {
+      n = kNumVars;
+      m = kNumCons;
+      nnz_jac_g = kJacNnz;
+      nnz_h_lag = d_.options_.hessian == HessianMode::kFiniteDifference ? kHessNnz : 0;
+      index_style = C_STYLE;
+      return true;
+    }
+
+    bool get_bounds_info(Ipopt::Index n, Ipopt::Number* x_l, Ipopt::Number* x_u, Ipopt::Index m,
+                         Ipopt::Number* g_l, Ipopt::Number* g_u) override {
+      if (n != kNumVars || m != kNumCons) return false;
+      for (int k = 0; k <= N; ++k) {
+        for (int i = 0; i < NX; ++i) {
+          x_l[x_offset(k) + i] = to_ipopt(d_.xmin_(i));
+          x_u[x_offset(k) + i] = to_ipopt(d_.xmax_(i));
+        }
+        if (k == N) break;
+        for (int i = 0; i < NU; ++i) {
+          x_l[u_offset(k) + i] = to_ipopt(d_.umin_(i));
+          x_u[u_offset(k) + i] = to_ipopt(d_.umax_(i));
+        }
+        for (int i = 0; i < NX; ++i) {
+          x_l[w_offset(k) + i] = -kIpoptInf;
+          x_u[w_offset(k) + i] = kIpoptInf;
+        }
+      }
+      std::fill(g_l, g_l + m, 0.0);
+      std::fill(g_u, g_u + m, 0.0);
+      return true;
+    }
+
+    bool get_starting_point(Ipopt::Index n, bool init_x, Ipopt::Number* x, bool init_z, Ipopt::Number*,
+                            Ipopt::Number*, Ipopt::Index, bool init_lambda, Ipopt::Number*) override {
+      if (n != kNumVars || !init_x || init_z || init_lambda) return false;
+      std::vector<VecX> X = d_.guess_x_;
+      std::vector<VecU> U = d_.guess_u_;
+      if (X.empty()) {
+        X.assign(N + 1, d_.xbar_);
+        U.resize(N);
+        for (int k = 0; k <= N; ++k) {
+          const VecYN zs = k < N ? VecYN(d_.z_[k].template head<NYN>()) : d_.zn_;
+          for (int i = 0; i < NYN; ++i) X[k](i) = zs(i) / Model::kStateScale[i];
+          if (k < N) U[k] = d_.z_[k].template tail<NU>();
+        }
+      }
+      for (int k = 0; k <= N; ++k) {
+        Eigen::Map<VecX>(x + x_offset(k)) = X[k];
+        if (k == N) break;
+        Eigen::Map<VecU>(x + u_offset(k)) = U[k];
+        VecX next;
+        Integrator::simulate(X[k], U[k], VecP(), VecOd(), next);
+        Eigen::Map<VecX>(x + w_offset(k)) = X[k + 1] - next;
+      }
+      return true;
+    }
+
+    bool eval_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Number& obj_value) override {
+      if (n != kNumVars) return false;
+      update_outputs(x, new_x);
+      obj_value = objective_;
+      return std::isfinite(obj_value);
+    }
+
+    bool eval_grad_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Number* grad_f) override {
+      if (n != kNumVars) return false;
+      update_outputs(x, new_x);
+      std::copy(grad_.begin(), grad_.end(), grad_f);
+      return true;
+    }
+
+    bool eval_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m, Ipopt::Number* g) override {
+      if (n != kNumVars || m != kNumCons) return false;
+      update_dynamics(x, new_x);
+      for (int k = 0; k < N; ++k)
+        Eigen::Map<VecX>(g + k * NX) = next_[k] + Eigen::Map<const VecX>(x + w_offset(k)) -
+                                       Eigen::Map<const VecX>(x + x_offset(k + 1));
+      return next_finite_;
+    }
+
+    bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m, Ipopt::Index nele_jac,
+                    Ipopt::Index* iRow, Ipopt::Index* jCol, Ipopt::Number* values) override {
+      if (n != kNumVars || m != kNumCons || nele_jac != kJacNnz) return false;
+      if (values == nullptr) {
+        int e = 0;
+        for (int k = 0; k < N; ++k) {
+          const int row0 = k * NX;
+          for (int j = 0; j < NS; ++j)  // [A_k B_k], column-major
+            for (int i = 0; i < NX; ++i, ++e) {
+              iRow[e] = row0 + i;
+              jCol[e] = x_offset(k) + j;
+            }
+          for (int i = 0; i < NX; ++i, ++e) {  // I on W_k
+            iRow[e] = row0 + i;
+            jCol[e] = w_offset(k) + i;
+          }
+          for (int i = 0; i < NX; ++i, ++e) {  // -I on X_{k+1}
+            iRow[e] = row0 + i;
+            jCol[e] = x_offset(k + 1) + i;
+          }
+        }
+        return e == kJacNnz;
+      }
+      update_dynamics(x, new_x);
+      int e = 0;
+      for (int k = 0; k < N; ++k) {
+        for (int j = 0; j < NX; ++j)
+          for (int i = 0; i < NX; ++i) values[e++] = a_[k](i, j);
+        for (int j = 0; j < NU; ++j)
+          for (int i = 0; i < NX; ++i) values[e++] = b_[k](i, j);
+        for (int i = 0; i < NX; ++i) values[e++] = 1.0;
+        for (int i = 0; i < NX; ++i) values[e++] = -1.0;
+      }
+      return next_finite_;
+    }
+
+    bool eval_h(Ipopt::Index n, const Ipopt::Number* x, bool, Ipopt::Number obj_factor, Ipopt::Index m,
+                const Ipopt::Number* lambda, bool, Ipopt::Index nele_hess, Ipopt::Index* iRow, Ipopt::Index* jCol,
+                Ipopt::Number* values) override {
+      if (n != kNumVars || m != kNumCons || nele_hess != kHessNnz) return false;
+      if (values == nullptr) {  // per stage: lower triangle of the (X, U) block, the W diagonal; then X_N
+        int e = 0;
+        for (int k = 0; k < N; ++k) {
+          for (int j = 0; j < NS; ++j)
+            for (int i = j; i < NS; ++i, ++e) {
+              iRow[e] = x_offset(k) + i;
+              jCol[e] = x_offset(k) + j;
+            }
+          for (int i = 0; i < NX; ++i, ++e) iRow[e] = jCol[e] = w_offset(k) + i;
+        }
+        for (int j = 0; j < NX; ++j)
+          for (int i = j; i < NX; ++i, ++e) {
+            iRow[e] = x_offset(N) + i;
+            jCol[e] = x_offset(N) + j;
+          }
+        return e == kHessNnz;
+      }
+      const double rel = std::cbrt(std::numeric_limits<double>::epsilon());
+      int e = 0;
+      MatSS H;
+      VecS s, gp, gm;
+      for (int k = 0; k < N; ++k) {
+        s = Eigen::Map<const VecS>(x + x_offset(k));
+        const Eigen::Map<const VecX> lam(lambda + k * NX);
+        for (int j = 0; j < NS; ++j) {
+          const double h = rel * std::max(1.0, std::abs(s(j)));
+          VecS sp = s, sm = s;
+          sp(j) += h;
+          sm(j) -= h;
+          stage_lagrangian_gradient(k, sp, obj_factor, lam, gp);
+          stage_lagrangian_gradient(k, sm, obj_factor, lam, gm);
+          H.col(j) = (gp - gm) / (sp(j) - sm(j));
+        }
+        for (int j = 0; j < NS; ++j)
+          for (int i = j; i < NS; ++i) values[e++] = 0.5 * (H(i, j) + H(j, i));
+        for (int i = 0; i < NX; ++i) values[e++] = obj_factor * d_.wp_(i);
+      }
+      MatXX HN;
+      VecX xn = Eigen::Map<const VecX>(x + x_offset(N)), gnp, gnm;
+      for (int j = 0; j < NX; ++j) {
+        const double h = rel * std::max(1.0, std::abs(xn(j)));
+        VecX xp = xn, xm = xn;
+        xp(j) += h;
+        xm(j) -= h;
+        terminal_gradient(xp, obj_factor, gnp);
+        terminal_gradient(xm, obj_factor, gnm);
+        HN.col(j) = (gnp - gnm) / (xp(j) - xm(j));
+      }
+      for (int j = 0; j < NX; ++j)
+        for (int i = j; i < NX; ++i) values[e++] = 0.5 * (HN(i, j) + HN(j, i));
+      return std::all_of(values, values + kHessNnz, [](double v) { return std::isfinite(v); });
+    }
+
+    void finalize_solution(Ipopt::SolverReturn, Ipopt::Index n, const Ipopt::Number* x, const Ipopt::Number*,
+                           const Ipopt::Number*, Ipopt::Index m, const Ipopt::Number*, const Ipopt::Number* lambda,
+                           Ipopt::Number obj_value, const Ipopt::IpoptData*,
+                           Ipopt::IpoptCalculatedQuantities*) override {
+      if (n != kNumVars || m != kNumCons) return;
+      Result& r = result_;
+      r.X.resize(N + 1);
+      r.U.resize(N);
+      r.W.resize(N);
+      r.lambda.resize(N);
+      for (int k = 0; k <= N; ++k) {
+        r.X[k] = Eigen::Map<const VecX>(x + x_offset(k));
+        if (k == N) break;
+        r.U[k] = Eigen::Map<const VecU>(x + u_offset(k));
+        r.W[k] = Eigen::Map<const VecX>(x + w_offset(k));
+        r.lambda[k] = Eigen::Map<const VecX>(lambda + k * NX);
+      }
+      r.objective = obj_value;
+    }
+
+   private:
+    // sigma * grad_(X,U) f_k + [A_k B_k]' lam at s = (X_k, U_k); f_0 includes the arrival cost.
+    void stage_lagrangian_gradient(int k, const VecS& s, double sigma, const Eigen::Map<const VecX>& lam,
+                                   VecS& g) {
+      const VecX xk = s.template head<NX>();
+      const VecU uk = s.template tail<NU>();
+      Model::stage_output(xk.data(), uk.data(), nullptr, nullptr, y_.data(), yx_.data(), yu_.data());
+      const VecY wr = sigma * d_.v_.cwiseProduct(y_ - d_.z_[k]);
+      VecX xnext;
+      integrator_.integrate(xk, uk, VecP(), VecOd(), xnext, a_tmp_, b_tmp_);
+      g.template head<NX>().noalias() = yx_.transpose() * wr;
+      g.template head<NX>().noalias() += a_tmp_.transpose() * lam;
+      if (k == 0) g.template head<NX>() += sigma * d_.pl_.cwiseProduct(xk - d_.xbar_);
+      g.template tail<NU>().noalias() = yu_.transpose() * wr;
+      g.template tail<NU>().noalias() += b_tmp_.transpose() * lam;
+    }
+
+    void terminal_gradient(const VecX& xn, double sigma, VecX& g) {
+      Model::terminal_output(xn.data(), nullptr, nullptr, yn_.data(), ynx_.data());
+      g.noalias() = ynx_.transpose() * (sigma * d_.vn_.cwiseProduct(yn_ - d_.zn_));
+    }
+
+    void update_outputs(const Ipopt::Number* x, bool new_x) {
+      if (new_x) invalidate();
+      if (outputs_valid_) return;
+      grad_.assign(kNumVars, 0.0);
+      const Eigen::Map<const VecX> x0(x + x_offset(0));
+      double f = 0.5 * (x0 - d_.xbar_).cwiseAbs2().dot(d_.pl_);
+      Eigen::Map<VecX>(grad_.data() + x_offset(0)) = d_.pl_.cwiseProduct(x0 - d_.xbar_);
+      for (int k = 0; k < N; ++k) {
+        const Eigen::Map<const VecX> xk(x + x_offset(k));
+        const Eigen::Map<const VecU> uk(x + u_offset(k));
+        const Eigen::Map<const VecX> wk(x + w_offset(k));
+        Model::stage_output(xk.data(), uk.data(), nullptr, nullptr, y_.data(), yx_.data(), yu_.data());
+        const VecY r = y_ - d_.z_[k];
+        const VecY wr = d_.v_.cwiseProduct(r);
+        f += 0.5 * r.dot(wr) + 0.5 * wk.cwiseAbs2().dot(d_.wp_);
+        Eigen::Map<VecX>(grad_.data() + x_offset(k)).noalias() += yx_.transpose() * wr;
+        Eigen::Map<VecU>(grad_.data() + u_offset(k)).noalias() = yu_.transpose() * wr;
+        Eigen::Map<VecX>(grad_.data() + w_offset(k)) = d_.wp_.cwiseProduct(wk);
+      }
+      const Eigen::Map<const VecX> xn(x + x_offset(N));
+      Model::terminal_output(xn.data(), nullptr, nullptr, yn_.data(), ynx_.data());
+      const VecYN rn = yn_ - d_.zn_;
+      const VecYN wrn = d_.vn_.cwiseProduct(rn);
+      f += 0.5 * rn.dot(wrn);
+      Eigen::Map<VecX>(grad_.data() + x_offset(N)).noalias() = ynx_.transpose() * wrn;
+      objective_ = f;
+      outputs_valid_ = true;
+    }
+
+    void update_dynamics(const Ipopt::Number* x, bool new_x) {
+      if (new_x) invalidate();
+      if (dynamics_valid_) return;
+      next_finite_ = true;
+      for (int k = 0; k < N; ++k) {
+        const VecX xk = Eigen::Map<const VecX>(x + x_offset(k));
+        const VecU uk = Eigen::Map<const VecU>(x + u_offset(k));
+        integrator_.integrate(xk, uk, VecP(), VecOd(), next_[k], a_[k], b_[k]);
+        next_finite_ = next_finite_ && next_[k].allFinite() && a_[k].allFinite() && b_[k].allFinite();
+      }
+      dynamics_valid_ = true;
+    }
+
+    void invalidate() {
+      outputs_valid_ = false;
+      dynamics_valid_ = false;
+    }
+
+    const IpoptMheReference& d_;
+    Result& result_;
+    Integrator integrator_;
+    bool outputs_valid_ = false;
+    bool dynamics_valid_ = false;
+    bool next_finite_ = true;
+    double objective_ = 0.0;
+    std::vector<double> grad_;
+    std::vector<VecX> next_;
+    std::vector<MatXX> a_;
+    std::vector<MatXU> b_;
+    MatXX a_tmp_;
+    MatXU b_tmp_;
+    VecY y_;
+    Eigen::Matrix<double, NY, NX> yx_;
+    Eigen::Matrix<double, NY, NU> yu_;
+    VecYN yn_;
+    Eigen::Matrix<double, NYN, NX> ynx_;
+  };
+
+  VecY v_;
+  VecYN vn_;
+  VecX pl_, wp_, xbar_, xmin_, xmax_;
+  VecU umin_, umax_;
+  std::vector<VecY> z_;
+  VecYN zn_;
+  std::vector<VecX> guess_x_;
+  std::vector<VecU> guess_u_;
+  Options options_;
+};
+
+}  // namespace nmpc::sim

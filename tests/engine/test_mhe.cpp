@@ -1,0 +1,707 @@
+// MheSolver (include/nmpc/mhe.hpp) on the shipped NMHE, and its QP solver:
+//  * MheQpRiccati against OcpQpIpm on random MHE-structured QPs (full and
+//    growing windows, gradient-only updates after prepare(), active bounds);
+//  * one window, RTI iterated to convergence, against an Ipopt solve of the same
+//    NLP (sim/ipopt_mhe_reference.hpp), with and without an active bound;
+//  * a hover flight of the CVODE plant (sim/plant.hpp, the hand-written truth
+//    model) with the spec's measurement noise and K_F, K_tau stepping by +-20%:
+//    settling of the parameter estimates, position RMSE, bounds, no allocation;
+//  * start-up, refused measurements, the C API template.
+#include "allocation_counter.hpp"
+#include "nmpc/mhe.hpp"
+#include "nmpc/mhe_c_api.hpp"
+#include "nmpc/ocp_qp_ipm.hpp"
+#include "sim/ipopt_mhe_reference.hpp"
+#include "sim/plant.hpp"
+#include "sim/tricopter_dynamics.hpp"
+
+#include "nmhe_model.hpp"
+
+#include <Eigen/LU>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <iterator>
+#include <new>
+#include <random>
+#include <tuple>
+#include <utility>
+#include <vector>
+
+namespace {
+
+using Model = nmpc_generated::nmhe::Model;
+using Mhe = nmpc::MheSolver<Model>;
+using nmpc::SolverStatus;
+namespace sim = nmpc::sim;
+
+constexpr double kDt = Model::kIntervalS;
+constexpr double kKF0 = 6.85e-6;
+constexpr double kKtau0 = 3.35e-7;
+// Standard deviations behind the spec's V (section 3): what the sensors add.
+constexpr double kSigma[Model::kNy] = {0.03,  0.03,  0.03,  0.045, 0.045, 0.045, 0.022, 0.022,
+                                       0.022, 0.224, 0.224, 0.224, 0.003, 0.003, 0.003, 0.002};
+// Exact hover trim (README): Omega, mu, phi.
+constexpr double kTrimOmega[3] = {839.7951, 853.4021, 769.9278};
+constexpr double kTrimMu = 0.141417;
+constexpr double kTrimPhi = -0.041330;
+
+// --- MheQpRiccati against the interior-point method ------------------------
+
+using Riccati = nmpc::MheQpRiccati<Model::kNx, Model::kNu, Model::kN>;
+using Qp = Riccati::Qp;
+using QpSolution = Riccati::Solution;
+constexpr int NX = Model::kNx, NU = Model::kNu, N = Model::kN;
+
+// A random QP with the structure MheQpRiccati asks for on its first n stages
+// and neutral stages beyond (as MheSolver builds it).
+void random_mhe_qp(Qp& qp, std::uint64_t seed, int n) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uni(-1.0, 1.0);
+  const auto rnd = [&](auto& m) {
+    for (int j = 0; j < m.cols(); ++j)
+      for (int i = 0; i < m.rows(); ++i) m(i, j) = uni(rng);
+  };
+  qp.clear();
+  qp.x0_fixed = false;
+  for (int k = 0; k < N; ++k) {
+    qp.B[k].rightCols<NX>().setIdentity();
+    for (int i = 0; i < NX; ++i) qp.R[k](NU + i, NU + i) = 1.0 + 4.0 * (1.0 + uni(rng));
+    if (k >= n) {  // neutral: x_{k+1} = x_k + w_k at no cost
+      qp.A[k].setIdentity();
+      qp.R[k].topLeftCorner<NU, NU>().setIdentity();
+      continue;
+    }
+    Eigen::Matrix<double, NX, NX> a;
+    rnd(a);
+    qp.A[k] = Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a;
+    Eigen::Matrix<double, NX, NU> bu;
+    rnd(bu);
+    qp.B[k].leftCols<NU>() = bu;
+    // Stage Hessian [Q Su'; Su Ru] = J'J + diag, positive definite in u.
+    Eigen::Matrix<double, 8, NX + NU> J;
+    rnd(J);
+    const Eigen::Matrix<double, NX + NU, NX + NU> H = J.transpose() * J;
+    qp.Q[k] = H.topLeftCorner<NX, NX>();
+    qp.S[k].topRows<NU>() = H.bottomLeftCorner<NU, NX>();
+    qp.R[k].topLeftCorner<NU, NU>() = H.bottomRightCorner<NU, NU>() + Eigen::Matrix<double, NU, NU>::Identity();
+    rnd(qp.q[k]);
+    rnd(qp.r[k]);
+    rnd(qp.b[k]);
+  }
+  Eigen::Matrix<double, 6, NX> JN;
+  rnd(JN);
+  qp.Q[n] = JN.transpose() * JN;
+  rnd(qp.q[n]);
+  qp.Q[0].diagonal().array() += 10.0;  // the arrival cost
+}
+
+double max_difference(const QpSolution& a, const QpSolution& b, int n) {
+  double d = 0.0;
+  for (int k = 0; k <= n; ++k) d = std::max(d, (a.x[k] - b.x[k]).cwiseAbs().maxCoeff());
+  for (int k = 0; k < n; ++k) {
+    d = std::max(d, (a.u[k] - b.u[k]).cwiseAbs().maxCoeff());
+    d = std::max(d, (a.pi[k] - b.pi[k]).cwiseAbs().maxCoeff());
+  }
+  return d;
+}
+
+TEST(MheQpRiccati, MatchesInteriorPointOnFullAndGrowingWindows) {
+  static Qp qp;
+  static QpSolution sol, ref;
+  static Riccati riccati;
+  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
+  for (int n : {0, 1, 2, 7, N}) {
+    for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+      random_mhe_qp(qp, 100 * n + seed, n);
+      ASSERT_TRUE(riccati.prepare(qp, n));
+      ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
+      EXPECT_EQ(riccati.last_path(), Riccati::Path::kRiccati);
+      ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess) << "n " << n;
+      EXPECT_LT(max_difference(sol, ref, n), 1e-8) << "n " << n << " seed " << seed;
+    }
+  }
+}
+
+TEST(MheQpRiccati, NewestGradientsMayChangeAfterPrepare) {
+  static Qp qp;
+  static QpSolution sol, ref;
+  static Riccati riccati;
+  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> normal;
+  for (int n : {1, 2, N}) {
+    random_mhe_qp(qp, 900 + n, n);
+    ASSERT_TRUE(riccati.prepare(qp, n));
+    // What the newest measurement changes: the last stage's gradients and
+    // offset, the newest node's gradient.
+    for (int i = 0; i < NX; ++i) {
+      qp.q[n - 1](i) += 3.0 * normal(rng);
+      qp.q[n](i) += 3.0 * normal(rng);
+      qp.b[n - 1](i) += normal(rng);
+    }
+    for (int i = 0; i < NU + NX; ++i) qp.r[n - 1](i) += 3.0 * normal(rng);
+    ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess);
+    EXPECT_LT(max_difference(sol, ref, n), 1e-8) << "n " << n;
+  }
+}
+
+// A bound on the last state component of every node, just inside the
+// unconstrained solution's range, so that some nodes must move to it.
+void bound_last_component(Qp& qp, QpSolution& unconstrained, double fraction, bool lower) {
+  double lo = INFINITY, hi = -INFINITY;
+  for (int k = 0; k <= N; ++k) {
+    lo = std::min(lo, unconstrained.x[k](NX - 1));
+    hi = std::max(hi, unconstrained.x[k](NX - 1));
+  }
+  for (int k = 0; k <= N; ++k) {
+    if (lower) qp.lbx[k](NX - 1) = lo + fraction * (hi - lo);
+    else qp.ubx[k](NX - 1) = hi - fraction * (hi - lo);
+  }
+}
+
+TEST(MheQpRiccati, ViolatedBoundsAreSolvedOnTheActiveSet) {
+  static Qp qp;
+  static QpSolution sol, ref;
+  static Riccati riccati;
+  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    random_mhe_qp(qp, 4240 + seed, N);
+    ASSERT_TRUE(riccati.prepare(qp, N));
+    ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    ASSERT_EQ(riccati.last_path(), Riccati::Path::kRiccati);
+    bound_last_component(qp, sol, 0.3, true);
+    if (seed % 2 == 0) bound_last_component(qp, sol, 0.2, false);  // both sides
+    ASSERT_TRUE(riccati.prepare(qp, N));
+    ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(riccati.last_path(), Riccati::Path::kActiveSet);
+    EXPECT_GT(riccati.iterations(), 0);
+    int active = 0;
+    for (int k = 0; k <= N; ++k) {
+      EXPECT_GE(sol.x[k](NX - 1), qp.lbx[k](NX - 1) - 1e-9) << k;
+      EXPECT_LE(sol.x[k](NX - 1), qp.ubx[k](NX - 1) + 1e-9) << k;
+      active += sol.lam_lbx[k](NX - 1) > 0 || sol.lam_ubx[k](NX - 1) > 0;
+    }
+    EXPECT_GT(active, 0);
+    ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess);
+    EXPECT_LT(max_difference(sol, ref, N), 1e-7) << "seed " << seed << ", " << riccati.iterations()
+                                                 << " active-set iterations, " << active << " active bounds";
+    for (int k = 0; k <= N; ++k) {
+      EXPECT_NEAR(sol.lam_lbx[k](NX - 1), ref.lam_lbx[k](NX - 1), 1e-6) << k;
+      EXPECT_NEAR(sol.lam_ubx[k](NX - 1), ref.lam_ubx[k](NX - 1), 1e-6) << k;
+    }
+  }
+}
+
+TEST(MheQpRiccati, FallsBackToInteriorPointWhenTheActiveSetDoesNotSettle) {
+  static Qp qp;
+  static QpSolution sol, ref;
+  static Riccati riccati;
+  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
+  random_mhe_qp(qp, 4242, N);
+  ASSERT_TRUE(riccati.prepare(qp, N));
+  ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
+  bound_last_component(qp, sol, 0.3, true);
+  riccati.max_active_set_iterations() = 0;
+  ASSERT_TRUE(riccati.prepare(qp, N));
+  const nmpc::QpStatus s = riccati.solve(qp, sol);
+  riccati.max_active_set_iterations() = 20;
+  EXPECT_EQ(riccati.last_path(), Riccati::Path::kInteriorPoint);
+  EXPECT_GT(riccati.iterations(), 0);
+  ASSERT_EQ(s, nmpc::QpStatus::kSuccess) << "IPM iterations " << riccati.iterations();
+  ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess);
+  EXPECT_LT(max_difference(sol, ref, N), 1e-8);
+  // Without a prepare() since the last solve, too.
+  EXPECT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
+  EXPECT_EQ(riccati.last_path(), Riccati::Path::kInteriorPoint);
+}
+
+// --- A hover flight of the plant ---------------------------------------------
+
+// PD hover around the exact trim from the true state, with the nominal
+// parameters: altitude and horizontal position through thrust and attitude
+// set-points, attitude through body moments, both mapped to rotor speeds and
+// tilt by the inverse of the wrench Jacobian at the trim.
+class HoverController {
+ public:
+  explicit HoverController(const sim::TricopterParams& p) : p_(p) {
+    const double u0[4] = {kTrimOmega[0], kTrimOmega[1], kTrimOmega[2], kTrimMu};
+    Eigen::Matrix4d J;
+    for (int j = 0; j < 4; ++j) {
+      double up[4], um[4];
+      std::copy(u0, u0 + 4, up);
+      std::copy(u0, u0 + 4, um);
+      const double h = j < 3 ? 1e-2 : 1e-6;
+      up[j] += h;
+      um[j] -= h;
+      J.col(j) = (wrench(up) - wrench(um)) / (2 * h);
+    }
+    Jinv_ = J.inverse();
+  }
+
+  sim::Input operator()(const sim::State& x, const Eigen::Vector3d& target) const {
+    const auto R = sim::rotation_earth_from_body(x[sim::kPhi], x[sim::kTheta], x[sim::kPsi]);
+    Eigen::Vector3d vel_e;
+    for (int i = 0; i < 3; ++i) vel_e(i) = R[3 * i] * x[sim::kU] + R[3 * i + 1] * x[sim::kV] + R[3 * i + 2] * x[sim::kW];
+    Eigen::Vector3d acc;
+    for (int i = 0; i < 3; ++i) {
+      const double kp = i < 2 ? 1.0 : 4.0, kd = i < 2 ? 2.0 : 4.0;
+      acc(i) = kp * (target(i) - x[sim::kX + i]) - kd * vel_e(i);
+    }
+    const double g = p_.g;
+    const Eigen::Vector3d att_ref(kTrimPhi - std::clamp(acc(1) / g, -0.2, 0.2), std::clamp(acc(0) / g, -0.2, 0.2), 0.0);
+    Eigen::Vector3d alpha;
+    for (int i = 0; i < 3; ++i) alpha(i) = 100.0 * (att_ref(i) - x[sim::kPhi + i]) - 20.0 * x[sim::kP + i];
+    Eigen::Matrix3d I;
+    I << p_.Ixx, 0, p_.Ixz, 0, p_.Iyy, 0, p_.Ixz, 0, p_.Izz;
+    Eigen::Vector4d dw;
+    dw(0) = p_.m * acc(2) / (std::cos(x[sim::kPhi]) * std::cos(x[sim::kTheta]));
+    dw.tail<3>() = I * alpha;
+    const Eigen::Vector4d du = Jinv_ * dw;
+    return {kTrimOmega[0] + du(0), kTrimOmega[1] + du(1), kTrimOmega[2] + du(2), kTrimMu + du(3)};
+  }
+
+ private:
+  Eigen::Vector4d wrench(const double* u) const {
+    const sim::BodyWrench w = sim::rotor_wrench(p_, u, kKF0, kKtau0);
+    return {w.force[2], w.moment[0], w.moment[1], w.moment[2]};
+  }
+  sim::TricopterParams p_;
+  Eigen::Matrix4d Jinv_;
+};
+
+// One sample of a flight: the measurement z_j = [x(t_j) + noise; u applied
+// over [t_{j-1}, t_j] + noise] and the truth at t_j.
+struct Sample {
+  double t = 0.0;
+  Mhe::VecY z;
+  sim::State truth{};
+  double KF = kKF0, Ktau = kKtau0;  // over [t_{j-1}, t_j]
+};
+
+// The plant at hover at (0, 0, 1.5) under HoverController, with seeded
+// measurement noise; parameters(t) gives K_F, K_tau over [t, t + dt].
+class HoverFlight {
+ public:
+  HoverFlight(std::uint64_t seed, std::function<std::pair<double, double>(double)> parameters,
+              double noise_scale = 1.0)
+      : plant_(sim::TricopterParams{}), control_(sim::TricopterParams{}), noise_(seed),
+        parameters_(std::move(parameters)), noise_scale_(noise_scale) {
+    sim::State x0{};
+    x0[sim::kZ] = 1.5;
+    x0[sim::kPhi] = kTrimPhi;
+    EXPECT_EQ(plant_.reset(x0), sim::PlantStatus::kOk);
+    u_prev_ = {kTrimOmega[0], kTrimOmega[1], kTrimOmega[2], kTrimMu};
+  }
+
+  // Measures, then advances the plant by one interval.
+  Sample next() {
+    Sample s;
+    s.t = plant_.time();
+    s.truth = plant_.state();
+    s.KF = KF_;
+    s.Ktau = Ktau_;
+    for (int i = 0; i < 12; ++i) s.z(i) = s.truth[i] + noise_.sample(noise_scale_ * kSigma[i]);
+    for (int i = 0; i < 4; ++i) s.z(12 + i) = u_prev_[i] + noise_.sample(noise_scale_ * kSigma[12 + i]);
+    std::tie(KF_, Ktau_) = parameters_(s.t);
+    EXPECT_EQ(plant_.step(control_(s.truth, Eigen::Vector3d(0, 0, 1.5)), KF_, Ktau_, kDt), sim::PlantStatus::kOk)
+        << plant_.last_error();
+    u_prev_ = plant_.applied_input();
+    return s;
+  }
+
+ private:
+  sim::Plant plant_;
+  HoverController control_;
+  sim::GaussianNoise noise_;
+  std::function<std::pair<double, double>(double)> parameters_;
+  double noise_scale_;
+  sim::Input u_prev_{};
+  double KF_ = kKF0, Ktau_ = kKtau0;
+};
+
+std::pair<double, double> nominal(double) { return {kKF0, kKtau0}; }
+
+bool within_state_bounds(const Mhe& mhe) {
+  for (int k = 0; k <= mhe.window_intervals(); ++k) {
+    if ((mhe.x(k).array() < mhe.state_lower_bound().array()).any() ||
+        (mhe.x(k).array() > mhe.state_upper_bound().array()).any())
+      return false;
+  }
+  return true;
+}
+
+// --- One window against Ipopt --------------------------------------------------
+
+// Runs `samples` RTI steps on a hover flight with K_F = 1.1 KF0, then iterates
+// on the last window to convergence and compares with Ipopt on the same NLP.
+void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool expect_active_bound) {
+  static Mhe mhe;
+  mhe.reset();
+  ASSERT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kSuccess);
+  HoverFlight flight(3, [](double) { return std::make_pair(1.1 * kKF0, kKtau0); });
+  for (int j = 0; j < 45; ++j) {
+    ASSERT_EQ(mhe.preparation(), SolverStatus::kSuccess);
+    ASSERT_EQ(mhe.push_measurement(flight.next().z), SolverStatus::kSuccess);
+    ASSERT_TRUE(nmpc::usable(mhe.feedback())) << j;
+  }
+  ASSERT_EQ(mhe.window_intervals(), N);
+  int iterations = 0;
+  for (; iterations < 100 && mhe.step_norm() > 1e-12; ++iterations) {
+    ASSERT_EQ(mhe.preparation(Mhe::Window::kKeep), SolverStatus::kSuccess);
+    ASSERT_EQ(mhe.feedback(), SolverStatus::kSuccess) << iterations;
+  }
+  EXPECT_LT(mhe.step_norm(), 1e-12) << "RTI did not converge";
+  EXPECT_EQ(mhe.qp_solver().last_path(),
+            expect_active_bound ? Riccati::Path::kActiveSet : Riccati::Path::kRiccati);
+
+  sim::IpoptMheReference<Model> ipopt;
+  // Ipopt stops at "search direction too small" near 1e-11 on this problem;
+  // 1e-10 (scaled KKT error) is what it reaches reliably.
+  sim::IpoptReferenceOptions options;
+  options.tol = 1e-10;
+  ipopt.set_options(options);
+  for (int k = 0; k < N; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
+  ipopt.set_terminal_measurement(mhe.node_measurement(N));
+  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight().diagonal());
+  ipopt.set_state_bounds(lbx, ubx);
+  const auto result = ipopt.solve();
+  ASSERT_TRUE(result.converged) << "Ipopt status " << result.status << ", KKT error " << result.kkt_error;
+  double dx = 0.0, du = 0.0;
+  for (int k = 0; k <= N; ++k) dx = std::max(dx, (mhe.x(k) - result.X[k]).cwiseAbs().maxCoeff());
+  for (int k = 0; k < N; ++k) du = std::max(du, (mhe.u(k) - result.U[k]).cwiseAbs().maxCoeff());
+  std::printf("window vs Ipopt%s: %d RTI iterations, max |dx| %.2e, max |du| %.2e, cost %.12g vs %.12g "
+              "(Ipopt %d iterations, %.0f us)\n",
+              expect_active_bound ? " (active bound)" : "", iterations, dx, du, mhe.cost(), result.objective,
+              result.iterations, result.solve_time_us);
+  EXPECT_LT(dx, 1e-6);
+  EXPECT_LT(du, 1e-6);
+  EXPECT_NEAR(mhe.cost(), result.objective, 1e-8 * std::max(1.0, result.objective));
+  if (expect_active_bound) {
+    double closest = INFINITY;
+    for (int k = 0; k <= N; ++k) closest = std::min(closest, mhe.x(k)(12) - lbx(12));
+    EXPECT_LT(std::fabs(closest), 1e-8) << "the bound is not active";
+  }
+}
+
+Mhe::VecX model_lower_bound() {
+  Mhe::VecX v;
+  for (int i = 0; i < NX; ++i) v(i) = Model::kStateMin[i];
+  return v;
+}
+Mhe::VecX model_upper_bound() {
+  Mhe::VecX v;
+  for (int i = 0; i < NX; ++i) v(i) = Model::kStateMax[i];
+  return v;
+}
+
+TEST(MheSolver, IteratedRtiMatchesIpopt) {
+  compare_window_with_ipopt(model_lower_bound(), model_upper_bound(), false);
+}
+
+TEST(MheSolver, IteratedRtiMatchesIpoptWithActiveParameterBound) {
+  // The true K_F is 1.1 KF0: a lower bound of 1.15 KF0 must be active.
+  Mhe::VecX lb = model_lower_bound();
+  lb(12) = 1.15;
+  compare_window_with_ipopt(lb, model_upper_bound(), true);
+}
+
+// --- Flight with parameter steps --------------------------------------------
+
+// Steps of the spec's +-20% variation, 1.5 s apart: K_F at 1.5 s and 4.5 s,
+// K_tau at 3.0 s and 6.0 s.
+constexpr double kStepTimes[] = {1.5, 3.0, 4.5, 6.0};
+constexpr double kFlightEnd = 7.5;
+std::pair<double, double> stepping(double t) {
+  const double KF = t < 1.5 ? 1.0 : (t < 4.5 ? 1.2 : 0.8);
+  const double Ktau = t < 3.0 ? 1.0 : (t < 6.0 ? 0.8 : 1.2);
+  return {KF * kKF0, Ktau * kKtau0};
+}
+
+struct FlightFigures {
+  // Per step: the time after it from which both estimates stay within 3 % of
+  // the truth until the next step (the interval's length if they never do).
+  std::vector<double> settle_KF, settle_Ktau;
+  // Per step: mean relative estimate (estimate / truth) over the last 0.5 s
+  // before the next step, and the relative size of the step of the parameter
+  // that stepped (signed, new / old - 1).
+  std::vector<double> late_mean_KF, late_mean_Ktau;
+  double rmse[3] = {0, 0, 0};           // position estimate, m, once the window is full
+  double rmse_measured[3] = {0, 0, 0};  // the same for the measurement
+  bool bounds_ok = true;
+  std::size_t allocations = 0;
+  int failures = 0;
+  double interior_point_fraction = 0.0, active_set_fraction = 0.0;  // QPs solved on those paths
+  double feedback_us = 0.0, total_us = 0.0;  // medians
+};
+
+FlightFigures fly_parameter_steps(nmpc::MheArrival arrival, double noise_scale) {
+  FlightFigures fig;
+  alignas(Mhe) static unsigned char storage[sizeof(Mhe)];
+  Mhe* mhe = nullptr;
+  {
+    nmpc::test::AllocationScope scope;
+    mhe = new (storage) Mhe();
+    mhe->set_arrival_update(arrival);
+    fig.allocations += scope.count();
+  }
+  HoverFlight flight(11, stepping, noise_scale);
+  const int steps = static_cast<int>(std::lround(kFlightEnd / kDt));
+  std::vector<Sample> samples;
+  std::vector<Mhe::VecX> estimates;
+  std::vector<double> feedback_us, total_us;
+  samples.reserve(steps);
+  estimates.reserve(steps);
+  feedback_us.reserve(steps);
+  total_us.reserve(steps);
+  int interior_point = 0, active_set = 0;
+  for (int j = 0; j < steps; ++j) {
+    const Sample s = flight.next();
+    Mhe::VecX x_si;
+    {
+      nmpc::test::AllocationScope scope;
+      const std::uint64_t t0 = nmpc::now_ns();
+      if (mhe->preparation() != SolverStatus::kSuccess) ++fig.failures;
+      const std::uint64_t t1 = nmpc::now_ns();
+      if (mhe->push_measurement(s.z) != SolverStatus::kSuccess) ++fig.failures;
+      if (mhe->feedback() != SolverStatus::kSuccess) ++fig.failures;
+      const std::uint64_t t2 = nmpc::now_ns();
+      x_si = mhe->state_si();
+      fig.bounds_ok = fig.bounds_ok && within_state_bounds(*mhe);
+      active_set += mhe->qp_solver().last_path() == Riccati::Path::kActiveSet;
+      interior_point += mhe->qp_solver().last_path() == Riccati::Path::kInteriorPoint;
+      fig.allocations += scope.count();
+      feedback_us.push_back(1e-3 * double(t2 - t1));
+      total_us.push_back(1e-3 * double(t2 - t0));
+    }
+    samples.push_back(s);
+    estimates.push_back(x_si);
+  }
+  mhe->~Mhe();
+  fig.interior_point_fraction = double(interior_point) / steps;
+  fig.active_set_fraction = double(active_set) / steps;
+
+  for (std::size_t i = 0; i < std::size(kStepTimes); ++i) {
+    const double t0 = kStepTimes[i];
+    const double t1 = i + 1 < std::size(kStepTimes) ? kStepTimes[i + 1] : kFlightEnd;
+    double sKF = 0.0, sKtau = 0.0, mKF = 0.0, mKtau = 0.0;
+    int late = 0;
+    for (std::size_t j = 0; j < samples.size(); ++j) {
+      const double t = samples[j].t;
+      if (t < t0 || t >= t1) continue;
+      const double rKF = estimates[j](12) / samples[j].KF, rKtau = estimates[j](13) / samples[j].Ktau;
+      if (std::fabs(rKF - 1.0) > 0.03) sKF = t - t0 + kDt;
+      if (std::fabs(rKtau - 1.0) > 0.03) sKtau = t - t0 + kDt;
+      if (t >= t1 - 0.5) {
+        mKF += rKF;
+        mKtau += rKtau;
+        ++late;
+      }
+    }
+    fig.settle_KF.push_back(sKF);
+    fig.settle_Ktau.push_back(sKtau);
+    fig.late_mean_KF.push_back(mKF / late);
+    fig.late_mean_Ktau.push_back(mKtau / late);
+  }
+  int count = 0;
+  for (std::size_t j = 0; j < samples.size(); ++j) {
+    if (samples[j].t < N * kDt) continue;
+    ++count;
+    for (int i = 0; i < 3; ++i) {
+      fig.rmse[i] += std::pow(estimates[j](i) - samples[j].truth[i], 2);
+      fig.rmse_measured[i] += std::pow(samples[j].z(i) - samples[j].truth[i], 2);
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    fig.rmse[i] = std::sqrt(fig.rmse[i] / count);
+    fig.rmse_measured[i] = std::sqrt(fig.rmse_measured[i] / count);
+  }
+  std::sort(feedback_us.begin(), feedback_us.end());
+  std::sort(total_us.begin(), total_us.end());
+  fig.feedback_us = feedback_us[feedback_us.size() / 2];
+  fig.total_us = total_us[total_us.size() / 2];
+  return fig;
+}
+
+void print(const char* name, const FlightFigures& f) {
+  std::printf("%s: settling to within 3%% after the steps at", name);
+  for (double t : kStepTimes) std::printf(" %.1f", t);
+  std::printf(" s (1.5 = never)\n  K_F  :");
+  for (double s : f.settle_KF) std::printf(" %.2f", s);
+  std::printf(" s   mean estimate/truth over the last 0.5 s:");
+  for (double m : f.late_mean_KF) std::printf(" %.3f", m);
+  std::printf("\n  K_tau:");
+  for (double s : f.settle_Ktau) std::printf(" %.2f", s);
+  std::printf(" s   mean estimate/truth over the last 0.5 s:");
+  for (double m : f.late_mean_Ktau) std::printf(" %.3f", m);
+  std::printf("\n  position RMSE %.4f %.4f %.4f m (measurement %.4f %.4f %.4f m); QPs with active bounds %.1f%%, "
+              "on the interior-point fallback %.1f%%; median feedback %.1f us, preparation + feedback %.1f us\n",
+              f.rmse[0], f.rmse[1], f.rmse[2], f.rmse_measured[0], f.rmse_measured[1], f.rmse_measured[2],
+              100 * f.active_set_fraction, 100 * f.interior_point_fraction, f.feedback_us, f.total_us);
+}
+
+void expect_sound(const FlightFigures& f) {
+  EXPECT_EQ(f.failures, 0);
+  EXPECT_TRUE(f.bounds_ok);
+  EXPECT_EQ(f.allocations, 0u);
+  for (int i = 0; i < 3; ++i) EXPECT_LT(f.rmse[i], kSigma[i]) << "position axis " << i;
+}
+
+// Without measurement noise the estimator's own dynamics show: both
+// parameters settle within 3 % of the truth well within 1 s after each step.
+TEST(MheSolver, SettlesAfterParameterStepsWithoutNoise) {
+  const FlightFigures f = fly_parameter_steps(nmpc::MheArrival::kFixedWeights, 0.0);
+  print("noise-free, fixed-weight arrival cost", f);
+  expect_sound(f);
+  for (std::size_t i = 0; i < f.settle_KF.size(); ++i) {
+    EXPECT_LE(f.settle_KF[i], 1.0) << "K_F after the step at " << kStepTimes[i] << " s";
+    EXPECT_LE(f.settle_Ktau[i], 1.0) << "K_tau after the step at " << kStepTimes[i] << " s";
+  }
+}
+
+// With the spec's measurement noise. The estimates at the newest node are as
+// noisy as the NLP makes them (the spec's process-noise weight on the
+// parameters, 1/0.89, lets them move freely from node to node, and the rate
+// noise of 0.224 rad/s feeds through the moment equations): 12-15 % RMS at
+// hover, biased by +3 to +9 % (the rate noise enters the model's quadratic
+// rate terms; the lower bound of K_tau clips the noise at 0.8 K_tau0), so they
+// do not stay within 3 % (the settling times are printed, not asserted). What
+// is asserted: they follow each step (the mean over the last 0.5 s before the
+// next step is closer to the new value than to the old one), the position
+// estimate beats the measurement, no bound is violated, nothing allocates.
+void fly_with_noise(nmpc::MheArrival arrival, const char* name) {
+  const FlightFigures f = fly_parameter_steps(arrival, 1.0);
+  print(name, f);
+  expect_sound(f);
+  const double KF_step[] = {0.2, 0.0, -1.0 / 3.0, 0.0};  // new / old - 1 at each step
+  const double Ktau_step[] = {0.0, -0.2, 0.0, 0.5};
+  for (std::size_t i = 0; i < std::size(kStepTimes); ++i) {
+    // Relative to the new truth, the old one sits at 1 / (1 + step).
+    const double step = KF_step[i] != 0.0 ? KF_step[i] : Ktau_step[i];
+    const double mean = KF_step[i] != 0.0 ? f.late_mean_KF[i] : f.late_mean_Ktau[i];
+    const double old_value = 1.0 / (1.0 + step);
+    EXPECT_LT(std::fabs(mean - 1.0), std::fabs(mean - old_value))
+        << (KF_step[i] != 0.0 ? "K_F" : "K_tau") << " after the step at " << kStepTimes[i] << " s";
+  }
+}
+
+TEST(MheSolver, FollowsParameterStepsOnTheNoisyPlant) {
+  fly_with_noise(nmpc::MheArrival::kFixedWeights, "spec noise, fixed-weight arrival cost");
+}
+
+TEST(MheSolver, FilterArrivalCostOnTheNoisyPlant) {
+  fly_with_noise(nmpc::MheArrival::kFilter, "spec noise, filter arrival cost");
+}
+
+// --- Start-up, refused measurements, C API -----------------------------------
+
+TEST(MheSolver, StartUpGrowsTheWindow) {
+  static Mhe mhe;
+  mhe.reset();
+  HoverFlight flight(5, nominal);
+  EXPECT_EQ(mhe.feedback(), SolverStatus::kNotPrepared);
+  for (int j = 0; j < N + 5; ++j) {
+    ASSERT_EQ(mhe.preparation(), SolverStatus::kSuccess) << j;
+    EXPECT_EQ(mhe.window_intervals(), std::min(j, N));
+    const Sample s = flight.next();
+    ASSERT_EQ(mhe.push_measurement(s.z), SolverStatus::kSuccess);
+    ASSERT_EQ(mhe.feedback(), SolverStatus::kSuccess) << j;
+    EXPECT_EQ(mhe.measurements(), j + 1);
+    ASSERT_TRUE(mhe.state().allFinite()) << j;
+    ASSERT_TRUE(within_state_bounds(mhe)) << j;
+    // From the first sample on, the position estimate is between the prior
+    // (the origin) and the measurement, and close to the measurement.
+    EXPECT_LT(std::fabs(mhe.state_si()(2) - s.truth[sim::kZ]), j == 0 ? 0.5 : 0.2) << j;
+  }
+  EXPECT_NEAR(mhe.state_si()(2), 1.5, 0.05);
+}
+
+TEST(MheSolver, RefusesInvalidMeasurementsAndHoldsTheEstimate) {
+  static Mhe mhe;
+  mhe.reset();
+  HoverFlight flight(6, nominal);
+  for (int j = 0; j < 40; ++j) {
+    mhe.preparation();
+    mhe.push_measurement(flight.next().z);
+    ASSERT_EQ(mhe.feedback(), SolverStatus::kSuccess);
+  }
+  const Mhe::VecX held = mhe.state();
+  const long count = mhe.measurements();
+  ASSERT_EQ(mhe.preparation(), SolverStatus::kSuccess);
+  const Sample s = flight.next();
+  Mhe::VecY bad = s.z;
+  bad(3) = std::nan("");
+  EXPECT_EQ(mhe.push_measurement(bad), SolverStatus::kInvalidInput);
+  bad(3) = INFINITY;
+  EXPECT_EQ(mhe.push_measurement(bad), SolverStatus::kInvalidInput);
+  // Out of range: a rotor speed outside the plausibility bounds.
+  Mhe::VecY lb = Mhe::VecY::Constant(-INFINITY), ub = Mhe::VecY::Constant(INFINITY);
+  lb.tail<4>() << 0, 0, 0, -0.6;
+  ub.tail<4>() << 1100, 1100, 1100, 0.6;
+  ASSERT_EQ(mhe.set_measurement_bounds(lb, ub), SolverStatus::kSuccess);
+  EXPECT_EQ(mhe.set_measurement_bounds(ub, lb), SolverStatus::kInvalidInput);
+  bad = s.z;
+  bad(13) = -5.0;
+  EXPECT_EQ(mhe.push_measurement(bad), SolverStatus::kInvalidInput);
+  bad = s.z;
+  bad(15) = 0.7;
+  EXPECT_EQ(mhe.push_measurement(bad), SolverStatus::kInvalidInput);
+  // No valid measurement this sample: feedback refuses, the estimate is held.
+  EXPECT_EQ(mhe.feedback(), SolverStatus::kInvalidInput);
+  EXPECT_EQ(mhe.state(), held);
+  EXPECT_EQ(mhe.measurements(), count);
+  for (int k = 0; k < N; ++k) EXPECT_TRUE(mhe.stage_measurement(k).allFinite());
+  // The pending node takes the next valid measurement; the window does not move twice.
+  const int n = mhe.window_intervals();
+  ASSERT_EQ(mhe.preparation(), SolverStatus::kSuccess);
+  EXPECT_EQ(mhe.window_intervals(), n);
+  ASSERT_EQ(mhe.push_measurement(s.z), SolverStatus::kSuccess);
+  ASSERT_EQ(mhe.feedback(), SolverStatus::kSuccess);
+  EXPECT_EQ(mhe.measurements(), count + 1);
+  EXPECT_EQ(mhe.node_measurement(N), s.z.head<12>());
+  EXPECT_LT((mhe.state_si().head<3>() - Eigen::Vector3d(s.truth[0], s.truth[1], s.truth[2])).norm(), 0.1);
+  // Bad bounds and priors are refused.
+  EXPECT_EQ(mhe.set_state_bounds(Mhe::VecX::Constant(1.0), Mhe::VecX::Constant(0.0)), SolverStatus::kInvalidInput);
+  EXPECT_EQ(mhe.set_arrival_prior(Mhe::VecX::Constant(std::nan(""))), SolverStatus::kInvalidInput);
+}
+
+TEST(MheCApi, GivesTheSameEstimatesAsTheClass) {
+  static nmpc::MheCApi<Mhe> api;
+  static Mhe direct;
+  ASSERT_EQ(api.init(), NMPC_SUCCESS);
+  direct.reset();
+  HoverFlight flight(8, nominal);
+  double x_si[Model::kNx], p_si[2], x[Model::kNx];
+  for (int j = 0; j < 40; ++j) {
+    const Sample s = flight.next();
+    ASSERT_EQ(api.preparation(), NMPC_SUCCESS);
+    ASSERT_EQ(api.push_measurement(s.z.data()), NMPC_SUCCESS);
+    ASSERT_EQ(api.feedback(x_si), NMPC_SUCCESS);
+    direct.preparation();
+    direct.push_measurement(s.z);
+    direct.feedback();
+    for (int i = 0; i < Model::kNx; ++i) ASSERT_EQ(x_si[i], direct.state_si()(i)) << j;
+  }
+  EXPECT_EQ(api.window_intervals(), N);
+  ASSERT_EQ(api.get_parameters_si(p_si), NMPC_SUCCESS);
+  EXPECT_EQ(p_si[0], direct.parameters_si()(0));
+  EXPECT_EQ(p_si[1], direct.parameters_si()(1));
+  ASSERT_EQ(api.get_state(N, x), NMPC_SUCCESS);
+  EXPECT_EQ(x[12], direct.state()(12));
+  EXPECT_EQ(api.get_state(N + 1, x), NMPC_INVALID_INPUT);
+  EXPECT_EQ(api.get_state(0, nullptr), NMPC_INVALID_INPUT);
+  EXPECT_EQ(api.push_measurement(nullptr), NMPC_INVALID_INPUT);
+  EXPECT_EQ(api.set_arrival_update(2), NMPC_INVALID_INPUT);
+  EXPECT_EQ(api.status(), NMPC_SUCCESS);
+  EXPECT_EQ(api.qp_iterations(), 0);
+  EXPECT_GT(api.preparation_us(), 0.0);
+  EXPECT_GT(api.feedback_us(), 0.0);
+  std::printf("sizeof(MheSolver<nmhe>) = %zu bytes (QP %zu, QP solver %zu of which interior-point fallback %zu)\n",
+              sizeof(Mhe), sizeof(Qp), sizeof(Riccati), sizeof(nmpc::OcpQpIpm<NX, NU + NX, N>));
+}
+
+}  // namespace
