@@ -58,28 +58,41 @@ dynamics:
   KF: 0
   Ktau: 0
 
+# Weights (decision, replacing the spec's): every weight is 1/sigma^2, the
+# Gaussian maximum-a-posteriori reading of V, W and P_L. The measurement sigmas
+# are the spec's; the process-noise sigmas match what moves the vehicle between
+# two samples (10 ms) in the simulator, not the spec's 0.1-0.89 per step. With
+# the spec's literal diag(sigma^2)^(-1/2) = 1/sigma and its 0.14 m/s, 0.17 rad/s
+# and 0.89 (of nominal) process noise per step, the velocity noise explains any
+# thrust and K_F, K_tau are not observable: they wander by 12-15 % RMS and end
+# up biased (measured; README "NMHE tuning").
 cost:
-  # Measurement residuals z_k - h(x_k, u_k); the weights are the spec's
-  # V = diag(sigma^2)^(-1/2), i.e. 1/sigma per channel.
+  # Measurement residuals z_k - h(x_k, u_k).
   stage:
     outputs: [x, y, z, u, v, w, phi, theta, psi, p, q, r, Om1, Om2, Om3, mu]
-    weights: [1/0.03, 1/0.03, 1/0.03, 1/0.045, 1/0.045, 1/0.045,
-              1/0.022, 1/0.022, 1/0.022, 1/0.224, 1/0.224, 1/0.224,
-              1/0.003, 1/0.003, 1/0.003, 1/0.002]
+    weights: [1/0.03^2, 1/0.03^2, 1/0.03^2, 1/0.045^2, 1/0.045^2, 1/0.045^2,
+              1/0.022^2, 1/0.022^2, 1/0.022^2, 1/0.224^2, 1/0.224^2, 1/0.224^2,
+              1/0.003^2, 1/0.003^2, 1/0.003^2, 1/0.002^2]
   terminal:
     outputs: [x, y, z, u, v, w, phi, theta, psi, p, q, r]
-    weights: [1/0.03, 1/0.03, 1/0.03, 1/0.045, 1/0.045, 1/0.045,
-              1/0.022, 1/0.022, 1/0.022, 1/0.224, 1/0.224, 1/0.224]
+    weights: [1/0.03^2, 1/0.03^2, 1/0.03^2, 1/0.045^2, 1/0.045^2, 1/0.045^2,
+              1/0.022^2, 1/0.022^2, 1/0.022^2, 1/0.224^2, 1/0.224^2, 1/0.224^2]
 
 estimator:
-  # Arrival cost |[x_L; p] - prior|^2 (PL = diag(0.1^2 x12, 0.032^2 x2)^(-1/2)),
-  # in solver units (KF and Ktau scaled); the prior is in SI units.
-  arrival_weights: [10, 10, 10, 10, 10, 10, 10, 10, 10, 10, 10, 10, 1/0.032, 1/0.032]
+  # Arrival cost |[x_L; p] - prior|^2 with the spec's P_L sigmas (0.1 for the
+  # states, 0.032 for the scaled parameters); the prior (SI units) is the spec's
+  # initial one, then the previous window's estimate of its second node.
+  arrival_weights: [1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2,
+                    1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2,
+                    1/0.032^2, 1/0.032^2]
   arrival_prior: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5e-6, 3e-7]
-  # Additive process noise w_k on the discrete map, x_{k+1} = f_d(x_k, u_k) + w_k
-  # (W = diag(0.1^2, 0.1^2, 0.14^2 x7, 0.17^2 x3, 0.89^2, 0.89^2)^(-1/2)), solver units.
-  process_noise_weights: [1/0.1, 1/0.1, 1/0.14, 1/0.14, 1/0.14, 1/0.14, 1/0.14, 1/0.14,
-                          1/0.14, 1/0.17, 1/0.17, 1/0.17, 1/0.89, 1/0.89]
+  # Additive process noise w_k on the discrete map, x_{k+1} = f_d(x_k, u_k) + w_k,
+  # per 10 ms step: position 1 mm, velocity 3 mm/s, attitude 1 mrad, rates
+  # 0.01 rad/s, K_F/K_F0 and K_tau/K_tau0 0.003 (a random walk that follows
+  # a 20 % step within about a second).
+  process_noise_weights: [1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.003^2, 1/0.003^2, 1/0.003^2,
+                          1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.01^2, 1/0.01^2, 1/0.01^2,
+                          1/0.003^2, 1/0.003^2]
 
 horizon: {N: 30, interval_s: 0.01}
 integrator: {method: rk4, steps: 2}

@@ -87,7 +87,7 @@ struct OcpQpIpmOptions {
   // as above. Ignored if sol holds a non-finite value.
   bool warm_start = false;
   // At most this many iterative-refinement corrections per step (0: none).
-  int refinement_steps = 2;
+  int refinement_steps = 1;
 };
 
 // Residuals of the last iterate, unscaled infinity norms (see OcpQpIpmOptions).
@@ -131,7 +131,6 @@ class OcpQpIpm {
   using VecU = typename Qp::VecU;
   using MatXX = typename Qp::MatXX;
   using MatXU = typename Qp::MatXU;
-  using MatUX = typename Qp::MatUX;
   using MatUU = typename Qp::MatUU;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -231,16 +230,54 @@ class OcpQpIpm {
   // Small dense kernels. Eigen's generic triangular solvers are tuned for
   // large dynamic matrices; at stage sizes the factorisation and substitutions
   // below, on whole fixed-size columns, are several times faster.
-  // c += s a b (s = +-1) for fixed-size column-major a, one column of c at a
-  // time held in registers. At stage sizes this beats Eigen's blocked GEMM,
-  // whose packing dominates, and stays clear of it (and of a GCC 12 AVX-512
-  // false -Wmaybe-uninitialized in its kernels).
+  // c += s a b (s = +-1) for fixed-size, column-major a. Tiny products go to
+  // Eigen's unrolled coefficient-based kernel (its own threshold); larger
+  // ones keep one column of c in registers at a time, which at stage sizes
+  // beats Eigen's blocked GEMM/GEMV (packing dominates) and stays clear of
+  // them (and of a false GCC 12 AVX-512 -Wmaybe-uninitialized in them).
   template <class C, class A, class B>
   static void addProduct(C& c, const A& a, const B& b, double s) {
-    for (int j = 0; j < c.cols(); ++j) {
-      Eigen::Matrix<double, C::RowsAtCompileTime, 1> acc = c.col(j);
-      for (int k = 0; k < a.cols(); ++k) acc += (s * b(k, j)) * a.col(k);
-      c.col(j) = acc;
+    constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::ColsAtCompileTime;
+    if constexpr (kRows + kCols + kDepth < 20) {
+      if (s > 0.0) {
+        c.noalias() += a.lazyProduct(b);
+      } else {
+        c.noalias() -= a.lazyProduct(b);
+      }
+    } else {
+      for (int j = 0; j < kCols; ++j) {
+        Eigen::Matrix<double, kRows, 1> acc = c.col(j);
+        for (int k = 0; k < kDepth; ++k) acc += (s * b(k, j)) * a.col(k);
+        c.col(j) = acc;
+      }
+    }
+  }
+
+  // a b, likewise.
+  template <class A, class B>
+  static Eigen::Matrix<double, A::RowsAtCompileTime, B::ColsAtCompileTime> product(const A& a, const B& b) {
+    Eigen::Matrix<double, A::RowsAtCompileTime, B::ColsAtCompileTime> c;
+    if constexpr (A::RowsAtCompileTime + B::ColsAtCompileTime + A::ColsAtCompileTime < 20) {
+      c.noalias() = a.lazyProduct(b);
+    } else {
+      c.setZero();
+      addProduct(c, a, b, 1.0);
+    }
+    return c;
+  }
+  // c += s a' b, likewise (the larger case on a column-major copy of a').
+  template <class C, class A, class B>
+  static void addProductT(C& c, const A& a, const B& b, double s) {
+    constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::RowsAtCompileTime;
+    if constexpr (kRows + kCols + kDepth < 20) {
+      if (s > 0.0) {
+        c.noalias() += a.transpose().lazyProduct(b);
+      } else {
+        c.noalias() -= a.transpose().lazyProduct(b);
+      }
+    } else {
+      const Eigen::Matrix<double, kRows, kDepth> at = a.transpose();
+      addProduct(c, at, b, s);
     }
   }
 
@@ -319,7 +356,7 @@ class OcpQpIpm {
   std::array<bool, N> has_ub_{};
   int num_bounds_ = 0;
   double mu_ = 0.0;  // mean complementarity
-  double barrier_max_ = 0.0;  // largest lam/t in the last factorisation
+  double barrier_max_ = 0.0;  // largest lam/t of a state bound, last factorisation
   double sigma_mu_ = 0.0;
   double corr_scale_ = 1.0;  // weight of the corrector's second-order term
   double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
@@ -429,10 +466,14 @@ void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
   double g = 1.0;
   for (int k = 0; k <= N; ++k) {
     if (k < N) {
-      g = std::max(g, (qp.R[k].lazyProduct(sol.u[k]) + qp.S[k].lazyProduct(sol.x[k]) + qp.r[k]).cwiseAbs().maxCoeff());
+      VecU gu = qp.r[k];
+      addProduct(gu, qp.R[k], sol.u[k], 1.0);
+      addProduct(gu, qp.S[k], sol.x[k], 1.0);
+      g = std::max(g, gu.cwiseAbs().maxCoeff());
     }
     if (k == 0 && qp.x0_fixed) continue;
-    VecX gx = qp.Q[k].lazyProduct(sol.x[k]) + qp.q[k];
+    VecX gx = qp.q[k];
+    addProduct(gx, qp.Q[k], sol.x[k], 1.0);
     if (k < N) gx.noalias() += qp.S[k].transpose().lazyProduct(sol.u[k]);
     g = std::max(g, gx.cwiseAbs().maxCoeff());
   }
@@ -452,15 +493,15 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
   for (int k = 0; k < N; ++k) {
     VecU& gu = rgu_[k];
     gu = qp.r[k] - sol.lam_lbu[k] + sol.lam_ubu[k];
-    gu.noalias() += qp.R[k].lazyProduct(sol.u[k]);
-    gu.noalias() += qp.S[k].lazyProduct(sol.x[k]);
+    addProduct(gu, qp.R[k], sol.u[k], 1.0);
+    addProduct(gu, qp.S[k], sol.x[k], 1.0);
     gu.noalias() += qp.B[k].transpose().lazyProduct(sol.pi[k]);
     rs = std::max(rs, gu.cwiseAbs().maxCoeff());
 
     VecX& e = rb_[k];
     e = qp.b[k] - sol.x[k + 1];
-    e.noalias() += qp.A[k].lazyProduct(sol.x[k]);
-    e.noalias() += qp.B[k].lazyProduct(sol.u[k]);
+    addProduct(e, qp.A[k], sol.x[k], 1.0);
+    addProduct(e, qp.B[k], sol.u[k], 1.0);
     re = std::max(re, e.cwiseAbs().maxCoeff());
 
     VecX& gx = rgx_[k];
@@ -470,14 +511,14 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
     }
     gx = qp.q[k] - sol.lam_lbx[k] + sol.lam_ubx[k];
     if (k > 0) gx -= sol.pi[k - 1];
-    gx.noalias() += qp.Q[k].lazyProduct(sol.x[k]);
+    addProduct(gx, qp.Q[k], sol.x[k], 1.0);
     gx.noalias() += qp.S[k].transpose().lazyProduct(sol.u[k]);
     gx.noalias() += qp.A[k].transpose().lazyProduct(sol.pi[k]);
     rs = std::max(rs, gx.cwiseAbs().maxCoeff());
   }
   VecX& gN = rgx_[N];
   gN = qp.q[N] - sol.pi[N - 1] - sol.lam_lbx[N] + sol.lam_ubx[N];
-  gN.noalias() += qp.Q[N].lazyProduct(sol.x[N]);
+  addProduct(gN, qp.Q[N], sol.x[N], 1.0);
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
   double rd_max = 0.0, comp = 0.0, comp_max = 0.0;
@@ -502,44 +543,43 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
 
 template <int NX_, int NU_, int N_>
 bool OcpQpIpm<NX_, NU_, N_>::factorize(const Qp& qp, Solution& sol) {
+  // Only state bounds put lam/t into P (input bounds meet it in R_k + B_k'
+  // P_{k+1} B_k, whose Schur complement stays moderate), so only they decide
+  // whether the step needs refinement.
   barrier_max_ = 0.0;
-  auto barrier = [this](const auto& b) {
-    const auto d = barrierOf(b);
+  auto xBarrier = [this](const Block<NX>& b) {
+    const VecX d = barrierOf(b);
     barrier_max_ = std::max(barrier_max_, d.maxCoeff());
     return d;
   };
   P_[N] = qp.Q[N];
-  if (has_xb_[N]) P_[N].diagonal() += barrier(xBlock(qp, sol, N));
+  if (has_xb_[N]) P_[N].diagonal() += xBarrier(xBlock(qp, sol, N));
   for (int k = N - 1; k >= 0; --k) {
     const MatXX& P = P_[k + 1];
     const MatXX& A = qp.A[k];
     const MatXU& B = qp.B[k];
-    MatXU PB = MatXU::Zero();
-    addProduct(PB, P, B, 1.0);
+    const MatXU PB = product(P, B);
     MatUU& L = L_[k];
     L = qp.R[k];
-    const MatUX Bt = B.transpose();  // column-major operands for addProduct
-    addProduct(L, Bt, PB, 1.0);
-    if (has_ub_[k]) L.diagonal() += barrier(uBlock(qp, sol, k));
+    addProductT(L, B, PB, 1.0);
+    if (has_ub_[k]) L.diagonal() += barrierOf(uBlock(qp, sol, k));
     const bool x_free = k > 0 || !qp.x0_fixed;  // else x_0 is data: no P_0, Yt_0
     MatXX& Pk = P_[k];
     MatXU& Yt = Yt_[k];
     if (x_free) {
       // Independent of the factorisation below, so issued first to overlap
       // with its sqrt/division latency chain.
-      MatXX PA = MatXX::Zero();
-      addProduct(PA, P, A, 1.0);
-      const MatXX At = A.transpose();
+      const MatXX PA = product(P, A);
       Pk = qp.Q[k];
-      addProduct(Pk, At, PA, 1.0);
+      addProductT(Pk, A, PA, 1.0);
       Yt = qp.S[k].transpose();
-      addProduct(Yt, At, PB, 1.0);
+      addProductT(Yt, A, PB, 1.0);
     }
     if (!cholesky(L)) return false;
     if (!x_free) break;
     solveLowerRight(L, Yt);
     addProduct(Pk, Yt, Yt.transpose(), -1.0);
-    if (has_xb_[k]) Pk.diagonal() += barrier(xBlock(qp, sol, k));
+    if (has_xb_[k]) Pk.diagonal() += xBarrier(xBlock(qp, sol, k));
     // Keep P exactly symmetric so rounding does not build up over the horizon.
     for (int j = 0; j < NX; ++j) {
       for (int i = j + 1; i < NX; ++i) Pk(i, j) = Pk(j, i) = 0.5 * (Pk(i, j) + Pk(j, i));
@@ -573,7 +613,7 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
   if (bounds && has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
   for (int k = N - 1; k >= 0; --k) {
     VecX w = dpi[k];
-    w.noalias() += P_[k + 1].lazyProduct(rb_[k]);
+    addProduct(w, P_[k + 1], rb_[k], 1.0);
     VecU& v = du[k];
     v = rgu_[k];
     if (bounds && has_ub_[k]) addBoundGradient(uBlock(qp, sol, k), du_aff_[k], rhs, v);
@@ -584,7 +624,7 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
     p = rgx_[k];
     if (bounds && has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
     p.noalias() += qp.A[k].transpose().lazyProduct(w);
-    p.noalias() -= Yt_[k].lazyProduct(v);
+    addProduct(p, Yt_[k], v, -1.0);
   }
 
   // Forward sweep.
@@ -601,9 +641,9 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
     if (x_free) du[k].noalias() -= Yt_[k].transpose().lazyProduct(dx[k]);
     solveLowerT(L_[k], du[k]);
     dx[k + 1] = rb_[k];
-    if (x_free) dx[k + 1].noalias() += qp.A[k].lazyProduct(dx[k]);
-    dx[k + 1].noalias() += qp.B[k].lazyProduct(du[k]);
-    if (with_pi) dpi[k].noalias() += P_[k + 1].lazyProduct(dx[k + 1]);
+    if (x_free) addProduct(dx[k + 1], qp.A[k], dx[k], 1.0);
+    addProduct(dx[k + 1], qp.B[k], du[k], 1.0);
+    if (with_pi) addProduct(dpi[k], P_[k + 1], dx[k + 1], 1.0);
   }
 }
 
@@ -624,7 +664,7 @@ double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol) {
         addBoundGradient(b, dx_aff_[k], Rhs::kCorrector, g);
         g += barrierOf(b).cwiseProduct(dx[k]);
       }
-      g.noalias() += qp.Q[k].lazyProduct(dx[k]);
+      addProduct(g, qp.Q[k], dx[k], 1.0);
       if (k < N) {
         g.noalias() += qp.S[k].transpose().lazyProduct(du[k]);
         g.noalias() += qp.A[k].transpose().lazyProduct(dpi[k]);
@@ -639,14 +679,14 @@ double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol) {
       addBoundGradient(b, du_aff_[k], Rhs::kCorrector, g);
       g += barrierOf(b).cwiseProduct(du[k]);
     }
-    g.noalias() += qp.R[k].lazyProduct(du[k]);
-    g.noalias() += qp.S[k].lazyProduct(dx[k]);
+    addProduct(g, qp.R[k], du[k], 1.0);
+    addProduct(g, qp.S[k], dx[k], 1.0);
     g.noalias() += qp.B[k].transpose().lazyProduct(dpi[k]);
     e = std::max(e, g.cwiseAbs().maxCoeff());
     VecX& c = rb_[k];
     c -= dx[k + 1];
-    c.noalias() += qp.A[k].lazyProduct(dx[k]);
-    c.noalias() += qp.B[k].lazyProduct(du[k]);
+    addProduct(c, qp.A[k], dx[k], 1.0);
+    addProduct(c, qp.B[k], du[k], 1.0);
     e = std::max(e, c.cwiseAbs().maxCoeff());
   }
   return e;
@@ -658,6 +698,7 @@ void OcpQpIpm<NX_, NU_, N_>::refine(const Qp& qp, Solution& sol) {
   // barrier lam/t of active state bounds reaches 1e10 and more near the
   // solution; the Riccati sweeps then lose about eps * lam/t * |dz| in dpi,
   // which would stall stationarity long before the tolerance.
+  if (options_.refinement_steps <= 0 || barrier_max_ == 0.0) return;
   const double target = 0.1 * options_.tol * std::min(scale_stat_, scale_eq_);
   double dz = 0.0;
   for (int k = 0; k < N; ++k) {

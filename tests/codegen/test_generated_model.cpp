@@ -323,7 +323,7 @@ TEST(GeneratedModel, HeaderConstantsFollowConfig) {
   EXPECT_DOUBLE_EQ(Full::kStateScale[12], 6.85e-6);
   EXPECT_DOUBLE_EQ(Full::kStateMin[12], 4.11e-6 / 6.85e-6);
   EXPECT_DOUBLE_EQ(Full::kArrivalPrior[13], 3e-7 / 3.35e-7);
-  EXPECT_DOUBLE_EQ(Full::kStageWeight[15], 1 / 0.002);
+  EXPECT_DOUBLE_EQ(Full::kStageWeight[15], 1 / (0.002 * 0.002));
   EXPECT_STREQ(Low::kControlNames[3], "mu");
   EXPECT_STREQ(High::kControlUnits[3], "N");
 }

@@ -643,11 +643,14 @@ TEST(OcpQpIpm, NoAllocation) {
   std::cout << "[ipm] malloc not counted on this platform; operator new only\n";
 #endif
   {
-    // The counter works at all.
+    // The counter works at all (the volatile sink stops the compiler from
+    // eliding the allocations).
+    static void* volatile sink = nullptr;
     const long before = g_allocations.load();
-    auto p = std::make_unique<int>(1);
-    void* m = std::malloc(16);
-    std::free(m);
+    sink = new int(1);
+    delete static_cast<int*>(sink);
+    sink = std::malloc(16);
+    std::free(sink);
 #ifdef NMPC_COUNT_MALLOC
     EXPECT_EQ(g_allocations.load() - before, 2);
 #else
