@@ -12,3 +12,7 @@ nmpc_add_test(test_ipopt_reference
 # Issue #5 acceptance: the full 60 s square scenario, twice (determinism).
 nmpc_add_test(test_square_scenario SOURCES test_square_scenario.cpp LIBS tricopter_scenario)
 target_compile_definitions(test_square_scenario PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+
+# Issue #3: RTI iterated to convergence against Ipopt on the same NLP.
+nmpc_add_test(test_rti_vs_ipopt SOURCES test_rti_vs_ipopt.cpp
+  LIBS nmpc_ipopt_reference h_nmpc_model l_nmpc_model)
