@@ -840,16 +840,6 @@ class MheSolver {
     return P;
   }
 
-  template <class V>
-  static bool bounds_valid(const V& lb, const V& ub) {
-    for (int i = 0; i < lb.size(); ++i) {
-      if (std::isnan(lb(i)) || std::isnan(ub(i)) || lb(i) > ub(i) || lb(i) == INFINITY ||
-          ub(i) == -INFINITY) {
-        return false;
-      }
-    }
-    return true;
-  }
 
   // QP data that never changes: the process noise enters every stage as
   // [0 I] in B and diag(W) in R. Stages beyond the window are neutral.

@@ -276,16 +276,6 @@ class RtiSolver {
   const Qp& qp() const { return qp_; }
 
  private:
-  template <class V>
-  static bool bounds_valid(const V& lb, const V& ub) {
-    for (int i = 0; i < lb.size(); ++i) {
-      if (std::isnan(lb(i)) || std::isnan(ub(i)) || lb(i) > ub(i) || lb(i) == INFINITY ||
-          ub(i) == -INFINITY) {
-        return false;
-      }
-    }
-    return true;
-  }
 
   bool linearisation_finite() const {
     for (int k = 0; k < N; ++k) {

@@ -1,6 +1,8 @@
 // Status codes of the generated solvers (shared by the C++ classes and the C API).
 #pragma once
 
+#include <cmath>
+
 #include "nmpc/status.h"
 
 namespace nmpc {
@@ -39,6 +41,19 @@ static_assert(static_cast<int>(SolverStatus::kNumericalError) == NMPC_NUMERICAL_
 // True for statuses after which the returned control may be applied.
 inline bool usable(SolverStatus s) {
   return s == SolverStatus::kSuccess || s == SolverStatus::kQpMaxIterations;
+}
+
+// A valid bound pair for every entry: no NaN, lb <= ub, and neither lb = +inf
+// nor ub = -inf (infinite on the open side means "no bound"). V: a vector with
+// size() and operator()(i), e.g. an Eigen vector.
+template <class V>
+bool bounds_valid(const V& lb, const V& ub) {
+  for (int i = 0; i < lb.size(); ++i) {
+    if (std::isnan(lb(i)) || std::isnan(ub(i)) || lb(i) > ub(i) || lb(i) == INFINITY || ub(i) == -INFINITY) {
+      return false;
+    }
+  }
+  return true;
 }
 
 }  // namespace nmpc
