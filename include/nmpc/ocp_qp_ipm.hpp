@@ -155,8 +155,9 @@ class OcpQpIpm {
     double hi(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) + delta : ub(i); }
   };
 
-  // Which mu-target the condensed right-hand side uses.
-  // kResidual: the gradient is rgx_/rgu_ as stored (iterative refinement).
+  // Right-hand side of a condensed solve: predictor (r_m = lam t), corrector
+  // (second-order and centring terms added), or the residual stored in rgx_,
+  // rgu_, rb_ (iterative refinement).
   enum class Rhs { kAffine, kCorrector, kResidual };
 
   Block<NX> xBlock(const Qp& qp, Solution& sol, int k) {
@@ -227,9 +228,10 @@ class OcpQpIpm {
     if (v + alpha * dv < 0.0) alpha = -v / dv;
   }
 
-  // Small dense kernels. Eigen's generic triangular solvers are tuned for
-  // large dynamic matrices; at stage sizes the factorisation and substitutions
-  // below, on whole fixed-size columns, are several times faster.
+  // Small dense kernels on whole fixed-size columns. Eigen's blocked products
+  // and generic triangular solvers are tuned for large dynamic matrices; at
+  // stage sizes these are faster.
+  //
   // c += s a b (s = +-1) for fixed-size, column-major a. Tiny products go to
   // Eigen's unrolled coefficient-based kernel (its own threshold); larger
   // ones keep one column of c in registers at a time, which at stage sizes
@@ -283,9 +285,9 @@ class OcpQpIpm {
 
   // Cholesky factor L of a in place, stored as its strictly lower part with
   // the reciprocals of its diagonal on the diagonal (no division in the
-  // substitutions) and a zero strict upper part (the column updates below
-  // rely on it). Fails on a pivot that is not positive or not finite, which
-  // also catches NaN.
+  // substitutions) and a zero strict upper part (which solveLower's column
+  // updates rely on). Fails on a pivot that is not positive or not finite,
+  // which also catches NaN.
   template <int M>
   static bool cholesky(Eigen::Matrix<double, M, M>& a) {
     for (int j = 0; j < M; ++j) {
