@@ -16,6 +16,28 @@ option(NMPC_WERROR "Treat warnings as errors (CI)" OFF)
 option(NMPC_BUILD_HOST_TOOLS "Build the generator, simulator, reference and tests (host only)" ON)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
+
+# Host builds target this machine's CPU (AVX2 and FMA where it has them), as
+# BLASFEO's X64_AUTOMATIC target does for acados: the fixed-size kernels run
+# about twice as fast (nmpc-bench). Turn it off for host binaries that must run
+# on other machines. Cross builds (the firmware) choose their CPU in their
+# toolchain file. Directory-scope only: installed targets do not carry it.
+include(CheckCXXCompilerFlag)
+set(_nmpc_native_default OFF)
+if(NOT CMAKE_CROSSCOMPILING)
+  check_cxx_compiler_flag(-march=native NMPC_COMPILER_HAS_MARCH_NATIVE)
+  set(_nmpc_native_default ${NMPC_COMPILER_HAS_MARCH_NATIVE})
+endif()
+option(NMPC_NATIVE_ARCH "Compile host code for the build machine's CPU (-march=native)" ${_nmpc_native_default})
+if(NMPC_NATIVE_ARCH)
+  add_compile_options(-march=native)
+  # GCC 12 warns inside its own AVX-512 intrinsics wherever Eigen's AVX-512
+  # packets are inlined (_mm512_undefined_pd, GCC bug 105593; masked partial
+  # loads read as out of bounds), fixed in GCC 13. Only these three, only there.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    add_compile_options(-Wno-maybe-uninitialized -Wno-uninitialized -Wno-array-bounds)
+  endif()
+endif()
 if(NMPC_WERROR)
   add_compile_options(-Werror)
 endif()

@@ -380,16 +380,23 @@ int main(int argc, char** argv) {
   std::string json;
   app.add_option("--steps", steps, "closed-loop RTI steps per solver (>= 5000 for reported figures)");
   app.add_option("--json", json, "also write the figures as JSON to this file");
+  std::vector<std::string> only;
+  app.add_option("--solver", only, "time only these solvers (h_nmpc, l_nmpc, nmhe; default all)")
+      ->check(CLI::IsMember({"h_nmpc", "l_nmpc", "nmhe"}));
   CLI11_PARSE(app, argc, argv);
 
   const double share[3] = {839.795 / M_SQRT2, 853.402 / M_SQRT2, 769.928 / M_SQRT2};
   std::vector<SolverFigures> figs;
 
+  const auto wanted = [&only](const char* name) {
+    return only.empty() || std::find(only.begin(), only.end(), name) != only.end();
+  };
+
   // H-NMPC: way points of a 1.5 m square, a new one every 2 s.
   const Api h{h_nmpc_init, h_nmpc_set_reference, h_nmpc_set_terminal_reference, h_nmpc_set_online_data,
               h_nmpc_set_parameters, h_nmpc_preparation, h_nmpc_feedback, h_nmpc_shift,
               h_nmpc_get_qp_iterations, h_nmpc_get_objective};
-  figs.push_back(run<nmpc_generated::h_nmpc::Model>(
+  if (wanted("h_nmpc")) figs.push_back(run<nmpc_generated::h_nmpc::Model>(
       "h_nmpc", h, steps, {0, 0, 0, 0.1414, share[0], share[1], share[2]}, {6.85e-6},
       [](int s, std::vector<double>& y, std::vector<double>& yN) {
         static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
@@ -401,7 +408,7 @@ int main(int argc, char** argv) {
   const Api l{l_nmpc_init, l_nmpc_set_reference, l_nmpc_set_terminal_reference, l_nmpc_set_online_data,
               l_nmpc_set_parameters, l_nmpc_preparation, l_nmpc_feedback, l_nmpc_shift,
               l_nmpc_get_qp_iterations, l_nmpc_get_objective};
-  figs.push_back(run<nmpc_generated::l_nmpc::Model>(
+  if (wanted("l_nmpc")) figs.push_back(run<nmpc_generated::l_nmpc::Model>(
       "l_nmpc", l, steps, {share[0], share[1], share[2]}, {6.85e-6, 3.35e-7},
       [](int s, std::vector<double>& y, std::vector<double>& yN) {
         static const double att[4][3] = {{0.3, 0, 0}, {0, -0.3, 0}, {0, 0, 0.3}, {0, 0, 0}};
@@ -409,7 +416,7 @@ int main(int argc, char** argv) {
         for (int i = 0; i < 3; ++i) y[i] = yN[i] = a[i];
       }));
 
-  figs.push_back(run_nmhe(steps));
+  if (wanted("nmhe")) figs.push_back(run_nmhe(steps));
 
   std::printf("nmpc-bench on %s\n\n", machine().c_str());
   print_table(figs);

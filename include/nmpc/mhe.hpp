@@ -134,18 +134,32 @@ class MheQpRiccati {
       C_.template leftCols<NX>() = qp.A[k];
       C_.template rightCols<NU>() = qp.B[k].template leftCols<NU>();
       WC_ = wd.asDiagonal() * C_;
+      Ct_ = C_.transpose();
+      // Every product below has a column-major left operand and is formed
+      // column by column as combinations of its columns, which vectorises
+      // (a transposed left operand would make each entry a strided dot product).
       MatZZ& L = M_;
-      L = C_.transpose().lazyProduct(WC_);
+      L.noalias() = Ct_.lazyProduct(WC_);
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.R[k].template topLeftCorner<NU, NU>();
       L.template bottomLeftCorner<NU, NX>() += qp.S[k].template topRows<NU>();
       if (!cholesky_in_place(L)) return false;
       MatZZ& Li = Linv_[k];
       lower_triangular_inverse(L, Li);
-      Y_.noalias() = Li * WC_.transpose();
-      Pt_ = -Y_.transpose().lazyProduct(Y_);
+      // Y' = W C L^{-T}: column j combines the columns r <= j of WC (L^{-1} is
+      // lower triangular).
+      for (int j = 0; j < NXI; ++j) {
+        Yt_.col(j) = Li(j, 0) * WC_.col(0);
+        for (int r = 1; r <= j; ++r) Yt_.col(j) += Li(j, r) * WC_.col(r);
+      }
+      Pt_.noalias() = -Yt_.lazyProduct(Yt_.transpose());
       Pt_.diagonal() += wd;
-      G_[k] = Li.transpose().lazyProduct(Y_);
+      // G' = Y' L^{-1}: column j combines the columns r >= j of Y'.
+      MatXZ& Gt = Gt_[k];
+      for (int j = 0; j < NXI; ++j) {
+        Gt.col(j) = Li(NXI - 1, j) * Yt_.col(NXI - 1);
+        for (int r = j; r < NXI - 1; ++r) Gt.col(j) += Li(r, j) * Yt_.col(r);
+      }
       if (k + 1 < n) {
         e_[k] = noise_offset(qp, k, wd);
         pt = pt_next(qp, k, pt);
@@ -241,7 +255,7 @@ class MheQpRiccati {
     const VecXi v = Linv_[k] * g;
     h_[k].noalias() = Linv_[k].transpose() * v;
     VecX pt;
-    pt.noalias() = G_[k].transpose() * g;
+    pt.noalias() = Gt_[k] * g;
     pt.noalias() -= Pt_ * e_[k];
     return pt;
   }
@@ -262,7 +276,7 @@ class MheQpRiccati {
     cholesky_solve_in_place(Pn_, sol.x[n]);
     for (int k = n - 1; k >= 0; --k) {
       VecXi xi = -h_[k];
-      xi.noalias() += G_[k] * (sol.x[k + 1] - e_[k]);
+      xi.noalias() += Gt_[k].transpose() * (sol.x[k + 1] - e_[k]);
       sol.x[k] = xi.template head<NX>();
       auto du = sol.u[k].template head<NU>();
       auto dw = sol.u[k].template tail<NX>();
@@ -293,13 +307,13 @@ class MheQpRiccati {
       p += gx[k];
       const VecXi v = Linv_[k].template leftCols<NX>() * p;
       dh_[k].noalias() = Linv_[k].transpose() * v;
-      p = G_[k].template topRows<NX>().transpose() * p;
+      p = Gt_[k].template leftCols<NX>() * p;
     }
     dx_[n] = -(p + gx[n]);
     cholesky_solve_in_place(Pn_, dx_[n]);
     for (int k = n - 1; k >= 0; --k) {
       VecXi& xi = dxi_[k];
-      xi.noalias() = G_[k] * dx_[k + 1];
+      xi.noalias() = Gt_[k].transpose() * dx_[k + 1];
       if (k >= k0) xi -= dh_[k];
       dx_[k] = xi.template head<NX>();
     }
@@ -481,12 +495,13 @@ class MheQpRiccati {
   // Factors of stage k: Linv_[k] = L^{-1} (lower triangular), G_[k]; h_[k],
   // e_[k] its linear terms; Pn_ the Cholesky factor of P_n.
   std::array<MatZZ, N> Linv_;
-  std::array<MatZX, N> G_;
+  std::array<MatXZ, N> Gt_;  // G_k
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_;
   MatZZ M_;
-  MatZX Y_;
+  MatXZ Yt_;  // Y_k' of the stage being factorised
   MatXZ C_, WC_;
+  MatZX Ct_;
   MatXX Pn_ = MatXX::Identity();
   MatXX Pt_, Pt_last_;
   MatXX Pt0_ = MatXX::Zero();

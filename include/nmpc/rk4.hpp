@@ -14,9 +14,48 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <cstdint>
 #include <utility>
 
 namespace nmpc {
+
+// Structural sparsity of the sensitivities S = d x(t) / d v of the model's
+// flow with respect to a seed v (x0, u or p): S(i, j) can be non-zero only if
+// state i depends on seed j through a chain of f_x non-zeros, i.e. the
+// transitive closure of f_x's pattern applied to the seed's pattern (the
+// identity for x0, f_u's for u, f_p's for p). Any Runge-Kutta scheme keeps
+// its stage sensitivities inside it, so products with S skip the rest.
+template <class Model, int NCOL>
+struct SensitivityPattern {
+  static constexpr int NX = Model::kNx;
+  // value[i * NCOL + j]: whether S(i, j) is structurally non-zero.
+  using Table = std::array<bool, static_cast<std::size_t>(NX * (NCOL > 0 ? NCOL : 1))>;
+
+  template <std::size_t NNZ>
+  static constexpr Table closure(bool identity_seed, const std::array<std::uint16_t, NNZ>& seed_rows,
+                                 const std::array<std::uint16_t, NNZ>& seed_cols) {
+    Table t{};
+    if (identity_seed) {
+      for (int i = 0; i < NX && i < NCOL; ++i) t[static_cast<std::size_t>(i * NCOL + i)] = true;
+    }
+    for (std::size_t k = 0; k < NNZ; ++k) t[static_cast<std::size_t>(seed_rows[k] * NCOL + seed_cols[k])] = true;
+    // S' = f_x S: propagate until nothing changes (at most NX rounds).
+    for (bool changed = true; changed;) {
+      changed = false;
+      for (std::size_t k = 0; k < static_cast<std::size_t>(Model::kFxNnz); ++k) {
+        const int r = Model::kFxRows[k], c = Model::kFxCols[k];
+        for (int j = 0; j < NCOL; ++j) {
+          const auto to = static_cast<std::size_t>(r * NCOL + j);
+          if (t[static_cast<std::size_t>(c * NCOL + j)] && !t[to]) {
+            t[to] = true;
+            changed = true;
+          }
+        }
+      }
+    }
+    return t;
+  }
+};
 
 template <class Model>
 class Rk4Integrator {
@@ -84,27 +123,39 @@ class Rk4Integrator {
     Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), c_.data(), k.data(),
                              fx_.data(), fu_.data(), fp_.data());
     Kx.setZero();
-    add_fx_times(Sx, Kx, std::make_index_sequence<Model::kFxNnz>{});
+    add_fx_times<kPatternX>(Sx, Kx, std::make_index_sequence<Model::kFxNnz>{});
     Ku = fu_;
-    add_fx_times(Su, Ku, std::make_index_sequence<Model::kFxNnz>{});
+    add_fx_times<kPatternU>(Su, Ku, std::make_index_sequence<Model::kFxNnz>{});
     if constexpr (kParams && NP > 0) {
       Kp = fp_;
-      add_fx_times(Sp, Kp, std::make_index_sequence<Model::kFxNnz>{});
+      add_fx_times<kPatternP>(Sp, Kp, std::make_index_sequence<Model::kFxNnz>{});
     }
   }
 
-  // out += f_x * S over the structural non-zeros of f_x only, unrolled at
-  // compile time (f_x of these models is 40-60 % zeros).
-  template <class MatS, class MatOut, std::size_t... I>
+  // Structural non-zeros of A = dF/dx, B = dF/du, P = dF/dp.
+  static constexpr auto kPatternX =
+      SensitivityPattern<Model, NX>::closure(true, std::array<std::uint16_t, 0>{}, std::array<std::uint16_t, 0>{});
+  static constexpr auto kPatternU = SensitivityPattern<Model, NU>::closure(false, Model::kFuRows, Model::kFuCols);
+  static constexpr auto kPatternP = SensitivityPattern<Model, NP>::closure(false, Model::kFpRows, Model::kFpCols);
+
+  // out += f_x * S over the structural non-zeros of f_x and of S only,
+  // unrolled at compile time (f_x of these models is 40-60 % zeros, and the
+  // sensitivities of the NMHE's 14 states about half).
+  template <const auto& Pattern, class MatS, class MatOut, std::size_t... I>
   void add_fx_times(const MatS& S, MatOut& out, std::index_sequence<I...>) const {
-    (add_scaled_row<Model::kFxRows[I], Model::kFxCols[I]>(S, out), ...);
+    (add_scaled_row<Pattern, Model::kFxRows[I], Model::kFxCols[I]>(
+         S, out, std::make_index_sequence<MatS::ColsAtCompileTime>{}),
+     ...);
   }
-  // out.row(R) += f_x(R, C) * S.row(C), as scalar code (rows of column-major
-  // matrices are strided; Eigen's row expressions would not be inlined).
-  template <int R, int C, class MatS, class MatOut>
-  void add_scaled_row(const MatS& S, MatOut& out) const {
+  // out.row(R) += f_x(R, C) * S.row(C) on S.row(C)'s pattern, as scalar code
+  // (rows of column-major matrices are strided; Eigen's row expressions would
+  // not be inlined).
+  template <const auto& Pattern, int R, int C, class MatS, class MatOut, std::size_t... J>
+  void add_scaled_row(const MatS& S, MatOut& out, std::index_sequence<J...>) const {
+    constexpr int NCOL = MatS::ColsAtCompileTime;
     const double a = fx_(R, C);
-    for (int j = 0; j < MatS::ColsAtCompileTime; ++j) out(R, j) += a * S(C, j);
+    ((Pattern[static_cast<std::size_t>(C * NCOL + static_cast<int>(J))] ? void(out(R, J) += a * S(C, J)) : void()),
+     ...);
   }
 
   template <bool kParams>
