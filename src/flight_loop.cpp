@@ -140,8 +140,8 @@ const LoopOutput& FlightLoop::step(const Measurement& z, const PositionPreview& 
   out_.allocation_us = 1e-3 * static_cast<double>(t3 - t2);
   run_low();
   out_.l_nmpc_us = elapsed_us(t3);
-  const RotorSpeeds omega = combine_shares(out_.high_share, out_.low_share);
-  for (int i = 0; i < 3; ++i) out_.command[i] = std::clamp(omega[i], 0.0, settings_.rotor_speed_max_rad_s);
+  const RotorSpeeds omega = combine_shares(out_.high_share, out_.low_share, settings_.rotor_speed_max_rad_s);
+  for (int i = 0; i < 3; ++i) out_.command[i] = omega[i];
   out_.command[3] = std::clamp(out_.low_tilt_rad, -settings_.tilt_max_rad, settings_.tilt_max_rad);
   out_.loop_us = elapsed_us(t0);
   ++tick_;
