@@ -601,7 +601,10 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
     h << "\n  // Estimator: arrival cost and additive process noise, in solver units.\n"
       << double_array("kArrivalWeight", "kNx", ocp.estimator->arrival_weights)
       << double_array("kArrivalPrior", "kNx", prior)
-      << double_array("kProcessNoiseWeight", "kNx", ocp.estimator->process_noise_weights);
+      << double_array("kProcessNoiseWeight", "kNx", ocp.estimator->process_noise_weights)
+      << "  // Arrival cost update: false = fixed weights and the previous window's second\n"
+      << "  // node as the prior; true = the filter update (MheArrival::kFilter).\n"
+      << "  static constexpr bool kArrivalFilter = " << (ocp.estimator->arrival_filter ? "true" : "false") << ";\n";
   }
   h << "\n  // Sparsity of the Jacobians (row, column), in the order they are written.\n"
     << sparsity("Fx", sp.f_x) << sparsity("Fu", sp.f_u) << sparsity("Fp", sp.f_p)

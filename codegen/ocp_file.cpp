@@ -445,12 +445,18 @@ OcpDescription read_ocp_file(const std::string& ocp_path) {
   const YAML::Node est = root["estimator"];
   if (ocp.kind == ProblemKind::kEstimator) {
     if (!est) r.fail(root, "missing key 'estimator' (required for kind estimator)");
-    r.check_map(est, "estimator", {"arrival_weights", "arrival_prior", "process_noise_weights"}, {});
+    r.check_map(est, "estimator", {"arrival_weights", "arrival_prior", "process_noise_weights"}, {"arrival_update"});
     EstimatorSettings e;
     const size_t nx = ocp.states.size();
     e.arrival_weights = r.numbers(est["arrival_weights"], "arrival_weights", nx, ocp.constants);
     e.arrival_prior = r.numbers(est["arrival_prior"], "arrival_prior", nx, ocp.constants);
     e.process_noise_weights = r.numbers(est["process_noise_weights"], "process_noise_weights", nx, ocp.constants);
+    if (est["arrival_update"]) {
+      const std::string mode = r.string(est["arrival_update"], "arrival_update");
+      if (mode != "fixed_weights" && mode != "filter")
+        r.fail(est["arrival_update"], "arrival_update must be 'fixed_weights' or 'filter', not '" + mode + "'");
+      e.arrival_filter = mode == "filter";
+    }
     for (const char* key : {"arrival_weights", "process_noise_weights"}) {
       const auto& w = std::string(key) == "arrival_weights" ? e.arrival_weights : e.process_noise_weights;
       for (size_t i = 0; i < nx; ++i) {

@@ -67,6 +67,7 @@ struct EstimatorSettings {
   std::vector<double> arrival_weights;        // per state, solver units
   std::vector<double> arrival_prior;          // per state, SI units
   std::vector<double> process_noise_weights;  // per state, solver units
+  bool arrival_filter = false;                // arrival_update: filter (else fixed_weights)
 };
 
 enum class ProblemKind { kController, kEstimator };

@@ -86,13 +86,14 @@ estimator:
                     1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2,
                     1/0.032^2, 1/0.032^2]
   arrival_prior: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5e-6, 3e-7]
+  arrival_update: fixed_weights
   # Additive process noise w_k on the discrete map, x_{k+1} = f_d(x_k, u_k) + w_k,
   # per 10 ms step: position 1 mm, velocity 3 mm/s, attitude 1 mrad, rates
   # 0.01 rad/s, K_F/K_F0 and K_tau/K_tau0 0.003 (a random walk that follows
   # a 20 % step within about a second).
   process_noise_weights: [1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.003^2, 1/0.003^2, 1/0.003^2,
                           1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.01^2, 1/0.01^2, 1/0.01^2,
-                          1/0.003^2, 1/0.003^2]
+                          1/0.003^2, 1/0.002^2]
 
 horizon: {N: 30, interval_s: 0.01}
 integrator: {method: rk4, steps: 2}

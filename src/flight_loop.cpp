@@ -102,16 +102,19 @@ void FlightLoop::run_low() {
   const State& x = out_.state_estimate;
   low_.set_parameters(LowSolver::VecP(out_.KF_estimate, out_.Ktau_estimate));
   low_.set_online_data(LowSolver::VecOd(out_.high_share[0], out_.high_share[1], out_.high_share[2]));
-  // Stage references: the H-NMPC's planned attitude, stage by stage.
+  // References: the H-NMPC's attitude command on every stage (spec section 3).
+  // Its planned attitude stage by stage decays over the horizon as the H-NMPC
+  // expects the vehicle to respond at once; the L-NMPC then rolled to a third
+  // of the command and the position steps took 40 % longer (y RMSE 0.250 vs
+  // 0.186 m on the square scenario).
   LowSolver::VecY y;
   for (int i = 0; i < LModel::kNy; ++i) y(i) = LModel::kStageReference[i];
   for (int k = 0; k < LModel::kN; ++k) {
-    const int kh = std::min(k, HModel::kN - 1);
-    for (int i = 0; i < 3; ++i) y(i) = high_.u(kh)(i);
+    for (int i = 0; i < 3; ++i) y(i) = out_.high_command[i];
     low_.set_reference(k, y);
   }
   LowSolver::VecYN yN = LowSolver::VecYN::Zero();
-  for (int i = 0; i < 3; ++i) yN(i) = high_.u(HModel::kN - 1)(i);
+  for (int i = 0; i < 3; ++i) yN(i) = out_.high_command[i];
   low_.set_terminal_reference(yN);
   const LowSolver::VecX x0 = Eigen::Map<const LowSolver::VecX>(x.data() + 6);
   out_.l_nmpc_status = low_.preparation();

@@ -625,7 +625,7 @@ class MheSolver {
       zmin_(NYN + i) = Model::kControlMin[i];
       zmax_(NYN + i) = Model::kControlMax[i];
     }
-    arrival_ = MheArrival::kFixedWeights;
+    arrival_ = Model::kArrivalFilter ? MheArrival::kFilter : MheArrival::kFixedWeights;
     for (auto& x : X_) x = xbar_;
     for (auto& u : U_) u.setZero();
     for (auto& z : zy_) z.setZero();

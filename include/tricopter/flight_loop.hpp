@@ -9,7 +9,7 @@
 // Each solver runs a full real-time iteration (preparation with the freshest
 // data, then feedback) every `*_every` samples and is shifted after it. The
 // H-NMPC's stage references preview the position set-points over its horizon;
-// the L-NMPC's stage references are the H-NMPC's planned attitude, stage by stage.
+// the L-NMPC tracks the H-NMPC's attitude command on all of its stages.
 //
 // Start-up on the ground: a vehicle resting on the ground produces samples the
 // NMHE's free-flight model cannot explain (thrust without acceleration), which

@@ -38,10 +38,9 @@ std::string deterministic_columns(const fs::path& csv) {
   return out;
 }
 
-// Disabled until the cascade meets every figure: measured y RMSE 0.2524 m (limit 0.25);
-// every other figure passes (K_tau error 4.99 %, at its limit). See the README and issue #5. Run it with
-// --gtest_also_run_disabled_tests.
-TEST(SquareScenario, DISABLED_CascadeMeetsTheAcceptanceFigures) {
+// The whole acceptance list of issue #5 on one 60 s run (about 5 s), and a
+// second run for determinism.
+TEST(SquareScenario, CascadeMeetsTheAcceptanceFigures) {
   const nmpc::sim::Scenario s = nmpc::sim::load_scenario(std::string(NMPC_CONFIG_DIR) + "/square.yaml");
   const fs::path dir = fs::temp_directory_path() / ("square_" + std::to_string(::getpid()));
   nmpc::sim::RunOptions options;
