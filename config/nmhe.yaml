@@ -86,11 +86,19 @@ estimator:
                     1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2,
                     1/0.032^2, 1/0.032^2]
   arrival_prior: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5e-6, 3e-7]
-  arrival_update: fixed_weights
+  # Arrival update (decision, measured on config/square.yaml): the filter update
+  # (the information the window's first node carries to its second, as an
+  # information-form Kalman filter would) instead of the paper's fixed weights
+  # with the previous estimate of the second node as the prior. Fixed weights cap
+  # what the estimator knows of K_F, K_tau at the prior's 3.2 %: their error 2 s
+  # after a change was 3.7 / 4.8 % with them and 2.9 / 2.3 % with the filter, the
+  # position RMSE within 1 % (0.167 / 0.186 / 0.136 m vs 0.168 / 0.187 / 0.139 m).
+  arrival_update: filter
   # Additive process noise w_k on the discrete map, x_{k+1} = f_d(x_k, u_k) + w_k,
   # per 10 ms step: position 1 mm, velocity 3 mm/s, attitude 1 mrad, rates
-  # 0.01 rad/s, K_F/K_F0 and K_tau/K_tau0 0.003 (a random walk that follows
-  # a 20 % step within about a second).
+  # 0.01 rad/s, K_F/K_F0 0.003 and K_tau/K_tau0 0.002 (random walks that follow
+  # a 20 % step within about a second; K_tau's is smaller as the yaw rates that
+  # carry it are noisier).
   process_noise_weights: [1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.003^2, 1/0.003^2, 1/0.003^2,
                           1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.01^2, 1/0.01^2, 1/0.01^2,
                           1/0.003^2, 1/0.002^2]

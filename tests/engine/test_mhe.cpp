@@ -342,6 +342,9 @@ bool within_state_bounds(const Mhe& mhe) {
 void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool expect_active_bound) {
   static Mhe mhe;
   mhe.reset();
+  // The paper's arrival cost (diagonal weight, as the Ipopt reference takes it);
+  // the filter update's dense weight enters the same Q_0 of the same QP.
+  mhe.set_arrival_update(nmpc::MheArrival::kFixedWeights);
   ASSERT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kSuccess);
   HoverFlight flight(3, [](double) { return std::make_pair(1.1 * kKF0, kKtau0); });
   for (int j = 0; j < 45; ++j) {
@@ -563,16 +566,12 @@ TEST(MheSolver, SettlesAfterParameterStepsWithoutNoise) {
   }
 }
 
-// With the spec's measurement noise. The estimates at the newest node are as
-// noisy as the NLP makes them (the spec's process-noise weight on the
-// parameters, 1/0.89, lets them move freely from node to node, and the rate
-// noise of 0.224 rad/s feeds through the moment equations): 12-15 % RMS at
-// hover, biased by +3 to +9 % (the rate noise enters the model's quadratic
-// rate terms; the lower bound of K_tau clips the noise at 0.8 K_tau0), so they
-// do not stay within 3 % (the settling times are printed, not asserted). What
-// is asserted: they follow each step (the mean over the last 0.5 s before the
-// next step is closer to the new value than to the old one), the position
-// estimate beats the measurement, no bound is violated, nothing allocates.
+// With the spec's measurement noise (issue #4): after each +-20 % (and +50 %)
+// step both estimates are within 3 % of the truth within 1 s and stay there
+// until the next step (the settling times are printed), they follow each step
+// (the mean over the last 0.5 s before the next step is closer to the new value
+// than to the old one), the position estimate beats the measurement, no bound
+// is violated, nothing allocates.
 void fly_with_noise(nmpc::MheArrival arrival, const char* name) {
   const FlightFigures f = fly_parameter_steps(arrival, 1.0);
   print(name, f);
@@ -580,6 +579,8 @@ void fly_with_noise(nmpc::MheArrival arrival, const char* name) {
   const double KF_step[] = {0.2, 0.0, -1.0 / 3.0, 0.0};  // new / old - 1 at each step
   const double Ktau_step[] = {0.0, -0.2, 0.0, 0.5};
   for (std::size_t i = 0; i < std::size(kStepTimes); ++i) {
+    EXPECT_LE(f.settle_KF[i], 1.0) << "K_F after the step at " << kStepTimes[i] << " s";
+    EXPECT_LE(f.settle_Ktau[i], 1.0) << "K_tau after the step at " << kStepTimes[i] << " s";
     // Relative to the new truth, the old one sits at 1 / (1 + step).
     const double step = KF_step[i] != 0.0 ? KF_step[i] : Ktau_step[i];
     const double mean = KF_step[i] != 0.0 ? f.late_mean_KF[i] : f.late_mean_Ktau[i];
