@@ -115,7 +115,11 @@ class MheQpRiccati {
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
 
-  MheQpRiccati() = default;
+  MheQpRiccati() {
+    // The padding rows of the stage workspace stay zero.
+    C_.setZero();
+    wd_.setZero();
+  }
 
   // Factorises the first n stages of qp (0 <= n <= N). Call when all data but
   // q[n-1], r[n-1], b[n-1], q[n] is final (the bounds included). Returns false (and solve() uses the
@@ -130,16 +134,19 @@ class MheQpRiccati {
     for (int k = 0; k < n; ++k) {
       const VecX wd = qp.R[k].diagonal().template tail<NX>();
       if (!(wd.minCoeff() > 0.0)) return false;
-      // M = H + C'WC; Y = L^{-1} C'W.
-      C_.template leftCols<NX>() = qp.A[k];
-      C_.template rightCols<NU>() = qp.B[k].template leftCols<NU>();
-      WC_ = wd.asDiagonal() * C_;
+      // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
+      // left operand and is formed column by column as combinations of its
+      // columns, which vectorises (a transposed left operand would make each
+      // entry a strided dot product); the NX-row operands are padded to NXP
+      // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
+      C_.template topLeftCorner<NX, NX>() = qp.A[k];
+      C_.template block<NX, NU>(0, NX) = qp.B[k].template leftCols<NU>();
+      wd_.template head<NX>() = wd;
+      WC_ = wd_.asDiagonal() * C_;
       Ct_ = C_.transpose();
-      // Every product below has a column-major left operand and is formed
-      // column by column as combinations of its columns, which vectorises
-      // (a transposed left operand would make each entry a strided dot product).
+      MM_.noalias() = Ct_.lazyProduct(WC_);
       MatZZ& L = M_;
-      L.noalias() = Ct_.lazyProduct(WC_);
+      L = MM_.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.R[k].template topLeftCorner<NU, NU>();
       L.template bottomLeftCorner<NU, NX>() += qp.S[k].template topRows<NU>();
@@ -152,14 +159,15 @@ class MheQpRiccati {
         Yt_.col(j) = Li(j, 0) * WC_.col(0);
         for (int r = 1; r <= j; ++r) Yt_.col(j) += Li(j, r) * WC_.col(r);
       }
-      Pt_.noalias() = -Yt_.lazyProduct(Yt_.transpose());
+      YY_.noalias() = Yt_.lazyProduct(Yt_.transpose());
+      Pt_ = -YY_.template topLeftCorner<NX, NX>();
       Pt_.diagonal() += wd;
       // G' = Y' L^{-1}: column j combines the columns r >= j of Y'.
-      MatXZ& Gt = Gt_[k];
       for (int j = 0; j < NXI; ++j) {
-        Gt.col(j) = Li(NXI - 1, j) * Yt_.col(NXI - 1);
-        for (int r = j; r < NXI - 1; ++r) Gt.col(j) += Li(r, j) * Yt_.col(r);
+        GtP_.col(j) = Li(NXI - 1, j) * Yt_.col(NXI - 1);
+        for (int r = j; r < NXI - 1; ++r) GtP_.col(j) += Li(r, j) * Yt_.col(r);
       }
+      Gt_[k] = GtP_.template topRows<NX>();
       if (k + 1 < n) {
         e_[k] = noise_offset(qp, k, wd);
         pt = pt_next(qp, k, pt);
@@ -499,9 +507,16 @@ class MheQpRiccati {
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_;
   MatZZ M_;
-  MatXZ Yt_;  // Y_k' of the stage being factorised
-  MatXZ C_, WC_;
-  MatZX Ct_;
+  // Stage workspace, NX rows padded to NXP (zero rows).
+  static constexpr int NXP = (NX + 7) / 8 * 8;
+  static constexpr int NXIP = (NXI + 7) / 8 * 8;
+  using MatPZ = Eigen::Matrix<double, NXP, NXI>;
+  Eigen::Matrix<double, NXP, NXIP> C_, WC_;  // [A B], W [A B], also padded to NXIP columns
+  MatPZ Yt_, GtP_;  // Y_k', G_k'
+  Eigen::Matrix<double, NXIP, NXP> Ct_;
+  Eigen::Matrix<double, NXIP, NXIP> MM_;  // M_k, padded
+  Eigen::Matrix<double, NXP, NXP> YY_;
+  Eigen::Matrix<double, NXP, 1> wd_;
   MatXX Pn_ = MatXX::Identity();
   MatXX Pt_, Pt_last_;
   MatXX Pt0_ = MatXX::Zero();
