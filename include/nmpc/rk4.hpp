@@ -80,6 +80,11 @@ class Rk4Integrator {
     fx_.setZero();
     fu_.setZero();
     fp_.setZero();
+    // Their padding columns must stay zero; stage() writes the others.
+    Ku1_.setZero();
+    Ku2_.setZero();
+    Kp1_.setZero();
+    Kp2_.setZero();
   }
 
   // x_next = F(x, u, p, od): the interval kIntervalS in kSteps RK4 steps.
@@ -116,18 +121,31 @@ class Rk4Integrator {
     Model::dynamics(x.data(), u.data(), p.data(), od.data(), out.data());
   }
 
+  // The control and parameter sensitivities are kept row-major with their
+  // columns padded to whole SIMD packets (zero columns): their rows are dense
+  // (every control reaches every driven state), so f_x * S is best a sum of
+  // scaled contiguous rows, f_x(R, C) * S.row(C), one vector operation each.
+  // The state sensitivity is half zeros (its pattern is the transitive
+  // closure of f_x's): column-major, scalar code on its pattern only.
+  static constexpr int padded(int c) { return c <= 1 ? c : c <= 2 ? 2 : c <= 4 ? 4 : (c + 7) / 8 * 8; }
+  template <int C>
+  using Sens = Eigen::Matrix<double, NX, padded(C), (padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
+  using SensX = MatXX;
+  using SensU = Sens<NU>;
+  using SensP = Sens<NP>;
+
   // One stage: k = f(x), K = d k / d(x0, u[, p]) given S = d x / d(x0, u[, p]).
   template <bool kParams>
-  void stage(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, const MatXX& Sx,
-             const MatXU& Su, const MatXP& Sp, VecX& k, MatXX& Kx, MatXU& Ku, MatXP& Kp) {
+  void stage(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, const SensX& Sx,
+             const SensU& Su, const SensP& Sp, VecX& k, SensX& Kx, SensU& Ku, SensP& Kp) {
     Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), c_.data(), k.data(),
                              fx_.data(), fu_.data(), fp_.data());
     Kx.setZero();
     add_fx_times<kPatternX>(Sx, Kx, std::make_index_sequence<Model::kFxNnz>{});
-    Ku = fu_;
+    Ku.template leftCols<NU>() = fu_;
     add_fx_times<kPatternU>(Su, Ku, std::make_index_sequence<Model::kFxNnz>{});
     if constexpr (kParams && NP > 0) {
-      Kp = fp_;
+      Kp.template leftCols<NP>() = fp_;
       add_fx_times<kPatternP>(Sp, Kp, std::make_index_sequence<Model::kFxNnz>{});
     }
   }
@@ -137,21 +155,35 @@ class Rk4Integrator {
       SensitivityPattern<Model, NX>::closure(true, std::array<std::uint16_t, 0>{}, std::array<std::uint16_t, 0>{});
   static constexpr auto kPatternU = SensitivityPattern<Model, NU>::closure(false, Model::kFuRows, Model::kFuCols);
   static constexpr auto kPatternP = SensitivityPattern<Model, NP>::closure(false, Model::kFpRows, Model::kFpCols);
+  // Whether row r of a sensitivity with this pattern can be non-zero.
+  template <std::size_t Size>
+  static constexpr bool row_nonzero(const std::array<bool, Size>& pattern, int r) {
+    constexpr int cols = static_cast<int>(Size) / NX;
+    for (int j = 0; j < cols; ++j)
+      if (pattern[static_cast<std::size_t>(r * cols + j)]) return true;
+    return false;
+  }
 
-  // out += f_x * S over the structural non-zeros of f_x and of S only,
-  // unrolled at compile time (f_x of these models is 40-60 % zeros, and the
-  // sensitivities of the NMHE's 14 states about half).
+  // out += f_x * S over the structural non-zeros of f_x (and of S), unrolled
+  // at compile time.
   template <const auto& Pattern, class MatS, class MatOut, std::size_t... I>
   void add_fx_times(const MatS& S, MatOut& out, std::index_sequence<I...>) const {
-    (add_scaled_row<Pattern, Model::kFxRows[I], Model::kFxCols[I]>(
-         S, out, std::make_index_sequence<MatS::ColsAtCompileTime>{}),
-     ...);
+    (add_scaled_row<Pattern, Model::kFxRows[I], Model::kFxCols[I]>(S, out), ...);
   }
-  // out.row(R) += f_x(R, C) * S.row(C) on S.row(C)'s pattern, as scalar code
-  // (rows of column-major matrices are strided; Eigen's row expressions would
-  // not be inlined).
+  // out.row(R) += f_x(R, C) * S.row(C): a vector operation on a row-major S,
+  // scalar code on the pattern of a column-major one (its rows are strided).
+  template <const auto& Pattern, int R, int C, class MatS, class MatOut>
+  void add_scaled_row(const MatS& S, MatOut& out) const {
+    if constexpr (!row_nonzero(Pattern, C)) {
+      return;
+    } else if constexpr (MatS::IsRowMajor) {
+      out.row(R).noalias() += fx_(R, C) * S.row(C);
+    } else {
+      add_scaled_row_on_pattern<Pattern, R, C>(S, out, std::make_index_sequence<MatS::ColsAtCompileTime>{});
+    }
+  }
   template <const auto& Pattern, int R, int C, class MatS, class MatOut, std::size_t... J>
-  void add_scaled_row(const MatS& S, MatOut& out, std::index_sequence<J...>) const {
+  void add_scaled_row_on_pattern(const MatS& S, MatOut& out, std::index_sequence<J...>) const {
     constexpr int NCOL = MatS::ColsAtCompileTime;
     const double a = fx_(R, C);
     ((Pattern[static_cast<std::size_t>(C * NCOL + static_cast<int>(J))] ? void(out(R, J) += a * S(C, J)) : void()),
@@ -165,19 +197,20 @@ class Rk4Integrator {
     // u, p and od are held over the interval: their subexpressions once.
     Model::interval_constants(u.data(), p.data(), od.data(), c_.data());
     VecX xi = x;
-    A.setIdentity();
-    B.setZero();
+    Sx_.setZero();
+    Sx_.template leftCols<NX>().setIdentity();
+    Su_.setZero();
     Sp_.setZero();
     for (int s = 0; s < kSteps; ++s) {
-      stage<kParams>(xi, u, p, od, A, B, Sp_, k1_, Kx1_, Ku1_, Kp1_);
+      stage<kParams>(xi, u, p, od, Sx_, Su_, Sp_, k1_, Kx1_, Ku1_, Kp1_);
       xt_ = xi + (0.5 * h) * k1_;
-      Sxt_ = A + (0.5 * h) * Kx1_;
-      Sut_ = B + (0.5 * h) * Ku1_;
+      Sxt_ = Sx_ + (0.5 * h) * Kx1_;
+      Sut_ = Su_ + (0.5 * h) * Ku1_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (0.5 * h) * Kp1_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       xt_ = xi + (0.5 * h) * k2_;
-      Sxt_ = A + (0.5 * h) * Kx2_;
-      Sut_ = B + (0.5 * h) * Ku2_;
+      Sxt_ = Sx_ + (0.5 * h) * Kx2_;
+      Sut_ = Su_ + (0.5 * h) * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (0.5 * h) * Kp2_;
       // Accumulate the weighted sum as we go: k1 + 2 k2 (+ 2 k3 + k4 below).
       k1_ += 2.0 * k2_;
@@ -186,8 +219,8 @@ class Rk4Integrator {
       if constexpr (kParams && NP > 0) Kp1_ += 2.0 * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       xt_ = xi + h * k2_;
-      Sxt_ = A + h * Kx2_;
-      Sut_ = B + h * Ku2_;
+      Sxt_ = Sx_ + h * Kx2_;
+      Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
       k1_ += 2.0 * k2_;
       Kx1_ += 2.0 * Kx2_;
@@ -195,12 +228,14 @@ class Rk4Integrator {
       if constexpr (kParams && NP > 0) Kp1_ += 2.0 * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       xi += (h / 6.0) * (k1_ + k2_);
-      A += (h / 6.0) * (Kx1_ + Kx2_);
-      B += (h / 6.0) * (Ku1_ + Ku2_);
+      Sx_ += (h / 6.0) * (Kx1_ + Kx2_);
+      Su_ += (h / 6.0) * (Ku1_ + Ku2_);
       if constexpr (kParams && NP > 0) Sp_ += (h / 6.0) * (Kp1_ + Kp2_);
     }
     x_next = xi;
-    if constexpr (kParams && NP > 0) *P = Sp_;
+    A = Sx_.template leftCols<NX>();
+    B = Su_.template leftCols<NU>();
+    if constexpr (kParams && NP > 0) *P = Sp_.template leftCols<NP>();
   }
 
   std::array<double, (Model::kNumIntervalConstants > 0 ? Model::kNumIntervalConstants : 1)> c_{};
@@ -208,9 +243,9 @@ class Rk4Integrator {
   MatXU fu_;
   MatXP fp_;
   VecX k1_, k2_, xt_;
-  MatXX Kx1_, Kx2_, Sxt_;
-  MatXU Ku1_, Ku2_, Sut_;
-  MatXP Kp1_, Kp2_, Sp_, Spt_;
+  SensX Sx_, Kx1_, Kx2_, Sxt_;
+  SensU Su_, Ku1_, Ku2_, Sut_;
+  SensP Sp_, Kp1_, Kp2_, Spt_;
 };
 
 }  // namespace nmpc
