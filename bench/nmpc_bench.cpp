@@ -287,7 +287,7 @@ SolverFigures run_nmhe(int steps) {
   nmpc::sim::IpoptMheReference<Model> ipopt;
   for (int k = 0; k < Model::kN; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
   ipopt.set_terminal_measurement(mhe.node_measurement(Model::kN));
-  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight().diagonal());
+  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight());
   nmpc::sim::IpoptReferenceOptions options;
   options.tol = 1e-10;
   ipopt.set_options(options);

@@ -14,7 +14,8 @@
 //        xmin <= X_k <= xmax,            k = 0..N     (X_0 is free: no equality on it)
 //        umin <= U_k <= umax
 //
-// with |r|^2_V = r'diag(V)r; PL, V, VN, Wp default to the Model's
+// with |r|^2_V = r'diag(V)r and |r|^2_PL = r'PL r (PL symmetric, dense: the
+// filter arrival update's is); PL = diag(kArrivalWeight), V, VN, Wp default to the Model's
 // kArrivalWeight, kStageWeight, kTerminalWeight, kProcessNoiseWeight, xbar to
 // kArrivalPrior, the bounds to kStateMin/Max and kControlMin/Max; measurements
 // default to zero.
@@ -77,8 +78,9 @@ class IpoptMheReference {
   IpoptMheReference() {
     for (int i = 0; i < NY; ++i) v_(i) = Model::kStageWeight[i];
     for (int i = 0; i < NYN; ++i) vn_(i) = Model::kTerminalWeight[i];
+    pl_.setZero();
     for (int i = 0; i < NX; ++i) {
-      pl_(i) = Model::kArrivalWeight[i];
+      pl_(i, i) = Model::kArrivalWeight[i];
       wp_(i) = Model::kProcessNoiseWeight[i];
       xbar_(i) = Model::kArrivalPrior[i];
       xmin_(i) = Model::kStateMin[i];
@@ -98,7 +100,8 @@ class IpoptMheReference {
     z_[k] = z;
   }
   void set_terminal_measurement(const VecYN& zn) { zn_ = zn; }
-  void set_arrival(const VecX& xbar, const VecX& weight) {
+  // Arrival prior and its (symmetric) weight.
+  void set_arrival(const VecX& xbar, const Eigen::Matrix<double, NX, NX>& weight) {
     xbar_ = xbar;
     pl_ = weight;
   }
@@ -118,7 +121,7 @@ class IpoptMheReference {
 
   // The objective at (X, U, W) (independent of Ipopt).
   double objective(const std::vector<VecX>& X, const std::vector<VecU>& U, const std::vector<VecX>& W) const {
-    double f = 0.5 * (X[0] - xbar_).cwiseAbs2().dot(pl_);
+    double f = 0.5 * (X[0] - xbar_).dot(pl_ * (X[0] - xbar_));
     VecY y;
     Eigen::Matrix<double, NY, NX> yx = Eigen::Matrix<double, NY, NX>::Zero();
     Eigen::Matrix<double, NY, NU> yu = Eigen::Matrix<double, NY, NU>::Zero();
@@ -415,7 +418,7 @@ class IpoptMheReference {
       integrator_.integrate(xk, uk, VecP(), VecOd(), xnext, a_tmp_, b_tmp_);
       g.template head<NX>().noalias() = yx_.transpose() * wr;
       g.template head<NX>().noalias() += a_tmp_.transpose() * lam;
-      if (k == 0) g.template head<NX>() += sigma * d_.pl_.cwiseProduct(xk - d_.xbar_);
+      if (k == 0) g.template head<NX>() += sigma * (d_.pl_ * (xk - d_.xbar_));
       g.template tail<NU>().noalias() = yu_.transpose() * wr;
       g.template tail<NU>().noalias() += b_tmp_.transpose() * lam;
     }
@@ -430,8 +433,8 @@ class IpoptMheReference {
       if (outputs_valid_) return;
       grad_.assign(kNumVars, 0.0);
       const Eigen::Map<const VecX> x0(x + x_offset(0));
-      double f = 0.5 * (x0 - d_.xbar_).cwiseAbs2().dot(d_.pl_);
-      Eigen::Map<VecX>(grad_.data() + x_offset(0)) = d_.pl_.cwiseProduct(x0 - d_.xbar_);
+      double f = 0.5 * (x0 - d_.xbar_).dot(d_.pl_ * (x0 - d_.xbar_));
+      Eigen::Map<VecX>(grad_.data() + x_offset(0)) = d_.pl_ * (x0 - d_.xbar_);
       for (int k = 0; k < N; ++k) {
         const Eigen::Map<const VecX> xk(x + x_offset(k));
         const Eigen::Map<const VecU> uk(x + u_offset(k));
@@ -494,7 +497,8 @@ class IpoptMheReference {
 
   VecY v_;
   VecYN vn_;
-  VecX pl_, wp_, xbar_, xmin_, xmax_;
+  Eigen::Matrix<double, NX, NX> pl_;
+  VecX wp_, xbar_, xmin_, xmax_;
   VecU umin_, umax_;
   std::vector<VecY> z_;
   VecYN zn_;

@@ -339,12 +339,13 @@ bool within_state_bounds(const Mhe& mhe) {
 
 // Runs `samples` RTI steps on a hover flight with K_F = 1.1 KF0, then iterates
 // on the last window to convergence and compares with Ipopt on the same NLP.
-void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool expect_active_bound) {
+// `arrival`: the window's arrival cost after 45 samples, the fixed weights'
+// diagonal one or the filter update's dense one (Ipopt takes either).
+void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool expect_active_bound,
+                               nmpc::MheArrival arrival = nmpc::MheArrival::kFixedWeights) {
   static Mhe mhe;
   mhe.reset();
-  // The paper's arrival cost (diagonal weight, as the Ipopt reference takes it);
-  // the filter update's dense weight enters the same Q_0 of the same QP.
-  mhe.set_arrival_update(nmpc::MheArrival::kFixedWeights);
+  mhe.set_arrival_update(arrival);
   ASSERT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kSuccess);
   HoverFlight flight(3, [](double) { return std::make_pair(1.1 * kKF0, kKtau0); });
   for (int j = 0; j < 45; ++j) {
@@ -370,7 +371,11 @@ void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool 
   ipopt.set_options(options);
   for (int k = 0; k < N; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
   ipopt.set_terminal_measurement(mhe.node_measurement(N));
-  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight().diagonal());
+  if (arrival == nmpc::MheArrival::kFilter) {  // the dense weight is what this case checks
+    const Mhe::MatXX& PL = mhe.arrival_weight();
+    EXPECT_GT((PL - Mhe::MatXX(PL.diagonal().asDiagonal())).norm(), 1e-3 * PL.norm());
+  }
+  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight());
   ipopt.set_state_bounds(lbx, ubx);
   const auto result = ipopt.solve();
   ASSERT_TRUE(result.converged) << "Ipopt status " << result.status << ", KKT error " << result.kkt_error;
@@ -404,6 +409,10 @@ Mhe::VecX model_upper_bound() {
 
 TEST(MheSolver, IteratedRtiMatchesIpopt) {
   compare_window_with_ipopt(model_lower_bound(), model_upper_bound(), false);
+}
+
+TEST(MheSolver, IteratedRtiMatchesIpoptWithFilterArrivalCost) {
+  compare_window_with_ipopt(model_lower_bound(), model_upper_bound(), false, nmpc::MheArrival::kFilter);
 }
 
 TEST(MheSolver, IteratedRtiMatchesIpoptWithActiveParameterBound) {
