@@ -111,6 +111,40 @@ TEST(Rk4Integrator, IsFourthOrder) {
   EXPECT_LT(e1 / e2, 20.0);
 }
 
+// The pattern the products skip by: for the NMHE, positions drive nothing
+// (their columns of dF/dx are unit vectors), the parameters are constant
+// (their rows too), yaw drives only x, y and itself; 104 of 196 entries.
+TEST(SensitivityPattern, IsTheClosureOfTheJacobianPattern) {
+  using M = nmpc_generated::nmhe::Model;
+  constexpr auto t = nmpc::SensitivityPattern<M, M::kNx>::closure(true, std::array<std::uint16_t, 0>{},
+                                                                  std::array<std::uint16_t, 0>{});
+  const auto at = [&](int i, int j) { return t[static_cast<std::size_t>(i * M::kNx + j)]; };
+  int count = 0;
+  for (int i = 0; i < M::kNx; ++i)
+    for (int j = 0; j < M::kNx; ++j) count += at(i, j);
+  EXPECT_EQ(count, 104);
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < M::kNx; ++i) EXPECT_EQ(at(i, j), i == j) << i << "," << j;
+  for (int i = 12; i < 14; ++i)
+    for (int j = 0; j < M::kNx; ++j) EXPECT_EQ(at(i, j), i == j) << i << "," << j;
+  for (int i = 0; i < M::kNx; ++i) EXPECT_EQ(at(i, 8), i == 0 || i == 1 || i == 8) << i;
+  // Every entry outside the pattern is exactly zero in the integrated A.
+  using I = nmpc::Rk4Integrator<M>;
+  I integrator;
+  I::VecX x, xn;
+  x << 0.1, -0.2, 1.3, 0.4, -0.3, 0.2, 0.05, -0.08, 0.3, 0.2, -0.1, 0.15, 1.1, 0.9;
+  I::MatXX A;
+  I::MatXU B;
+  integrator.integrate(x, I::VecU(800, 870, 760, 0.2), I::VecP(), I::VecOd(), xn, A, B);
+  for (int i = 0; i < M::kNx; ++i) {
+    for (int j = 0; j < M::kNx; ++j) {
+      if (!at(i, j)) {
+        EXPECT_EQ(A(i, j), 0.0) << i << "," << j;
+      }
+    }
+  }
+}
+
 TEST(Rk4Integrator, DoesNotAllocate) {
   using M = nmpc_generated::nmhe::Model;
   using I = nmpc::Rk4Integrator<M>;
