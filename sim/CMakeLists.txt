@@ -28,7 +28,8 @@ target_link_libraries(tricopter_plant
     SUNDIALS::sunnonlinsolfixedpoint)
 
 # nmpc_ipopt_reference: header-only Ipopt solver of the multiple-shooting NMPC NLP
-# (sim/ipopt_reference.hpp), the reference the RTI solver is checked against.
+# (sim/ipopt_reference.hpp), the reference the RTI solver is checked against; with
+# sim/ipopt_driver.hpp, the options and solve machinery both Ipopt references share.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 # Ipopt's headers trip -Wextra/-Wpedantic: mark them as system headers for consumers.
@@ -56,7 +57,7 @@ target_compile_definitions(tricopter-sim PRIVATE
   NMPC_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plot_results.py")
 
 # nmpc_ipopt_mhe_reference: header-only Ipopt solver of the moving-horizon-estimation NLP
-# (sim/ipopt_mhe_reference.hpp, built on ipopt_reference.hpp), the reference nmpc::MheSolver
+# (sim/ipopt_mhe_reference.hpp, built on ipopt_driver.hpp), the reference nmpc::MheSolver
 # is checked against.
 add_library(nmpc_ipopt_mhe_reference INTERFACE)
 target_link_libraries(nmpc_ipopt_mhe_reference INTERFACE nmpc_ipopt_reference)

@@ -24,7 +24,7 @@
 // and constraint Jacobian (Rk4Integrator::integrate), and by default a Hessian
 // of the Lagrangian from central differences of the exact stage Lagrangian
 // gradients in (X_k, U_k); the noise block is the exact constant diag(Wp).
-// The options (IpoptReferenceOptions) and their defaults are IpoptReference's.
+// The options (IpoptReferenceOptions) and the solve: sim/ipopt_driver.hpp.
 //
 // Variable order (interleaved, banded KKT matrix):
 //   [X_0, U_0, W_0, X_1, U_1, W_1, ..., X_{N-1}, U_{N-1}, W_{N-1}, X_N];
@@ -37,7 +37,7 @@
 // structure MheSolver asks for ([first kNyN states; controls]) for that guess.
 #pragma once
 
-#include "sim/ipopt_reference.hpp"
+#include "sim/ipopt_driver.hpp"
 
 namespace nmpc::sim {
 
@@ -59,20 +59,12 @@ class IpoptMheReference {
   using VecYN = Eigen::Matrix<double, NYN, 1>;
   using Options = IpoptReferenceOptions;
 
-  struct Result {
-    int status = 0;          // Ipopt::ApplicationReturnStatus (0 = Solve_Succeeded)
-    bool converged = false;  // status == Solve_Succeeded
+  // status, converged, objective, iterations, timing, residuals: IpoptSolveInfo.
+  struct Result : IpoptSolveInfo {
     std::vector<VecX> X;     // N + 1 states (solver units)
     std::vector<VecU> U;     // N controls
     std::vector<VecX> W;     // N process noise vectors
     std::vector<VecX> lambda;  // N dynamics multipliers
-    double objective = 0.0;
-    int iterations = 0;
-    double solve_time_us = 0.0;
-    double dual_infeasibility = 0.0;
-    double constraint_violation = 0.0;
-    double complementarity = 0.0;
-    double kkt_error = 0.0;
   };
 
   IpoptMheReference() {
@@ -138,43 +130,8 @@ class IpoptMheReference {
   // Solves the NLP. Throws std::runtime_error if Ipopt cannot be initialised;
   // any other failure is reported in Result::status (converged false).
   Result solve() {
-    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
-    if (!Ipopt::IsValid(app)) throw std::runtime_error("IpoptMheReference: no IpoptApplication");
-    auto* opts = Ipopt::GetRawPtr(app->Options());
-    bool ok = true;
-    ok &= opts->SetStringValue("sb", "yes");
-    ok &= opts->SetIntegerValue("print_level", options_.print_level);
-    ok &= opts->SetNumericValue("tol", options_.tol);
-    ok &= opts->SetIntegerValue("max_iter", options_.max_iter);
-    ok &= opts->SetNumericValue("bound_relax_factor", options_.bound_relax_factor);
-    ok &= opts->SetStringValue("linear_solver", options_.linear_solver);
-    ok &= opts->SetNumericValue("nlp_lower_bound_inf", -1e19);
-    ok &= opts->SetNumericValue("nlp_upper_bound_inf", 1e19);
-    ok &= opts->SetStringValue("hessian_approximation",
-                               options_.hessian == HessianMode::kLimitedMemory ? "limited-memory" : "exact");
-    for (const auto& [name, value] : options_.extra_string) ok &= opts->SetStringValue(name, value);
-    for (const auto& [name, value] : options_.extra_numeric) ok &= opts->SetNumericValue(name, value);
-    for (const auto& [name, value] : options_.extra_integer) ok &= opts->SetIntegerValue(name, value);
-    if (!ok) throw std::runtime_error("IpoptMheReference: an Ipopt option was rejected");
-    std::istringstream no_option_file;
-    if (app->Initialize(no_option_file) != Ipopt::Solve_Succeeded)
-      throw std::runtime_error("IpoptMheReference: IpoptApplication::Initialize failed");
-
     Result result;
-    Ipopt::SmartPtr<Nlp> nlp = new Nlp(*this, result);
-    const auto t0 = std::chrono::steady_clock::now();
-    const Ipopt::ApplicationReturnStatus status =
-        app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(Ipopt::GetRawPtr(nlp)));
-    const auto t1 = std::chrono::steady_clock::now();
-    result.solve_time_us = std::chrono::duration<double, std::micro>(t1 - t0).count();
-    result.status = static_cast<int>(status);
-    result.converged = status == Ipopt::Solve_Succeeded;
-    Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics();
-    if (Ipopt::IsValid(stats)) {
-      result.iterations = stats->IterationCount();
-      stats->Infeasibilities(result.dual_infeasibility, result.constraint_violation, result.complementarity,
-                             result.kkt_error);
-    }
+    solve_with_ipopt(options_, new Nlp(*this, result), result, "IpoptMheReference");
     return result;
   }
 
@@ -183,7 +140,6 @@ class IpoptMheReference {
   using MatXX = typename Integrator::MatXX;
   using MatXU = typename Integrator::MatXU;
   using VecS = Eigen::Matrix<double, NS, 1>;
-  using MatSS = Eigen::Matrix<double, NS, NS>;
   using VecP = typename Integrator::VecP;
   using VecOd = typename Integrator::VecOd;
 
@@ -191,58 +147,25 @@ class IpoptMheReference {
   static constexpr int kNumCons = N * NX;
   static constexpr int kJacNnz = N * (NX * NS + 2 * NX);
   static constexpr int kHessNnz = N * (NS * (NS + 1) / 2 + NX) + NX * (NX + 1) / 2;
-  static constexpr double kIpoptInf = 1e20;
-
-  static double to_ipopt(double bound) {
-    if (std::isinf(bound)) return bound > 0 ? kIpoptInf : -kIpoptInf;
-    return bound;
-  }
-  static constexpr int x_offset(int k) { return k * NZ; }
-  static constexpr int u_offset(int k) { return k * NZ + NX; }
   static constexpr int w_offset(int k) { return k * NZ + NX + NU; }
 
-  class Nlp : public Ipopt::TNLP {
+  class Nlp : public ShootingTnlp<Model, NZ> {
+    using Base = ShootingTnlp<Model, NZ>;
+    using Base::a_, Base::a_tmp_, Base::b_, Base::b_tmp_, Base::integrator_, Base::next_,
+        Base::next_finite_, Base::x_offset, Base::u_offset, Base::y_, Base::yn_, Base::ynx_,
+        Base::yu_, Base::yx_;
+
    public:
-    Nlp(const IpoptMheReference& data, Result& result) : d_(data), result_(result) {
-      yx_.setZero();
-      yu_.setZero();
-      ynx_.setZero();
-      next_.resize(N);
-      a_.resize(N);
-      b_.resize(N);
-    }
+    Nlp(const IpoptMheReference& data, Result& result)
+        : Base(kNumVars, kNumCons, kJacNnz, kHessNnz, data.options_.hessian), d_(data), result_(result) {}
 
-    bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g, Ipopt::Index& nnz_h_lag,
-                      IndexStyleEnum& index_style) override {
-      n = kNumVars;
-      m = kNumCons;
-      nnz_jac_g = kJacNnz;
-      nnz_h_lag = d_.options_.hessian == HessianMode::kFiniteDifference ? kHessNnz : 0;
-      index_style = C_STYLE;
-      return true;
-    }
-
-    bool get_bounds_info(Ipopt::Index n, Ipopt::Number* x_l, Ipopt::Number* x_u, Ipopt::Index m,
-                         Ipopt::Number* g_l, Ipopt::Number* g_u) override {
-      if (n != kNumVars || m != kNumCons) return false;
+    void variable_bounds(Ipopt::Number* x_l, Ipopt::Number* x_u) const override {
       for (int k = 0; k <= N; ++k) {
-        for (int i = 0; i < NX; ++i) {
-          x_l[x_offset(k) + i] = to_ipopt(d_.xmin_(i));
-          x_u[x_offset(k) + i] = to_ipopt(d_.xmax_(i));
-        }
+        put_bounds(d_.xmin_, d_.xmax_, x_l + x_offset(k), x_u + x_offset(k));
         if (k == N) break;
-        for (int i = 0; i < NU; ++i) {
-          x_l[u_offset(k) + i] = to_ipopt(d_.umin_(i));
-          x_u[u_offset(k) + i] = to_ipopt(d_.umax_(i));
-        }
-        for (int i = 0; i < NX; ++i) {
-          x_l[w_offset(k) + i] = -kIpoptInf;
-          x_u[w_offset(k) + i] = kIpoptInf;
-        }
+        put_bounds(d_.umin_, d_.umax_, x_l + u_offset(k), x_u + u_offset(k));
+        put_free(NX, x_l + w_offset(k), x_u + w_offset(k));
       }
-      std::fill(g_l, g_l + m, 0.0);
-      std::fill(g_u, g_u + m, 0.0);
-      return true;
     }
 
     bool get_starting_point(Ipopt::Index n, bool init_x, Ipopt::Number* x, bool init_z, Ipopt::Number*,
@@ -270,23 +193,9 @@ class IpoptMheReference {
       return true;
     }
 
-    bool eval_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Number& obj_value) override {
-      if (n != kNumVars) return false;
-      update_outputs(x, new_x);
-      obj_value = objective_;
-      return std::isfinite(obj_value);
-    }
-
-    bool eval_grad_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Number* grad_f) override {
-      if (n != kNumVars) return false;
-      update_outputs(x, new_x);
-      std::copy(grad_.begin(), grad_.end(), grad_f);
-      return true;
-    }
-
     bool eval_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m, Ipopt::Number* g) override {
       if (n != kNumVars || m != kNumCons) return false;
-      update_dynamics(x, new_x);
+      this->update_dynamics(x, new_x);
       for (int k = 0; k < N; ++k)
         Eigen::Map<VecX>(g + k * NX) = next_[k] + Eigen::Map<const VecX>(x + w_offset(k)) -
                                        Eigen::Map<const VecX>(x + x_offset(k + 1));
@@ -300,29 +209,17 @@ class IpoptMheReference {
         int e = 0;
         for (int k = 0; k < N; ++k) {
           const int row0 = k * NX;
-          for (int j = 0; j < NS; ++j)  // [A_k B_k], column-major
-            for (int i = 0; i < NX; ++i, ++e) {
-              iRow[e] = row0 + i;
-              jCol[e] = x_offset(k) + j;
-            }
-          for (int i = 0; i < NX; ++i, ++e) {  // I on W_k
-            iRow[e] = row0 + i;
-            jCol[e] = w_offset(k) + i;
-          }
-          for (int i = 0; i < NX; ++i, ++e) {  // -I on X_{k+1}
-            iRow[e] = row0 + i;
-            jCol[e] = x_offset(k + 1) + i;
-          }
+          dense_pattern(row0, x_offset(k), NX, NS, iRow, jCol, e);  // [A_k B_k]
+          diagonal_pattern(row0, w_offset(k), NX, iRow, jCol, e);  // I on W_k
+          diagonal_pattern(row0, x_offset(k + 1), NX, iRow, jCol, e);  // -I on X_{k+1}
         }
         return e == kJacNnz;
       }
-      update_dynamics(x, new_x);
+      this->update_dynamics(x, new_x);
       int e = 0;
       for (int k = 0; k < N; ++k) {
-        for (int j = 0; j < NX; ++j)
-          for (int i = 0; i < NX; ++i) values[e++] = a_[k](i, j);
-        for (int j = 0; j < NU; ++j)
-          for (int i = 0; i < NX; ++i) values[e++] = b_[k](i, j);
+        append_column_major(a_[k], values, e);
+        append_column_major(b_[k], values, e);
         for (int i = 0; i < NX; ++i) values[e++] = 1.0;
         for (int i = 0; i < NX; ++i) values[e++] = -1.0;
       }
@@ -336,61 +233,29 @@ class IpoptMheReference {
       if (values == nullptr) {  // per stage: lower triangle of the (X, U) block, the W diagonal; then X_N
         int e = 0;
         for (int k = 0; k < N; ++k) {
-          for (int j = 0; j < NS; ++j)
-            for (int i = j; i < NS; ++i, ++e) {
-              iRow[e] = x_offset(k) + i;
-              jCol[e] = x_offset(k) + j;
-            }
+          lower_triangle_pattern(x_offset(k), NS, iRow, jCol, e);
           for (int i = 0; i < NX; ++i, ++e) iRow[e] = jCol[e] = w_offset(k) + i;
         }
-        for (int j = 0; j < NX; ++j)
-          for (int i = j; i < NX; ++i, ++e) {
-            iRow[e] = x_offset(N) + i;
-            jCol[e] = x_offset(N) + j;
-          }
+        lower_triangle_pattern(x_offset(N), NX, iRow, jCol, e);
         return e == kHessNnz;
       }
-      const double rel = std::cbrt(std::numeric_limits<double>::epsilon());
       int e = 0;
-      MatSS H;
-      VecS s, gp, gm;
       for (int k = 0; k < N; ++k) {
-        s = Eigen::Map<const VecS>(x + x_offset(k));
         const Eigen::Map<const VecX> lam(lambda + k * NX);
-        for (int j = 0; j < NS; ++j) {
-          const double h = rel * std::max(1.0, std::abs(s(j)));
-          VecS sp = s, sm = s;
-          sp(j) += h;
-          sm(j) -= h;
-          stage_lagrangian_gradient(k, sp, obj_factor, lam, gp);
-          stage_lagrangian_gradient(k, sm, obj_factor, lam, gm);
-          H.col(j) = (gp - gm) / (sp(j) - sm(j));
-        }
-        for (int j = 0; j < NS; ++j)
-          for (int i = j; i < NS; ++i) values[e++] = 0.5 * (H(i, j) + H(j, i));
+        append_fd_hessian(
+            VecS(Eigen::Map<const VecS>(x + x_offset(k))),
+            [&](const VecS& s, VecS& g) { stage_lagrangian_gradient(k, s, obj_factor, lam, g); },
+            values, e);
         for (int i = 0; i < NX; ++i) values[e++] = obj_factor * d_.wp_(i);
       }
-      MatXX HN;
-      VecX xn = Eigen::Map<const VecX>(x + x_offset(N)), gnp, gnm;
-      for (int j = 0; j < NX; ++j) {
-        const double h = rel * std::max(1.0, std::abs(xn(j)));
-        VecX xp = xn, xm = xn;
-        xp(j) += h;
-        xm(j) -= h;
-        terminal_gradient(xp, obj_factor, gnp);
-        terminal_gradient(xm, obj_factor, gnm);
-        HN.col(j) = (gnp - gnm) / (xp(j) - xm(j));
-      }
-      for (int j = 0; j < NX; ++j)
-        for (int i = j; i < NX; ++i) values[e++] = 0.5 * (HN(i, j) + HN(j, i));
+      append_fd_hessian(
+          VecX(Eigen::Map<const VecX>(x + x_offset(N))),
+          [&](const VecX& xn, VecX& g) { terminal_gradient(xn, obj_factor, g); }, values, e);
       return std::all_of(values, values + kHessNnz, [](double v) { return std::isfinite(v); });
     }
 
-    void finalize_solution(Ipopt::SolverReturn, Ipopt::Index n, const Ipopt::Number* x, const Ipopt::Number*,
-                           const Ipopt::Number*, Ipopt::Index m, const Ipopt::Number*, const Ipopt::Number* lambda,
-                           Ipopt::Number obj_value, const Ipopt::IpoptData*,
-                           Ipopt::IpoptCalculatedQuantities*) override {
-      if (n != kNumVars || m != kNumCons) return;
+    void store_solution(const Ipopt::Number* x, const Ipopt::Number*, const Ipopt::Number*,
+                        const Ipopt::Number* lambda, double objective) override {
       Result& r = result_;
       r.X.resize(N + 1);
       r.U.resize(N);
@@ -403,7 +268,7 @@ class IpoptMheReference {
         r.W[k] = Eigen::Map<const VecX>(x + w_offset(k));
         r.lambda[k] = Eigen::Map<const VecX>(lambda + k * NX);
       }
-      r.objective = obj_value;
+      r.objective = objective;
     }
 
    private:
@@ -415,7 +280,7 @@ class IpoptMheReference {
       Model::stage_output(xk.data(), uk.data(), nullptr, nullptr, y_.data(), yx_.data(), yu_.data());
       const VecY wr = sigma * d_.v_.cwiseProduct(y_ - d_.z_[k]);
       VecX xnext;
-      integrator_.integrate(xk, uk, VecP(), VecOd(), xnext, a_tmp_, b_tmp_);
+      integrate_stage(k, xk, uk, xnext, a_tmp_, b_tmp_);
       g.template head<NX>().noalias() = yx_.transpose() * wr;
       g.template head<NX>().noalias() += a_tmp_.transpose() * lam;
       if (k == 0) g.template head<NX>() += sigma * (d_.pl_ * (xk - d_.xbar_));
@@ -428,13 +293,10 @@ class IpoptMheReference {
       g.noalias() = ynx_.transpose() * (sigma * d_.vn_.cwiseProduct(yn_ - d_.zn_));
     }
 
-    void update_outputs(const Ipopt::Number* x, bool new_x) {
-      if (new_x) invalidate();
-      if (outputs_valid_) return;
-      grad_.assign(kNumVars, 0.0);
+    double evaluate_objective(const Ipopt::Number* x, std::vector<double>& grad) override {
       const Eigen::Map<const VecX> x0(x + x_offset(0));
       double f = 0.5 * (x0 - d_.xbar_).dot(d_.pl_ * (x0 - d_.xbar_));
-      Eigen::Map<VecX>(grad_.data() + x_offset(0)) = d_.pl_ * (x0 - d_.xbar_);
+      Eigen::Map<VecX>(grad.data() + x_offset(0)) = d_.pl_ * (x0 - d_.xbar_);
       for (int k = 0; k < N; ++k) {
         const Eigen::Map<const VecX> xk(x + x_offset(k));
         const Eigen::Map<const VecU> uk(x + u_offset(k));
@@ -443,56 +305,25 @@ class IpoptMheReference {
         const VecY r = y_ - d_.z_[k];
         const VecY wr = d_.v_.cwiseProduct(r);
         f += 0.5 * r.dot(wr) + 0.5 * wk.cwiseAbs2().dot(d_.wp_);
-        Eigen::Map<VecX>(grad_.data() + x_offset(k)).noalias() += yx_.transpose() * wr;
-        Eigen::Map<VecU>(grad_.data() + u_offset(k)).noalias() = yu_.transpose() * wr;
-        Eigen::Map<VecX>(grad_.data() + w_offset(k)) = d_.wp_.cwiseProduct(wk);
+        Eigen::Map<VecX>(grad.data() + x_offset(k)).noalias() += yx_.transpose() * wr;
+        Eigen::Map<VecU>(grad.data() + u_offset(k)).noalias() = yu_.transpose() * wr;
+        Eigen::Map<VecX>(grad.data() + w_offset(k)) = d_.wp_.cwiseProduct(wk);
       }
       const Eigen::Map<const VecX> xn(x + x_offset(N));
       Model::terminal_output(xn.data(), nullptr, nullptr, yn_.data(), ynx_.data());
       const VecYN rn = yn_ - d_.zn_;
       const VecYN wrn = d_.vn_.cwiseProduct(rn);
       f += 0.5 * rn.dot(wrn);
-      Eigen::Map<VecX>(grad_.data() + x_offset(N)).noalias() = ynx_.transpose() * wrn;
-      objective_ = f;
-      outputs_valid_ = true;
+      Eigen::Map<VecX>(grad.data() + x_offset(N)).noalias() = ynx_.transpose() * wrn;
+      return f;
     }
 
-    void update_dynamics(const Ipopt::Number* x, bool new_x) {
-      if (new_x) invalidate();
-      if (dynamics_valid_) return;
-      next_finite_ = true;
-      for (int k = 0; k < N; ++k) {
-        const VecX xk = Eigen::Map<const VecX>(x + x_offset(k));
-        const VecU uk = Eigen::Map<const VecU>(x + u_offset(k));
-        integrator_.integrate(xk, uk, VecP(), VecOd(), next_[k], a_[k], b_[k]);
-        next_finite_ = next_finite_ && next_[k].allFinite() && a_[k].allFinite() && b_[k].allFinite();
-      }
-      dynamics_valid_ = true;
-    }
-
-    void invalidate() {
-      outputs_valid_ = false;
-      dynamics_valid_ = false;
+    void integrate_stage(int, const VecX& xk, const VecU& uk, VecX& next, MatXX& a, MatXU& b) override {
+      integrator_.integrate(xk, uk, VecP(), VecOd(), next, a, b);
     }
 
     const IpoptMheReference& d_;
     Result& result_;
-    Integrator integrator_;
-    bool outputs_valid_ = false;
-    bool dynamics_valid_ = false;
-    bool next_finite_ = true;
-    double objective_ = 0.0;
-    std::vector<double> grad_;
-    std::vector<VecX> next_;
-    std::vector<MatXX> a_;
-    std::vector<MatXU> b_;
-    MatXX a_tmp_;
-    MatXU b_tmp_;
-    VecY y_;
-    Eigen::Matrix<double, NY, NX> yx_;
-    Eigen::Matrix<double, NY, NU> yu_;
-    VecYN yn_;
-    Eigen::Matrix<double, NYN, NX> ynx_;
   };
 
   VecY v_;

@@ -52,54 +52,15 @@
 // initial guess, U_k = clamp(0, umin_k, umax_k) and X is the forward simulation
 // of those controls from x0 (a feasible start for the dynamics).
 //
-// Options: tol = 1e-12 (Ipopt's scaled overall NLP error), bound_relax_factor = 0
-// (Ipopt's default 1e-8 would let the solution violate the bounds by that much,
-// i.e. solve a slightly different problem), print_level = 0 with "sb yes" (no
-// banner), MUMPS. Any other Ipopt option can be passed through Options::extra_*.
-// Initialize() is fed an empty option stream, so a stray ipopt.opt in the working
-// directory is not read.
+// Options (IpoptReferenceOptions) and the solve: sim/ipopt_driver.hpp.
 //
 // Not thread-safe (one object per thread); deterministic: the same data give
 // bit-identical results.
 #pragma once
 
-#include <Eigen/Core>
-
-#include <IpIpoptApplication.hpp>
-#include <IpSolveStatistics.hpp>
-#include <IpTNLP.hpp>
-
-#include <algorithm>
-#include <chrono>
-#include <cmath>
-#include <limits>
-#include <sstream>
-#include <stdexcept>
-#include <string>
-#include <utility>
-#include <vector>
-
-#include "nmpc/rk4.hpp"
+#include "sim/ipopt_driver.hpp"
 
 namespace nmpc::sim {
-
-enum class HessianMode {
-  kFiniteDifference,  // central differences of the exact Lagrangian gradient (default)
-  kLimitedMemory,     // Ipopt's hessian_approximation limited-memory (L-BFGS)
-};
-
-struct IpoptReferenceOptions {
-  double tol = 1e-12;                 // Ipopt "tol" (scaled overall NLP error)
-  int max_iter = 500;                 // Ipopt "max_iter"
-  int print_level = 0;                // Ipopt "print_level" (0..12)
-  HessianMode hessian = HessianMode::kFiniteDifference;
-  double bound_relax_factor = 0.0;    // Ipopt "bound_relax_factor"
-  std::string linear_solver = "mumps";
-  // Passed to Ipopt after the options above (so they may override them).
-  std::vector<std::pair<std::string, std::string>> extra_string;
-  std::vector<std::pair<std::string, double>> extra_numeric;
-  std::vector<std::pair<std::string, int>> extra_integer;
-};
 
 template <class Model>
 class IpoptReference {
@@ -121,22 +82,13 @@ class IpoptReference {
   using VecYN = Eigen::Matrix<double, NYN, 1>;
   using Options = IpoptReferenceOptions;
 
-  struct Result {
-    int status = 0;           // Ipopt::ApplicationReturnStatus (0 = Solve_Succeeded)
-    bool converged = false;   // status == Solve_Succeeded
+  // status, converged, objective, iterations, timing, residuals: IpoptSolveInfo.
+  struct Result : IpoptSolveInfo {
     std::vector<VecX> X;      // N + 1 states (solver units)
     std::vector<VecU> U;      // N controls
     std::vector<VecX> lambda;  // N + 1 equality multipliers (see the header comment)
     std::vector<VecX> z_lower_x, z_upper_x;  // N + 1 state bound multipliers (0 for X_0)
     std::vector<VecU> z_lower_u, z_upper_u;  // N control bound multipliers
-    double objective = 0.0;
-    int iterations = 0;
-    double solve_time_us = 0.0;  // wall clock of OptimizeTNLP
-    // Ipopt's unscaled final residuals (SolveStatistics::Infeasibilities).
-    double dual_infeasibility = 0.0;
-    double constraint_violation = 0.0;
-    double complementarity = 0.0;
-    double kkt_error = 0.0;
   };
 
   IpoptReference() {
@@ -272,47 +224,8 @@ class IpoptReference {
   // any other failure is reported in Result::status (Result::converged false),
   // with the last iterate Ipopt returned (if any).
   Result solve() {
-    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
-    if (!Ipopt::IsValid(app)) throw std::runtime_error("IpoptReference: no IpoptApplication");
-    auto* opts = Ipopt::GetRawPtr(app->Options());
-    bool ok = true;
-    ok &= opts->SetStringValue("sb", "yes");
-    ok &= opts->SetIntegerValue("print_level", options_.print_level);
-    ok &= opts->SetNumericValue("tol", options_.tol);
-    ok &= opts->SetIntegerValue("max_iter", options_.max_iter);
-    ok &= opts->SetNumericValue("bound_relax_factor", options_.bound_relax_factor);
-    ok &= opts->SetStringValue("linear_solver", options_.linear_solver);
-    ok &= opts->SetNumericValue("nlp_lower_bound_inf", -1e19);
-    ok &= opts->SetNumericValue("nlp_upper_bound_inf", 1e19);
-    ok &= opts->SetStringValue("hessian_approximation",
-                               options_.hessian == HessianMode::kLimitedMemory ? "limited-memory"
-                                                                              : "exact");
-    for (const auto& [name, value] : options_.extra_string) ok &= opts->SetStringValue(name, value);
-    for (const auto& [name, value] : options_.extra_numeric) ok &= opts->SetNumericValue(name, value);
-    for (const auto& [name, value] : options_.extra_integer) ok &= opts->SetIntegerValue(name, value);
-    if (!ok) throw std::runtime_error("IpoptReference: an Ipopt option was rejected");
-
-    std::istringstream no_option_file;
-    const Ipopt::ApplicationReturnStatus init = app->Initialize(no_option_file);
-    if (init != Ipopt::Solve_Succeeded)
-      throw std::runtime_error("IpoptReference: IpoptApplication::Initialize failed (" +
-                               std::to_string(static_cast<int>(init)) + ")");
-
     Result result;
-    Ipopt::SmartPtr<Nlp> nlp = new Nlp(*this, result);
-    const auto t0 = std::chrono::steady_clock::now();
-    const Ipopt::ApplicationReturnStatus status =
-        app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(Ipopt::GetRawPtr(nlp)));
-    const auto t1 = std::chrono::steady_clock::now();
-    result.solve_time_us = std::chrono::duration<double, std::micro>(t1 - t0).count();
-    result.status = static_cast<int>(status);
-    result.converged = status == Ipopt::Solve_Succeeded;
-    Ipopt::SmartPtr<Ipopt::SolveStatistics> stats = app->Statistics();
-    if (Ipopt::IsValid(stats)) {
-      result.iterations = stats->IterationCount();
-      stats->Infeasibilities(result.dual_infeasibility, result.constraint_violation,
-                             result.complementarity, result.kkt_error);
-    }
+    solve_with_ipopt(options_, new Nlp(*this, result), result, "IpoptReference");
     return result;
   }
 
@@ -320,17 +233,12 @@ class IpoptReference {
   using Integrator = nmpc::Rk4Integrator<Model>;
   using MatXX = typename Integrator::MatXX;
   using MatXU = typename Integrator::MatXU;
-  using MatYX = Eigen::Matrix<double, NY, NX>;
-  using MatYU = Eigen::Matrix<double, NY, NU>;
-  using MatYNX = Eigen::Matrix<double, NYN, NX>;
   using VecZ = Eigen::Matrix<double, NZ, 1>;
-  using MatZZ = Eigen::Matrix<double, NZ, NZ>;
 
   static constexpr int kNumVars = N * NZ + NX;
   static constexpr int kNumCons = (N + 1) * NX;
   static constexpr int kJacNnz = NX + N * (NX * NZ + NX);
   static constexpr int kHessNnz = N * NZ * (NZ + 1) / 2 + NX * (NX + 1) / 2;
-  static constexpr double kIpoptInf = 1e20;
 
   static int check_stage(int k, int count) {
     if (k < 0 || k >= count) throw std::out_of_range("IpoptReference: stage index out of range");
@@ -340,53 +248,29 @@ class IpoptReference {
     if (size != static_cast<std::size_t>(expected))
       throw std::invalid_argument(std::string("IpoptReference: wrong number of ") + what);
   }
-  static double to_ipopt(double bound) {
-    if (std::isinf(bound)) return bound > 0 ? kIpoptInf : -kIpoptInf;
-    return bound;
-  }
-  static constexpr int x_offset(int k) { return k * NZ; }
-  static constexpr int u_offset(int k) { return k * NZ + NX; }
 
   // The TNLP: evaluates the NLP for Ipopt; writes the solution into *result.
-  class Nlp : public Ipopt::TNLP {
+  class Nlp : public ShootingTnlp<Model, NZ> {
+    using Base = ShootingTnlp<Model, NZ>;
+    using Base::a_, Base::a_tmp_, Base::b_, Base::b_tmp_, Base::integrator_, Base::next_,
+        Base::next_finite_, Base::x_offset, Base::u_offset, Base::y_, Base::yn_, Base::ynx_,
+        Base::yu_, Base::yx_;
+
    public:
-    Nlp(const IpoptReference& data, Result& result) : d_(data), result_(result) {
-      yx_.setZero();
-      yu_.setZero();
-      ynx_.setZero();
-      next_.resize(N);
-      a_.resize(N);
-      b_.resize(N);
-    }
+    Nlp(const IpoptReference& data, Result& result)
+        : Base(kNumVars, kNumCons, kJacNnz, kHessNnz, data.options_.hessian),
+          d_(data),
+          result_(result) {}
 
-    bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac_g,
-                      Ipopt::Index& nnz_h_lag, IndexStyleEnum& index_style) override {
-      n = kNumVars;
-      m = kNumCons;
-      nnz_jac_g = kJacNnz;
-      nnz_h_lag = d_.options_.hessian == HessianMode::kFiniteDifference ? kHessNnz : 0;
-      index_style = C_STYLE;
-      return true;
-    }
-
-    bool get_bounds_info(Ipopt::Index n, Ipopt::Number* x_l, Ipopt::Number* x_u, Ipopt::Index m,
-                         Ipopt::Number* g_l, Ipopt::Number* g_u) override {
-      if (n != kNumVars || m != kNumCons) return false;
+    void variable_bounds(Ipopt::Number* x_l, Ipopt::Number* x_u) const override {
       for (int k = 0; k <= N; ++k) {
-        for (int i = 0; i < NX; ++i) {
-          const bool free = k == 0;  // X_0 is fixed by its equality constraint
-          x_l[x_offset(k) + i] = free ? -kIpoptInf : to_ipopt(d_.xmin_[k](i));
-          x_u[x_offset(k) + i] = free ? kIpoptInf : to_ipopt(d_.xmax_[k](i));
-        }
+        if (k == 0)  // X_0 is fixed by its equality constraint
+          put_free(NX, x_l + x_offset(k), x_u + x_offset(k));
+        else
+          put_bounds(d_.xmin_[k], d_.xmax_[k], x_l + x_offset(k), x_u + x_offset(k));
         if (k == N) break;
-        for (int i = 0; i < NU; ++i) {
-          x_l[u_offset(k) + i] = to_ipopt(d_.umin_[k](i));
-          x_u[u_offset(k) + i] = to_ipopt(d_.umax_[k](i));
-        }
+        put_bounds(d_.umin_[k], d_.umax_[k], x_l + u_offset(k), x_u + u_offset(k));
       }
-      std::fill(g_l, g_l + m, 0.0);
-      std::fill(g_u, g_u + m, 0.0);
-      return true;
     }
 
     bool get_starting_point(Ipopt::Index n, bool init_x, Ipopt::Number* x, bool init_z,
@@ -412,26 +296,10 @@ class IpoptReference {
       return true;
     }
 
-    bool eval_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x,
-                Ipopt::Number& obj_value) override {
-      if (n != kNumVars) return false;
-      update_outputs(x, new_x);
-      obj_value = objective_;
-      return std::isfinite(obj_value);
-    }
-
-    bool eval_grad_f(Ipopt::Index n, const Ipopt::Number* x, bool new_x,
-                     Ipopt::Number* grad_f) override {
-      if (n != kNumVars) return false;
-      update_outputs(x, new_x);
-      for (int i = 0; i < n; ++i) grad_f[i] = grad_[i];
-      return true;
-    }
-
     bool eval_g(Ipopt::Index n, const Ipopt::Number* x, bool new_x, Ipopt::Index m,
                 Ipopt::Number* g) override {
       if (n != kNumVars || m != kNumCons) return false;
-      update_dynamics(x, new_x);
+      this->update_dynamics(x, new_x);
       Eigen::Map<VecX>{g} = Eigen::Map<const VecX>{x} - d_.x0_;
       for (int k = 0; k < N; ++k)
         Eigen::Map<VecX>(g + (k + 1) * NX) = next_[k] - Eigen::Map<const VecX>(x + x_offset(k + 1));
@@ -444,32 +312,20 @@ class IpoptReference {
       if (n != kNumVars || m != kNumCons || nele_jac != kJacNnz) return false;
       if (values == nullptr) {
         int e = 0;
-        for (int i = 0; i < NX; ++i, ++e) {
-          iRow[e] = i;
-          jCol[e] = x_offset(0) + i;
-        }
+        diagonal_pattern(0, x_offset(0), NX, iRow, jCol, e);
         for (int k = 0; k < N; ++k) {
           const int row0 = (k + 1) * NX;
-          for (int j = 0; j < NZ; ++j)  // [A_k B_k], column-major
-            for (int i = 0; i < NX; ++i, ++e) {
-              iRow[e] = row0 + i;
-              jCol[e] = x_offset(k) + j;
-            }
-          for (int i = 0; i < NX; ++i, ++e) {  // -I on X_{k+1}
-            iRow[e] = row0 + i;
-            jCol[e] = x_offset(k + 1) + i;
-          }
+          dense_pattern(row0, x_offset(k), NX, NZ, iRow, jCol, e);  // [A_k B_k]
+          diagonal_pattern(row0, x_offset(k + 1), NX, iRow, jCol, e);  // -I on X_{k+1}
         }
         return e == kJacNnz;
       }
-      update_dynamics(x, new_x);
+      this->update_dynamics(x, new_x);
       int e = 0;
       for (int i = 0; i < NX; ++i) values[e++] = 1.0;
       for (int k = 0; k < N; ++k) {
-        for (int j = 0; j < NX; ++j)
-          for (int i = 0; i < NX; ++i) values[e++] = a_[k](i, j);
-        for (int j = 0; j < NU; ++j)
-          for (int i = 0; i < NX; ++i) values[e++] = b_[k](i, j);
+        append_column_major(a_[k], values, e);
+        append_column_major(b_[k], values, e);
         for (int i = 0; i < NX; ++i) values[e++] = -1.0;
       }
       return next_finite_;
@@ -481,61 +337,26 @@ class IpoptReference {
       if (n != kNumVars || m != kNumCons || nele_hess != kHessNnz) return false;
       if (values == nullptr) {  // lower triangle of each stage block, then the terminal one
         int e = 0;
-        for (int k = 0; k < N; ++k)
-          for (int j = 0; j < NZ; ++j)
-            for (int i = j; i < NZ; ++i, ++e) {
-              iRow[e] = x_offset(k) + i;
-              jCol[e] = x_offset(k) + j;
-            }
-        for (int j = 0; j < NX; ++j)
-          for (int i = j; i < NX; ++i, ++e) {
-            iRow[e] = x_offset(N) + i;
-            jCol[e] = x_offset(N) + j;
-          }
+        for (int k = 0; k < N; ++k) lower_triangle_pattern(x_offset(k), NZ, iRow, jCol, e);
+        lower_triangle_pattern(x_offset(N), NX, iRow, jCol, e);
         return e == kHessNnz;
       }
-      // Central differences of the stage Lagrangian gradients, step ~ eps^(1/3).
-      const double rel = std::cbrt(std::numeric_limits<double>::epsilon());
       int e = 0;
-      MatZZ H;
-      VecZ z, gp, gm;
       for (int k = 0; k < N; ++k) {
-        z = Eigen::Map<const VecZ>(x + x_offset(k));
         const Eigen::Map<const VecX> lam(lambda + (k + 1) * NX);
-        for (int j = 0; j < NZ; ++j) {
-          const double h = rel * std::max(1.0, std::abs(z(j)));
-          VecZ zp = z, zm = z;
-          zp(j) += h;
-          zm(j) -= h;
-          stage_lagrangian_gradient(k, zp, obj_factor, lam, gp);
-          stage_lagrangian_gradient(k, zm, obj_factor, lam, gm);
-          H.col(j) = (gp - gm) / (zp(j) - zm(j));
-        }
-        for (int j = 0; j < NZ; ++j)
-          for (int i = j; i < NZ; ++i) values[e++] = 0.5 * (H(i, j) + H(j, i));
+        append_fd_hessian(
+            VecZ(Eigen::Map<const VecZ>(x + x_offset(k))),
+            [&](const VecZ& z, VecZ& g) { stage_lagrangian_gradient(k, z, obj_factor, lam, g); },
+            values, e);
       }
-      Eigen::Matrix<double, NX, NX> HN;
-      VecX xn = Eigen::Map<const VecX>(x + x_offset(N)), gnp, gnm;
-      for (int j = 0; j < NX; ++j) {
-        const double h = rel * std::max(1.0, std::abs(xn(j)));
-        VecX xp = xn, xm = xn;
-        xp(j) += h;
-        xm(j) -= h;
-        terminal_gradient(xp, obj_factor, gnp);
-        terminal_gradient(xm, obj_factor, gnm);
-        HN.col(j) = (gnp - gnm) / (xp(j) - xm(j));
-      }
-      for (int j = 0; j < NX; ++j)
-        for (int i = j; i < NX; ++i) values[e++] = 0.5 * (HN(i, j) + HN(j, i));
+      append_fd_hessian(
+          VecX(Eigen::Map<const VecX>(x + x_offset(N))),
+          [&](const VecX& xn, VecX& g) { terminal_gradient(xn, obj_factor, g); }, values, e);
       return std::all_of(values, values + kHessNnz, [](double v) { return std::isfinite(v); });
     }
 
-    void finalize_solution(Ipopt::SolverReturn, Ipopt::Index n, const Ipopt::Number* x,
-                           const Ipopt::Number* z_L, const Ipopt::Number* z_U, Ipopt::Index m,
-                           const Ipopt::Number*, const Ipopt::Number* lambda,
-                           Ipopt::Number obj_value, const Ipopt::IpoptData*,
-                           Ipopt::IpoptCalculatedQuantities*) override {
-      if (n != kNumVars || m != kNumCons) return;
+    void store_solution(const Ipopt::Number* x, const Ipopt::Number* z_L, const Ipopt::Number* z_U,
+                        const Ipopt::Number* lambda, double objective) override {
       Result& r = result_;
       r.X.resize(N + 1);
       r.U.resize(N);
@@ -556,7 +377,7 @@ class IpoptReference {
         r.z_lower_u[k] = Eigen::Map<const VecU>(z_L + u_offset(k));
         r.z_upper_u[k] = Eigen::Map<const VecU>(z_U + u_offset(k));
       }
-      r.objective = obj_value;
+      r.objective = objective;
     }
 
    private:
@@ -569,7 +390,7 @@ class IpoptReference {
                           yx_.data(), yu_.data());
       const VecY wr = sigma * d_.w_.cwiseProduct(y_ - d_.yref_[k]);
       VecX xnext;
-      integrator_.integrate(xk, uk, d_.p_, d_.od_[k], xnext, a_tmp_, b_tmp_);
+      integrate_stage(k, xk, uk, xnext, a_tmp_, b_tmp_);
       g.template head<NX>().noalias() = yx_.transpose() * wr;
       g.template head<NX>().noalias() += a_tmp_.transpose() * lam;
       g.template tail<NU>().noalias() = yu_.transpose() * wr;
@@ -581,10 +402,7 @@ class IpoptReference {
       g.noalias() = ynx_.transpose() * (sigma * d_.wn_.cwiseProduct(yn_ - d_.yref_n_));
     }
 
-    void update_outputs(const Ipopt::Number* x, bool new_x) {
-      if (new_x) invalidate();
-      if (outputs_valid_) return;
-      grad_.assign(kNumVars, 0.0);
+    double evaluate_objective(const Ipopt::Number* x, std::vector<double>& grad) override {
       double f = 0.0;
       for (int k = 0; k < N; ++k) {
         const Eigen::Map<const VecX> xk(x + x_offset(k));
@@ -594,56 +412,25 @@ class IpoptReference {
         const VecY r = y_ - d_.yref_[k];
         const VecY wr = d_.w_.cwiseProduct(r);
         f += 0.5 * r.dot(wr);
-        Eigen::Map<VecX>(grad_.data() + x_offset(k)).noalias() = yx_.transpose() * wr;
-        Eigen::Map<VecU>(grad_.data() + u_offset(k)).noalias() = yu_.transpose() * wr;
+        Eigen::Map<VecX>(grad.data() + x_offset(k)).noalias() = yx_.transpose() * wr;
+        Eigen::Map<VecU>(grad.data() + u_offset(k)).noalias() = yu_.transpose() * wr;
       }
       const Eigen::Map<const VecX> xn(x + x_offset(N));
       Model::terminal_output(xn.data(), d_.p_.data(), d_.od_[N].data(), yn_.data(), ynx_.data());
       const VecYN rn = yn_ - d_.yref_n_;
       const VecYN wrn = d_.wn_.cwiseProduct(rn);
       f += 0.5 * rn.dot(wrn);
-      Eigen::Map<VecX>(grad_.data() + x_offset(N)).noalias() = ynx_.transpose() * wrn;
-      objective_ = f;
-      outputs_valid_ = true;
+      Eigen::Map<VecX>(grad.data() + x_offset(N)).noalias() = ynx_.transpose() * wrn;
+      return f;
     }
 
-    void update_dynamics(const Ipopt::Number* x, bool new_x) {
-      if (new_x) invalidate();
-      if (dynamics_valid_) return;
-      next_finite_ = true;
-      for (int k = 0; k < N; ++k) {
-        const VecX xk = Eigen::Map<const VecX>(x + x_offset(k));
-        const VecU uk = Eigen::Map<const VecU>(x + u_offset(k));
-        integrator_.integrate(xk, uk, d_.p_, d_.od_[k], next_[k], a_[k], b_[k]);
-        next_finite_ = next_finite_ && next_[k].allFinite() && a_[k].allFinite() &&
-                       b_[k].allFinite();
-      }
-      dynamics_valid_ = true;
-    }
-
-    void invalidate() {
-      outputs_valid_ = false;
-      dynamics_valid_ = false;
+    void integrate_stage(int k, const VecX& xk, const VecU& uk, VecX& next, MatXX& a,
+                         MatXU& b) override {
+      integrator_.integrate(xk, uk, d_.p_, d_.od_[k], next, a, b);
     }
 
     const IpoptReference& d_;
     Result& result_;
-    Integrator integrator_;
-    bool outputs_valid_ = false;
-    bool dynamics_valid_ = false;
-    bool next_finite_ = true;
-    double objective_ = 0.0;
-    std::vector<double> grad_;
-    std::vector<VecX> next_;
-    std::vector<MatXX> a_;
-    std::vector<MatXU> b_;
-    MatXX a_tmp_;
-    MatXU b_tmp_;
-    VecY y_;
-    MatYX yx_;
-    MatYU yu_;
-    VecYN yn_;
-    MatYNX ynx_;
   };
 
   VecX x0_;

@@ -678,18 +678,12 @@ class MheSolver {
   }
   // Plausibility range of measurements (SI, output order); +-inf for none.
   SolverStatus set_measurement_bounds(const VecY& lb, const VecY& ub) {
-    if (!bounds_valid(lb, ub)) return SolverStatus::kInvalidInput;
-    zmin_ = lb;
-    zmax_ = ub;
-    return SolverStatus::kSuccess;
+    return assign_bounds(lb, ub, zmin_, zmax_);
   }
   // Bounds on every node's state, solver units; +-inf for none. From the next
   // preparation() on.
   SolverStatus set_state_bounds(const VecX& lb, const VecX& ub) {
-    if (!bounds_valid(lb, ub)) return SolverStatus::kInvalidInput;
-    lbx_ = lb;
-    ubx_ = ub;
-    return SolverStatus::kSuccess;
+    return assign_bounds(lb, ub, lbx_, ubx_);
   }
   // Arrival prior of the window's first node (solver units), used from the next
   // preparation() until the window moves. Before the first measurement it is

@@ -2,30 +2,25 @@
 // <name>_estimator.cpp holds one MheCApi<MheSolver<Model>> in static storage and
 // forwards its extern "C" functions to it (as rti_c_api.hpp does for the
 // controllers). Arrays are plain double pointers in the Model's order; every
-// function that can fail returns an nmpc::SolverStatus as int.
+// function that can fail returns an nmpc::SolverStatus as int. init,
+// preparation, status, timings: SolverCApi (solver_c_api.hpp).
 #pragma once
 
 #include <Eigen/Core>
 
-#include <cstdint>
-
-#include "nmpc/clock.hpp"
 #include "nmpc/mhe.hpp"
-#include "nmpc/status.hpp"
+#include "nmpc/solver_c_api.hpp"
 
 namespace nmpc {
 
 template <class Solver>
-class MheCApi {
+class MheCApi : public SolverCApi<Solver> {
+  using Base = SolverCApi<Solver>;
+  using Base::code, Base::ok, Base::invalid, Base::solver_;
+
  public:
   static constexpr int NX = Solver::NX, NU = Solver::NU, NY = Solver::NY, NYN = Solver::NYN;
   static constexpr int N = Solver::N, NPAR = Solver::NPAR;
-
-  int init() {
-    solver_.reset();
-    preparation_us_ = feedback_us_ = 0.0;
-    return ok();
-  }
 
   // z: NY values, SI, the Model's output order (see MheSolver).
   int push_measurement(const double* z) {
@@ -36,12 +31,6 @@ class MheCApi {
     if (lb == nullptr || ub == nullptr) return invalid();
     return code(solver_.set_measurement_bounds(Eigen::Map<const typename Solver::VecY>(lb),
                                                Eigen::Map<const typename Solver::VecY>(ub)));
-  }
-  // Solver units, NX values each.
-  int set_state_bounds(const double* lb, const double* ub) {
-    if (lb == nullptr || ub == nullptr) return invalid();
-    return code(solver_.set_state_bounds(Eigen::Map<const typename Solver::VecX>(lb),
-                                         Eigen::Map<const typename Solver::VecX>(ub)));
   }
   int set_arrival_prior(const double* xbar) {
     if (xbar == nullptr) return invalid();
@@ -54,17 +43,9 @@ class MheCApi {
     return ok();
   }
 
-  int preparation() {
-    const std::uint64_t t0 = now_ns();
-    const SolverStatus s = solver_.preparation();
-    preparation_us_ = 1e-3 * static_cast<double>(now_ns() - t0);
-    return code(s);
-  }
   // x_si (NX values, may be null): the newest state estimate in SI units.
   int feedback(double* x_si) {
-    const std::uint64_t t0 = now_ns();
-    const SolverStatus s = solver_.feedback();
-    feedback_us_ = 1e-3 * static_cast<double>(now_ns() - t0);
+    const SolverStatus s = this->timed_feedback([&] { return solver_.feedback(); });
     if (x_si != nullptr && usable(s)) Eigen::Map<typename Solver::VecX>{x_si} = solver_.state_si();
     return code(s);
   }
@@ -86,21 +67,6 @@ class MheCApi {
     return ok();
   }
   int window_intervals() const { return solver_.window_intervals(); }
-  int status() const { return code(solver_.status()); }
-  int qp_iterations() const { return solver_.qp_iterations(); }
-  double preparation_us() const { return preparation_us_; }
-  double feedback_us() const { return feedback_us_; }
-
-  Solver& solver() { return solver_; }
-
- private:
-  static int code(SolverStatus s) { return static_cast<int>(s); }
-  static int ok() { return code(SolverStatus::kSuccess); }
-  static int invalid() { return code(SolverStatus::kInvalidInput); }
-
-  Solver solver_;
-  double preparation_us_ = 0.0;
-  double feedback_us_ = 0.0;
 };
 
 }  // namespace nmpc

@@ -139,17 +139,11 @@ class RtiSolver {
   }
   // Bounds on every u_k; +-infinity for none. Requires lb <= ub.
   SolverStatus set_control_bounds(const VecU& lb, const VecU& ub) {
-    if (!bounds_valid(lb, ub)) return SolverStatus::kInvalidInput;
-    lbu_ = lb;
-    ubu_ = ub;
-    return SolverStatus::kSuccess;
+    return assign_bounds(lb, ub, lbu_, ubu_);
   }
   // Bounds on every x_k, k >= 1; +-infinity for none. Requires lb <= ub.
   SolverStatus set_state_bounds(const VecX& lb, const VecX& ub) {
-    if (!bounds_valid(lb, ub)) return SolverStatus::kInvalidInput;
-    lbx_ = lb;
-    ubx_ = ub;
-    return SolverStatus::kSuccess;
+    return assign_bounds(lb, ub, lbx_, ubx_);
   }
   // Initial guess of node k (state in [0, N], control in [0, N)).
   SolverStatus set_state_guess(int k, const VecX& x) {

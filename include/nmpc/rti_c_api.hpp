@@ -2,29 +2,24 @@
 // <name>_solver.cpp holds one RtiCApi<RtiSolver<Model>> in static storage and
 // forwards its extern "C" functions to it. Arrays are plain double pointers in
 // the Model's order and units; every function returns an nmpc::SolverStatus as int.
+// init, preparation, status, timings: SolverCApi (solver_c_api.hpp).
 #pragma once
 
 #include <Eigen/Core>
 
-#include <cstdint>
-
-#include "nmpc/clock.hpp"
 #include "nmpc/rti.hpp"
-#include "nmpc/status.hpp"
+#include "nmpc/solver_c_api.hpp"
 
 namespace nmpc {
 
 template <class Solver>
-class RtiCApi {
+class RtiCApi : public SolverCApi<Solver> {
+  using Base = SolverCApi<Solver>;
+  using Base::code, Base::ok, Base::invalid, Base::solver_;
+
  public:
   static constexpr int NX = Solver::NX, NU = Solver::NU, NP = Solver::NP, NOD = Solver::NOD;
   static constexpr int NY = Solver::NY, NYN = Solver::NYN, N = Solver::N;
-
-  int init() {
-    solver_.reset();
-    preparation_us_ = feedback_us_ = 0.0;
-    return ok();
-  }
 
   // stage in [0, N), or -1 for every stage.
   int set_reference(int stage, const double* y) {
@@ -51,27 +46,15 @@ class RtiCApi {
     return code(solver_.set_control_bounds(Eigen::Map<const typename Solver::VecU>(lb),
                                            Eigen::Map<const typename Solver::VecU>(ub)));
   }
-  int set_state_bounds(const double* lb, const double* ub) {
-    if (lb == nullptr || ub == nullptr) return invalid();
-    return code(solver_.set_state_bounds(Eigen::Map<const typename Solver::VecX>(lb),
-                                         Eigen::Map<const typename Solver::VecX>(ub)));
-  }
   int initialize_state(const double* x) {
     if (x == nullptr) return invalid();
     return code(solver_.initialize_state(Eigen::Map<const typename Solver::VecX>(x)));
   }
-  int preparation() {
-    const std::uint64_t t0 = now_ns();
-    const SolverStatus s = solver_.preparation();
-    preparation_us_ = 1e-3 * static_cast<double>(now_ns() - t0);
-    return code(s);
-  }
   // u0 (NU values) may be null.
   int feedback(const double* x0, double* u0) {
     if (x0 == nullptr) return invalid();
-    const std::uint64_t t0 = now_ns();
-    const SolverStatus s = solver_.feedback(Eigen::Map<const typename Solver::VecX>(x0));
-    feedback_us_ = 1e-3 * static_cast<double>(now_ns() - t0);
+    const SolverStatus s = this->timed_feedback(
+        [&] { return solver_.feedback(Eigen::Map<const typename Solver::VecX>(x0)); });
     if (u0 != nullptr && usable(s)) Eigen::Map<typename Solver::VecU>{u0} = solver_.u(0);
     return code(s);
   }
@@ -88,21 +71,6 @@ class RtiCApi {
     return ok();
   }
   double objective() const { return solver_.objective(); }
-  int status() const { return code(solver_.status()); }
-  int qp_iterations() const { return solver_.qp_iterations(); }
-  double preparation_us() const { return preparation_us_; }
-  double feedback_us() const { return feedback_us_; }
-
-  Solver& solver() { return solver_; }
-
- private:
-  static int code(SolverStatus s) { return static_cast<int>(s); }
-  static int ok() { return code(SolverStatus::kSuccess); }
-  static int invalid() { return code(SolverStatus::kInvalidInput); }
-
-  Solver solver_;
-  double preparation_us_ = 0.0;
-  double feedback_us_ = 0.0;
 };
 
 }  // namespace nmpc

@@ -56,4 +56,14 @@ bool bounds_valid(const V& lb, const V& ub) {
   return true;
 }
 
+// The bound setters' contract: (lo, hi) = (lb, ub) if bounds_valid(lb, ub);
+// otherwise kInvalidInput with lo and hi unchanged.
+template <class V>
+SolverStatus assign_bounds(const V& lb, const V& ub, V& lo, V& hi) {
+  if (!bounds_valid(lb, ub)) return SolverStatus::kInvalidInput;
+  lo = lb;
+  hi = ub;
+  return SolverStatus::kSuccess;
+}
+
 }  // namespace nmpc
