@@ -1,0 +1,124 @@
+// The cascade flight loop (src/flight_loop.cpp) in closed loop with the CVODE
+// plant: start-up on the ground, status handling, per-level rates, no
+// allocation inside step().
+#include "tricopter/flight_loop.hpp"
+
+#include "allocation_counter.hpp"
+#include "sim/plant.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <string>
+
+namespace {
+
+using tricopter::FlightLoop;
+using tricopter::FlightLoopSettings;
+using tricopter::LoopOutput;
+using tricopter::Measurement;
+
+// A hover at 1.5 m, flown from the ground: the loop against the plant,
+// measurements noise-free.
+struct Flight {
+  explicit Flight(const FlightLoopSettings& settings = {})
+      : plant(nmpc::sim::load_tricopter_params(std::string(NMPC_CONFIG_DIR) + "/tricopter.yaml")),
+        loop(std::make_unique<FlightLoop>(settings)) {
+    EXPECT_EQ(plant.reset(nmpc::sim::State{}), nmpc::sim::PlantStatus::kOk);
+    for (auto& p : preview) p = {0.0, 0.0, 1.5};
+  }
+  Measurement measure() const {
+    Measurement m;
+    for (int i = 0; i < 12; ++i) m.state[i] = plant.state()[i];
+    for (int i = 0; i < 4; ++i) m.applied_input[i] = plant.applied_input()[i];
+    return m;
+  }
+  const LoopOutput& step(const Measurement& m) {
+    const LoopOutput& out = loop->step(m, preview);
+    EXPECT_EQ(plant.step(out.command, 0.01), nmpc::sim::PlantStatus::kOk);
+    return out;
+  }
+  const LoopOutput& step() { return step(measure()); }
+
+  nmpc::sim::Plant plant;
+  std::unique_ptr<FlightLoop> loop;  // ~1 MB of solvers
+  FlightLoop::PositionPreview preview{};
+};
+
+void expect_command_within_limits(const LoopOutput& out, const FlightLoopSettings& s) {
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_TRUE(std::isfinite(out.command[i]));
+    EXPECT_GE(out.command[i], 0.0);
+    EXPECT_LE(out.command[i], s.rotor_speed_max_rad_s);
+  }
+  EXPECT_LE(std::fabs(out.command[3]), s.tilt_max_rad);
+}
+
+TEST(FlightLoop, TakesOffHoversAndDoesNotAllocate) {
+  Flight f;
+  bool held_on_ground = false;
+  for (int k = 0; k < 300; ++k) {  // 3 s
+    const Measurement m = f.measure();
+    nmpc::test::AllocationScope scope;
+    const LoopOutput& out = f.loop->step(m, f.preview);
+    EXPECT_EQ(scope.count(), 0u) << "step " << k;
+    if (k == 0) held_on_ground = !out.estimator_running;
+    EXPECT_TRUE(nmpc::usable(out.nmhe_status)) << k;
+    EXPECT_TRUE(nmpc::usable(out.h_nmpc_status)) << k;
+    EXPECT_TRUE(nmpc::usable(out.l_nmpc_status)) << k;
+    expect_command_within_limits(out, f.loop->settings());
+    ASSERT_EQ(f.plant.step(out.command, 0.01), nmpc::sim::PlantStatus::kOk) << k;
+  }
+  EXPECT_TRUE(held_on_ground);  // the NMHE waits for lift-off
+  const LoopOutput& out = f.loop->output();
+  EXPECT_TRUE(out.estimator_running);
+  EXPECT_NEAR(f.plant.state()[2], 1.5, 0.15);
+  // Nominal plant: the learned coefficients near Table I's.
+  EXPECT_NEAR(out.KF_estimate / 6.85e-6, 1.0, 0.05);
+  EXPECT_NEAR(out.Ktau_estimate / 3.35e-7, 1.0, 0.05);
+}
+
+TEST(FlightLoop, RefusedMeasurementHoldsTheEstimateAndKeepsFlying) {
+  Flight f;
+  for (int k = 0; k < 150; ++k) f.step();
+  ASSERT_TRUE(f.loop->output().estimator_running);
+  const tricopter::State held = f.loop->output().state_estimate;
+  Measurement bad = f.measure();
+  bad.state[4] = std::numeric_limits<double>::quiet_NaN();
+  const LoopOutput& out = f.step(bad);
+  EXPECT_EQ(out.nmhe_status, nmpc::SolverStatus::kInvalidInput);
+  EXPECT_EQ(out.state_estimate, held);  // the last estimate, not the NaN
+  EXPECT_TRUE(nmpc::usable(out.h_nmpc_status));
+  EXPECT_TRUE(nmpc::usable(out.l_nmpc_status));
+  expect_command_within_limits(out, f.loop->settings());
+  // The window was not poisoned: the next good samples are taken again.
+  for (int k = 0; k < 20; ++k) EXPECT_EQ(f.step().nmhe_status, nmpc::SolverStatus::kSuccess) << k;
+  EXPECT_NEAR(f.plant.state()[2], f.loop->output().state_estimate[2], 0.01);
+}
+
+TEST(FlightLoop, RunsEachLevelAtItsRate) {
+  FlightLoopSettings s;
+  s.h_nmpc_every = 2;  // the high level at half the rate of the low level
+  Flight f(s);
+  for (int k = 0; k < 100; ++k) f.step();
+  ASSERT_TRUE(f.loop->output().estimator_running);
+  for (int k = 0; k < 6; ++k) {
+    const auto before = f.loop->output().high_command;
+    const auto low_before = f.loop->output().low_share;
+    const long tick = 100 + k;
+    const LoopOutput& out = f.step();
+    if (tick % 2 != 0) {
+      EXPECT_EQ(out.high_command, before) << "the H-NMPC ran on tick " << tick;
+    } else {
+      EXPECT_NE(out.high_command, before) << "the H-NMPC did not run on tick " << tick;
+    }
+    EXPECT_NE(out.low_share, low_before) << "the L-NMPC did not run on tick " << tick;
+    EXPECT_TRUE(nmpc::usable(out.l_nmpc_status));
+  }
+  for (int k = 0; k < 200; ++k) f.step();  // and it still flies: at 3 s, hovering
+  EXPECT_NEAR(f.plant.state()[2], 1.5, 0.15);
+}
+
+}  // namespace
