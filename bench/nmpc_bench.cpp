@@ -109,6 +109,20 @@ struct Api {
 
 // Closed loop of one controller against its own model. `reference(step, y, yN)`
 // sets the references of each step.
+// The closed-loop figures from the per-step samples (times in us, QP
+// iterations) and the count of steps solved on the fast path.
+void record_closed_loop(const std::vector<double>& prep, const std::vector<double>& fb,
+                        const std::vector<double>& total, const std::vector<double>& qp, int fast,
+                        SolverFigures& fig) {
+  fig.preparation_us = stats(prep);
+  fig.feedback_us = stats(fb);
+  fig.total_us = stats(total);
+  const Stats q = stats(qp);
+  fig.qp_median = q.median;
+  fig.qp_max = q.max;
+  fig.fast_path_fraction = double(fast) / static_cast<double>(qp.size());
+}
+
 template <class Model>
 SolverFigures run(const char* name, const Api& api, int steps, const std::vector<double>& od,
                   const std::vector<double>& p,
@@ -146,13 +160,7 @@ SolverFigures run(const char* name, const Api& api, int steps, const std::vector
     Integrator::simulate(x, u, pv, odv, x);
     api.shift();
   }
-  fig.preparation_us = stats(prep);
-  fig.feedback_us = stats(fb);
-  fig.total_us = stats(total);
-  const Stats q = stats(qp);
-  fig.qp_median = q.median;
-  fig.qp_max = q.max;
-  fig.fast_path_fraction = double(fast) / steps;
+  record_closed_loop(prep, fb, total, qp, fast, fig);
 
   // One Ipopt solve of the NLP of the first step after a reference change
   // (cold start from x0), and RTI iterated to convergence on it for the cost.
@@ -274,13 +282,7 @@ SolverFigures run_nmhe(int steps) {
     Integrator::simulate(x, u, Integrator::VecP(), Integrator::VecOd(), x);
     u_prev = u;
   }
-  fig.preparation_us = stats(prep);
-  fig.feedback_us = stats(fb);
-  fig.total_us = stats(total);
-  const Stats q = stats(qp);
-  fig.qp_median = q.median;
-  fig.qp_max = q.max;
-  fig.fast_path_fraction = double(fast) / steps;
+  record_closed_loop(prep, fb, total, qp, fast, fig);
 
   // Ipopt on the last window's NLP; RTI iterated to convergence on it.
   Solver& mhe = api.solver();

@@ -61,21 +61,21 @@ def main(directory):
     axes[-1].set_xlabel("t [s]")
     out.append(("position.png", fig))
 
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    names = [("phi_cmd", "phi* [rad]"), ("theta_cmd", "theta* [rad]"), ("psi_cmd", "psi* [rad]"), ("Fz_cmd", "Fz* [N]")]
-    for ax, (k, label), bnd in zip(axes, names, b["h_nmpc_controls"]):
-        bounded(ax, t, c[k], label, [v for v in bnd if v is not None])
-    axes[0].set_title("H-NMPC commands and bounds")
-    axes[-1].set_xlabel("t [s]")
-    out.append(("h_nmpc_commands.png", fig))
+    def commands(file, title, names, bounds):
+        fig, axes = plt.subplots(len(names), 1, figsize=(8, 8), sharex=True)
+        for ax, (k, label), bnd in zip(axes, names, bounds):
+            bounded(ax, t, c[k], label, [v for v in bnd if v is not None])
+        axes[0].set_title(title)
+        axes[-1].set_xlabel("t [s]")
+        out.append((file, fig))
 
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    names = [("Om1_lo", "Omega+1 [rad/s]"), ("Om2_lo", "Omega+2 [rad/s]"), ("Om3_lo", "Omega+3 [rad/s]"), ("mu_lo", "mu [rad]")]
-    for ax, (k, label), bnd in zip(axes, names, b["l_nmpc_controls"]):
-        bounded(ax, t, c[k], label, [v for v in bnd if v is not None])
-    axes[0].set_title("L-NMPC commands and bounds")
-    axes[-1].set_xlabel("t [s]")
-    out.append(("l_nmpc_commands.png", fig))
+    commands("h_nmpc_commands.png", "H-NMPC commands and bounds",
+             [("phi_cmd", "phi* [rad]"), ("theta_cmd", "theta* [rad]"), ("psi_cmd", "psi* [rad]"), ("Fz_cmd", "Fz* [N]")],
+             b["h_nmpc_controls"])
+    commands("l_nmpc_commands.png", "L-NMPC commands and bounds",
+             [("Om1_lo", "Omega+1 [rad/s]"), ("Om2_lo", "Omega+2 [rad/s]"), ("Om3_lo", "Omega+3 [rad/s]"),
+              ("mu_lo", "mu [rad]")],
+             b["l_nmpc_controls"])
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for ax, k in zip(axes, ["phi", "theta", "psi"]):

@@ -109,10 +109,8 @@ void FlightLoop::run_low() {
   // 0.186 m on the square scenario).
   LowSolver::VecY y;
   for (int i = 0; i < LModel::kNy; ++i) y(i) = LModel::kStageReference[i];
-  for (int k = 0; k < LModel::kN; ++k) {
-    for (int i = 0; i < 3; ++i) y(i) = out_.high_command[i];
-    low_.set_reference(k, y);
-  }
+  for (int i = 0; i < 3; ++i) y(i) = out_.high_command[i];
+  low_.set_reference(y);
   LowSolver::VecYN yN = LowSolver::VecYN::Zero();
   for (int i = 0; i < 3; ++i) yN(i) = out_.high_command[i];
   low_.set_terminal_reference(yN);
@@ -144,7 +142,7 @@ const LoopOutput& FlightLoop::step(const Measurement& z, const PositionPreview& 
   run_low();
   out_.l_nmpc_us = elapsed_us(t3);
   const RotorSpeeds omega = combine_shares(out_.high_share, out_.low_share, settings_.rotor_speed_max_rad_s);
-  for (int i = 0; i < 3; ++i) out_.command[i] = omega[i];
+  std::copy(omega.begin(), omega.end(), out_.command.begin());
   out_.command[3] = std::clamp(out_.low_tilt_rad, -settings_.tilt_max_rad, settings_.tilt_max_rad);
   out_.loop_us = elapsed_us(t0);
   ++tick_;

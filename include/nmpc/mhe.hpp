@@ -500,10 +500,10 @@ class MheQpRiccati {
     return true;
   }
 
-  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular), G_[k]; h_[k],
+  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular), Gt_[k] = G_k'; h_[k],
   // e_[k] its linear terms; Pn_ the Cholesky factor of P_n.
   std::array<MatZZ, N> Linv_;
-  std::array<MatXZ, N> Gt_;  // G_k
+  std::array<MatXZ, N> Gt_;
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_;
   MatZZ M_;

@@ -197,8 +197,7 @@ class Rk4Integrator {
     // u, p and od are held over the interval: their subexpressions once.
     Model::interval_constants(u.data(), p.data(), od.data(), c_.data());
     VecX xi = x;
-    Sx_.setZero();
-    Sx_.template leftCols<NX>().setIdentity();
+    Sx_.setIdentity();
     Su_.setZero();
     Sp_.setZero();
     for (int s = 0; s < kSteps; ++s) {
@@ -233,7 +232,7 @@ class Rk4Integrator {
       if constexpr (kParams && NP > 0) Sp_ += (h / 6.0) * (Kp1_ + Kp2_);
     }
     x_next = xi;
-    A = Sx_.template leftCols<NX>();
+    A = Sx_;
     B = Su_.template leftCols<NU>();
     if constexpr (kParams && NP > 0) *P = Sp_.template leftCols<NP>();
   }
