@@ -44,8 +44,9 @@ target_link_libraries(nmpc_ipopt_reference INTERFACE nmpc_engine PkgConfig::IPOP
 # The scenario runner (library, so that the acceptance test runs it in-process)
 # and tricopter-sim.
 find_package(CLI11 REQUIRED)
-add_library(tricopter_scenario STATIC scenario.cpp scenario_runner.cpp)
-target_link_libraries(tricopter_scenario PUBLIC tricopter_plant tricopter_flight_loop PRIVATE yaml-cpp)
+add_library(tricopter_scenario STATIC scenario.cpp scenario_runner.cpp sitl_client.cpp)
+target_link_libraries(tricopter_scenario PUBLIC tricopter_plant tricopter_flight_loop tricopter_sitl_transport
+  PRIVATE yaml-cpp)
 add_executable(tricopter-sim tricopter_sim.cpp)
 target_link_libraries(tricopter-sim PRIVATE tricopter_scenario CLI11::CLI11)
 # Debian's python3 first: that is where apt installs python3-matplotlib (a

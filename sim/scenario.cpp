@@ -77,8 +77,8 @@ Scenario load_scenario(const std::string& path) {
     throw std::runtime_error(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
   }
   r.keys(root, "the scenario",
-         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "parameter_variation", "rates_hz",
-          "noise", "plant"},
+         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "parameter_variation",
+          "rates_hz", "noise", "plant"},
          {"name", "duration_s", "sample_s", "waypoints", "parameter_variation", "noise", "plant"});
   Scenario s;
   s.name = root["name"].Scalar();
@@ -103,6 +103,11 @@ Scenario load_scenario(const std::string& path) {
 
   if (const YAML::Node rp = root["reference_preview"]) {
     if (!rp.IsScalar() || !YAML::convert<bool>::decode(rp, s.reference_preview)) r.fail(rp, "reference_preview must be true or false");
+  }
+
+  if (const YAML::Node rs = root["rti_scheme"]) {
+    if (!rs.IsScalar() || !tricopter::parse_rti_scheme(rs.Scalar().c_str(), &s.rti_scheme))
+      r.fail(rs, "rti_scheme must be prepare_then_feedback or feedback_first");
   }
 
   const YAML::Node pv = root["parameter_variation"];

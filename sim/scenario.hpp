@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "tricopter/rti_scheme.hpp"
+
 namespace nmpc::sim {
 
 struct Waypoint {
@@ -35,6 +37,8 @@ struct Scenario {
   // The H-NMPC's stage k tracks the set-point due at t + k * interval (the
   // mission is known ahead); false: every stage tracks the current set-point.
   bool reference_preview = true;
+  // Order of the RTI phases in the flight loop (key rti_scheme).
+  tricopter::RtiScheme rti_scheme = tricopter::RtiScheme::kPrepareThenFeedback;
 
   // Position set-point at time t.
   std::array<double, 3> setpoint(double t_s) const;

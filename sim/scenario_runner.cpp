@@ -4,6 +4,8 @@
 #include "sim/tricopter_dynamics.hpp"
 #include "tricopter/flight_loop.hpp"
 
+#include "nmpc/clock.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -13,6 +15,7 @@
 #include <memory>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 #include <vector>
 
 namespace nmpc::sim {
@@ -36,7 +39,10 @@ class Log {
     out << ",x_ref,y_ref,z_ref,phi_cmd,theta_cmd,psi_cmd,Fz_cmd,Om1_hi,Om2_hi,Om3_hi,Om1_lo,Om2_lo,Om3_lo,mu_lo"
            ",Om1,Om2,Om3,mu,KF_true,KF_est,Ktau_true,Ktau_est,estimator_running"
            ",nmhe_status,h_nmpc_status,l_nmpc_status,nmhe_qp_it,h_nmpc_qp_it,l_nmpc_qp_it"
-           ",nmhe_us,h_nmpc_us,l_nmpc_us,loop_us\n";
+           ",nmhe_us,h_nmpc_us,l_nmpc_us,loop_us,measurement_missing";
+    // What the flight loop was given, at full precision (the firmware's replay backend reads it).
+    for (const char* s : state) out << "," << s << "_meas";
+    out << ",Om1_meas,Om2_meas,Om3_meas,mu_meas\n";
   }
 };
 
@@ -44,6 +50,40 @@ std::string g(double v) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%.10g", v);
   return buf;
+}
+
+std::string exact(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+std::string json_stats(const tricopter::sitl::Stats& t) {
+  std::ostringstream o;
+  o << "{\"median\": " << g(t.median) << ", \"p99\": " << g(t.p99) << ", \"max\": " << g(t.max) << "}";
+  return o.str();
+}
+
+std::string json_sitl(const SitlFigures& f) {
+  std::ostringstream o;
+  o << "{\"packets_sent\": " << f.packets_sent << ", \"packets_received\": " << f.packets_received
+    << ", \"packets_rejected\": " << f.packets_rejected << ", \"command_timeouts\": " << f.command_timeouts
+    << ", \"firmware_reported\": " << (f.have_report ? "true" : "false");
+  if (f.have_report) {
+    const tricopter::sitl::ReportMsg& r = f.firmware;
+    o << ", \"latency_us\": " << json_stats(r.latency_us) << ", \"step_us\": " << json_stats(r.step_us)
+      << ", \"deadline_misses\": " << r.deadline_misses << ", \"fallbacks\": " << r.fallbacks
+      << ", \"firmware\": {\"samples\": " << r.samples << ", \"missing_measurements\": " << r.missing_measurements
+      << ", \"failsafe_entries\": " << r.failsafe_entries << ", \"solver_failures\": " << r.solver_failures
+      << ", \"packets_received\": " << r.packets_received << ", \"packets_rejected\": " << r.packets_rejected
+      << ", \"rejected_by_reason\": {";
+    for (int i = 0; i < static_cast<int>(r.rejected_by_reason.size()); ++i) {
+      o << (i ? ", " : "") << "\"" << tricopter::sitl::to_string(static_cast<tricopter::sitl::Reject>(i + 1))
+        << "\": " << r.rejected_by_reason[i];
+    }
+    o << "}}";
+  }
+  return o.str() + "}";
 }
 
 std::string json_timing(const TimingStats& t) {
@@ -85,13 +125,16 @@ void write_summary(const std::string& path, const Scenario& s, const RunSummary&
       << "  \"bound_violations\": " << r.bound_violations << ",\n"
       << "  \"solver_failures\": " << r.solver_failures << ",\n"
       << "  \"qp_max_iterations\": " << r.qp_max_iterations << ",\n"
+      << "  \"measurements_missing\": " << r.measurements_missing << ",\n"
+      << "  \"rti_scheme\": \"" << tricopter::to_string(s.rti_scheme) << "\",\n"
       << "  \"timing_us\": {\"nmhe\": " << json_timing(r.nmhe_us) << ", \"h_nmpc\": " << json_timing(r.h_nmpc_us)
       << ", \"l_nmpc\": " << json_timing(r.l_nmpc_us) << ", \"loop\": " << json_timing(r.loop_us) << "},\n"
       << "  \"paper\": {\"rmse_position_m\": {\"x\": 0.3494, \"y\": 0.3071, \"z\": 0.2848}, "
          "\"rmse_attitude_deg\": {\"phi\": 3.92, \"theta\": 5.74, \"psi\": 2.32}},\n"
       << "  \"bounds\": {\"h_nmpc_controls\": " << json_bounds(control_bounds<nmpc_generated::h_nmpc::Model>())
-      << ", \"l_nmpc_controls\": " << json_bounds(control_bounds<nmpc_generated::l_nmpc::Model>()) << "}\n"
-      << "}\n";
+      << ", \"l_nmpc_controls\": " << json_bounds(control_bounds<nmpc_generated::l_nmpc::Model>()) << "}";
+  if (r.sitl) out << ",\n  \"sitl\": " << json_sitl(*r.sitl);
+  out << "\n}\n";
   if (!out) throw std::runtime_error("cannot write " + path);
 }
 
@@ -121,7 +164,17 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   settings.l_nmpc_every = sample_hz / s.l_nmpc_rate_hz;
   settings.rotor_speed_max_rad_s = params.limits.rotor_speed_max;
   settings.tilt_max_rad = params.limits.tilt_max;
-  auto loop = std::make_unique<tricopter::FlightLoop>(settings);  // ~1 MB of solvers: not on the stack
+  settings.rti_scheme = s.rti_scheme;
+  // The controller: the flight loop in-process, or the firmware over the SITL link.
+  std::unique_ptr<tricopter::FlightLoop> loop;
+  std::unique_ptr<SitlClient> sitl;
+  if (options.sitl_address.empty()) {
+    loop = std::make_unique<tricopter::FlightLoop>(settings);  // ~1 MB of solvers: not on the stack
+  } else {
+    sitl = std::make_unique<SitlClient>(options.sitl_address, options.sitl_timeout_s, options.sitl_realtime);
+  }
+  const std::uint64_t start_ns = nmpc::now_ns();
+  const auto sample_ns = static_cast<std::uint64_t>(std::llround(s.sample_s * 1e9));
 
   GaussianNoise measurement_noise(s.seed), process_noise(s.seed ^ 0x9e3779b97f4a7c15ULL);
   const std::array<double, 16> sigma = {
@@ -166,7 +219,15 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     for (size_t j = 0; j < preview.size(); ++j) {
       preview[j] = s.setpoint(s.reference_preview ? t + j * nmpc_generated::h_nmpc::Model::kIntervalS : t);
     }
-    const tricopter::LoopOutput& out = loop->step(m, preview);
+    if (sitl && options.sitl_realtime) {  // the plant keeps the wall clock's pace
+      const std::uint64_t due = start_ns + static_cast<std::uint64_t>(k) * sample_ns;
+      const std::uint64_t now = nmpc::now_ns();
+      if (due > now) std::this_thread::sleep_for(std::chrono::nanoseconds(due - now));
+    }
+    // Real time: commands are taken until shortly before the sample ends (the plant's own step needs ~1 ms).
+    const std::uint64_t collect_until = start_ns + static_cast<std::uint64_t>(k + 1) * sample_ns - sample_ns / 8;
+    const tricopter::LoopOutput& out = sitl ? sitl->step(m, preview, t, collect_until) : loop->step(m, preview);
+    if (out.measurement_missing) ++r.measurements_missing;
 
     // Figures of merit.
     const State& x = plant.state();
@@ -195,7 +256,10 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
         ++r.bound_violations;
       }
     }
-    for (nmpc::SolverStatus st : {out.nmhe_status, out.h_nmpc_status, out.l_nmpc_status}) {
+    // A sample the NMHE was not given is a missing measurement, not its failure.
+    const bool nmhe_ran = !out.measurement_missing;
+    for (nmpc::SolverStatus st : {nmhe_ran ? out.nmhe_status : nmpc::SolverStatus::kSuccess, out.h_nmpc_status,
+                                  out.l_nmpc_status}) {
       if (!nmpc::usable(st)) ++r.solver_failures;
       if (st == nmpc::SolverStatus::kQpMaxIterations) ++r.qp_max_iterations;
     }
@@ -219,7 +283,11 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
         << (out.estimator_running ? 1 : 0) << "," << static_cast<int>(out.nmhe_status) << ","
         << static_cast<int>(out.h_nmpc_status) << "," << static_cast<int>(out.l_nmpc_status) << ","
         << out.nmhe_qp_iterations << "," << out.h_nmpc_qp_iterations << "," << out.l_nmpc_qp_iterations << ","
-        << g(out.nmhe_us) << "," << g(out.h_nmpc_us) << "," << g(out.l_nmpc_us) << "," << g(out.loop_us) << "\n";
+        << g(out.nmhe_us) << "," << g(out.h_nmpc_us) << "," << g(out.l_nmpc_us) << "," << g(out.loop_us) << ","
+        << (out.measurement_missing ? 1 : 0);
+      for (double v : m.state) o << "," << exact(v);
+      for (double v : m.applied_input) o << "," << exact(v);
+      o << "\n";
     }
     if (options.progress && k % static_cast<int>(std::lround(5.0 / s.sample_s)) == 0) {
       std::fprintf(stderr, "\rtricopter-sim: t = %5.1f s of %.1f s", t, s.duration_s);
@@ -239,6 +307,10 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     applied = plant.applied_input();
   }
   if (options.progress) std::fprintf(stderr, "\n");
+  if (sitl) {
+    sitl->finish();
+    r.sitl = sitl->figures();
+  }
 
   r.samples = steps + 1;
   for (int i = 0; i < 3; ++i) {

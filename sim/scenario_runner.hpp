@@ -3,9 +3,11 @@
 #pragma once
 
 #include <array>
+#include <optional>
 #include <string>
 
 #include "sim/scenario.hpp"
+#include "sim/sitl_client.hpp"
 
 namespace nmpc::sim {
 
@@ -24,14 +26,21 @@ struct RunSummary {
   double liftoff_time_s = -1.0;
   TimingStats nmhe_us, h_nmpc_us, l_nmpc_us, loop_us;
   int samples = 0;
+  int measurements_missing = 0;               // samples the flight loop flew on a prediction
+  std::optional<SitlFigures> sitl;            // with RunOptions::sitl_address
 };
 
 struct RunOptions {
   std::string out_dir;     // log.csv and summary.json go here (created); empty: none
   bool progress = false;   // a progress line on stderr every 5 s of simulated time
+  // SITL: fly against tricopter-fc at HOST:PORT instead of the in-process loop.
+  std::string sitl_address;
+  double sitl_timeout_s = 10.0;  // a silent firmware ends the run after this long
+  bool sitl_realtime = false;    // plant paced by the wall clock instead of lock-step
 };
 
-// Throws std::runtime_error if the plant fails or the output cannot be written.
+// Throws std::runtime_error if the plant fails, the output cannot be written or
+// (SITL) the firmware stops answering; log.csv then holds every sample so far.
 RunSummary run_scenario(const Scenario& scenario, const RunOptions& options);
 
 }  // namespace nmpc::sim

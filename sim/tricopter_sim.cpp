@@ -1,6 +1,7 @@
 // tricopter-sim: flies a scenario (config/square.yaml) with the learning-based
 // cascade against the CVODE plant and reports how well it did.
 //   tricopter-sim --scenario config/square.yaml --out DIR [--no-plots] [--quiet]
+//                 [--rti-scheme feedback_first] [--sitl HOST:PORT [--sitl-realtime] [--sitl-timeout S]]
 // Writes DIR/log.csv, DIR/summary.json and, through sim/plot_results.py, PNG plots.
 #include "sim/scenario.hpp"
 #include "sim/scenario_runner.hpp"
@@ -32,6 +33,23 @@ void print_summary(const nmpc::sim::RunSummary& r) {
   const std::pair<const char*, const nmpc::sim::TimingStats*> rows[] = {
       {"NMHE", &r.nmhe_us}, {"H-NMPC", &r.h_nmpc_us}, {"L-NMPC", &r.l_nmpc_us}, {"whole loop", &r.loop_us}};
   for (const auto& [name, t] : rows) std::printf("%-34s %10.1f %10.1f %10.1f\n", name, t->median, t->p99, t->max);
+  if (r.measurements_missing) std::printf("%-34s %10d\n", "samples without a measurement", r.measurements_missing);
+  if (r.sitl) {
+    const nmpc::sim::SitlFigures& f = *r.sitl;
+    std::printf("\nSITL link: %llu packets sent, %llu received, %llu rejected, %llu command timeouts\n",
+                static_cast<unsigned long long>(f.packets_sent), static_cast<unsigned long long>(f.packets_received),
+                static_cast<unsigned long long>(f.packets_rejected), static_cast<unsigned long long>(f.command_timeouts));
+    if (f.have_report) {
+      const auto& w = f.firmware;
+      std::printf("firmware: %llu samples, latency [us] median %.1f p99 %.1f max %.1f, %llu deadline misses, "
+                  "%llu fallbacks, %llu packets rejected\n",
+                  static_cast<unsigned long long>(w.samples), w.latency_us.median, w.latency_us.p99, w.latency_us.max,
+                  static_cast<unsigned long long>(w.deadline_misses), static_cast<unsigned long long>(w.fallbacks),
+                  static_cast<unsigned long long>(w.packets_rejected));
+    } else {
+      std::printf("firmware: no report received\n");
+    }
+  }
 }
 
 }  // namespace
@@ -44,10 +62,20 @@ int main(int argc, char** argv) {
   app.add_option("--out", out_dir, "output folder for log.csv, summary.json and plots")->capture_default_str();
   app.add_flag("--no-plots", no_plots, "do not draw the PNG plots");
   app.add_flag("--quiet", quiet, "no progress line");
+  std::string rti_scheme;
+  app.add_option("--rti-scheme", rti_scheme, "override the scenario's rti_scheme (prepare_then_feedback, feedback_first)")
+      ->check(CLI::IsMember({"prepare_then_feedback", "feedback_first"}));
+  nmpc::sim::RunOptions options;
+  app.add_option("--sitl", options.sitl_address,
+                 "fly against tricopter-fc --sitl at HOST:PORT (e.g. 127.0.0.1:14560) instead of in-process");
+  app.add_flag("--sitl-realtime", options.sitl_realtime, "SITL paced by the wall clock instead of lock-step");
+  app.add_option("--sitl-timeout", options.sitl_timeout_s, "seconds without a command before the run is ended")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   CLI11_PARSE(app, argc, argv);
   try {
-    const nmpc::sim::Scenario scenario = nmpc::sim::load_scenario(scenario_path);
-    nmpc::sim::RunOptions options;
+    nmpc::sim::Scenario scenario = nmpc::sim::load_scenario(scenario_path);
+    if (!rti_scheme.empty()) tricopter::parse_rti_scheme(rti_scheme.c_str(), &scenario.rti_scheme);
     options.out_dir = out_dir;
     options.progress = !quiet;
     const nmpc::sim::RunSummary r = nmpc::sim::run_scenario(scenario, options);

@@ -131,17 +131,19 @@ inline constexpr std::size_t kMaxDatagram = kHeaderBytes + kMeasurementPayload +
 std::uint32_t crc32(const std::uint8_t* data, std::size_t size);
 
 // Each encode_*() writes one complete datagram into buf and returns its size,
-// or 0 if capacity is too small. No allocation.
+// or 0 (writing nothing) if capacity is too small. The type byte is that of the
+// message overload; h.type is not consulted. No allocation.
 std::size_t encode(const Header& h, const MeasurementMsg& m, std::uint8_t* buf, std::size_t capacity);
 std::size_t encode(const Header& h, const CommandMsg& m, std::uint8_t* buf, std::size_t capacity);
 std::size_t encode(const Header& h, const EndMsg& m, std::uint8_t* buf, std::size_t capacity);
 std::size_t encode(const Header& h, const ReportMsg& m, std::uint8_t* buf, std::size_t capacity);
 
-// Checks magic, version, length, CRC and reads the header. kNone on success;
-// the payload is then decoded by the decode_*() of h.type.
+// Checks, in this order, size (header + CRC), magic, version, type, payload
+// length, exact size, CRC, and reads the header. kNone on success; the payload
+// is then decoded by the decode_*() of h.type.
 Reject decode_header(const std::uint8_t* buf, std::size_t size, Header& h);
 // Each decode_*() checks everything decode_header() does and the type, and
-// fills `out` only on success.
+// fills `h` and `out` only on success.
 Reject decode(const std::uint8_t* buf, std::size_t size, Header& h, MeasurementMsg& out);
 Reject decode(const std::uint8_t* buf, std::size_t size, Header& h, CommandMsg& out);
 Reject decode(const std::uint8_t* buf, std::size_t size, Header& h, EndMsg& out);

@@ -6,8 +6,18 @@
 //   -> L-NMPC (attitude; Omega* as online data) -> Omega+, mu
 //   -> rotor command Omega_i = sqrt(Omega*_i^2 + Omega+_i^2), mu
 //
-// Each solver runs a full real-time iteration (preparation with the freshest
-// data, then feedback) every `*_every` samples and is shifted after it. The
+// Each solver runs a real-time iteration every `*_every` samples and is shifted
+// after it. Two schemes (FlightLoopSettings::rti_scheme):
+//   kPrepareThenFeedback: on a measurement, each solver is prepared with the
+//     freshest data, then fed back; the command leaves after all of it.
+//   kFeedbackFirst: the RTI as it runs on a vehicle. feedback() takes the
+//     measurement through the three feedback phases (NMHE -> H-NMPC ->
+//     allocation -> L-NMPC) to the command; prepare(), called after the
+//     command has left, shifts and prepares all three for the next sample in
+//     the slack of the period, with this sample's data (so the L-NMPC's
+//     reference and the allocation's share it was prepared with are one sample
+//     old at the next feedback).
+// step() is feedback() then prepare() for callers that need no split. The
 // H-NMPC's stage references preview the position set-points over its horizon;
 // the L-NMPC tracks the H-NMPC's attitude command on all of its stages.
 //
@@ -19,8 +29,15 @@
 // measurement itself, K_F and K_tau stay at the NMHE's prior, and the NMHE is
 // not run; at lift-off its window is started from the current measurement.
 //
-// The object holds every solver in place (no heap, no exceptions); step() does
-// not allocate. Not thread-safe. Units SI.
+// A missing measurement (nullptr, a non-finite value, or one the NMHE refuses)
+// is bridged, not frozen over: the estimate is predicted one sample with the
+// NMHE's model and the last command, and the controllers fly on the
+// prediction. The next valid measurement after a gap restarts the NMHE window
+// from that measurement with the last K_F, K_tau estimates as its prior (the
+// window's fixed sample grid cannot hold the gap).
+//
+// The object holds every solver in place (no heap, no exceptions); feedback(),
+// prepare() and step() do not allocate. Not thread-safe. Units SI.
 #pragma once
 
 #include <array>
@@ -33,6 +50,7 @@
 #include "nmpc/rti.hpp"
 #include "nmpc/status.hpp"
 #include "tricopter/allocation.hpp"
+#include "tricopter/rti_scheme.hpp"
 
 namespace tricopter {
 
@@ -40,6 +58,7 @@ using State = std::array<double, 12>;  // x y z u v w phi theta psi p q r
 using Input = std::array<double, 4>;   // Omega1 Omega2 Omega3 [rad/s], mu [rad]
 
 struct FlightLoopSettings {
+  RtiScheme rti_scheme = RtiScheme::kPrepareThenFeedback;
   int nmhe_every = 1;    // run each solver every this many samples (>= 1)
   int h_nmpc_every = 1;
   int l_nmpc_every = 1;
@@ -68,11 +87,16 @@ struct LoopOutput {
   double KF_estimate = 0.0;           // [N s^2]
   double Ktau_estimate = 0.0;         // [N m s^2]
   bool estimator_running = false;     // false while held on the ground
+  bool measurement_missing = false;   // this sample's estimate is a prediction
+  bool estimator_restarted = false;   // the NMHE window restarted this sample (after a gap)
   nmpc::SolverStatus nmhe_status = nmpc::SolverStatus::kSuccess;
   nmpc::SolverStatus h_nmpc_status = nmpc::SolverStatus::kSuccess;
   nmpc::SolverStatus l_nmpc_status = nmpc::SolverStatus::kSuccess;
   int nmhe_qp_iterations = 0, h_nmpc_qp_iterations = 0, l_nmpc_qp_iterations = 0;
-  double nmhe_us = 0.0, h_nmpc_us = 0.0, allocation_us = 0.0, l_nmpc_us = 0.0, loop_us = 0.0;
+  // Times [us]: each solver's work this sample (both phases), the measurement
+  // -> command part (feedback()), the prepare() part, and all of it.
+  double nmhe_us = 0.0, h_nmpc_us = 0.0, allocation_us = 0.0, l_nmpc_us = 0.0;
+  double feedback_us = 0.0, prepare_us = 0.0, loop_us = 0.0;
 };
 
 class FlightLoop {
@@ -92,8 +116,16 @@ class FlightLoop {
   // k intervals (k * kIntervalS) from now; entry 0 is the current one.
   using PositionPreview = std::array<std::array<double, 3>, nmpc_generated::h_nmpc::Model::kN + 1>;
 
-  // One control sample.
-  const LoopOutput& step(const Measurement& z, const PositionPreview& setpoints_m);
+  // The measurement -> command part of one sample; z == nullptr: none arrived
+  // in time. The command is output().command afterwards.
+  const LoopOutput& feedback(const Measurement* z, const PositionPreview& setpoints_m);
+  // Shifts and prepares for the next sample (kFeedbackFirst; nothing to do in
+  // kPrepareThenFeedback). Call once after each feedback(), after the command
+  // has been sent.
+  void prepare();
+  // One whole control sample: feedback(), then prepare().
+  const LoopOutput& step(const Measurement* z, const PositionPreview& setpoints_m);
+  const LoopOutput& step(const Measurement& z, const PositionPreview& setpoints_m) { return step(&z, setpoints_m); }
 
   const LoopOutput& output() const { return out_; }
   const FlightLoopSettings& settings() const { return settings_; }
@@ -102,17 +134,27 @@ class FlightLoop {
   const Estimator& estimator() const { return nmhe_; }
 
  private:
-  void estimate(const Measurement& z);
-  void run_high(const PositionPreview& setpoints_m);
-  void run_low();
+  bool feedback_first() const { return settings_.rti_scheme == RtiScheme::kFeedbackFirst; }
+  bool runs(int every, std::int64_t tick) const { return tick % every == 0; }
+  void estimate(const Measurement* z);
+  void predict_estimate();
+  void restart_estimator(const Measurement& z);
+  nmpc::SolverStatus prepare_estimator();
+  nmpc::SolverStatus prepare_high();
+  nmpc::SolverStatus prepare_low();
+  void feedback_high();
+  void feedback_low();
 
   FlightLoopSettings settings_;
   Estimator nmhe_;
   HighSolver high_;
   LowSolver low_;
   LoopOutput out_;
-  std::int64_t tick_ = 0;
+  PositionPreview setpoints_m_{};  // the latest set-points (prepare() uses them)
+  std::int64_t tick_ = 0;           // samples fed back so far
   bool airborne_ = false;
+  bool estimator_gap_ = false;      // measurements were missing since the last NMHE sample
+  bool high_ran_ = false, low_ran_ = false;  // this sample: fed back, awaiting the shift
   int samples_above_ = 0;
 };
 

@@ -80,22 +80,100 @@ TEST(FlightLoop, TakesOffHoversAndDoesNotAllocate) {
   EXPECT_NEAR(out.Ktau_estimate / 3.35e-7, 1.0, 0.05);
 }
 
-TEST(FlightLoop, RefusedMeasurementHoldsTheEstimateAndKeepsFlying) {
+TEST(FlightLoop, RefusedMeasurementIsPredictedOverAndTheWindowRestarts) {
   Flight f;
   for (int k = 0; k < 150; ++k) f.step();
   ASSERT_TRUE(f.loop->output().estimator_running);
-  const tricopter::State held = f.loop->output().state_estimate;
+  const tricopter::State before = f.loop->output().state_estimate;
   Measurement bad = f.measure();
   bad.state[4] = std::numeric_limits<double>::quiet_NaN();
   const LoopOutput& out = f.step(bad);
+  EXPECT_TRUE(out.measurement_missing);
   EXPECT_EQ(out.nmhe_status, nmpc::SolverStatus::kInvalidInput);
-  EXPECT_EQ(out.state_estimate, held);  // the last estimate, not the NaN
+  // Predicted with the model, not frozen and not the NaN.
+  EXPECT_NE(out.state_estimate, before);
+  for (int i = 0; i < 12; ++i) EXPECT_TRUE(std::isfinite(out.state_estimate[i])) << i;
+  EXPECT_NEAR(out.state_estimate[2], f.plant.state()[2], 0.01);
   EXPECT_TRUE(nmpc::usable(out.h_nmpc_status));
   EXPECT_TRUE(nmpc::usable(out.l_nmpc_status));
   expect_command_within_limits(out, f.loop->settings());
-  // The window was not poisoned: the next good samples are taken again.
-  for (int k = 0; k < 20; ++k) EXPECT_EQ(f.step().nmhe_status, nmpc::SolverStatus::kSuccess) << k;
+  // The next good sample restarts the window there; the ones after are taken as usual.
+  EXPECT_TRUE(f.step().estimator_restarted);
+  for (int k = 0; k < 20; ++k) {
+    const LoopOutput& o = f.step();
+    EXPECT_EQ(o.nmhe_status, nmpc::SolverStatus::kSuccess) << k;
+    EXPECT_FALSE(o.estimator_restarted) << k;
+  }
   EXPECT_NEAR(f.plant.state()[2], f.loop->output().state_estimate[2], 0.01);
+}
+
+TEST(FlightLoop, HalfSecondDropoutIsBridgedByPrediction) {
+  Flight f;
+  for (int k = 0; k < 200; ++k) f.step();
+  ASSERT_TRUE(f.loop->output().estimator_running);
+  const double KF = f.loop->output().KF_estimate;
+  for (int k = 0; k < 50; ++k) {  // 0.5 s without measurements
+    const tricopter::State before = f.loop->output().state_estimate;
+    const LoopOutput& out = f.loop->step(nullptr, f.preview);
+    ASSERT_EQ(f.plant.step(out.command, 0.01), nmpc::sim::PlantStatus::kOk);
+    EXPECT_TRUE(out.measurement_missing) << k;
+    EXPECT_NE(out.state_estimate, before) << "estimate frozen at sample " << k;
+    EXPECT_EQ(out.KF_estimate, KF);  // nothing to learn from
+    EXPECT_TRUE(nmpc::usable(out.h_nmpc_status)) << k;
+    EXPECT_TRUE(nmpc::usable(out.l_nmpc_status)) << k;
+    expect_command_within_limits(out, f.loop->settings());
+  }
+  // The model's prediction stayed with the (noise-free, nominal) vehicle.
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(f.loop->output().state_estimate[i], f.plant.state()[i], 0.02) << i;
+  EXPECT_GT(f.plant.state()[2], 1.3);
+  EXPECT_TRUE(f.step().estimator_restarted);
+  for (int k = 0; k < 100; ++k) EXPECT_EQ(f.step().nmhe_status, nmpc::SolverStatus::kSuccess) << k;
+  EXPECT_NEAR(f.plant.state()[2], 1.5, 0.1);
+  EXPECT_NEAR(f.loop->output().KF_estimate / 6.85e-6, 1.0, 0.05);
+}
+
+TEST(FlightLoop, NoMeasurementOnTheGroundHoldsTheRestingEstimate) {
+  Flight f;
+  f.step();
+  const tricopter::State rest = f.loop->output().state_estimate;
+  const LoopOutput& out = f.loop->step(nullptr, f.preview);
+  EXPECT_TRUE(out.measurement_missing);
+  EXPECT_FALSE(out.estimator_running);
+  EXPECT_EQ(out.state_estimate, rest);
+}
+
+// Feedback first: feedback() uses the solvers prepare() made ready, so the
+// command leaves after the three feedback phases only; it still takes off and
+// hovers, learns K_F and K_tau, and neither phase allocates.
+TEST(FlightLoop, FeedbackFirstFliesAndDoesNotAllocate) {
+  FlightLoopSettings s;
+  s.rti_scheme = tricopter::RtiScheme::kFeedbackFirst;
+  Flight f(s);
+  for (int k = 0; k < 300; ++k) {
+    const Measurement m = f.measure();
+    nmpc::test::AllocationScope scope;
+    const LoopOutput& out = f.loop->feedback(&m, f.preview);
+    const tricopter::Input command = out.command;
+    if (k > 10) {
+      EXPECT_FALSE(f.loop->high().prepared()) << k;  // fed back: prepared by the last prepare()
+      EXPECT_FALSE(f.loop->low().prepared()) << k;
+    }
+    f.loop->prepare();
+    EXPECT_EQ(scope.count(), 0u) << "step " << k;
+    EXPECT_TRUE(f.loop->high().prepared()) << k;
+    EXPECT_TRUE(f.loop->low().prepared()) << k;
+    EXPECT_EQ(out.command, command);  // prepare() does not touch the command
+    EXPECT_TRUE(nmpc::usable(out.nmhe_status)) << k;
+    EXPECT_TRUE(nmpc::usable(out.h_nmpc_status)) << k;
+    EXPECT_TRUE(nmpc::usable(out.l_nmpc_status)) << k;
+    expect_command_within_limits(out, f.loop->settings());
+    ASSERT_EQ(f.plant.step(out.command, 0.01), nmpc::sim::PlantStatus::kOk) << k;
+  }
+  const LoopOutput& out = f.loop->output();
+  EXPECT_NEAR(f.plant.state()[2], 1.5, 0.15);
+  EXPECT_NEAR(out.KF_estimate / 6.85e-6, 1.0, 0.05);
+  EXPECT_NEAR(out.Ktau_estimate / 3.35e-7, 1.0, 0.05);
+  EXPECT_GT(out.prepare_us, 0.0);
 }
 
 TEST(FlightLoop, RunsEachLevelAtItsRate) {

@@ -1,0 +1,176 @@
+#include "app/flight_computer.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace tricopter::fc {
+namespace {
+
+sitl::Stats stats_of(std::vector<double> v) {
+  sitl::Stats s;
+  if (v.empty()) return s;
+  std::sort(v.begin(), v.end());
+  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))]; };
+  s.median = at(0.5);
+  s.p99 = at(0.99);
+  s.max = v.back();
+  return s;
+}
+
+void fill(const LoopOutput& o, sitl::CommandMsg& c) {
+  c.command = o.command;
+  c.estimator_running = o.estimator_running ? 1 : 0;
+  c.measurement_missing = o.measurement_missing ? 1 : 0;
+  c.nmhe_status = static_cast<std::uint8_t>(o.nmhe_status);
+  c.h_nmpc_status = static_cast<std::uint8_t>(o.h_nmpc_status);
+  c.l_nmpc_status = static_cast<std::uint8_t>(o.l_nmpc_status);
+  c.nmhe_qp_iterations = static_cast<std::uint16_t>(o.nmhe_qp_iterations);
+  c.h_nmpc_qp_iterations = static_cast<std::uint16_t>(o.h_nmpc_qp_iterations);
+  c.l_nmpc_qp_iterations = static_cast<std::uint16_t>(o.l_nmpc_qp_iterations);
+  c.high_command = o.high_command;
+  c.high_share = o.high_share;
+  c.low_share = o.low_share;
+  c.low_tilt_rad = o.low_tilt_rad;
+  c.state_estimate = o.state_estimate;
+  c.KF_estimate = o.KF_estimate;
+  c.Ktau_estimate = o.Ktau_estimate;
+  c.nmhe_us = o.nmhe_us;
+  c.h_nmpc_us = o.h_nmpc_us;
+  c.allocation_us = o.allocation_us;
+  c.l_nmpc_us = o.l_nmpc_us;
+  c.loop_us = o.loop_us;
+}
+
+}  // namespace
+
+const char* to_string(Exit e) {
+  switch (e) {
+    case Exit::kSourceEnded: return "source ended";
+    case Exit::kMaxSamples: return "sample limit reached";
+    case Exit::kTimeout: return "no measurement within the lock-step timeout";
+    case Exit::kStopped: return "stopped by signal";
+  }
+  return "?";
+}
+
+FlightComputer::FlightComputer(FlightLoop& loop, MeasurementSource& source, CommandSink& sink, FlightLog* log,
+                               const FlightComputerSettings& settings)
+    : loop_(loop), source_(source), sink_(sink), log_(log), s_(settings), guard_(settings.boundary) {
+  latency_us_.reserve(s_.stats_capacity);
+  step_us_.reserve(s_.stats_capacity);
+}
+
+void FlightComputer::record(std::vector<double>& v, double x) {
+  if (v.size() < v.capacity()) {
+    v.push_back(x);  // within the reserved capacity: no allocation
+  } else {
+    ++stats_dropped_;
+  }
+}
+
+Exit FlightComputer::run(const std::atomic<bool>& stop) {
+  const auto period_ns = static_cast<std::uint64_t>(std::llround(1e9 / s_.rate_hz));
+  const auto wait_ns = static_cast<std::uint64_t>(std::llround(s_.measurement_wait_s * 1e9));
+  const auto lockstep_ns = static_cast<std::uint64_t>(std::llround(s_.lockstep_timeout_s * 1e9));
+  std::uint64_t tick = Clock::now_ns() + period_ns;
+  std::uint32_t last_sequence = 0;
+  double last_latency_us = 0.0;
+  TimedMeasurement tm;
+  for (;;) {
+    if (stop.load(std::memory_order_relaxed)) return Exit::kStopped;
+    if (s_.max_samples && samples_ >= s_.max_samples) return Exit::kMaxSamples;
+    std::uint64_t deadline = 0;
+    if (s_.pace == Pace::kTimer) {
+      Clock::sleep_until(tick);
+      deadline = tick + wait_ns;
+    } else if (s_.pace == Pace::kLockstep) {
+      deadline = Clock::now_ns() + lockstep_ns;
+    }
+    const Receive got = source_.receive(deadline, tm);
+    if (got == Receive::kEnd) return Exit::kSourceEnded;
+    if (got == Receive::kTimeout && s_.pace == Pace::kLockstep) return Exit::kTimeout;
+    const std::uint64_t t0 = Clock::now_ns();
+    const bool have = got == Receive::kMeasurement;
+    if (have) {
+      setpoints_m_ = tm.setpoints_m;  // the mission as last heard of
+      last_sequence = tm.sequence;
+    }
+
+    FlightLoop::PositionPreview setpoints = setpoints_m_;
+    const Measurement* use = nullptr;
+    const sitl::Mode mode = guard_.update(have ? &tm.z : nullptr, loop_.output(), setpoints, &use);
+    if (guard_.restart_from_ground()) loop_.reset();
+    sitl::CommandMsg c;
+    if (mode == sitl::Mode::kIdle) {
+      fill(loop_.output(), c);
+      c.command = {0.0, 0.0, 0.0, 0.0};  // motors idle, tilt centred
+      c.measurement_missing = use == nullptr ? 1 : 0;
+    } else {
+      const LoopOutput& out = loop_.feedback(use, setpoints);
+      fill(out, c);
+      if (!nmpc::usable(out.h_nmpc_status) || !nmpc::usable(out.l_nmpc_status) ||
+          (!out.measurement_missing && !nmpc::usable(out.nmhe_status))) {
+        ++solver_failures_;
+      }
+    }
+    c.mode = mode;
+    c.measurement_sequence = last_sequence;
+    c.previous_latency_us = last_latency_us;
+    if (!sink_.send(c)) ++send_failures_;
+    const std::uint64_t sent = Clock::now_ns();
+    double feedback_us = 1e-3 * static_cast<double>(sent - t0), prepare_us = 0.0;
+    if (mode != sitl::Mode::kIdle) {
+      loop_.prepare();
+      prepare_us = 1e-3 * static_cast<double>(Clock::now_ns() - sent);
+    }
+    const std::uint64_t done = Clock::now_ns();
+    if (have) {
+      last_latency_us = 1e-3 * static_cast<double>(sent - tm.received_ns);
+      record(latency_us_, last_latency_us);
+    }
+    record(step_us_, 1e-3 * static_cast<double>(done - t0));
+    ++samples_;
+
+    if (s_.pace == Pace::kTimer) {
+      tick += period_ns;
+      if (done > tick) {  // the next tick has passed: count it and every other one missed
+        const std::uint64_t missed = (done - tick) / period_ns + 1;
+        deadline_misses_ += missed;
+        tick += missed * period_ns;
+      }
+    } else if (done - t0 > period_ns) {
+      ++deadline_misses_;
+    }
+    if (log_) {
+      LogRecord r;
+      r.stamp_ns = have ? tm.stamp_ns : 0;
+      r.received_ns = have ? tm.received_ns : 0;
+      r.sequence = last_sequence;
+      r.latency_us = have ? last_latency_us : 0.0;
+      r.feedback_us = feedback_us;
+      r.prepare_us = prepare_us;
+      r.command = c;
+      r.deadline_misses = deadline_misses_;
+      log_->push(r);
+    }
+  }
+}
+
+sitl::ReportMsg FlightComputer::report(const sitl::RejectCounts& rejected, std::uint64_t packets_received) const {
+  sitl::ReportMsg r;
+  const BoundaryCounts& b = guard_.counts();
+  r.samples = samples_;
+  r.deadline_misses = deadline_misses_;
+  r.missing_measurements = b.late + b.invalid;
+  r.failsafe_entries = b.failsafe_entries;
+  r.solver_failures = solver_failures_;
+  r.fallbacks = b.fallback_samples;
+  r.packets_received = packets_received;
+  r.packets_rejected = rejected.total();
+  r.rejected_by_reason = rejected.by_reason;
+  r.latency_us = stats_of(latency_us_);
+  r.step_us = stats_of(step_us_);
+  return r;
+}
+
+}  // namespace tricopter::fc

@@ -1,0 +1,184 @@
+// tricopter-fc: the on-board flight program. The cascade (tricopter::FlightLoop:
+// NMHE -> H-NMPC -> allocation -> L-NMPC) in a fixed-period real-time loop,
+// fed by one HAL backend:
+//   tricopter-fc --sitl 14560            UDP to tricopter-sim --sitl 127.0.0.1:14560
+//   tricopter-fc --replay out/square/log.csv   a recorded flight, for benchmarks
+// Prints a summary at exit: samples, deadline misses, latency, solver failures,
+// fallbacks, rejected packets (and --summary-json FILE writes it).
+#include <CLI/CLI.hpp>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include "app/flight_computer.hpp"
+#include "app/flight_log.hpp"
+#include "app/realtime.hpp"
+#include "hal/replay_source.hpp"
+#include "hal/sitl_link.hpp"
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+void on_signal(int) { g_stop = true; }
+
+std::string json_stats(const tricopter::sitl::Stats& s) {
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "{\"median\": %.3f, \"p99\": %.3f, \"max\": %.3f}", s.median, s.p99, s.max);
+  return buf;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace tricopter;
+  CLI::App app{"tricopter-fc: the tricopter's on-board NMHE/NMPC cascade (flight computer program)"};
+  int sitl_port = 0;
+  std::string replay_path, log_path, summary_path, scheme = "feedback_first", pace;
+  fc::FlightComputerSettings fcs;
+  fc::RealtimeSettings rts;
+  FlightLoopSettings loop_settings;
+  bool no_realtime = false;
+  auto* backend = app.add_option_group("backend", "where measurements come from and commands go");
+  backend->add_option("--sitl", sitl_port, "listen on 127.0.0.1:PORT for tricopter-sim --sitl")
+      ->check(CLI::Range(1, 65535));
+  backend->add_option("--replay", replay_path, "replay the measurements of a tricopter-sim log.csv")
+      ->check(CLI::ExistingFile);
+  backend->require_option(1);
+  app.add_option("--rate", fcs.rate_hz, "loop rate [Hz]")->capture_default_str()->check(CLI::Range(1.0, 2000.0));
+  app.add_option("--pace", pace,
+                 "timer: fixed period with absolute deadlines; lockstep: each sample when its measurement "
+                 "arrives; freerun: as fast as the source gives samples (default: lockstep for --sitl, "
+                 "freerun for --replay)")
+      ->check(CLI::IsMember({"timer", "lockstep", "freerun"}));
+  app.add_option("--rti-scheme", scheme, "feedback_first: command out before the preparation; prepare_then_feedback")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"feedback_first", "prepare_then_feedback"}));
+  app.add_option("--measurement-wait", fcs.measurement_wait_s,
+                 "timer pace: how long after a tick a measurement may arrive [s]")
+      ->capture_default_str();
+  app.add_option("--lockstep-timeout", fcs.lockstep_timeout_s, "lockstep pace: silence that ends the run [s]")
+      ->capture_default_str();
+  app.add_option("--missing-limit", fcs.boundary.missing_limit,
+                 "missing measurements in a row before the failsafe descent")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--descent-rate", fcs.boundary.descent_rate_m_s, "failsafe descent rate [m/s]")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--rotor-speed-max", loop_settings.rotor_speed_max_rad_s, "rotor speed limit [rad/s]")
+      ->capture_default_str();
+  app.add_option("--tilt-max", loop_settings.tilt_max_rad, "tilt servo limit [rad]")->capture_default_str();
+  app.add_option("--max-samples", fcs.max_samples, "stop after this many samples (0: none)")->capture_default_str();
+  app.add_option("--log", log_path, "flight log (CSV), written by a low-priority thread");
+  app.add_option("--summary-json", summary_path, "write the exit summary as JSON here");
+  app.add_flag("--no-realtime", no_realtime, "no mlockall, SCHED_FIFO or pinning (e.g. under emulation)");
+  app.add_option("--cpu", rts.cpu, "pin the loop to this CPU")->check(CLI::NonNegativeNumber);
+  app.add_option("--priority", rts.fifo_priority, "SCHED_FIFO priority")->capture_default_str()->check(CLI::Range(1, 99));
+  CLI11_PARSE(app, argc, argv);
+
+  parse_rti_scheme(scheme.c_str(), &loop_settings.rti_scheme);
+  if (pace.empty()) pace = sitl_port ? "lockstep" : "freerun";
+  fcs.pace = pace == "timer" ? fc::Pace::kTimer : pace == "lockstep" ? fc::Pace::kLockstep : fc::Pace::kFreeRun;
+  fcs.boundary.sample_s = 1.0 / fcs.rate_hz;
+
+  // Everything that allocates happens here, before the loop.
+  fc::SitlLink link;
+  fc::ReplaySource replay;
+  std::unique_ptr<fc::ReplayCheck> replay_check;
+  fc::MeasurementSource* source = nullptr;
+  fc::CommandSink* sink = nullptr;
+  std::string error;
+  if (sitl_port) {
+    if (!link.open(static_cast<std::uint16_t>(sitl_port), &error)) {
+      std::fprintf(stderr, "tricopter-fc: %s\n", error.c_str());
+      return 1;
+    }
+    source = &link;
+    sink = &link;
+    std::fprintf(stderr, "tricopter-fc: listening on 127.0.0.1:%d (%s, %s)\n", sitl_port, scheme.c_str(), pace.c_str());
+  } else {
+    if (!replay.load(replay_path, &error)) {
+      std::fprintf(stderr, "tricopter-fc: %s\n", error.c_str());
+      return 1;
+    }
+    replay_check = std::make_unique<fc::ReplayCheck>(replay);
+    source = &replay;
+    sink = replay_check.get();
+  }
+  fc::FlightLog log;
+  if (!log_path.empty() && !log.open(log_path, &error)) {
+    std::fprintf(stderr, "tricopter-fc: %s\n", error.c_str());
+    return 1;
+  }
+  static FlightLoop loop(loop_settings);  // ~1.1 MB of solvers in static storage
+  fc::FlightComputer computer(loop, *source, *sink, log.is_open() ? &log : nullptr, fcs);
+
+  rts.enabled = !no_realtime;
+  const fc::RealtimeResult rt = fc::setup_realtime(rts);
+  for (const std::string& w : rt.warnings) std::fprintf(stderr, "tricopter-fc: warning: %s\n", w.c_str());
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+
+  const fc::Exit why = computer.run(g_stop);
+
+  const sitl::ReportMsg report = computer.report(link.rejected(), link.packets_received());
+  if (sitl_port) link.report(report);
+  log.close();
+  const fc::BoundaryCounts& b = computer.boundary();
+  std::printf("tricopter-fc: %s after %llu samples (%s, %s pace, %.0f Hz)\n", fc::to_string(why),
+              static_cast<unsigned long long>(report.samples), scheme.c_str(), pace.c_str(), fcs.rate_hz);
+  std::printf("  deadline misses       %llu\n", static_cast<unsigned long long>(report.deadline_misses));
+  std::printf("  latency [us]          median %.1f  p99 %.1f  max %.1f  (measurement received -> command sent)\n",
+              report.latency_us.median, report.latency_us.p99, report.latency_us.max);
+  std::printf("  step [us]             median %.1f  p99 %.1f  max %.1f  (feedback + preparation)\n",
+              report.step_us.median, report.step_us.p99, report.step_us.max);
+  std::printf("  solver failures       %llu\n", static_cast<unsigned long long>(report.solver_failures));
+  std::printf("  fallbacks             %llu samples (late %llu, invalid %llu, failsafe entries %llu, idle %llu, "
+              "recoveries %llu)\n",
+              static_cast<unsigned long long>(report.fallbacks), static_cast<unsigned long long>(b.late),
+              static_cast<unsigned long long>(b.invalid), static_cast<unsigned long long>(b.failsafe_entries),
+              static_cast<unsigned long long>(b.idle_entries), static_cast<unsigned long long>(b.recoveries));
+  if (sitl_port) {
+    std::printf("  packets               %llu received, %llu rejected",
+                static_cast<unsigned long long>(report.packets_received),
+                static_cast<unsigned long long>(report.packets_rejected));
+    for (std::size_t i = 0; i < report.rejected_by_reason.size(); ++i) {
+      if (report.rejected_by_reason[i]) {
+        std::printf(", %s %llu", sitl::to_string(static_cast<sitl::Reject>(i + 1)),
+                    static_cast<unsigned long long>(report.rejected_by_reason[i]));
+      }
+    }
+    std::printf(", %llu superseded\n", static_cast<unsigned long long>(link.superseded()));
+  }
+  if (replay_check) {
+    const auto& d = replay_check->max_difference();
+    std::printf("  replay                %llu commands compared; max |command - recorded|: %.3g %.3g %.3g rad/s, %.3g rad\n",
+                static_cast<unsigned long long>(replay_check->compared()), d[0], d[1], d[2], d[3]);
+  }
+  if (log.is_open() || !log_path.empty()) {
+    std::printf("  flight log            %llu rows, %llu dropped\n", static_cast<unsigned long long>(log.written()),
+                static_cast<unsigned long long>(log.dropped()));
+  }
+  if (!summary_path.empty()) {
+    std::ofstream out(summary_path);
+    out << "{\n  \"exit\": \"" << fc::to_string(why) << "\",\n  \"rti_scheme\": \"" << scheme << "\",\n  \"pace\": \""
+        << pace << "\",\n  \"samples\": " << report.samples << ",\n  \"deadline_misses\": " << report.deadline_misses
+        << ",\n  \"latency_us\": " << json_stats(report.latency_us) << ",\n  \"step_us\": " << json_stats(report.step_us)
+        << ",\n  \"solver_failures\": " << report.solver_failures << ",\n  \"fallbacks\": " << report.fallbacks
+        << ",\n  \"late\": " << b.late << ",\n  \"invalid\": " << b.invalid << ",\n  \"failsafe_entries\": "
+        << b.failsafe_entries << ",\n  \"idle_entries\": " << b.idle_entries << ",\n  \"packets_received\": "
+        << report.packets_received << ",\n  \"packets_rejected\": " << report.packets_rejected
+        << ",\n  \"send_failures\": " << computer.send_failures();
+    if (replay_check) {
+      const auto& d = replay_check->max_difference();
+      out << ",\n  \"replay\": {\"compared\": " << replay_check->compared() << ", \"max_command_difference\": [" << d[0]
+          << ", " << d[1] << ", " << d[2] << ", " << d[3] << "]}";
+    }
+    out << "\n}\n";
+  }
+  return why == fc::Exit::kTimeout ? 3 : 0;
+}

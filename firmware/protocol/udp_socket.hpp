@@ -1,0 +1,45 @@
+// A UDP socket on the loopback interface for the SITL link, shared by both
+// ends (tricopter-fc and tricopter-sim --sitl). Linux/POSIX only.
+//
+// receive_until() waits with ppoll() against an absolute deadline on
+// nmpc::now_ns()'s clock (CLOCK_MONOTONIC), so a caller's period is not stretched by the wait. No call
+// allocates or throws; errors come back as return values.
+#pragma once
+
+#include <netinet/in.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+
+namespace tricopter::sitl {
+
+class UdpSocket {
+ public:
+  UdpSocket() = default;
+  ~UdpSocket();
+  UdpSocket(const UdpSocket&) = delete;
+  UdpSocket& operator=(const UdpSocket&) = delete;
+
+  // Binds host:port (port 0: any free port). false with a message on failure.
+  bool open(const std::string& host, std::uint16_t port, std::string* error);
+  void close();
+  bool is_open() const { return fd_ >= 0; }
+  std::uint16_t local_port() const;
+
+  // Waits for one datagram until CLOCK_MONOTONIC reaches deadline_ns (0: do not
+  // wait). Returns its size (datagrams longer than capacity are cut to
+  // capacity + 1 bytes' worth of evidence: size = capacity + 1 means "too long"),
+  // 0 on timeout, -1 on error. `from` is the sender.
+  long receive_until(std::uint64_t deadline_ns, std::uint8_t* buf, std::size_t capacity, sockaddr_in* from);
+  // Sends one datagram; false if the kernel refused it.
+  bool send_to(const sockaddr_in& to, const std::uint8_t* buf, std::size_t size);
+
+  // host:port -> address (dotted IPv4 or "localhost"); false if malformed.
+  static bool resolve(const std::string& host, std::uint16_t port, sockaddr_in* out);
+
+ private:
+  int fd_ = -1;
+};
+
+}  // namespace tricopter::sitl
