@@ -67,7 +67,8 @@ std::string json_stats(const tricopter::sitl::Stats& t) {
 std::string json_sitl(const SitlFigures& f) {
   std::ostringstream o;
   o << "{\"packets_sent\": " << f.packets_sent << ", \"packets_received\": " << f.packets_received
-    << ", \"packets_rejected\": " << f.packets_rejected << ", \"command_timeouts\": " << f.command_timeouts
+    << ", \"packets_rejected\": " << f.packets_rejected << ", \"duplicates\": " << f.duplicates
+    << ", \"retransmissions\": " << f.retransmissions << ", \"command_timeouts\": " << f.command_timeouts
     << ", \"firmware_reported\": " << (f.have_report ? "true" : "false");
   if (f.have_report) {
     const tricopter::sitl::ReportMsg& r = f.firmware;

@@ -67,6 +67,7 @@ bool SitlClient::take(const std::uint8_t* buf, long size) {
   if (r == sitl::Reject::kNone && c.measurement_sequence >= sequence_) r = sitl::Reject::kStale;  // answers nothing sent
   if (r != sitl::Reject::kNone) {
     ++figures_.packets_rejected;
+    if (r == sitl::Reject::kDuplicate) ++figures_.duplicates;
     return false;
   }
   last_ = c;
@@ -94,11 +95,21 @@ const tricopter::LoopOutput& SitlClient::step(const tricopter::Measurement& z,
   if (!realtime_) {
     // Lock-step: the plant waits for this sample's command.
     const std::uint64_t give_up = sent_ns + timeout_ns_;
+    const auto retransmit_ns = static_cast<std::uint64_t>(kRetransmitS * 1e9);
+    std::uint64_t resend = sent_ns + retransmit_ns;
+    std::uint8_t datagram[sitl::kMaxDatagram];
+    std::copy(buf_, buf_ + n, datagram);
     for (;;) {
       sockaddr_in from{};
-      const long got = socket_.receive_until(give_up, buf_, sizeof buf_ - 1, &from);
-      if (got < 0) throw std::runtime_error("--sitl: receive failed");
-      if (got == 0) {
+      const long got = socket_.receive_until(std::min(resend, give_up), buf_, sizeof buf_ - 1, &from);
+      if (got == sitl::UdpSocket::kError) throw std::runtime_error("--sitl: receive failed");
+      if (got == sitl::UdpSocket::kTimeout && nmpc::now_ns() < give_up) {
+        if (socket_.send_to(firmware_, datagram, n)) ++figures_.packets_sent;
+        ++figures_.retransmissions;
+        resend += retransmit_ns;
+        continue;
+      }
+      if (got == sitl::UdpSocket::kTimeout) {
         ++figures_.command_timeouts;
         char msg[200];
         std::snprintf(msg, sizeof msg, "no command from the firmware at %s for the sample at t = %.2f s within %.1f s "
@@ -113,8 +124,8 @@ const tricopter::LoopOutput& SitlClient::step(const tricopter::Measurement& z,
     for (;;) {
       sockaddr_in from{};
       const long got = socket_.receive_until(deadline_ns, buf_, sizeof buf_ - 1, &from);
-      if (got < 0) throw std::runtime_error("--sitl: receive failed");
-      if (got == 0) break;
+      if (got == sitl::UdpSocket::kError) throw std::runtime_error("--sitl: receive failed");
+      if (got == sitl::UdpSocket::kTimeout) break;
       if (take(buf_, got) && last_.measurement_sequence == expected) answered = true;
     }
     if (!answered) ++figures_.command_timeouts;
@@ -153,7 +164,7 @@ void SitlClient::finish() {
     sockaddr_in from{};
     std::uint8_t in[sitl::kMaxDatagram + 1];
     const long got = socket_.receive_until(std::min(resend, give_up), in, sizeof in - 1, &from);
-    if (got <= 0) continue;
+    if (got < 0) continue;
     ++figures_.packets_received;
     sitl::Header rh;
     sitl::Header ch;

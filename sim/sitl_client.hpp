@@ -3,8 +3,10 @@
 // native or under qemu-aarch64) instead of in-process.
 //
 // Lock-step (default): each sample's measurement is sent and the plant waits
-// for the command that answers it; no answer within the timeout ends the run
-// with an error naming the firmware's address. Real time: the plant is paced
+// for the command that answers it, sending the measurement again every
+// kRetransmitS (UDP may drop a datagram; the firmware answers a duplicate with
+// the same command); no answer within the timeout ends the run with an error
+// naming the firmware's address. Real time: the plant is paced
 // by the wall clock, the newest command that arrived by the end of a sample is
 // applied over the next (the last one held if none came), and only a silence
 // longer than the timeout ends the run.
@@ -27,12 +29,16 @@ struct SitlFigures {
   std::uint64_t packets_received = 0;
   std::uint64_t packets_rejected = 0;    // refused by the simulator's checks
   std::uint64_t command_timeouts = 0;    // samples without their command in time
+  std::uint64_t retransmissions = 0;     // lock-step: measurements sent again (a datagram was lost)
+  std::uint64_t duplicates = 0;          // of packets_rejected: commands received twice (after a retransmission)
   bool have_report = false;              // the firmware answered the end message
   tricopter::sitl::ReportMsg firmware;   // the firmware's own figures
 };
 
 class SitlClient {
  public:
+  static constexpr double kRetransmitS = 1.0;
+
   // address "HOST:PORT"; throws std::runtime_error if it is malformed or the
   // socket cannot be opened.
   SitlClient(const std::string& address, double timeout_s, bool realtime);

@@ -44,7 +44,7 @@ sitl::Mode BoundaryGuard::update(const Measurement* z, const LoopOutput& last, F
   } else if (!in_failsafe && missing_in_row_ >= s_.missing_limit) {
     mode_ = sitl::Mode::kFailsafeDescent;
     ++counts_.failsafe_entries;
-    failsafe_t_s_ = 0.0;
+    failsafe_samples_ = 0;
     entry_m_ = {last.state_estimate[0], last.state_estimate[1], last.state_estimate[2]};
     airborne_at_entry_ = last.estimator_running;
   } else if (!in_failsafe) {
@@ -54,16 +54,17 @@ sitl::Mode BoundaryGuard::update(const Measurement* z, const LoopOutput& last, F
   if (mode_ == sitl::Mode::kFailsafeDescent) {
     // Time to reach the ground from the entry altitude, and a margin to settle.
     const double descent_s = std::max(0.0, entry_m_[2]) / s_.descent_rate_m_s + s_.touchdown_margin_s;
-    if (!airborne_at_entry_ || failsafe_t_s_ >= descent_s) {
+    const double failsafe_t_s = static_cast<double>(failsafe_samples_) * s_.sample_s;
+    if (!airborne_at_entry_ || failsafe_t_s >= descent_s - 1e-9) {
       mode_ = sitl::Mode::kIdle;
       ++counts_.idle_entries;
     } else {
       for (std::size_t j = 0; j < setpoints_m.size(); ++j) {
-        const double t = failsafe_t_s_ + static_cast<double>(j) * s_.sample_s;
+        const double t = failsafe_t_s + static_cast<double>(j) * s_.sample_s;
         const double z_m = std::max(-s_.descent_target_below_ground_m, entry_m_[2] - s_.descent_rate_m_s * t);
         setpoints_m[j] = {entry_m_[0], entry_m_[1], z_m};
       }
-      failsafe_t_s_ += s_.sample_s;
+      ++failsafe_samples_;
     }
   }
   if (mode_ != sitl::Mode::kNormal) ++counts_.fallback_samples;

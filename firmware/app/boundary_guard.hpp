@@ -7,10 +7,13 @@
 //   - after `missing_limit` missing periods in a row (default 5) the firmware
 //     flies a failsafe (kFailsafeDescent): the flight loop keeps running on its
 //     predicted estimate, its set-points replaced by a level hold at the
-//     estimate's x, y at entry and a descent at `descent_rate_m_s` to below the
-//     ground; once the descent has had time to reach the ground (plus
-//     `touchdown_margin_s`), or at once if the vehicle never lifted off, the
-//     motors are commanded to idle (kIdle);
+//     estimate's x, y at entry and a descent at `descent_rate_m_s` to the
+//     ground (z = 0, which the flight loop approaches from above); once the
+//     descent has had time to reach it plus `touchdown_margin_s` (a few cm
+//     above the ground by then), or at once if the vehicle never lifted off,
+//     the motors are commanded to idle (kIdle). Without measurements the
+//     flight loop's estimate is an open-loop prediction: how far it drifts
+//     from the vehicle over the descent sets how well this lands;
 //   - `recover_samples` valid measurements in a row end the failsafe (from idle
 //     on the ground the flight loop restarts from the ground).
 // Each event is counted here; the caller logs them. The reliability supervisor
@@ -28,7 +31,7 @@ struct BoundarySettings {
   int missing_limit = 5;             // missing periods before the failsafe (>= 1)
   int recover_samples = 3;           // valid measurements in a row to leave it
   double descent_rate_m_s = 0.3;
-  double descent_target_below_ground_m = 0.3;  // the set-point goes this far below z = 0
+  double descent_target_below_ground_m = 0.0;  // the set-point ends this far below z = 0
   double touchdown_margin_s = 2.0;
   double sample_s = 0.01;
   // Plausibility box of a measurement (SI): beyond it a sensor has failed.
@@ -67,7 +70,7 @@ class BoundaryGuard {
   BoundaryCounts counts_;
   sitl::Mode mode_ = sitl::Mode::kNormal;
   int missing_in_row_ = 0, valid_in_row_ = 0;
-  double failsafe_t_s_ = 0.0;  // time in the failsafe so far
+  long failsafe_samples_ = 0;  // samples in the failsafe so far
   std::array<double, 3> entry_m_{};
   bool airborne_at_entry_ = false;
   bool restart_ = false;

@@ -32,6 +32,10 @@ bool SitlLink::take(const std::uint8_t* buf, long size, const sockaddr_in& from,
   }
   if (r != sitl::Reject::kNone) {
     rejected_.add(r);
+    if (r == sitl::Reject::kDuplicate && last_command_size_ > 0 && h.sequence == last_answered_) {
+      socket_.send_to(from, last_command_, last_command_size_);
+      ++resent_;
+    }
     return false;
   }
   std::copy(msg_.state.begin(), msg_.state.end(), out.z.state.begin());
@@ -53,7 +57,7 @@ Receive SitlLink::receive(std::uint64_t deadline_ns, TimedMeasurement& out) {
     sockaddr_in from{};
     // Once one measurement is in hand, only drain what is already queued.
     const long n = socket_.receive_until(got ? 0 : deadline_ns, buf_, sizeof buf_ - 1, &from);
-    if (n <= 0) return got ? Receive::kMeasurement : Receive::kTimeout;
+    if (n < 0) return got ? Receive::kMeasurement : Receive::kTimeout;
     bool end = false;
     const bool had = got;
     if (take(buf_, n, from, out, end)) {
@@ -70,8 +74,10 @@ bool SitlLink::send(const sitl::CommandMsg& command) {
   h.type = sitl::MessageType::kCommand;
   h.sequence = command_sequence_++;
   h.timestamp_ns = nmpc::now_ns();
-  const std::size_t n = sitl::encode(h, command, buf_, sizeof buf_);
-  return n > 0 && socket_.send_to(peer_, buf_, n);
+  const std::size_t n = sitl::encode(h, command, last_command_, sizeof last_command_);
+  last_command_size_ = n;
+  last_answered_ = command.measurement_sequence;
+  return n > 0 && socket_.send_to(peer_, last_command_, n);
 }
 
 void SitlLink::report(const sitl::ReportMsg& report) {

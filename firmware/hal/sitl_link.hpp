@@ -5,7 +5,8 @@
 // Every datagram is checked (length, magic, version, type, CRC, then sequence
 // order) before anything of it is used; a refused one is counted by reason and
 // dropped. Several queued measurements: the newest is taken, the others are
-// counted as superseded (late).
+// counted as superseded (late). A duplicate of the measurement last answered
+// is refused as such, and the command that answered it is sent again.
 #pragma once
 
 #include <cstdint>
@@ -28,6 +29,7 @@ class SitlLink final : public MeasurementSource, public CommandSink {
   std::uint64_t packets_received() const { return received_; }
   const sitl::RejectCounts& rejected() const { return rejected_; }
   std::uint64_t superseded() const { return superseded_; }
+  std::uint64_t commands_resent() const { return resent_; }
   std::uint16_t port() const { return socket_.local_port(); }
 
  private:
@@ -43,6 +45,12 @@ class SitlLink final : public MeasurementSource, public CommandSink {
   std::uint64_t received_ = 0, superseded_ = 0;
   sitl::RejectCounts rejected_;
   sitl::MeasurementMsg msg_;
+  // The last command as sent: a duplicate of the measurement it answered (the
+  // simulator retransmits when a datagram was lost) gets it again, unrecomputed.
+  std::uint8_t last_command_[sitl::kMaxDatagram] = {};
+  std::size_t last_command_size_ = 0;
+  std::uint32_t last_answered_ = 0;
+  std::uint64_t resent_ = 0;
   std::uint8_t buf_[sitl::kMaxDatagram + 1] = {};
 };
 

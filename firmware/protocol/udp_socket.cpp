@@ -40,6 +40,12 @@ bool UdpSocket::open(const std::string& host, std::uint16_t port, std::string* e
     if (error) *error = std::string("socket: ") + std::strerror(errno);
     return false;
   }
+  // Room for bursts (a flood of bad packets must not push out the good ones):
+  // 4 MiB, past net.core.rmem_max where the process may (root).
+  const int bytes = 4 << 20;
+  if (setsockopt(fd_, SOL_SOCKET, SO_RCVBUFFORCE, &bytes, sizeof bytes) != 0) {
+    setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &bytes, sizeof bytes);
+  }
   if (::bind(fd_, reinterpret_cast<const sockaddr*>(&addr), sizeof addr) != 0) {
     if (error) *error = "bind " + host + ":" + std::to_string(port) + ": " + std::strerror(errno);
     close();
@@ -56,21 +62,21 @@ std::uint16_t UdpSocket::local_port() const {
 }
 
 long UdpSocket::receive_until(std::uint64_t deadline_ns, std::uint8_t* buf, std::size_t capacity, sockaddr_in* from) {
-  if (fd_ < 0) return -1;
+  if (fd_ < 0) return kError;
   for (;;) {
     socklen_t len = sizeof(sockaddr_in);
     // MSG_TRUNC: the return value is the datagram's real length.
     const ssize_t n = ::recvfrom(fd_, buf, capacity, MSG_DONTWAIT | MSG_TRUNC, reinterpret_cast<sockaddr*>(from), &len);
     if (n >= 0) return n > static_cast<ssize_t>(capacity) ? static_cast<long>(capacity) + 1 : static_cast<long>(n);
     if (errno == EINTR) continue;
-    if (errno != EAGAIN && errno != EWOULDBLOCK) return -1;
+    if (errno != EAGAIN && errno != EWOULDBLOCK) return kError;
     const std::uint64_t now = nmpc::now_ns();
-    if (deadline_ns == 0 || now >= deadline_ns) return 0;
+    if (deadline_ns == 0 || now >= deadline_ns) return kTimeout;
     const std::uint64_t wait = deadline_ns - now;
     timespec ts{static_cast<time_t>(wait / 1000000000ull), static_cast<long>(wait % 1000000000ull)};
     pollfd p{fd_, POLLIN, 0};
     const int r = ::ppoll(&p, 1, &ts, nullptr);
-    if (r < 0 && errno != EINTR) return -1;
+    if (r < 0 && errno != EINTR) return kError;
   }
 }
 

@@ -27,10 +27,11 @@ class UdpSocket {
   bool is_open() const { return fd_ >= 0; }
   std::uint16_t local_port() const;
 
-  // Waits for one datagram until CLOCK_MONOTONIC reaches deadline_ns (0: do not
-  // wait). Returns its size (datagrams longer than capacity are cut to
-  // capacity + 1 bytes' worth of evidence: size = capacity + 1 means "too long"),
-  // 0 on timeout, -1 on error. `from` is the sender.
+  static constexpr long kTimeout = -1, kError = -2;
+  // Waits for one datagram until now_ns() reaches deadline_ns (0: do not wait).
+  // Returns its size, which may be 0 (an empty datagram); a datagram longer than
+  // capacity fills buf and returns capacity + 1 ("too long"). kTimeout if none
+  // came, kError on a socket error. `from` is the sender.
   long receive_until(std::uint64_t deadline_ns, std::uint8_t* buf, std::size_t capacity, sockaddr_in* from);
   // Sends one datagram; false if the kernel refused it.
   bool send_to(const sockaddr_in& to, const std::uint8_t* buf, std::size_t size);

@@ -1,2 +1,37 @@
-# Firmware tests (firmware/): the SITL protocol.
+# Firmware tests (firmware/): the SITL protocol, the boundary guard, the loop
+# with the CVODE plant, and tricopter-fc in the loop with tricopter-sim.
 nmpc_add_test(test_sitl_protocol SOURCES test_sitl_protocol.cpp LIBS tricopter_sitl_protocol nmpc_test_support)
+nmpc_add_test(test_boundary_guard SOURCES test_boundary_guard.cpp LIBS tricopter_fc_app)
+
+# sitl_test.py CHECK: tricopter-fc against tricopter-sim over UDP (see its docstring).
+find_program(NMPC_TEST_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH NO_CMAKE_FIND_ROOT_PATH)
+find_program(NMPC_TEST_PYTHON3 python3 REQUIRED NO_CMAKE_FIND_ROOT_PATH)
+set(sitl_test ${CMAKE_CURRENT_SOURCE_DIR}/sitl_test.py)
+set(config ${PROJECT_SOURCE_DIR}/config)
+if(NOT CMAKE_CROSSCOMPILING)
+  nmpc_add_test(test_failsafe_flight SOURCES test_failsafe_flight.cpp LIBS tricopter_fc_app tricopter_plant)
+  target_compile_definitions(test_failsafe_flight PRIVATE NMPC_CONFIG_DIR="${config}")
+  foreach(check square fuzz kill realtime)
+    add_test(NAME Sitl.native.${check}
+      COMMAND ${NMPC_TEST_PYTHON3} ${sitl_test} ${check} --sim $<TARGET_FILE:tricopter-sim>
+              --fc $<TARGET_FILE:tricopter-fc> --config ${config} --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check})
+    set_tests_properties(Sitl.native.${check} PROPERTIES TIMEOUT 600)
+  endforeach()
+  # The wall clock paces it: not beside other tests.
+  set_tests_properties(Sitl.native.realtime PROPERTIES RUN_SERIAL TRUE)
+else()
+  # The target's tricopter-fc under the emulator against the host's simulator
+  # (the preset points NMPC_HOST_SIM at the host build's tricopter-sim).
+  set(NMPC_HOST_SIM "" CACHE FILEPATH "host tricopter-sim for the SITL tests under emulation")
+  if(NMPC_HOST_SIM)
+    string(JOIN " " fc ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:tricopter-fc>)
+    foreach(check square fuzz kill)
+      add_test(NAME Sitl.${CMAKE_SYSTEM_PROCESSOR}.${check}
+        COMMAND ${NMPC_TEST_PYTHON3} ${sitl_test} ${check} --sim ${NMPC_HOST_SIM} --fc "${fc}" --config ${config}
+                --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check})
+      set_tests_properties(Sitl.${CMAKE_SYSTEM_PROCESSOR}.${check} PROPERTIES TIMEOUT 900)
+    endforeach()
+  else()
+    message(STATUS "SITL tests under emulation: off (set NMPC_HOST_SIM to a host tricopter-sim)")
+  endif()
+endif()
