@@ -13,7 +13,17 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(NMPC_WERROR "Treat warnings as errors (CI)" OFF)
-option(NMPC_BUILD_HOST_TOOLS "Build the generator, simulator, reference and tests (host only)" ON)
+# The simulator (SUNDIALS), the Ipopt references, the benchmark and the tests
+# that use them exist for the host only: off by default in cross builds. Either
+# way the generated solvers, src/, firmware/ and the remaining tests are built
+# (a cross build generates with a host nmpc-codegen, cmake/NmpcGenerate.cmake).
+if(CMAKE_CROSSCOMPILING)
+  set(_nmpc_host_tools_default OFF)
+else()
+  set(_nmpc_host_tools_default ON)
+endif()
+option(NMPC_BUILD_HOST_TOOLS "Build the simulator, the Ipopt references, the benchmark and their tests"
+  ${_nmpc_host_tools_default})
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 
@@ -42,7 +52,13 @@ if(NMPC_WERROR)
   add_compile_options(-Werror)
 endif()
 
-find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+if(CMAKE_CROSSCOMPILING)
+  # Header-only: the host's Eigen serves every target, but the toolchain's package
+  # search sees the target's sysroot only.
+  find_package(Eigen3 3.4 REQUIRED NO_MODULE NO_CMAKE_FIND_ROOT_PATH)
+else()
+  find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+endif()
 
 # The engine: header-only templates sized at compile time.
 add_library(nmpc_engine INTERFACE)
@@ -54,21 +70,23 @@ include(GNUInstallDirs)
 install(TARGETS nmpc_engine EXPORT nmpc-targets)
 install(DIRECTORY include/nmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 
-if(NMPC_BUILD_HOST_TOOLS)
-  enable_testing()
+enable_testing()
+# The generator runs on the build machine: built here in host builds; a cross
+# build builds its own host copy (nmpc_host_codegen, cmake/NmpcGenerate.cmake).
+if(NOT CMAKE_CROSSCOMPILING)
   add_subdirectory(codegen)
-  include(cmake/NmpcGenerate.cmake)
-  add_subdirectory(config)
-  add_subdirectory(src)
+endif()
+include(cmake/NmpcGenerate.cmake)
+add_subdirectory(config)
+add_subdirectory(src)
+if(NMPC_BUILD_HOST_TOOLS)
   add_subdirectory(sim)
   add_subdirectory(bench)
-  add_subdirectory(tests)
 endif()
 add_subdirectory(firmware)
+add_subdirectory(tests)
 
-if(NMPC_BUILD_HOST_TOOLS)
-  # find_package(tricopter_nmpc) for users of the installed solvers.
-  install(EXPORT nmpc-targets NAMESPACE nmpc:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tricopter_nmpc
-          FILE tricopter_nmpcTargets.cmake)
-  install(FILES cmake/tricopter_nmpcConfig.cmake DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tricopter_nmpc)
-endif()
+# find_package(tricopter_nmpc) for users of the installed solvers.
+install(EXPORT nmpc-targets NAMESPACE nmpc:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tricopter_nmpc
+        FILE tricopter_nmpcTargets.cmake)
+install(FILES cmake/tricopter_nmpcConfig.cmake DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/tricopter_nmpc)

@@ -13,6 +13,39 @@ if(NOT TARGET regenerate)
 endif()
 include(GNUInstallDirs)
 
+# The generator that runs: the build's own nmpc-codegen in a host build. A cross
+# build compiles the target's code only, so it builds codegen/ once more as an
+# ExternalProject with the host's compiler (cmake/host-codegen/; never the cross
+# compiler: the generator links GiNaC, which exists for the host only). Its
+# build step runs on every build (a no-op when nothing changed) and declares the
+# executable as its byproduct: the generation commands depend on both the step
+# (ordering) and the file (an edited generator regenerates every problem).
+if(TARGET nmpc-codegen)
+  set(NMPC_CODEGEN_COMMAND $<TARGET_FILE:nmpc-codegen>)
+  set(NMPC_CODEGEN_DEPENDS nmpc-codegen)
+elseif(NOT TARGET nmpc_host_codegen)
+  include(ExternalProject)
+  set(NMPC_HOST_CXX_COMPILER c++ CACHE STRING "Host C++ compiler of the cross build's nmpc-codegen")
+  set(_nmpc_host_codegen_dir ${CMAKE_BINARY_DIR}/host-codegen)
+  set(NMPC_CODEGEN_COMMAND ${_nmpc_host_codegen_dir}/build/codegen/nmpc-codegen)
+  ExternalProject_Add(nmpc_host_codegen
+    SOURCE_DIR ${PROJECT_SOURCE_DIR}/cmake/host-codegen
+    PREFIX ${_nmpc_host_codegen_dir}
+    BINARY_DIR ${_nmpc_host_codegen_dir}/build
+    # An empty toolchain file: neither the preset's nor CMAKE_TOOLCHAIN_FILE or
+    # CXX from the environment may turn the generator into an aarch64 program.
+    CMAKE_ARGS
+      -DCMAKE_TOOLCHAIN_FILE=
+      -DCMAKE_CXX_COMPILER=${NMPC_HOST_CXX_COMPILER}
+      -DCMAKE_BUILD_TYPE=Release
+      -DNMPC_SOURCE_DIR=${PROJECT_SOURCE_DIR}
+      -DNMPC_WERROR=${NMPC_WERROR}
+    BUILD_ALWAYS ON
+    BUILD_BYPRODUCTS ${NMPC_CODEGEN_COMMAND}
+    INSTALL_COMMAND "")
+  set(NMPC_CODEGEN_DEPENDS nmpc_host_codegen ${NMPC_CODEGEN_COMMAND})
+endif()
+
 function(nmpc_generate)
   cmake_parse_arguments(G "SOLVER" "NAME;CONFIG" "DEPENDS" ${ARGN})
   set(out ${NMPC_GENERATED_DIR}/${G_NAME})
@@ -22,14 +55,14 @@ function(nmpc_generate)
     set(solver_sources ${out}/${G_NAME}_solver.h ${out}/${G_NAME}_solver.cpp)
     list(APPEND outputs ${solver_sources})
   endif()
-  set(command $<TARGET_FILE:nmpc-codegen> ${G_CONFIG} -o ${out})
+  set(command ${NMPC_CODEGEN_COMMAND} ${G_CONFIG} -o ${out})
   add_custom_command(
     OUTPUT ${outputs}
     COMMAND ${command}
-    DEPENDS nmpc-codegen ${G_CONFIG} ${G_DEPENDS}
+    DEPENDS ${NMPC_CODEGEN_DEPENDS} ${G_CONFIG} ${G_DEPENDS}
     COMMENT "nmpc-codegen ${G_CONFIG}"
     VERBATIM)
-  add_custom_target(regenerate_${G_NAME} COMMAND ${command} DEPENDS nmpc-codegen VERBATIM)
+  add_custom_target(regenerate_${G_NAME} COMMAND ${command} DEPENDS ${NMPC_CODEGEN_DEPENDS} VERBATIM)
   add_dependencies(regenerate regenerate_${G_NAME})
 
   add_library(${G_NAME}_model STATIC ${model_sources})

@@ -5,6 +5,10 @@
 #   generator: GiNaC (symbolic differentiation), yaml-cpp (config), CLI11 (command lines)
 #   tests:     GoogleTest, Google Benchmark
 #   reports:   python3-matplotlib (plots of the scenario runner)
+# With --firmware, also what the aarch64 Linux firmware build needs
+# (cmake --workflow --preset aarch64):
+#   firmware:  the aarch64-linux-gnu cross compiler, qemu-aarch64 (runs its tests)
+# --list prints the packages instead of installing them (--list --firmware: both sets).
 set -euo pipefail
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git
@@ -13,7 +17,16 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy
 )
-if [ "${1:-}" = "--list" ]; then printf '%s\n' "${PACKAGES[@]}"; exit 0; fi
+FIRMWARE_PACKAGES=(crossbuild-essential-arm64 qemu-user)
+list=0
+for arg in "$@"; do
+  case "$arg" in
+    --list) list=1 ;;
+    --firmware) PACKAGES+=("${FIRMWARE_PACKAGES[@]}") ;;
+    *) echo "usage: $0 [--firmware] [--list]" >&2; exit 2 ;;
+  esac
+done
+if [ "$list" -eq 1 ]; then printf '%s\n' "${PACKAGES[@]}"; exit 0; fi
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -35,39 +35,36 @@ std::atomic<long> g_allocations{0};
 
 #if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
 #define NMPC_COUNT_MALLOC 1
+// Replaced in dynamic executables, wrapped by the link in static ones (the
+// aarch64 build): glibc_allocation.hpp, tests/engine/CMakeLists.txt.
+#include "glibc_allocation.hpp"
 extern "C" {
-void* __libc_malloc(std::size_t);
-void* __libc_calloc(std::size_t, std::size_t);
-void* __libc_realloc(void*, std::size_t);
-void* __libc_memalign(std::size_t, std::size_t);
-void __libc_free(void*);
-
-void* malloc(std::size_t n) {
+void* NMPC_REPLACE(malloc)(std::size_t n) {
   ++g_allocations;
-  return __libc_malloc(n);
+  return NMPC_GLIBC(malloc)(n);
 }
-void* calloc(std::size_t n, std::size_t s) {
+void* NMPC_REPLACE(calloc)(std::size_t n, std::size_t s) {
   ++g_allocations;
-  return __libc_calloc(n, s);
+  return NMPC_GLIBC(calloc)(n, s);
 }
-void* realloc(void* p, std::size_t n) {
+void* NMPC_REPLACE(realloc)(void* p, std::size_t n) {
   ++g_allocations;
-  return __libc_realloc(p, n);
+  return NMPC_GLIBC(realloc)(p, n);
 }
-void* memalign(std::size_t a, std::size_t n) {
+void* NMPC_REPLACE(memalign)(std::size_t a, std::size_t n) {
   ++g_allocations;
-  return __libc_memalign(a, n);
+  return NMPC_GLIBC(memalign)(a, n);
 }
-void* aligned_alloc(std::size_t a, std::size_t n) {
+void* NMPC_REPLACE(aligned_alloc)(std::size_t a, std::size_t n) {
   ++g_allocations;
-  return __libc_memalign(a, n);
+  return NMPC_GLIBC(memalign)(a, n);
 }
-int posix_memalign(void** p, std::size_t a, std::size_t n) {
+int NMPC_REPLACE(posix_memalign)(void** p, std::size_t a, std::size_t n) {
   ++g_allocations;
-  *p = __libc_memalign(a, n);
+  *p = NMPC_GLIBC(memalign)(a, n);
   return *p ? 0 : 12;  // ENOMEM
 }
-void free(void* p) { __libc_free(p); }
+void NMPC_REPLACE(free)(void* p) { NMPC_GLIBC(free)(p); }
 }
 #endif
 
@@ -76,7 +73,7 @@ void* countedNew(std::size_t n, std::size_t align) {
   ++g_allocations;
   if (n == 0) n = 1;
 #ifdef NMPC_COUNT_MALLOC
-  void* p = align <= alignof(std::max_align_t) ? __libc_malloc(n) : __libc_memalign(align, n);
+  void* p = align <= alignof(std::max_align_t) ? NMPC_GLIBC(malloc)(n) : NMPC_GLIBC(memalign)(align, n);
 #else
   void* p = nullptr;
   if (align <= alignof(std::max_align_t)) p = std::malloc(n);
@@ -93,7 +90,7 @@ void* countedNew(std::size_t n, std::size_t align) {
 #endif
 void countedDelete(void* p) noexcept {
 #ifdef NMPC_COUNT_MALLOC
-  __libc_free(p);
+  NMPC_GLIBC(free)(p);
 #else
   std::free(p);
 #endif

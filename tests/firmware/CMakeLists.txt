@@ -23,7 +23,7 @@ else()
   # The target's tricopter-fc under the emulator against the host's simulator
   # (the preset points NMPC_HOST_SIM at the host build's tricopter-sim).
   set(NMPC_HOST_SIM "" CACHE FILEPATH "host tricopter-sim for the SITL tests under emulation")
-  if(NMPC_HOST_SIM)
+  if(NMPC_HOST_SIM AND EXISTS "${NMPC_HOST_SIM}")
     string(JOIN " " fc ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:tricopter-fc>)
     foreach(check square fuzz kill)
       add_test(NAME Sitl.${CMAKE_SYSTEM_PROCESSOR}.${check}
@@ -32,6 +32,7 @@ else()
       set_tests_properties(Sitl.${CMAKE_SYSTEM_PROCESSOR}.${check} PROPERTIES TIMEOUT 900)
     endforeach()
   else()
-    message(STATUS "SITL tests under emulation: off (set NMPC_HOST_SIM to a host tricopter-sim)")
+    message(STATUS "SITL tests under emulation: off (no host tricopter-sim at '${NMPC_HOST_SIM}': "
+                   "build the host first, cmake --preset default && cmake --build build)")
   endif()
 endif()

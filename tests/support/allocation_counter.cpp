@@ -4,11 +4,9 @@
 #include <cstdlib>
 #include <new>
 
-// glibc's own entry points, so that the replacements below can forward to them.
-extern "C" void* __libc_malloc(std::size_t);
-extern "C" void* __libc_calloc(std::size_t, std::size_t);
-extern "C" void* __libc_realloc(void*, std::size_t);
-extern "C" void __libc_free(void*);
+// The replacements below forward to glibc's own functions (glibc_allocation.hpp:
+// replaced in dynamic executables, wrapped by the link in static ones).
+#include "glibc_allocation.hpp"
 
 namespace {
 std::atomic<std::size_t> g_allocations{0};
@@ -18,30 +16,30 @@ void note() {
 }
 }  // namespace
 
-extern "C" void* malloc(std::size_t n) {
+extern "C" void* NMPC_REPLACE(malloc)(std::size_t n) {
   note();
-  return __libc_malloc(n);
+  return NMPC_GLIBC(malloc)(n);
 }
-extern "C" void* calloc(std::size_t n, std::size_t size) {
+extern "C" void* NMPC_REPLACE(calloc)(std::size_t n, std::size_t size) {
   note();
-  return __libc_calloc(n, size);
+  return NMPC_GLIBC(calloc)(n, size);
 }
-extern "C" void* realloc(void* p, std::size_t n) {
+extern "C" void* NMPC_REPLACE(realloc)(void* p, std::size_t n) {
   note();
-  return __libc_realloc(p, n);
+  return NMPC_GLIBC(realloc)(p, n);
 }
-extern "C" void free(void* p) { __libc_free(p); }
+extern "C" void NMPC_REPLACE(free)(void* p) { NMPC_GLIBC(free)(p); }
 
 void* operator new(std::size_t n) {
   note();
-  if (void* p = __libc_malloc(n ? n : 1)) return p;
+  if (void* p = NMPC_GLIBC(malloc)(n ? n : 1)) return p;
   throw std::bad_alloc();
 }
 void* operator new[](std::size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { __libc_free(p); }
-void operator delete[](void* p) noexcept { __libc_free(p); }
-void operator delete(void* p, std::size_t) noexcept { __libc_free(p); }
-void operator delete[](void* p, std::size_t) noexcept { __libc_free(p); }
+void operator delete(void* p) noexcept { NMPC_GLIBC(free)(p); }
+void operator delete[](void* p) noexcept { NMPC_GLIBC(free)(p); }
+void operator delete(void* p, std::size_t) noexcept { NMPC_GLIBC(free)(p); }
+void operator delete[](void* p, std::size_t) noexcept { NMPC_GLIBC(free)(p); }
 
 namespace nmpc::test {
 
