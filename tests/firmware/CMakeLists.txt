@@ -25,10 +25,14 @@ else()
   set(NMPC_HOST_SIM "" CACHE FILEPATH "host tricopter-sim for the SITL tests under emulation")
   if(NMPC_HOST_SIM AND EXISTS "${NMPC_HOST_SIM}")
     string(JOIN " " fc ${CMAKE_CROSSCOMPILING_EMULATOR} $<TARGET_FILE:tricopter-fc>)
+    # Emulated, a step takes ~60 times as long: the fuzz test attacks the 6 s hover.
+    set(square_args)
+    set(fuzz_args --scenario hover.yaml --attack-after 2.0)
+    set(kill_args --kill-after 3.0)
     foreach(check square fuzz kill)
       add_test(NAME Sitl.${CMAKE_SYSTEM_PROCESSOR}.${check}
         COMMAND ${NMPC_TEST_PYTHON3} ${sitl_test} ${check} --sim ${NMPC_HOST_SIM} --fc "${fc}" --config ${config}
-                --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check})
+                --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check} ${${check}_args})
       set_tests_properties(Sitl.${CMAKE_SYSTEM_PROCESSOR}.${check} PROPERTIES TIMEOUT 900)
     endforeach()
   else()

@@ -225,14 +225,14 @@ def udp_drops(fw_port):
 
 
 def fuzz(a):
-    scenario = os.path.join(a.config, "square.yaml")
+    scenario = os.path.join(a.config, a.scenario or "square.yaml")
     clean, _ = fly_sitl(a, "fuzz-clean", scenario, sim_extra=["--sitl-timeout", "30"])
     rng = random.Random(2018)
     packets = bad_packets(rng, a.packets)
 
     def attack(fw):
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        time.sleep(0.3)  # the flight has started: sequence 0 is stale by now (60 s flown take >= 2 s)
+        time.sleep(a.attack_after)  # the flight has started: sequence 0 is stale by now
         for i, (p, _) in enumerate(packets):
             s.sendto(p, ("127.0.0.1", fw.port))
             if i % 20 == 19:
@@ -338,6 +338,9 @@ def main():
     p.add_argument("--rti-scheme", default="feedback_first")
     p.add_argument("--packets", type=int, default=4000)
     p.add_argument("--kill-after", type=float, default=1.0)
+    p.add_argument("--scenario", help="fuzz: the scenario file in --config (default square.yaml; its flight must "
+                   "outlast the attack)")
+    p.add_argument("--attack-after", type=float, default=0.3, help="fuzz: seconds from the start to the attack")
     a = p.parse_args()
     a.fc = shlex.split(a.fc)
     os.makedirs(a.work, exist_ok=True)
