@@ -21,13 +21,6 @@
 namespace nmpc::sim {
 namespace {
 
-TimingStats timing(std::vector<double> v) {
-  if (v.empty()) return {};
-  std::sort(v.begin(), v.end());
-  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))]; };
-  return {at(0.5), at(0.99), v.back()};
-}
-
 // One log row as text: every column but the *_us ones is deterministic.
 class Log {
  public:
@@ -318,10 +311,10 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     r.rmse_position_m[i] = std::sqrt(sq_pos[i] / r.samples);
     r.rmse_attitude_deg[i] = airborne_samples ? std::sqrt(sq_att[i] / airborne_samples) * 180.0 / M_PI : 0.0;
   }
-  r.nmhe_us = timing(t_nmhe);
-  r.h_nmpc_us = timing(t_high);
-  r.l_nmpc_us = timing(t_low);
-  r.loop_us = timing(t_loop);
+  r.nmhe_us = nmpc::sample_stats(t_nmhe);
+  r.h_nmpc_us = nmpc::sample_stats(t_high);
+  r.l_nmpc_us = nmpc::sample_stats(t_low);
+  r.loop_us = nmpc::sample_stats(t_loop);
   if (!options.out_dir.empty()) write_summary((std::filesystem::path(options.out_dir) / "summary.json").string(), s, r);
   return r;
 }

@@ -6,14 +6,13 @@
 #include <optional>
 #include <string>
 
+#include "nmpc/sample_stats.hpp"
 #include "sim/scenario.hpp"
 #include "sim/sitl_client.hpp"
 
 namespace nmpc::sim {
 
-struct TimingStats {
-  double median = 0.0, p99 = 0.0, max = 0.0;  // [us]
-};
+using TimingStats = nmpc::SampleStats;  // [us]
 
 struct RunSummary {
   std::array<double, 3> rmse_position_m{};    // true position vs set-point, whole run

@@ -1,5 +1,7 @@
 #include "sim/sitl_client.hpp"
 
+#include "protocol/loop_telemetry.hpp"
+
 #include "nmpc/clock.hpp"
 
 #include <algorithm>
@@ -9,32 +11,6 @@
 namespace nmpc::sim {
 namespace sitl = tricopter::sitl;
 namespace {
-
-tricopter::LoopOutput to_loop_output(const sitl::CommandMsg& c) {
-  tricopter::LoopOutput o;
-  o.command = c.command;
-  o.high_command = c.high_command;
-  o.high_share = c.high_share;
-  o.low_share = c.low_share;
-  o.low_tilt_rad = c.low_tilt_rad;
-  o.state_estimate = c.state_estimate;
-  o.KF_estimate = c.KF_estimate;
-  o.Ktau_estimate = c.Ktau_estimate;
-  o.estimator_running = c.estimator_running != 0;
-  o.measurement_missing = c.measurement_missing != 0;
-  o.nmhe_status = static_cast<nmpc::SolverStatus>(c.nmhe_status);
-  o.h_nmpc_status = static_cast<nmpc::SolverStatus>(c.h_nmpc_status);
-  o.l_nmpc_status = static_cast<nmpc::SolverStatus>(c.l_nmpc_status);
-  o.nmhe_qp_iterations = c.nmhe_qp_iterations;
-  o.h_nmpc_qp_iterations = c.h_nmpc_qp_iterations;
-  o.l_nmpc_qp_iterations = c.l_nmpc_qp_iterations;
-  o.nmhe_us = c.nmhe_us;
-  o.h_nmpc_us = c.h_nmpc_us;
-  o.allocation_us = c.allocation_us;
-  o.l_nmpc_us = c.l_nmpc_us;
-  o.loop_us = c.loop_us;
-  return o;
-}
 
 }  // namespace
 
@@ -142,7 +118,7 @@ const tricopter::LoopOutput& SitlClient::step(const tricopter::Measurement& z,
       return out_;
     }
   }
-  out_ = to_loop_output(last_);
+  out_ = sitl::unpack(last_);
   return out_;
 }
 

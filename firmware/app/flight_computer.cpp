@@ -1,44 +1,17 @@
 #include "app/flight_computer.hpp"
 
-#include <algorithm>
 #include <cmath>
+#include <utility>
+
+#include "nmpc/sample_stats.hpp"
+#include "protocol/loop_telemetry.hpp"
 
 namespace tricopter::fc {
 namespace {
 
 sitl::Stats stats_of(std::vector<double> v) {
-  sitl::Stats s;
-  if (v.empty()) return s;
-  std::sort(v.begin(), v.end());
-  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))]; };
-  s.median = at(0.5);
-  s.p99 = at(0.99);
-  s.max = v.back();
-  return s;
-}
-
-void fill(const LoopOutput& o, sitl::CommandMsg& c) {
-  c.command = o.command;
-  c.estimator_running = o.estimator_running ? 1 : 0;
-  c.measurement_missing = o.measurement_missing ? 1 : 0;
-  c.nmhe_status = static_cast<std::uint8_t>(o.nmhe_status);
-  c.h_nmpc_status = static_cast<std::uint8_t>(o.h_nmpc_status);
-  c.l_nmpc_status = static_cast<std::uint8_t>(o.l_nmpc_status);
-  c.nmhe_qp_iterations = static_cast<std::uint16_t>(o.nmhe_qp_iterations);
-  c.h_nmpc_qp_iterations = static_cast<std::uint16_t>(o.h_nmpc_qp_iterations);
-  c.l_nmpc_qp_iterations = static_cast<std::uint16_t>(o.l_nmpc_qp_iterations);
-  c.high_command = o.high_command;
-  c.high_share = o.high_share;
-  c.low_share = o.low_share;
-  c.low_tilt_rad = o.low_tilt_rad;
-  c.state_estimate = o.state_estimate;
-  c.KF_estimate = o.KF_estimate;
-  c.Ktau_estimate = o.Ktau_estimate;
-  c.nmhe_us = o.nmhe_us;
-  c.h_nmpc_us = o.h_nmpc_us;
-  c.allocation_us = o.allocation_us;
-  c.l_nmpc_us = o.l_nmpc_us;
-  c.loop_us = o.loop_us;
+  const nmpc::SampleStats t = nmpc::sample_stats(std::move(v));
+  return {t.median, t.p99, t.max};
 }
 
 }  // namespace
@@ -102,12 +75,12 @@ Exit FlightComputer::run(const std::atomic<bool>& stop) {
     if (guard_.restart_from_ground()) loop_.reset();
     sitl::CommandMsg c;
     if (mode == sitl::Mode::kIdle) {
-      fill(loop_.output(), c);
+      sitl::pack(loop_.output(), c);
       c.command = {0.0, 0.0, 0.0, 0.0};  // motors idle, tilt centred
       c.measurement_missing = use == nullptr ? 1 : 0;
     } else {
       const LoopOutput& out = loop_.feedback(use, setpoints);
-      fill(out, c);
+      sitl::pack(out, c);
       if (!nmpc::usable(out.h_nmpc_status) || !nmpc::usable(out.l_nmpc_status) ||
           (!out.measurement_missing && !nmpc::usable(out.nmhe_status))) {
         ++solver_failures_;
