@@ -11,7 +11,7 @@ set(config ${PROJECT_SOURCE_DIR}/config)
 if(NOT CMAKE_CROSSCOMPILING)
   nmpc_add_test(test_failsafe_flight SOURCES test_failsafe_flight.cpp LIBS tricopter_fc_app tricopter_plant)
   target_compile_definitions(test_failsafe_flight PRIVATE NMPC_CONFIG_DIR="${config}")
-  foreach(check square fuzz kill realtime)
+  foreach(check square fuzz kill realtime replay)
     add_test(NAME Sitl.native.${check}
       COMMAND ${NMPC_TEST_PYTHON3} ${sitl_test} ${check} --sim $<TARGET_FILE:tricopter-sim>
               --fc $<TARGET_FILE:tricopter-fc> --config ${config} --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check})
@@ -29,7 +29,8 @@ else()
     set(square_args)
     set(fuzz_args --scenario hover.yaml --attack-after 2.0)
     set(kill_args --kill-after 3.0)
-    foreach(check square fuzz kill)
+    set(replay_args --samples 1500)  # take-off and the first corner of the square
+    foreach(check square fuzz kill replay)
       add_test(NAME Sitl.${CMAKE_SYSTEM_PROCESSOR}.${check}
         COMMAND ${NMPC_TEST_PYTHON3} ${sitl_test} ${check} --sim ${NMPC_HOST_SIM} --fc "${fc}" --config ${config}
                 --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check} ${${check}_args})

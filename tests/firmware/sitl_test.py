@@ -11,6 +11,8 @@ usage: sitl_test.py CHECK --sim SIM --fc FC [--fc-arg ARG ...] --config DIR --wo
                    error within its timeout, the log so far readable
          realtime  the plant paced by the wall clock, the firmware on its own timer:
                    take-off and hover, deadline misses and latency reported
+         replay    the firmware replays a host in-process run's measurements and gives
+                   the recorded commands (to the log's precision)
 FC may be several words (an emulator and the binary).
 """
 import argparse
@@ -328,9 +330,36 @@ def realtime(a):
     print("PASS: real-time take-off and hover")
 
 
+def replay(a):
+    scenario = os.path.join(a.config, "square.yaml")
+    out = os.path.join(a.work, "recorded")
+    rc, text, _ = run_sim(a.sim, ["--scenario", scenario, "--out", out, "--rti-scheme", "prepare_then_feedback"])
+    if rc != 0:
+        print(text)
+        fail("in-process run failed")
+    result = os.path.join(a.work, "replay.json")
+    cmd = a.fc + ["--replay", os.path.join(out, "log.csv"), "--rti-scheme", "prepare_then_feedback", "--no-realtime",
+                  "--max-samples", str(a.samples), "--summary-json", result]
+    print("firmware: " + " ".join(shlex.quote(c) for c in cmd), flush=True)
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, timeout=900)
+    print(p.stdout)
+    if p.returncode != 0:
+        fail("the replay failed")
+    with open(result) as f:
+        r = json.load(f)["replay"]
+    d = r["max_command_difference"]
+    if r["compared"] != a.samples:
+        fail("%d commands compared, %d replayed" % (r["compared"], a.samples))
+    # log.csv keeps 10 significant digits of the ~800 rad/s commands: 1e-7 is its resolution.
+    if max(d[:3]) > 1e-5 or d[3] > 1e-7:
+        fail("the replayed commands differ from the recorded ones by %s (rad/s, rad)" % d)
+    print("PASS: %d samples replayed; largest difference from the recorded commands %.2g rad/s, %.2g rad"
+          % (r["compared"], max(d[:3]), d[3]))
+
+
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("check", choices=["square", "fuzz", "kill", "realtime"])
+    p.add_argument("check", choices=["square", "fuzz", "kill", "realtime", "replay"])
     p.add_argument("--sim", required=True)
     p.add_argument("--fc", required=True, help="the firmware command (may include an emulator)")
     p.add_argument("--config", required=True)
@@ -338,13 +367,14 @@ def main():
     p.add_argument("--rti-scheme", default="feedback_first")
     p.add_argument("--packets", type=int, default=4000)
     p.add_argument("--kill-after", type=float, default=1.0)
+    p.add_argument("--samples", type=int, default=6001, help="replay: samples to replay")
     p.add_argument("--scenario", help="fuzz: the scenario file in --config (default square.yaml; its flight must "
                    "outlast the attack)")
     p.add_argument("--attack-after", type=float, default=0.3, help="fuzz: seconds from the start to the attack")
     a = p.parse_args()
     a.fc = shlex.split(a.fc)
     os.makedirs(a.work, exist_ok=True)
-    {"square": square, "fuzz": fuzz, "kill": kill, "realtime": realtime}[a.check](a)
+    {"square": square, "fuzz": fuzz, "kill": kill, "realtime": realtime, "replay": replay}[a.check](a)
 
 
 if __name__ == "__main__":
