@@ -26,7 +26,7 @@ const char* to_string(Exit e) {
   return "?";
 }
 
-FlightComputer::FlightComputer(FlightLoop& loop, MeasurementSource& source, CommandSink& sink, FlightLog* log,
+FlightComputer::FlightComputer(FlightLoop& loop, MeasurementSource& source, CommandSink& sink, LogSink* log,
                                const FlightComputerSettings& settings)
     : loop_(loop), source_(source), sink_(sink), log_(log), s_(settings), guard_(settings.boundary) {
   latency_us_.reserve(s_.stats_capacity);

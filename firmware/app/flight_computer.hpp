@@ -22,7 +22,6 @@
 #include <vector>
 
 #include "app/boundary_guard.hpp"
-#include "app/flight_log.hpp"
 #include "hal/hal.hpp"
 
 namespace tricopter::fc {
@@ -45,7 +44,7 @@ const char* to_string(Exit e);
 class FlightComputer {
  public:
   // Allocates the statistics buffers here, never in run().
-  FlightComputer(FlightLoop& loop, MeasurementSource& source, CommandSink& sink, FlightLog* log,
+  FlightComputer(FlightLoop& loop, MeasurementSource& source, CommandSink& sink, LogSink* log,
                  const FlightComputerSettings& settings);
 
   // The loop; returns why it stopped. `stop` is polled once per sample (SIGINT).
@@ -64,7 +63,7 @@ class FlightComputer {
   FlightLoop& loop_;
   MeasurementSource& source_;
   CommandSink& sink_;
-  FlightLog* log_;
+  LogSink* log_;
   FlightComputerSettings s_;
   BoundaryGuard guard_;
   FlightLoop::PositionPreview setpoints_m_{};

@@ -10,21 +10,11 @@
 #include <string>
 #include <thread>
 
-#include "protocol/sitl_protocol.hpp"
+#include "hal/hal.hpp"
 
 namespace tricopter::fc {
 
-struct LogRecord {
-  std::uint64_t stamp_ns = 0;       // the measurement's sample time
-  std::uint64_t received_ns = 0;    // CLOCK_MONOTONIC when it arrived (0: none)
-  std::uint32_t sequence = 0;
-  double latency_us = 0.0;          // received -> command sent
-  double feedback_us = 0.0, prepare_us = 0.0;  // the flight loop's two phases
-  sitl::CommandMsg command;         // what was sent, with the loop's telemetry
-  std::uint64_t deadline_misses = 0;
-};
-
-class FlightLog {
+class FlightLog final : public LogSink {
  public:
   static constexpr std::size_t kCapacity = 1024;  // 10 s at 100 Hz
 
@@ -41,7 +31,7 @@ class FlightLog {
   bool is_open() const { return file_ != nullptr; }
 
   // From the loop: a copy into the ring, or a count if it is full.
-  void push(const LogRecord& r);
+  void push(const LogRecord& r) override;
   std::uint64_t dropped() const { return dropped_.load(std::memory_order_relaxed); }
   std::uint64_t written() const { return written_; }
 

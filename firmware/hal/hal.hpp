@@ -5,8 +5,8 @@
 //                      the mission's set-points, stamped when it arrived
 //   CommandSink        the actuator command and the loop's telemetry
 //   Clock              CLOCK_MONOTONIC and absolute sleeps
-//   (flight log)       app/flight_log.hpp: a fixed-memory ring drained by a
-//                      low-priority thread
+//   LogSink            one record per sample (app/flight_log.hpp: a fixed-memory
+//                      ring drained by a low-priority thread into a CSV file)
 //
 // Backends: `sitl` (hal/sitl_link.hpp: UDP to tricopter-sim) and `replay`
 // (hal/replay_source.hpp: a recorded log.csv). On a vehicle the measurement
@@ -60,6 +60,24 @@ class CommandSink {
   virtual bool send(const sitl::CommandMsg& command) = 0;
   // The end of the run: the program's figures, for a backend that reports them.
   virtual void report(const sitl::ReportMsg&) {}
+};
+
+// One sample of the flight log.
+struct LogRecord {
+  std::uint64_t stamp_ns = 0;       // the measurement's sample time
+  std::uint64_t received_ns = 0;    // CLOCK_MONOTONIC when it arrived (0: none)
+  std::uint32_t sequence = 0;
+  double latency_us = 0.0;          // received -> command sent
+  double feedback_us = 0.0, prepare_us = 0.0;  // the flight loop's two phases
+  sitl::CommandMsg command;         // what was sent, with the loop's telemetry
+  std::uint64_t deadline_misses = 0;
+};
+
+class LogSink {
+ public:
+  virtual ~LogSink() = default;
+  // Never blocks and never allocates: a sink that cannot keep up drops and counts.
+  virtual void push(const LogRecord& record) = 0;
 };
 
 class Clock {
