@@ -35,6 +35,8 @@ void print_summary(const nmpc::sim::RunSummary& r) {
   for (const auto& [name, t] : rows) std::printf("%-34s %10.1f %10.1f %10.1f\n", name, t->median, t->p99, t->max);
   if (r.measurements_missing) std::printf("%-34s %10d\n", "samples without a measurement", r.measurements_missing);
   if (r.sitl) {
+    std::printf("(SITL: times as the firmware reports them with each command, i.e. up to the command; its whole\n"
+                " step, preparation included, is the firmware's step_us in summary.json)\n");
     const nmpc::sim::SitlFigures& f = *r.sitl;
     std::printf("\nSITL link: %llu packets sent, %llu received, %llu rejected, %llu command timeouts\n",
                 static_cast<unsigned long long>(f.packets_sent), static_cast<unsigned long long>(f.packets_received),
