@@ -77,7 +77,7 @@ Scenario load_scenario(const std::string& path) {
     throw std::runtime_error(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
   }
   r.keys(root, "the scenario",
-         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "parameter_variation",
+         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "command_delay_s", "parameter_variation",
           "rates_hz", "noise", "plant"},
          {"name", "duration_s", "sample_s", "waypoints", "parameter_variation", "noise", "plant"});
   Scenario s;
@@ -108,6 +108,11 @@ Scenario load_scenario(const std::string& path) {
   if (const YAML::Node rs = root["rti_scheme"]) {
     if (!rs.IsScalar() || !tricopter::parse_rti_scheme(rs.Scalar().c_str(), &s.rti_scheme))
       r.fail(rs, "rti_scheme must be prepare_then_feedback or feedback_first");
+  }
+
+  if (const YAML::Node cd = root["command_delay_s"]) {
+    s.command_delay_s = r.number(cd, "command_delay_s");
+    if (s.command_delay_s >= s.sample_s) r.fail(cd, "command_delay_s must be shorter than sample_s");
   }
 
   const YAML::Node pv = root["parameter_variation"];

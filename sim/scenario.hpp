@@ -37,6 +37,10 @@ struct Scenario {
   // The H-NMPC's stage k tracks the set-point due at t + k * interval (the
   // mission is known ahead); false: every stage tracks the current set-point.
   bool reference_preview = true;
+  // Time from the measurement to the command taking effect (key
+  // command_delay_s, default 0): the plant applies the previous command for
+  // this long at the start of each sample, as a computation's latency would.
+  double command_delay_s = 0.0;
   // Order of the RTI phases in the flight loop (key rti_scheme).
   tricopter::RtiScheme rti_scheme = tricopter::RtiScheme::kPrepareThenFeedback;
 

@@ -121,6 +121,7 @@ void write_summary(const std::string& path, const Scenario& s, const RunSummary&
       << "  \"qp_max_iterations\": " << r.qp_max_iterations << ",\n"
       << "  \"measurements_missing\": " << r.measurements_missing << ",\n"
       << "  \"rti_scheme\": \"" << tricopter::to_string(s.rti_scheme) << "\",\n"
+      << "  \"command_delay_s\": " << g(s.command_delay_s) << ",\n"
       << "  \"timing_us\": {\"nmhe\": " << json_timing(r.nmhe_us) << ", \"h_nmpc\": " << json_timing(r.h_nmpc_us)
       << ", \"l_nmpc\": " << json_timing(r.l_nmpc_us) << ", \"loop\": " << json_timing(r.loop_us) << "},\n"
       << "  \"paper\": {\"rmse_position_m\": {\"x\": 0.3494, \"y\": 0.3071, \"z\": 0.2848}, "
@@ -193,7 +194,7 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   t_loop.reserve(steps);
   std::array<double, 3> sq_pos{}, sq_att{};
   int airborne_samples = 0;
-  Input applied{};
+  Input applied{}, previous_command{};
   for (int k = 0; k <= steps; ++k) {
     const double t = k * s.sample_s;
     const double factor = s.parameter_factor(t);
@@ -295,9 +296,13 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
       d.force_B[i] = process_noise.sample(s.sigma_force_N);
       d.moment_B[i] = process_noise.sample(s.sigma_moment_N_m);
     }
-    if (plant.step(out.command, KF, Ktau, s.sample_s, d) != PlantStatus::kOk) {
+    // A computational delay: the last command acts for the first command_delay_s of the sample.
+    const double delay = k > 0 ? std::min(s.command_delay_s, s.sample_s) : 0.0;
+    if ((delay > 0.0 && plant.step(previous_command, KF, Ktau, delay, d) != PlantStatus::kOk) ||
+        (delay < s.sample_s && plant.step(out.command, KF, Ktau, s.sample_s - delay, d) != PlantStatus::kOk)) {
       throw std::runtime_error("plant step failed at t = " + std::to_string(t) + ": " + plant.last_error());
     }
+    previous_command = out.command;
     applied = plant.applied_input();
   }
   if (options.progress) std::fprintf(stderr, "\n");

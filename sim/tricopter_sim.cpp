@@ -67,6 +67,10 @@ int main(int argc, char** argv) {
   std::string rti_scheme;
   app.add_option("--rti-scheme", rti_scheme, "override the scenario's rti_scheme (prepare_then_feedback, feedback_first)")
       ->check(CLI::IsMember({"prepare_then_feedback", "feedback_first"}));
+  double command_delay_us = -1.0;
+  app.add_option("--command-delay-us", command_delay_us,
+                 "override the scenario's command_delay_s: the plant keeps the last command this long per sample [us]")
+      ->check(CLI::NonNegativeNumber);
   nmpc::sim::RunOptions options;
   app.add_option("--sitl", options.sitl_address,
                  "fly against tricopter-fc --sitl at HOST:PORT (e.g. 127.0.0.1:14560) instead of in-process");
@@ -78,6 +82,10 @@ int main(int argc, char** argv) {
   try {
     nmpc::sim::Scenario scenario = nmpc::sim::load_scenario(scenario_path);
     if (!rti_scheme.empty()) tricopter::parse_rti_scheme(rti_scheme.c_str(), &scenario.rti_scheme);
+    if (command_delay_us >= 0.0) {
+      if (command_delay_us * 1e-6 >= scenario.sample_s) throw std::runtime_error("--command-delay-us must be below the sample time");
+      scenario.command_delay_s = command_delay_us * 1e-6;
+    }
     options.out_dir = out_dir;
     options.progress = !quiet;
     const nmpc::sim::RunSummary r = nmpc::sim::run_scenario(scenario, options);

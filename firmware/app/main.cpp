@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
   using namespace tricopter;
   CLI::App app{"tricopter-fc: the tricopter's on-board NMHE/NMPC cascade (flight computer program)"};
   int sitl_port = 0;
-  std::string replay_path, log_path, summary_path, scheme = "feedback_first", pace;
+  std::string replay_path, log_path, summary_path, scheme = "prepare_then_feedback", pace;
   fc::FlightComputerSettings fcs;
   fc::RealtimeSettings rts;
   FlightLoopSettings loop_settings;
@@ -54,7 +54,10 @@ int main(int argc, char** argv) {
                  "arrives; freerun: as fast as the source gives samples (default: lockstep for --sitl, "
                  "freerun for --replay)")
       ->check(CLI::IsMember({"timer", "lockstep", "freerun"}));
-  app.add_option("--rti-scheme", scheme, "feedback_first: command out before the preparation; prepare_then_feedback")
+  app.add_option("--rti-scheme", scheme,
+                 "prepare_then_feedback: each solver prepared with this sample's data, then fed back; "
+                 "feedback_first: the command out after the feedback phases, the preparations after it "
+                 "(lower latency, one-sample-old data; README: Feedback first)")
       ->capture_default_str()
       ->check(CLI::IsMember({"feedback_first", "prepare_then_feedback"}));
   app.add_option("--measurement-wait", fcs.measurement_wait_s,

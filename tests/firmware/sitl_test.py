@@ -364,7 +364,7 @@ def main():
     p.add_argument("--fc", required=True, help="the firmware command (may include an emulator)")
     p.add_argument("--config", required=True)
     p.add_argument("--work", required=True)
-    p.add_argument("--rti-scheme", default="feedback_first")
+    p.add_argument("--rti-scheme", default="prepare_then_feedback")
     p.add_argument("--packets", type=int, default=4000)
     p.add_argument("--kill-after", type=float, default=1.0)
     p.add_argument("--samples", type=int, default=6001, help="replay: samples to replay")

@@ -1,7 +1,8 @@
 // The firmware's loop (FlightComputer: boundary guard, FlightLoop, feedback
 // first) in closed loop with the CVODE plant behind an in-process HAL backend:
 // a measurement dropout in flight ends in a level, slow descent, a landing and
-// idle motors; measurements back, it takes off again.
+// idle motors; measurements back, it takes off again. Feedback first, the
+// scheme with the split between command and preparation.
 #include "app/flight_computer.hpp"
 
 #include "sim/plant.hpp"
