@@ -81,8 +81,8 @@ add_subdirectory(config)
 add_subdirectory(src)
 if(NMPC_BUILD_HOST_TOOLS)
   add_subdirectory(sim)
-  add_subdirectory(bench)
 endif()
+add_subdirectory(bench)  # nmpc-bench on the host only (bench/CMakeLists.txt), fc-probe everywhere
 add_subdirectory(firmware)
 add_subdirectory(tests)
 

@@ -18,12 +18,11 @@
 #include "nmpc/rti.hpp"
 #include "sim/ipopt_mhe_reference.hpp"
 #include "sim/ipopt_reference.hpp"
+#include "stack_meter.hpp"
 
 #include <Eigen/LU>
 
 #include <CLI/CLI.hpp>
-#include <pthread.h>
-#include <sys/mman.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -39,6 +38,9 @@
 
 namespace {
 
+using nmpc::bench::peak_stack_bytes;
+using nmpc::bench::thread_baseline_stack;
+
 struct Stats {
   double median = 0, p99 = 0, max = 0;
 };
@@ -47,37 +49,6 @@ Stats stats(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))]; };
   return {at(0.5), at(0.99), v.back()};
-}
-
-// Peak stack of fn(), measured by running it on a thread whose stack we painted.
-size_t peak_stack_bytes(const std::function<void()>& fn) {
-  constexpr size_t kSize = 1 << 20;
-  void* mem = mmap(nullptr, kSize, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-  if (mem == MAP_FAILED) return 0;
-  std::memset(mem, 0xA5, kSize);
-  pthread_attr_t attr;
-  pthread_attr_init(&attr);
-  pthread_attr_setstack(&attr, mem, kSize);
-  struct Ctx {
-    const std::function<void()>* fn;
-  } ctx{&fn};
-  pthread_t thread;
-  pthread_create(&thread, &attr, [](void* c) -> void* {
-    (*static_cast<Ctx*>(c)->fn)();
-    return nullptr;
-  }, &ctx);
-  pthread_join(thread, nullptr);
-  pthread_attr_destroy(&attr);
-  const auto* bytes = static_cast<const unsigned char*>(mem);
-  size_t untouched = 0;
-  while (untouched < kSize && bytes[untouched] == 0xA5) ++untouched;
-  munmap(mem, kSize);
-  return kSize - untouched;
-}
-
-// Peak stack of an empty thread body, subtracted from the measurements above.
-size_t thread_baseline_stack() {
-  return peak_stack_bytes([] {});
 }
 
 struct SolverFigures {

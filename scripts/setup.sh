@@ -7,7 +7,8 @@
 #   reports:   python3-matplotlib (plots of the scenario runner)
 # With --firmware, also what the aarch64 Linux firmware build needs
 # (cmake --workflow --preset aarch64):
-#   firmware:  the aarch64-linux-gnu cross compiler, qemu-aarch64 (runs its tests)
+#   firmware:  the aarch64-linux-gnu cross compiler, qemu-aarch64 (runs its tests),
+#              valgrind (callgrind instruction counts of scripts/firmware-report.sh)
 # --list prints the packages instead of installing them (--list --firmware: both sets).
 set -euo pipefail
 PACKAGES=(
@@ -17,7 +18,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3 python3-matplotlib python3-numpy
 )
-FIRMWARE_PACKAGES=(crossbuild-essential-arm64 qemu-user)
+FIRMWARE_PACKAGES=(crossbuild-essential-arm64 qemu-user valgrind)
 list=0
 for arg in "$@"; do
   case "$arg" in

@@ -8,7 +8,7 @@ find_program(NMPC_TEST_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH NO_CMAKE_F
 find_program(NMPC_TEST_PYTHON3 python3 REQUIRED NO_CMAKE_FIND_ROOT_PATH)
 set(sitl_test ${CMAKE_CURRENT_SOURCE_DIR}/sitl_test.py)
 set(config ${PROJECT_SOURCE_DIR}/config)
-if(NOT CMAKE_CROSSCOMPILING)
+if(NOT CMAKE_CROSSCOMPILING AND NMPC_BUILD_HOST_TOOLS)
   nmpc_add_test(test_failsafe_flight SOURCES test_failsafe_flight.cpp LIBS tricopter_fc_app tricopter_plant)
   target_compile_definitions(test_failsafe_flight PRIVATE NMPC_CONFIG_DIR="${config}")
   foreach(check square fuzz kill realtime replay)
@@ -19,7 +19,7 @@ if(NOT CMAKE_CROSSCOMPILING)
   endforeach()
   # The wall clock paces it: not beside other tests.
   set_tests_properties(Sitl.native.realtime PROPERTIES RUN_SERIAL TRUE)
-else()
+elseif(CMAKE_CROSSCOMPILING)
   # The target's tricopter-fc under the emulator against the host's simulator
   # (the preset points NMPC_HOST_SIM at the host build's tricopter-sim).
   set(NMPC_HOST_SIM "" CACHE FILEPATH "host tricopter-sim for the SITL tests under emulation")
