@@ -16,6 +16,7 @@
 #include "nmpc/clock.hpp"
 #include "nmpc/mhe_c_api.hpp"
 #include "nmpc/rti.hpp"
+#include "nmpc/sample_stats.hpp"
 #include "sim/ipopt_mhe_reference.hpp"
 #include "sim/ipopt_reference.hpp"
 #include "stack_meter.hpp"
@@ -41,15 +42,8 @@ namespace {
 using nmpc::bench::peak_stack_bytes;
 using nmpc::bench::thread_baseline_stack;
 
-struct Stats {
-  double median = 0, p99 = 0, max = 0;
-};
-
-Stats stats(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))]; };
-  return {at(0.5), at(0.99), v.back()};
-}
+using Stats = nmpc::SampleStats;
+using nmpc::sample_stats;
 
 struct SolverFigures {
   std::string name;
@@ -85,10 +79,10 @@ struct Api {
 void record_closed_loop(const std::vector<double>& prep, const std::vector<double>& fb,
                         const std::vector<double>& total, const std::vector<double>& qp, int fast,
                         SolverFigures& fig) {
-  fig.preparation_us = stats(prep);
-  fig.feedback_us = stats(fb);
-  fig.total_us = stats(total);
-  const Stats q = stats(qp);
+  fig.preparation_us = sample_stats(prep);
+  fig.feedback_us = sample_stats(fb);
+  fig.total_us = sample_stats(total);
+  const Stats q = sample_stats(qp);
   fig.qp_median = q.median;
   fig.qp_max = q.max;
   fig.fast_path_fraction = double(fast) / static_cast<double>(qp.size());
