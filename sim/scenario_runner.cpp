@@ -120,7 +120,10 @@ void write_summary(const std::string& path, const Scenario& s, const RunSummary&
       << "  \"solver_failures\": " << r.solver_failures << ",\n"
       << "  \"qp_max_iterations\": " << r.qp_max_iterations << ",\n"
       << "  \"measurements_missing\": " << r.measurements_missing << ",\n"
-      << "  \"rti_scheme\": \"" << tricopter::to_string(s.rti_scheme) << "\",\n"
+      << "  \"rti_scheme\": \""
+      << tricopter::to_string(r.sitl && r.sitl->have_report ? static_cast<tricopter::RtiScheme>(r.sitl->firmware.rti_scheme)
+                                                            : s.rti_scheme)
+      << "\",\n"
       << "  \"command_delay_s\": " << g(s.command_delay_s) << ",\n"
       << "  \"timing_us\": {\"nmhe\": " << json_timing(r.nmhe_us) << ", \"h_nmpc\": " << json_timing(r.h_nmpc_us)
       << ", \"l_nmpc\": " << json_timing(r.l_nmpc_us) << ", \"loop\": " << json_timing(r.loop_us) << "},\n"

@@ -79,6 +79,7 @@ const tricopter::LoopOutput& SitlClient::step(const tricopter::Measurement& z,
       sockaddr_in from{};
       const long got = socket_.receive_until(std::min(resend, give_up), buf_, sizeof buf_ - 1, &from);
       if (got == sitl::UdpSocket::kError) throw std::runtime_error("--sitl: receive failed");
+      if (got == sitl::UdpSocket::kInterrupted) continue;
       if (got == sitl::UdpSocket::kTimeout && nmpc::now_ns() < give_up) {
         if (socket_.send_to(firmware_, datagram, n)) ++figures_.packets_sent;
         ++figures_.retransmissions;
@@ -101,6 +102,7 @@ const tricopter::LoopOutput& SitlClient::step(const tricopter::Measurement& z,
       sockaddr_in from{};
       const long got = socket_.receive_until(deadline_ns, buf_, sizeof buf_ - 1, &from);
       if (got == sitl::UdpSocket::kError) throw std::runtime_error("--sitl: receive failed");
+      if (got == sitl::UdpSocket::kInterrupted) continue;
       if (got == sitl::UdpSocket::kTimeout) break;
       if (take(buf_, got) && last_.measurement_sequence == expected) answered = true;
     }

@@ -126,7 +126,7 @@ void FlightLoop::estimate(const Measurement* z) {
   // Otherwise the last estimate is held (the NMHE failed).
 }
 
-nmpc::SolverStatus FlightLoop::prepare_high() {
+nmpc::SolverStatus FlightLoop::prepare_high(int ahead) {
   const State& x = out_.state_estimate;
   high_.set_parameters(HighSolver::VecP(out_.KF_estimate));
   HighSolver::VecOd od;
@@ -136,8 +136,10 @@ nmpc::SolverStatus FlightLoop::prepare_high() {
   // advance, so the controller sees a step coming over its horizon).
   HighSolver::VecY y;
   for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
+  // Prepared for a sample `ahead` samples from the set-points' (the next one in
+  // prepare()): node k is then set-point k + ahead (sample = interval), the last held.
   for (int k = 0; k < HModel::kN; ++k) {
-    for (int i = 0; i < 3; ++i) y(i) = setpoints_m_[k][i];
+    for (int i = 0; i < 3; ++i) y(i) = setpoints_m_[std::min(k + ahead, HModel::kN)][i];
     high_.set_reference(k, y);
   }
   HighSolver::VecYN yN;
@@ -149,7 +151,7 @@ nmpc::SolverStatus FlightLoop::prepare_high() {
 
 void FlightLoop::feedback_high() {
   const HighSolver::VecX x0 = Eigen::Map<const HighSolver::VecX>(out_.state_estimate.data());
-  nmpc::SolverStatus st = feedback_first() && high_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_high();
+  nmpc::SolverStatus st = feedback_first() && high_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_high(0);
   if (st == nmpc::SolverStatus::kSuccess) st = high_.feedback(x0);
   out_.h_nmpc_status = st;
   out_.h_nmpc_qp_iterations = high_.qp_iterations();
@@ -229,7 +231,7 @@ void FlightLoop::prepare() {
   const std::uint64_t t1 = nmpc::now_ns();
   if (high_ran_ && nmpc::usable(out_.h_nmpc_status)) high_.shift();
   high_ran_ = false;
-  if (runs(settings_.h_nmpc_every, tick_)) prepare_high();
+  if (runs(settings_.h_nmpc_every, tick_)) prepare_high(1);
   const std::uint64_t t2 = nmpc::now_ns();
   if (low_ran_ && nmpc::usable(out_.l_nmpc_status)) low_.shift();
   low_ran_ = false;

@@ -21,18 +21,33 @@ bool BoundaryGuard::plausible(const Measurement& z) const {
   return std::isfinite(z.applied_input[3]) && std::fabs(z.applied_input[3]) <= s_.max_abs_tilt_rad;
 }
 
+bool BoundaryGuard::plausible(const FlightLoop::PositionPreview& setpoints_m) const {
+  for (const auto& p : setpoints_m) {
+    for (double v : p) {
+      if (!std::isfinite(v) || std::fabs(v) > s_.max_abs_position_m) return false;
+    }
+  }
+  return true;
+}
+
 sitl::Mode BoundaryGuard::update(const Measurement* z, const LoopOutput& last, FlightLoop::PositionPreview& setpoints_m,
                                  const Measurement** use) {
   restart_ = false;
-  bool valid = false;
+  const bool valid = z != nullptr && plausible(*z) && plausible(setpoints_m);
+  *use = valid ? z : nullptr;
+  if (!seen_valid_) {
+    if (!valid) {
+      mode_ = sitl::Mode::kIdle;  // waiting for the sensors: not a fault
+      return mode_;
+    }
+    seen_valid_ = true;
+    mode_ = sitl::Mode::kNormal;
+  }
   if (z == nullptr) {
     ++counts_.late;
-  } else if (!plausible(*z)) {
+  } else if (!valid) {
     ++counts_.invalid;
-  } else {
-    valid = true;
   }
-  *use = valid ? z : nullptr;
   missing_in_row_ = valid ? 0 : missing_in_row_ + 1;
   valid_in_row_ = valid ? valid_in_row_ + 1 : 0;
 
@@ -62,7 +77,7 @@ sitl::Mode BoundaryGuard::update(const Measurement* z, const LoopOutput& last, F
       for (std::size_t j = 0; j < setpoints_m.size(); ++j) {
         const double t = failsafe_t_s + static_cast<double>(j) * s_.sample_s;
         const double z_m = std::max(-s_.descent_target_below_ground_m, entry_m_[2] - s_.descent_rate_m_s * t);
-        setpoints_m[j] = {entry_m_[0], entry_m_[1], z_m};
+        setpoints_m[j] = {last.state_estimate[0], last.state_estimate[1], z_m};
       }
       ++failsafe_samples_;
     }

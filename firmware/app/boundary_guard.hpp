@@ -1,13 +1,17 @@
 // What the firmware does at the hardware boundary, before the flight loop:
 // which measurements the loop gets, and what is flown when none come.
 //
+//   - before the first valid measurement the motors idle (kIdle) and nothing
+//     is counted: a program started before its sensors is not a failure;
 //   - a measurement that is late (none by the period's deadline) or invalid
-//     (non-finite, or outside the physical plausibility box below) is handed to
-//     the flight loop as missing: the loop predicts over it (kPredicting);
+//     (non-finite, or outside the physical plausibility box below, or with
+//     set-points that are not finite or outside the box) is handed to the
+//     flight loop as missing: the loop predicts over it (kPredicting);
 //   - after `missing_limit` missing periods in a row (default 5) the firmware
 //     flies a failsafe (kFailsafeDescent): the flight loop keeps running on its
-//     predicted estimate, its set-points replaced by a level hold at the
-//     estimate's x, y at entry and a descent at `descent_rate_m_s` to the
+//     predicted estimate, its set-points replaced by the estimate's own x, y
+//     (so it corrects no horizontal error it cannot see: it flies level) and a
+//     descent at `descent_rate_m_s` from the altitude at entry to the
 //     ground (z = 0, which the flight loop approaches from above); once the
 //     descent has had time to reach it plus `touchdown_margin_s` (a few cm
 //     above the ground by then), or at once if the vehicle never lifted off,
@@ -56,12 +60,14 @@ class BoundaryGuard {
   // estimate: the flight loop's last output. Returns the mode for this sample;
   // setpoints_m is replaced by the failsafe's in kFailsafeDescent, and the
   // measurement to give the loop (nullptr if missing) is in *use.
+  // `setpoints_m` must be the ones that came with z (or the held ones without z).
   sitl::Mode update(const Measurement* z, const LoopOutput& last, FlightLoop::PositionPreview& setpoints_m,
                     const Measurement** use);
 
   // True after update() returned from kIdle to flying: the caller resets the loop.
   bool restart_from_ground() const { return restart_; }
   bool plausible(const Measurement& z) const;
+  bool plausible(const FlightLoop::PositionPreview& setpoints_m) const;
   const BoundaryCounts& counts() const { return counts_; }
   sitl::Mode mode() const { return mode_; }
 
@@ -73,6 +79,7 @@ class BoundaryGuard {
   long failsafe_samples_ = 0;  // samples in the failsafe so far
   std::array<double, 3> entry_m_{};
   bool airborne_at_entry_ = false;
+  bool seen_valid_ = false;  // a valid measurement has arrived since start-up
   bool restart_ = false;
 };
 

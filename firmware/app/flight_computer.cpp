@@ -61,17 +61,25 @@ Exit FlightComputer::run(const std::atomic<bool>& stop) {
     }
     const Receive got = source_.receive(deadline, tm);
     if (got == Receive::kEnd) return Exit::kSourceEnded;
-    if (got == Receive::kTimeout && s_.pace == Pace::kLockstep) return Exit::kTimeout;
+    if (stop.load(std::memory_order_relaxed)) return Exit::kStopped;
+    if (got == Receive::kTimeout && s_.pace == Pace::kLockstep) {
+      if (Clock::now_ns() < deadline) continue;  // woken early (a signal): wait on
+      return Exit::kTimeout;
+    }
     const std::uint64_t t0 = Clock::now_ns();
     const bool have = got == Receive::kMeasurement;
-    if (have) {
-      setpoints_m_ = tm.setpoints_m;  // the mission as last heard of
-      last_sequence = tm.sequence;
-    }
+    if (have) last_sequence = tm.sequence;
 
-    FlightLoop::PositionPreview setpoints = setpoints_m_;
+    FlightLoop::PositionPreview setpoints = have ? tm.setpoints_m : setpoints_m_;
     const Measurement* use = nullptr;
     const sitl::Mode mode = guard_.update(have ? &tm.z : nullptr, loop_.output(), setpoints, &use);
+    if (use != nullptr) {
+      setpoints_m_ = tm.setpoints_m;  // the mission as last validly heard of
+    } else {
+      // Without a valid sample the held set-points move on by one node (the last held).
+      for (std::size_t k = 0; k + 1 < setpoints_m_.size(); ++k) setpoints_m_[k] = setpoints_m_[k + 1];
+      if (mode != sitl::Mode::kFailsafeDescent) setpoints = setpoints_m_;
+    }
     if (guard_.restart_from_ground()) loop_.reset();
     sitl::CommandMsg c;
     if (mode == sitl::Mode::kIdle) {
@@ -143,6 +151,7 @@ sitl::ReportMsg FlightComputer::report(const sitl::RejectCounts& rejected, std::
   r.rejected_by_reason = rejected.by_reason;
   r.latency_us = stats_of(latency_us_);
   r.step_us = stats_of(step_us_);
+  r.rti_scheme = static_cast<std::uint64_t>(loop_.settings().rti_scheme);
   return r;
 }
 

@@ -12,7 +12,8 @@ bool SitlLink::open(std::uint16_t port, std::string* error) {
   return socket_.open("127.0.0.1", port, error);
 }
 
-bool SitlLink::take(const std::uint8_t* buf, long size, const sockaddr_in& from, TimedMeasurement& out, bool& end) {
+bool SitlLink::take(const std::uint8_t* buf, long size, const sockaddr_in& from, std::uint64_t arrival_ns,
+                    TimedMeasurement& out, bool& end) {
   ++received_;
   const auto n = static_cast<std::size_t>(size);
   sitl::Header h;
@@ -20,6 +21,9 @@ bool SitlLink::take(const std::uint8_t* buf, long size, const sockaddr_in& from,
   if (r == sitl::Reject::kNone && h.type == sitl::MessageType::kEnd) {
     sitl::EndMsg e;
     r = sitl::decode(buf, n, h, e);
+    // Only the simulator being answered may end the run.
+    const bool from_peer = !has_peer_ || (from.sin_addr.s_addr == peer_.sin_addr.s_addr && from.sin_port == peer_.sin_port);
+    if (r == sitl::Reject::kNone && !from_peer) r = sitl::Reject::kBadType;
     if (r == sitl::Reject::kNone) {
       peer_ = from;
       has_peer_ = true;
@@ -45,7 +49,7 @@ bool SitlLink::take(const std::uint8_t* buf, long size, const sockaddr_in& from,
   for (int k = 0; k < sitl::kPreviewNodes; ++k) out.setpoints_m[k] = msg_.preview_m[k];
   out.stamp_ns = h.timestamp_ns;
   out.sequence = h.sequence;
-  out.received_ns = nmpc::now_ns();
+  out.received_ns = arrival_ns;
   peer_ = from;
   has_peer_ = true;
   return true;
@@ -53,14 +57,18 @@ bool SitlLink::take(const std::uint8_t* buf, long size, const sockaddr_in& from,
 
 Receive SitlLink::receive(std::uint64_t deadline_ns, TimedMeasurement& out) {
   bool got = false;
-  for (;;) {
+  for (int drained = 0;; ++drained) {
     sockaddr_in from{};
-    // Once one measurement is in hand, only drain what is already queued.
-    const long n = socket_.receive_until(got ? 0 : deadline_ns, buf_, sizeof buf_ - 1, &from);
+    std::uint64_t arrival = 0;
+    // Once one measurement is in hand, only drain what is already queued, and
+    // not for ever: a flood must not hold the loop past its deadline.
+    if (got && drained >= kMaxDrain) return Receive::kMeasurement;
+    if (!got && deadline_ns != 0 && drained > 0 && nmpc::now_ns() >= deadline_ns) return Receive::kTimeout;
+    const long n = socket_.receive_until(got ? 0 : deadline_ns, buf_, sizeof buf_ - 1, &from, &arrival);
     if (n < 0) return got ? Receive::kMeasurement : Receive::kTimeout;
     bool end = false;
     const bool had = got;
-    if (take(buf_, n, from, out, end)) {
+    if (take(buf_, n, from, arrival, out, end)) {
       if (end) return Receive::kEnd;
       if (had) ++superseded_;
       got = true;

@@ -35,7 +35,9 @@ class SitlLink final : public MeasurementSource, public CommandSink {
  private:
   // One datagram through every check; true if it was a new measurement (into
   // out) or the end message (end = true).
-  bool take(const std::uint8_t* buf, long size, const sockaddr_in& from, TimedMeasurement& out, bool& end);
+  bool take(const std::uint8_t* buf, long size, const sockaddr_in& from, std::uint64_t arrival_ns,
+            TimedMeasurement& out, bool& end);
+  static constexpr int kMaxDrain = 256;  // datagrams read per receive() once a measurement is in hand
 
   sitl::UdpSocket socket_;
   sitl::SequenceFilter measurement_order_;

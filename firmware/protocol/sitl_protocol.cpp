@@ -222,6 +222,7 @@ std::size_t encode(const Header& h, const ReportMsg& m, std::uint8_t* buf, std::
     for (std::uint64_t c : m.rejected_by_reason) w.u64(c);
     put_stats(w, m.latency_us);
     put_stats(w, m.step_us);
+    w.u64(m.rti_scheme);
   });
 }
 
@@ -307,6 +308,7 @@ Reject decode(const std::uint8_t* buf, std::size_t size, Header& h, ReportMsg& o
   for (std::uint64_t& c : out.rejected_by_reason) c = r.u64();
   get_stats(r, out.latency_us);
   get_stats(r, out.step_us);
+  out.rti_scheme = r.u64();
   return Reject::kNone;
 }
 

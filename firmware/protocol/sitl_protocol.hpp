@@ -106,7 +106,7 @@ struct Stats {
   double median = 0.0, p99 = 0.0, max = 0.0;
 };
 
-// kReport payload: 8 * 8 + 8 * (kCount - 1) + 6 * 8 = 176 bytes.
+// kReport payload: 8 * 8 + 8 * (kCount - 1) + 6 * 8 + 8 = 184 bytes.
 struct ReportMsg {
   std::uint64_t samples = 0;               // measurements answered
   std::uint64_t deadline_misses = 0;
@@ -119,12 +119,13 @@ struct ReportMsg {
   std::array<std::uint64_t, static_cast<int>(Reject::kCount) - 1> rejected_by_reason{};  // index = Reject - 1
   Stats latency_us;                        // measurement received -> command sent
   Stats step_us;                           // FlightLoop work per sample
+  std::uint64_t rti_scheme = 0;            // the firmware's tricopter::RtiScheme (0 prepare then feedback, 1 feedback first)
 };
 
 inline constexpr std::size_t kMeasurementPayload = 8 * (12 + 4 + 3 * kPreviewNodes);
 inline constexpr std::size_t kCommandPayload = 4 + 6 + 3 * 2 + 8 * (4 + 4 + 3 + 3 + 1 + 12 + 2 + 6);
 inline constexpr std::size_t kEndPayload = 0;
-inline constexpr std::size_t kReportPayload = 8 * 8 + 8 * (static_cast<int>(Reject::kCount) - 1) + 6 * 8;
+inline constexpr std::size_t kReportPayload = 8 * 8 + 8 * (static_cast<int>(Reject::kCount) - 1) + 6 * 8 + 8;
 inline constexpr std::size_t kMaxDatagram = kHeaderBytes + kMeasurementPayload + kCrcBytes;
 
 // CRC-32 (IEEE 802.3): crc32("123456789") == 0xCBF43926.

@@ -27,12 +27,16 @@ class UdpSocket {
   bool is_open() const { return fd_ >= 0; }
   std::uint16_t local_port() const;
 
-  static constexpr long kTimeout = -1, kError = -2;
+  static constexpr long kTimeout = -1, kError = -2, kInterrupted = -3;
   // Waits for one datagram until now_ns() reaches deadline_ns (0: do not wait).
   // Returns its size, which may be 0 (an empty datagram); a datagram longer than
   // capacity fills buf and returns capacity + 1 ("too long"). kTimeout if none
-  // came, kError on a socket error. `from` is the sender.
-  long receive_until(std::uint64_t deadline_ns, std::uint8_t* buf, std::size_t capacity, sockaddr_in* from);
+  // came, kInterrupted if a signal ended the wait, kError on a socket error.
+  // `from` is the sender; `arrival_ns`, if given, when the kernel received it
+  // (its SO_TIMESTAMPNS stamp moved onto now_ns()'s clock; the read time where
+  // the kernel gives none), so time spent queued counts as latency.
+  long receive_until(std::uint64_t deadline_ns, std::uint8_t* buf, std::size_t capacity, sockaddr_in* from,
+                     std::uint64_t* arrival_ns = nullptr);
   // Sends one datagram; false if the kernel refused it.
   bool send_to(const sockaddr_in& to, const std::uint8_t* buf, std::size_t size);
 

@@ -140,7 +140,7 @@ class FlightLoop {
   void predict_estimate();
   void restart_estimator(const Measurement& z);
   nmpc::SolverStatus prepare_estimator();
-  nmpc::SolverStatus prepare_high();
+  nmpc::SolverStatus prepare_high(int ahead);
   nmpc::SolverStatus prepare_low();
   void feedback_high();
   void feedback_low();

@@ -17,6 +17,11 @@ if(NOT CMAKE_CROSSCOMPILING AND NMPC_BUILD_HOST_TOOLS)
               --fc $<TARGET_FILE:tricopter-fc> --config ${config} --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check})
     set_tests_properties(Sitl.native.${check} PROPERTIES TIMEOUT 600)
   endforeach()
+  # The other scheme in the loop too (the default is prepare_then_feedback).
+  add_test(NAME Sitl.native.square_feedback_first
+    COMMAND ${NMPC_TEST_PYTHON3} ${sitl_test} square --rti-scheme feedback_first --sim $<TARGET_FILE:tricopter-sim>
+            --fc $<TARGET_FILE:tricopter-fc> --config ${config} --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-square-ff)
+  set_tests_properties(Sitl.native.square_feedback_first PROPERTIES TIMEOUT 600)
   # The wall clock paces it: not beside other tests.
   set_tests_properties(Sitl.native.realtime PROPERTIES RUN_SERIAL TRUE)
 elseif(CMAKE_CROSSCOMPILING)

@@ -64,11 +64,39 @@ TEST(BoundaryGuard, PassesPlausibleMeasurementsAndRefusesTheRest) {
 
   Preview p = mission();
   const Measurement* use = nullptr;
+  EXPECT_EQ(g.update(&ok, airborne_at(0, 0, 1.5), p, &use), Mode::kNormal);
   EXPECT_EQ(g.update(&far, airborne_at(0, 0, 1.5), p, &use), Mode::kPredicting);
   EXPECT_EQ(use, nullptr);  // the flight loop sees it as missing
   EXPECT_EQ(g.counts().invalid, 1u);
   EXPECT_EQ(g.update(&ok, airborne_at(0, 0, 1.5), p, &use), Mode::kNormal);
   EXPECT_EQ(use, &ok);
+  // Set-points are part of the sample: non-finite or absurd ones refuse it.
+  Preview bad = mission();
+  bad[7][1] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(g.plausible(bad));
+  EXPECT_EQ(g.update(&ok, airborne_at(0, 0, 1.5), bad, &use), Mode::kPredicting);
+  EXPECT_EQ(use, nullptr);
+  Preview far_away = mission();
+  far_away[0][0] = 1e6;
+  EXPECT_EQ(g.update(&ok, airborne_at(0, 0, 1.5), far_away, &use), Mode::kPredicting);
+  EXPECT_EQ(g.counts().invalid, 3u);
+}
+
+TEST(BoundaryGuard, BeforeTheFirstMeasurementIdlesAndCountsNothing) {
+  BoundaryGuard g;
+  const Measurement* use = nullptr;
+  for (int k = 0; k < 100; ++k) {  // a second of a program started before its sensors
+    Preview p = mission();
+    EXPECT_EQ(g.update(nullptr, LoopOutput{}, p, &use), Mode::kIdle) << k;
+  }
+  EXPECT_EQ(g.counts().late, 0u);
+  EXPECT_EQ(g.counts().failsafe_entries, 0u);
+  EXPECT_EQ(g.counts().fallback_samples, 0u);
+  const Measurement z = hovering();
+  Preview p = mission();
+  EXPECT_EQ(g.update(&z, LoopOutput{}, p, &use), Mode::kNormal);  // at once: nothing to recover from
+  EXPECT_EQ(use, &z);
+  EXPECT_EQ(g.counts().recoveries, 0u);
 }
 
 TEST(BoundaryGuard, DescendsAfterTheMissingLimitThenIdles) {
@@ -80,6 +108,9 @@ TEST(BoundaryGuard, DescendsAfterTheMissingLimitThenIdles) {
   BoundaryGuard g(s);
   const LoopOutput last = airborne_at(1.0, -2.0, 1.5);
   const Measurement* use = nullptr;
+  const Measurement first = hovering();
+  Preview p0 = mission();
+  ASSERT_EQ(g.update(&first, last, p0, &use), Mode::kNormal);
   for (int k = 0; k < 4; ++k) {
     Preview p = mission();
     EXPECT_EQ(g.update(nullptr, last, p, &use), Mode::kPredicting) << k;
@@ -88,7 +119,7 @@ TEST(BoundaryGuard, DescendsAfterTheMissingLimitThenIdles) {
   Preview p = mission();
   ASSERT_EQ(g.update(nullptr, last, p, &use), Mode::kFailsafeDescent);
   EXPECT_EQ(g.counts().failsafe_entries, 1u);
-  // Level hold at the estimate's x, y; descent from its altitude at the rate.
+  // Hold at the estimate's x, y (level); descent from its altitude at the rate.
   for (std::size_t j = 0; j < p.size(); ++j) {
     EXPECT_DOUBLE_EQ(p[j][0], 1.0);
     EXPECT_DOUBLE_EQ(p[j][1], -2.0);
@@ -123,12 +154,17 @@ TEST(BoundaryGuard, OnTheGroundWithoutMeasurementsGoesStraightToIdle) {
   BoundaryGuard g;
   LoopOutput on_ground;  // estimator not running: never lifted off
   const Measurement* use = nullptr;
+  const Measurement z = hovering();
+  Preview p0 = mission();
+  ASSERT_EQ(g.update(&z, on_ground, p0, &use), Mode::kNormal);
   Mode m = Mode::kNormal;
   for (int k = 0; k < 5; ++k) {
     Preview p = mission();
     m = g.update(nullptr, on_ground, p, &use);
   }
   EXPECT_EQ(m, Mode::kIdle);
+  EXPECT_EQ(g.counts().failsafe_entries, 1u);
+  EXPECT_EQ(g.counts().idle_entries, 1u);
 }
 
 TEST(BoundaryGuard, AFewMissingSamplesDoNotTriggerTheFailsafe) {

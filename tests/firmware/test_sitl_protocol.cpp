@@ -132,6 +132,7 @@ sitl::ReportMsg sample_report() {
     m.rejected_by_reason[k] = kU64Max - 0x1111111111111111ull * k;
   m.latency_us = {distinctive(0), distinctive(1), distinctive(2)};
   m.step_us = {distinctive(3), distinctive(10), distinctive(11)};
+  m.rti_scheme = 0x0A0B0C0D0E0F1011ull;
   return m;
 }
 
@@ -285,7 +286,7 @@ TEST(SitlProtocol, PayloadSizesAgreeWithTheEncoder) {
   EXPECT_EQ(sitl::kMeasurementPayload, 872u);
   EXPECT_EQ(sitl::kCommandPayload, 296u);
   EXPECT_EQ(sitl::kEndPayload, 0u);
-  EXPECT_EQ(sitl::kReportPayload, 176u);
+  EXPECT_EQ(sitl::kReportPayload, 184u);
   EXPECT_EQ(sitl::kMaxDatagram, 896u);
   for (const Bytes& b : d) EXPECT_LE(b.size(), sitl::kMaxDatagram);
 }
@@ -354,17 +355,20 @@ TEST(SitlLayout, ReportAndEndFieldOffsets) {
   m.rejected_by_reason[0] = 0xA0;  // truncated
   m.rejected_by_reason[7] = 0xA7;  // stale
   m.latency_us.median = 1.0;
-  m.step_us.max = -2.0;  // 0xC000000000000000, the last field
+  m.step_us.max = -2.0;  // 0xC000000000000000
+  m.rti_scheme = 1;      // the last field
   const Bytes d = encode_bytes(header_of(sitl::MessageType::kReport, 1, 2), m);
-  ASSERT_EQ(d.size(), 200u);
+  ASSERT_EQ(d.size(), 208u);
   EXPECT_EQ(d[5], 4);
-  EXPECT_EQ(read_le(d, 6, 2), 176u);
+  EXPECT_EQ(read_le(d, 6, 2), 184u);
   EXPECT_EQ(read_le(d, 20, 8), 0x0807060504030201ull);
   EXPECT_EQ(read_le(d, 76, 8), 0xF0u);
   EXPECT_EQ(read_le(d, 84, 8), 0xA0u);
   EXPECT_EQ(read_le(d, 140, 8), 0xA7u);
   EXPECT_EQ(read_le(d, 148, 8), 0x3FF0000000000000ull);
   EXPECT_EQ(read_le(d, 188, 8), 0xC000000000000000ull);
+  EXPECT_EQ(read_le(d, 196, 8), 1u);
+  EXPECT_EQ(read_le(d, 204, 4), sitl::crc32(d.data(), 204));
 
   const Bytes e = encode_bytes(header_of(sitl::MessageType::kEnd, 5, 6), sitl::EndMsg{});
   ASSERT_EQ(e.size(), 24u);
@@ -484,6 +488,7 @@ TEST(SitlRoundTrip, Report) {
   EXPECT_EQ(bits_of(out.step_us.median), bits_of(m.step_us.median));
   EXPECT_EQ(bits_of(out.step_us.p99), bits_of(m.step_us.p99));
   EXPECT_EQ(bits_of(out.step_us.max), bits_of(m.step_us.max));
+  EXPECT_EQ(out.rti_scheme, m.rti_scheme);
   EXPECT_EQ(encode_bytes(h, out), d);
 }
 
@@ -514,7 +519,7 @@ TEST(SitlEncode, ReturnsZeroForTooSmallABuffer) {
   EXPECT_EQ(sitl::encode(h, sample_measurement(), buf, sitl::kMaxDatagram), 896u);
   EXPECT_EQ(sitl::encode(h, sample_command(), buf, 320), 320u);
   EXPECT_EQ(sitl::encode(h, sitl::EndMsg{}, buf, 24), 24u);
-  EXPECT_EQ(sitl::encode(h, sample_report(), buf, 200), 200u);
+  EXPECT_EQ(sitl::encode(h, sample_report(), buf, 208), 208u);
 }
 
 TEST(SitlEncode, NeitherEncodeNorDecodeAllocates) {
