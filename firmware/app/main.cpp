@@ -8,8 +8,10 @@
 #include <CLI/CLI.hpp>
 
 #include <atomic>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -48,7 +50,24 @@ int main(int argc, char** argv) {
   backend->add_option("--replay", replay_path, "replay the measurements of a tricopter-sim log.csv")
       ->check(CLI::ExistingFile);
   backend->require_option(1);
-  app.add_option("--rate", fcs.rate_hz, "loop rate [Hz]")->capture_default_str()->check(CLI::Range(1.0, 2000.0));
+  // The models are discretised at their interval: the loop runs at exactly that rate.
+  using EModel = nmpc_generated::nmhe::Model;
+  static_assert(EModel::kIntervalS == nmpc_generated::h_nmpc::Model::kIntervalS &&
+                    EModel::kIntervalS == nmpc_generated::l_nmpc::Model::kIntervalS,
+                "the three problems must share one sample interval");
+  fcs.rate_hz = 1.0 / EModel::kIntervalS;
+  app.add_option("--rate", fcs.rate_hz,
+                 "loop rate [Hz]; must be the generated models' 1 / kIntervalS (regenerate for another)")
+      ->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& v) {
+            char* end = nullptr;
+            const double hz = std::strtod(v.c_str(), &end);
+            return end != v.c_str() && *end == '\0' && std::fabs(hz * EModel::kIntervalS - 1.0) < 1e-9
+                       ? std::string()
+                       : "the solvers were generated for " + std::to_string(1.0 / EModel::kIntervalS) + " Hz";
+          },
+          "RATE", "model rate"));
   app.add_option("--pace", pace,
                  "timer: fixed period with absolute deadlines; lockstep: each sample when its measurement "
                  "arrives; freerun: as fast as the source gives samples (default: lockstep for --sitl, "
