@@ -244,6 +244,15 @@ void FlightLoop::prepare() {
   out_.loop_us = out_.feedback_us + out_.prepare_us;
 }
 
+void FlightLoop::skip(int samples) {
+  if (samples <= 0) return;
+  if (airborne_) {
+    for (int i = 0; i < samples; ++i) predict_estimate();
+    estimator_gap_ = true;
+  }
+  tick_ += samples;
+}
+
 const LoopOutput& FlightLoop::step(const Measurement* z, const PositionPreview& setpoints_m) {
   feedback(z, setpoints_m);
   prepare();

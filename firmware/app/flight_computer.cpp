@@ -118,6 +118,7 @@ Exit FlightComputer::run(const std::atomic<bool>& stop) {
         const std::uint64_t missed = (done - tick) / period_ns + 1;
         deadline_misses_ += missed;
         tick += missed * period_ns;
+        loop_.skip(static_cast<int>(missed));  // the estimate bridges the samples that went by
       }
     } else if (done - t0 > period_ns) {
       ++deadline_misses_;

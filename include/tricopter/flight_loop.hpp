@@ -123,6 +123,10 @@ class FlightLoop {
   // kPrepareThenFeedback). Call once after each feedback(), after the command
   // has been sent.
   void prepare();
+  // Samples that went by without feedback() (a missed deadline; `samples` >= 0):
+  // the estimate is predicted over them with the command the actuators held,
+  // the NMHE window restarts at the next measurement, the rates keep their phase.
+  void skip(int samples);
   // One whole control sample: feedback(), then prepare().
   const LoopOutput& step(const Measurement* z, const PositionPreview& setpoints_m);
   const LoopOutput& step(const Measurement& z, const PositionPreview& setpoints_m) { return step(&z, setpoints_m); }

@@ -132,6 +132,23 @@ TEST(FlightLoop, HalfSecondDropoutIsBridgedByPrediction) {
   EXPECT_NEAR(f.loop->output().KF_estimate / 6.85e-6, 1.0, 0.05);
 }
 
+// A missed deadline: the samples that went by are predicted over, and the
+// window restarts at the next measurement (its grid cannot hold the gap).
+TEST(FlightLoop, SkippedSamplesArePredictedAndRestartTheWindow) {
+  Flight f;
+  for (int k = 0; k < 200; ++k) f.step();
+  ASSERT_TRUE(f.loop->output().estimator_running);
+  const tricopter::State before = f.loop->output().state_estimate;
+  const tricopter::Input held = f.loop->output().command;
+  for (int k = 0; k < 3; ++k) ASSERT_EQ(f.plant.step(held, 0.01), nmpc::sim::PlantStatus::kOk);
+  f.loop->skip(3);
+  EXPECT_NE(f.loop->output().state_estimate, before);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(f.loop->output().state_estimate[i], f.plant.state()[i], 0.01) << i;
+  EXPECT_TRUE(f.step().estimator_restarted);
+  for (int k = 0; k < 50; ++k) EXPECT_EQ(f.step().nmhe_status, nmpc::SolverStatus::kSuccess) << k;
+  EXPECT_NEAR(f.plant.state()[2], 1.5, 0.1);
+}
+
 TEST(FlightLoop, NoMeasurementOnTheGroundHoldsTheRestingEstimate) {
   Flight f;
   f.step();
