@@ -51,7 +51,7 @@ std::string exact(double v) {
   return buf;
 }
 
-std::string json_stats(const tricopter::sitl::Stats& t) {
+std::string json_timing(const TimingStats& t) {
   std::ostringstream o;
   o << "{\"median\": " << g(t.median) << ", \"p99\": " << g(t.p99) << ", \"max\": " << g(t.max) << "}";
   return o.str();
@@ -65,7 +65,7 @@ std::string json_sitl(const SitlFigures& f) {
     << ", \"firmware_reported\": " << (f.have_report ? "true" : "false");
   if (f.have_report) {
     const tricopter::sitl::ReportMsg& r = f.firmware;
-    o << ", \"latency_us\": " << json_stats(r.latency_us) << ", \"step_us\": " << json_stats(r.step_us)
+    o << ", \"latency_us\": " << json_timing(r.latency_us) << ", \"step_us\": " << json_timing(r.step_us)
       << ", \"deadline_misses\": " << r.deadline_misses << ", \"fallbacks\": " << r.fallbacks
       << ", \"firmware\": {\"samples\": " << r.samples << ", \"missing_measurements\": " << r.missing_measurements
       << ", \"failsafe_entries\": " << r.failsafe_entries << ", \"solver_failures\": " << r.solver_failures
@@ -80,11 +80,6 @@ std::string json_sitl(const SitlFigures& f) {
   return o.str() + "}";
 }
 
-std::string json_timing(const TimingStats& t) {
-  std::ostringstream o;
-  o << "{\"median\": " << g(t.median) << ", \"p99\": " << g(t.p99) << ", \"max\": " << g(t.max) << "}";
-  return o.str();
-}
 
 std::string json_bounds(const std::array<std::array<double, 2>, 4>& b) {
   std::ostringstream o;

@@ -10,9 +10,6 @@
 
 namespace nmpc::sim {
 namespace sitl = tricopter::sitl;
-namespace {
-
-}  // namespace
 
 SitlClient::SitlClient(const std::string& address, double timeout_s, bool realtime)
     : address_(address), timeout_ns_(static_cast<std::uint64_t>(timeout_s * 1e9)), realtime_(realtime) {
@@ -63,8 +60,8 @@ const tricopter::LoopOutput& SitlClient::step(const tricopter::Measurement& z,
   m.state = z.state;
   m.applied_input = z.applied_input;
   for (int k = 0; k < sitl::kPreviewNodes; ++k) m.preview_m[k] = setpoints_m[k];
-  const std::size_t n = sitl::encode(h, m, buf_, sizeof buf_);
-  if (n == 0 || !socket_.send_to(firmware_, buf_, n)) throw std::runtime_error("--sitl: cannot send to " + address_);
+  const std::size_t n = sitl::encode(h, m, out_buf_, sizeof out_buf_);
+  if (n == 0 || !socket_.send_to(firmware_, out_buf_, n)) throw std::runtime_error("--sitl: cannot send to " + address_);
   ++figures_.packets_sent;
   const std::uint32_t expected = sequence_++;
   const std::uint64_t sent_ns = nmpc::now_ns();
@@ -73,15 +70,13 @@ const tricopter::LoopOutput& SitlClient::step(const tricopter::Measurement& z,
     const std::uint64_t give_up = sent_ns + timeout_ns_;
     const auto retransmit_ns = static_cast<std::uint64_t>(kRetransmitS * 1e9);
     std::uint64_t resend = sent_ns + retransmit_ns;
-    std::uint8_t datagram[sitl::kMaxDatagram];
-    std::copy(buf_, buf_ + n, datagram);
     for (;;) {
       sockaddr_in from{};
       const long got = socket_.receive_until(std::min(resend, give_up), buf_, sizeof buf_ - 1, &from);
       if (got == sitl::UdpSocket::kError) throw std::runtime_error("--sitl: receive failed");
       if (got == sitl::UdpSocket::kInterrupted) continue;
       if (got == sitl::UdpSocket::kTimeout && nmpc::now_ns() < give_up) {
-        if (socket_.send_to(firmware_, datagram, n)) ++figures_.packets_sent;
+        if (socket_.send_to(firmware_, out_buf_, n)) ++figures_.packets_sent;
         ++figures_.retransmissions;
         resend += retransmit_ns;
         continue;
@@ -129,27 +124,26 @@ void SitlClient::finish() {
   h.type = sitl::MessageType::kEnd;
   h.sequence = 0;
   h.timestamp_ns = nmpc::now_ns();
-  const std::size_t n = sitl::encode(h, sitl::EndMsg{}, buf_, sizeof buf_);
+  const std::size_t n = sitl::encode(h, sitl::EndMsg{}, out_buf_, sizeof out_buf_);
   const std::uint64_t give_up = nmpc::now_ns() + std::min<std::uint64_t>(timeout_ns_, 5000000000ull);
   std::uint64_t resend = 0;
   while (!figures_.have_report) {
     const std::uint64_t now = nmpc::now_ns();
     if (now >= give_up) return;
     if (now >= resend) {  // UDP: say it again until answered
-      if (n > 0 && socket_.send_to(firmware_, buf_, n)) ++figures_.packets_sent;
+      if (n > 0 && socket_.send_to(firmware_, out_buf_, n)) ++figures_.packets_sent;
       resend = now + 200000000ull;
     }
     sockaddr_in from{};
-    std::uint8_t in[sitl::kMaxDatagram + 1];
-    const long got = socket_.receive_until(std::min(resend, give_up), in, sizeof in - 1, &from);
+    const long got = socket_.receive_until(std::min(resend, give_up), buf_, sizeof buf_ - 1, &from);
     if (got < 0) continue;
     ++figures_.packets_received;
     sitl::Header rh;
     sitl::Header ch;
     sitl::CommandMsg late;
-    if (sitl::decode(in, static_cast<std::size_t>(got), rh, figures_.firmware) == sitl::Reject::kNone) {
+    if (sitl::decode(buf_, static_cast<std::size_t>(got), rh, figures_.firmware) == sitl::Reject::kNone) {
       figures_.have_report = true;
-    } else if (sitl::decode(in, static_cast<std::size_t>(got), ch, late) != sitl::Reject::kNone) {
+    } else if (sitl::decode(buf_, static_cast<std::size_t>(got), ch, late) != sitl::Reject::kNone) {
       ++figures_.packets_rejected;  // a late command is no error; anything else is
     }
   }

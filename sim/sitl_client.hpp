@@ -71,7 +71,8 @@ class SitlClient {
   std::uint64_t last_command_ns_ = 0;
   tricopter::LoopOutput out_;
   SitlFigures figures_;
-  std::uint8_t buf_[tricopter::sitl::kMaxDatagram + 1] = {};
+  std::uint8_t buf_[tricopter::sitl::kMaxDatagram + 1] = {};  // received datagrams
+  std::uint8_t out_buf_[tricopter::sitl::kMaxDatagram] = {};   // the datagram last sent (a retransmission resends it)
 };
 
 }  // namespace nmpc::sim

@@ -15,6 +15,15 @@ using EModel = nmpc_generated::nmhe::Model;
 
 double elapsed_us(std::uint64_t since_ns) { return 1e-3 * static_cast<double>(nmpc::now_ns() - since_ns); }
 
+// The NMHE's state (solver units) of a state [SI] and the two coefficients.
+FlightLoop::Estimator::VecX estimator_state(const State& x_si, double KF, double Ktau) {
+  FlightLoop::Estimator::VecX x;
+  for (int i = 0; i < 12; ++i) x(i) = x_si[i] / EModel::kStateScale[i];
+  x(12) = KF / EModel::kStateScale[12];
+  x(13) = Ktau / EModel::kStateScale[13];
+  return x;
+}
+
 bool finite(const Measurement& z) {
   for (double v : z.state) {
     if (!std::isfinite(v)) return false;
@@ -47,29 +56,21 @@ void FlightLoop::reset() {
 // A fresh window at measurement z, its parameters' prior (K_F, K_tau) the
 // latest estimates: at lift-off the prior itself, after a gap what was learnt.
 void FlightLoop::restart_estimator(const Measurement& z) {
-  Estimator::VecX x0;
-  for (int i = 0; i < 12; ++i) x0(i) = z.state[i] / EModel::kStateScale[i];
-  x0(12) = out_.KF_estimate / EModel::kStateScale[12];
-  x0(13) = out_.Ktau_estimate / EModel::kStateScale[13];
   nmhe_.reset();
-  nmhe_.set_arrival_prior(x0);
+  nmhe_.set_arrival_prior(estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate));
 }
 
 // One NMHE interval of the estimate with the NMHE's own model and the command
 // the actuators were given.
 void FlightLoop::predict_estimate() {
-  Estimator::VecX x, next;
-  for (int i = 0; i < 12; ++i) x(i) = out_.state_estimate[i] / EModel::kStateScale[i];
-  x(12) = out_.KF_estimate / EModel::kStateScale[12];
-  x(13) = out_.Ktau_estimate / EModel::kStateScale[13];
+  const Estimator::VecX x = estimator_state(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate);
+  Estimator::VecX next;
   const Estimator::VecU u = Eigen::Map<const Estimator::VecU>(out_.command.data());
   using Integrator = nmpc::Rk4Integrator<EModel>;
   Integrator::simulate(x, u, Integrator::VecP::Zero(), Integrator::VecOd::Zero(), next);
   if (!next.allFinite()) return;  // hold rather than fly on a NaN
   for (int i = 0; i < 12; ++i) out_.state_estimate[i] = next(i) * EModel::kStateScale[i];
 }
-
-nmpc::SolverStatus FlightLoop::prepare_estimator() { return nmhe_.preparation(); }
 
 void FlightLoop::estimate(const Measurement* z) {
   const bool valid = z != nullptr && finite(*z);
@@ -105,7 +106,7 @@ void FlightLoop::estimate(const Measurement* z) {
     Estimator::VecY y;
     for (int i = 0; i < 12; ++i) y(i) = z->state[i];
     for (int i = 0; i < 4; ++i) y(12 + i) = z->applied_input[i];
-    st = feedback_first() && nmhe_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_estimator();
+    st = feedback_first() && nmhe_.prepared() ? nmpc::SolverStatus::kSuccess : nmhe_.preparation();
     if (st == nmpc::SolverStatus::kSuccess) {
       st = nmhe_.push_measurement(y);
       if (st == nmpc::SolverStatus::kInvalidInput) out_.measurement_missing = true;  // implausible
@@ -227,7 +228,7 @@ void FlightLoop::prepare() {
   if (!feedback_first()) return;
   // tick_ is the next sample's now: prepare the solvers that run in it.
   const std::uint64_t t0 = nmpc::now_ns();
-  if (airborne_ && !estimator_gap_ && runs(settings_.nmhe_every, tick_)) prepare_estimator();
+  if (airborne_ && !estimator_gap_ && runs(settings_.nmhe_every, tick_)) nmhe_.preparation();
   const std::uint64_t t1 = nmpc::now_ns();
   if (high_ran_ && nmpc::usable(out_.h_nmpc_status)) high_.shift();
   high_ran_ = false;

@@ -1,20 +1,11 @@
 #include "app/flight_computer.hpp"
 
 #include <cmath>
-#include <utility>
 
 #include "nmpc/sample_stats.hpp"
 #include "protocol/loop_telemetry.hpp"
 
 namespace tricopter::fc {
-namespace {
-
-sitl::Stats stats_of(std::vector<double> v) {
-  const nmpc::SampleStats t = nmpc::sample_stats(std::move(v));
-  return {t.median, t.p99, t.max};
-}
-
-}  // namespace
 
 const char* to_string(Exit e) {
   switch (e) {
@@ -150,8 +141,8 @@ sitl::ReportMsg FlightComputer::report(const sitl::RejectCounts& rejected, std::
   r.packets_received = packets_received;
   r.packets_rejected = rejected.total();
   r.rejected_by_reason = rejected.by_reason;
-  r.latency_us = stats_of(latency_us_);
-  r.step_us = stats_of(step_us_);
+  r.latency_us = nmpc::sample_stats(latency_us_);
+  r.step_us = nmpc::sample_stats(step_us_);
   r.rti_scheme = static_cast<std::uint64_t>(loop_.settings().rti_scheme);
   return r;
 }

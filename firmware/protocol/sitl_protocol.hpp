@@ -26,6 +26,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "nmpc/sample_stats.hpp"
+
 namespace tricopter::sitl {
 
 inline constexpr std::uint8_t kVersion = 1;
@@ -102,9 +104,7 @@ struct CommandMsg {
 // kEnd payload: 0 bytes.
 struct EndMsg {};
 
-struct Stats {
-  double median = 0.0, p99 = 0.0, max = 0.0;
-};
+using Stats = nmpc::SampleStats;  // median, p99, max
 
 // kReport payload: 8 * 8 + 8 * (kCount - 1) + 6 * 8 + 8 = 184 bytes.
 struct ReportMsg {

@@ -143,7 +143,6 @@ class FlightLoop {
   void estimate(const Measurement* z);
   void predict_estimate();
   void restart_estimator(const Measurement& z);
-  nmpc::SolverStatus prepare_estimator();
   nmpc::SolverStatus prepare_high(int ahead);
   nmpc::SolverStatus prepare_low();
   void feedback_high();
