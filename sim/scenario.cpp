@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <set>
 #include <stdexcept>
 
@@ -66,16 +68,36 @@ class Reader {
 
 }  // namespace
 
-Scenario load_scenario(const std::string& path) {
-  Reader r(path);
-  YAML::Node root;
+namespace {
+
+Scenario read_scenario(const YAML::Node& root, const std::string& path);
+
+YAML::Node parse_yaml(const std::string& text, const std::string& path) {
   try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw std::runtime_error(path + ": cannot open file");
+    return YAML::Load(text);
   } catch (const YAML::ParserException& e) {
     throw std::runtime_error(path + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
   }
+}
+
+}  // namespace
+
+Scenario load_scenario(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open file");
+  std::stringstream text;
+  text << in.rdbuf();
+  return parse_scenario(text.str(), path);
+}
+
+Scenario parse_scenario(const std::string& yaml_text, const std::string& origin) {
+  return read_scenario(parse_yaml(yaml_text, origin), origin);
+}
+
+namespace {
+
+Scenario read_scenario(const YAML::Node& root, const std::string& path) {
+  Reader r(path);
   r.keys(root, "the scenario",
          {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "command_delay_s", "parameter_variation",
           "rates_hz", "noise", "plant"},
@@ -162,5 +184,7 @@ Scenario load_scenario(const std::string& path) {
   s.plant_atol = r.number(plant["atol"], "plant atol", true);
   return s;
 }
+
+}  // namespace
 
 }  // namespace nmpc::sim

@@ -17,6 +17,19 @@ struct Waypoint {
   std::array<double, 3> position_m{};    // F_E, z up
 };
 
+// The plant's physics where they differ from the controllers' models (key
+// `plant_mismatch`; every default: none). Factors multiply config/tricopter.yaml.
+struct PlantMismatch {
+  double mass_factor = 1.0;         // plant mass / model mass
+  double inertia_factor = 1.0;      // Ixx, Iyy, Izz, Ixz
+  double arm_length_factor = 1.0;   // l1 .. l4
+  double KF_factor = 1.0;           // on top of parameter_variation
+  double Ktau_factor = 1.0;
+  double motor_lag_s = 0.0;         // first-order rotor-speed lag, time constant (0: none)
+  double servo_lag_s = 0.0;         // first-order tilt-servo lag, time constant (0: none)
+  int actuation_delay_samples = 0;  // whole samples from a command to the actuators
+};
+
 struct Scenario {
   std::string name;
   std::string model_file;  // tricopter.yaml beside the scenario
@@ -44,6 +57,16 @@ struct Scenario {
   // Order of the RTI phases in the flight loop (key rti_scheme).
   tricopter::RtiScheme rti_scheme = tricopter::RtiScheme::kPrepareThenFeedback;
 
+  PlantMismatch plant_mismatch;
+  // Where the vehicle rests at t = 0 (x, y [m]; key initial_position_m).
+  std::array<double, 2> initial_position_m{};
+  // Shift of the parameter square wave, as a fraction of its period in [0, 1)
+  // (key parameter_variation.phase).
+  double variation_phase = 0.0;
+  // Every measurement sigma is multiplied by this (key noise.scale); the NMHE
+  // keeps its nominal weights.
+  double noise_scale = 1.0;
+
   // Position set-point at time t.
   std::array<double, 3> setpoint(double t_s) const;
   // K(t) / K_nominal: 1 until nominal_until_s, then 1 +- amplitude, + first.
@@ -53,5 +76,7 @@ struct Scenario {
 // Reads and validates a scenario file; throws std::runtime_error with
 // "FILE:LINE: message" on malformed input.
 Scenario load_scenario(const std::string& path);
+// The same from text; `origin` names it in messages and locates `model:`.
+Scenario parse_scenario(const std::string& yaml_text, const std::string& origin);
 
 }  // namespace nmpc::sim

@@ -5,8 +5,10 @@
 #include <array>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "nmpc/sample_stats.hpp"
+#include "tricopter/health.hpp"
 #include "sim/scenario.hpp"
 #include "sim/sitl_client.hpp"
 
@@ -27,6 +29,19 @@ struct RunSummary {
   int samples = 0;
   int measurements_missing = 0;               // samples the flight loop flew on a prediction
   std::optional<SitlFigures> sitl;            // with RunOptions::sitl_address
+
+  // The physical envelope, from the plant (never the solvers' own bounds).
+  double min_altitude_after_liftoff_m = 0.0;  // lowest true z after lift-off (0: touched the ground)
+  double max_tilt_rad = 0.0;                  // largest true |phi| or |theta|
+  int ground_contacts_after_liftoff = 0;      // touchdowns after lift-off
+  int actuator_saturated_samples = 0;         // samples the plant saturated the command
+  int nonfinite_samples = 0;                  // samples with a NaN/Inf command or estimate
+  // Samples with each health bit set (tricopter/health.hpp), safe-mode entries.
+  std::array<int, tricopter::kHealthBitCount> health_samples{};
+  int safe_mode_entries = 0;
+  // Against the scenario's acceptance criteria: each failed criterion, in words.
+  bool passed = true;
+  std::vector<std::string> failures;
 };
 
 struct RunOptions {

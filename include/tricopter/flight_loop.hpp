@@ -50,6 +50,7 @@
 #include "nmpc/rti.hpp"
 #include "nmpc/status.hpp"
 #include "tricopter/allocation.hpp"
+#include "tricopter/health.hpp"
 #include "tricopter/rti_scheme.hpp"
 
 namespace tricopter {
@@ -89,6 +90,10 @@ struct LoopOutput {
   bool estimator_running = false;     // false while held on the ground
   bool measurement_missing = false;   // this sample's estimate is a prediction
   bool estimator_restarted = false;   // the NMHE window restarted this sample (after a gap)
+  FlightMode mode = FlightMode::kOnGround;
+  std::uint32_t health = 0;           // HealthBit flags of this sample (tricopter/health.hpp)
+  std::array<double, 3> setpoint_m{}; // the supervised set-point the H-NMPC tracks now [m]
+  double innovation = 0.0;            // averaged normalised innovation (chi^2 per measured state)
   nmpc::SolverStatus nmhe_status = nmpc::SolverStatus::kSuccess;
   nmpc::SolverStatus h_nmpc_status = nmpc::SolverStatus::kSuccess;
   nmpc::SolverStatus l_nmpc_status = nmpc::SolverStatus::kSuccess;
