@@ -52,6 +52,7 @@
 #include "tricopter/allocation.hpp"
 #include "tricopter/health.hpp"
 #include "tricopter/rti_scheme.hpp"
+#include "tricopter/supervisor.hpp"
 
 namespace tricopter {
 
@@ -68,6 +69,11 @@ struct FlightLoopSettings {
   // Actuator limits the combined command is clipped to.
   double rotor_speed_max_rad_s = 1100.0;
   double tilt_max_rad = 0.5236;
+  // The NMHE's prior of K_F and K_tau at lift-off, relative to the generated
+  // one (config/nmhe.yaml).
+  double KF_prior_factor = 1.0;
+  double Ktau_prior_factor = 1.0;
+  SupervisorSettings supervisor;
 };
 
 // What one sample measured: the full state and the input applied over the
