@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
 
 namespace tricopter {
 namespace {
@@ -24,6 +25,37 @@ FlightLoop::Estimator::VecX estimator_state(const State& x_si, double KF, double
   return x;
 }
 
+// One sample is one NMHE interval (validate() holds nmhe_every at 1).
+constexpr double kSampleS = EModel::kIntervalS;
+
+template <class V>
+bool all_finite(const V& v) {
+  for (double x : v) {
+    if (!std::isfinite(x)) return false;
+  }
+  return true;
+}
+
+// The first failure of a chain of calls (setters, then the solver).
+nmpc::SolverStatus first_failure(std::initializer_list<nmpc::SolverStatus> statuses) {
+  for (nmpc::SolverStatus st : statuses) {
+    if (st != nmpc::SolverStatus::kSuccess) return st;
+  }
+  return nmpc::SolverStatus::kSuccess;
+}
+
+// A failure after which the solver's trajectory is still a sensible guess
+// (the previous plan, or a feasible iterate): shift it; otherwise start over.
+bool trajectory_kept(nmpc::SolverStatus st) {
+  return st == nmpc::SolverStatus::kSuccess || st == nmpc::SolverStatus::kQpMaxIterations ||
+         st == nmpc::SolverStatus::kQpFailure;
+}
+
+// dz/dt in F_E of a state (ZYX Euler angles, body velocities).
+double vertical_speed(const State& x) {
+  return -std::sin(x[7]) * x[3] + std::sin(x[6]) * std::cos(x[7]) * x[4] + std::cos(x[6]) * std::cos(x[7]) * x[5];
+}
+
 bool finite(const Measurement& z) {
   for (double v : z.state) {
     if (!std::isfinite(v)) return false;
@@ -36,21 +68,68 @@ bool finite(const Measurement& z) {
 
 }  // namespace
 
-FlightLoop::FlightLoop(const FlightLoopSettings& settings) : settings_(settings) { reset(); }
+const char* validate(const FlightLoopSettings& s) {
+  if (s.nmhe_every != 1)
+    return "nmhe_every must be 1: the NMHE's window holds one measurement per generated interval "
+           "(regenerate config/nmhe.yaml with another interval_s for another estimator rate)";
+  if (s.h_nmpc_every < 1 || s.l_nmpc_every < 1) return "h_nmpc_every and l_nmpc_every must be at least 1";
+  if (!(s.liftoff_altitude_m > 0.0) || !std::isfinite(s.liftoff_altitude_m))
+    return "liftoff_altitude_m must be positive";
+  if (s.liftoff_samples < 1) return "liftoff_samples must be at least 1";
+  if (!(s.rotor_speed_max_rad_s > 0.0) || !std::isfinite(s.rotor_speed_max_rad_s))
+    return "rotor_speed_max_rad_s must be positive";
+  if (!(s.tilt_max_rad > 0.0 && s.tilt_max_rad < 1.5)) return "tilt_max_rad must be in (0, 1.5)";
+  if (!(s.mass_kg > 0.0) || !std::isfinite(s.mass_kg)) return "mass_kg must be positive";
+  const double kf = EModel::kArrivalPrior[12] * s.KF_prior_factor, kt = EModel::kArrivalPrior[13] * s.Ktau_prior_factor;
+  if (!(kf >= EModel::kStateMin[12] && kf <= EModel::kStateMax[12]))
+    return "KF_prior_factor puts the NMHE's K_F prior outside its bounds (config/nmhe.yaml)";
+  if (!(kt >= EModel::kStateMin[13] && kt <= EModel::kStateMax[13]))
+    return "Ktau_prior_factor puts the NMHE's K_tau prior outside its bounds (config/nmhe.yaml)";
+  return validate(s.supervisor);
+}
+
+FlightLoop::FlightLoop(const FlightLoopSettings& settings) : settings_(settings), settings_error_(validate(settings)) {
+  reset();
+}
+
+void FlightLoop::inject(InjectedFault fault, int samples, double magnitude) {
+  injected_[static_cast<int>(fault)] = std::max(0, samples);
+  if (fault == InjectedFault::kEstimateOffset) injected_offset_m_ = magnitude;
+}
 
 void FlightLoop::reset() {
   nmhe_.reset();
   high_.reset();
   low_.reset();
   out_ = LoopOutput{};
-  out_.KF_estimate = EModel::kArrivalPrior[12] * EModel::kStateScale[12];
-  out_.Ktau_estimate = EModel::kArrivalPrior[13] * EModel::kStateScale[13];
+  out_.KF_estimate = prior_KF();
+  out_.Ktau_estimate = prior_Ktau();
   setpoints_m_ = {};
   tick_ = 0;
   airborne_ = false;
   estimator_gap_ = false;
   high_ran_ = low_ran_ = false;
   samples_above_ = 0;
+  setpoint_supervisor_ = SetpointSupervisor{};
+  innovation_.reset();
+  high_plan_ = low_plan_ = StoredPlan{};
+  have_measurement_ = gate_ready_ = false;
+  consecutive_outliers_ = at_bound_samples_ = 0;
+  failing_samples_ = healthy_samples_ = 0;
+  mode_ = FlightMode::kOnGround;
+  landed_ = false;
+  safe_elapsed_s_ = 0.0;
+  last_good_position_m_ = safe_hold_m_ = {};
+  safe_psi_rad_ = safe_thrust_N_ = 0.0;
+  injected_ = {};
+  injected_offset_m_ = 0.0;
+}
+
+double FlightLoop::prior_KF() const {
+  return EModel::kArrivalPrior[12] * settings_.KF_prior_factor * EModel::kStateScale[12];
+}
+double FlightLoop::prior_Ktau() const {
+  return EModel::kArrivalPrior[13] * settings_.Ktau_prior_factor * EModel::kStateScale[13];
 }
 
 // A fresh window at measurement z, its parameters' prior (K_F, K_tau) the
@@ -62,29 +141,40 @@ void FlightLoop::restart_estimator(const Measurement& z) {
 
 // One NMHE interval of the estimate with the NMHE's own model and the command
 // the actuators were given.
-void FlightLoop::predict_estimate() {
+State FlightLoop::predicted_estimate() const {
   const Estimator::VecX x = estimator_state(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate);
   Estimator::VecX next;
   const Estimator::VecU u = Eigen::Map<const Estimator::VecU>(out_.command.data());
   using Integrator = nmpc::Rk4Integrator<EModel>;
   Integrator::simulate(x, u, Integrator::VecP::Zero(), Integrator::VecOd::Zero(), next);
-  if (!next.allFinite()) return;  // hold rather than fly on a NaN
-  for (int i = 0; i < 12; ++i) out_.state_estimate[i] = next(i) * EModel::kStateScale[i];
+  if (!next.allFinite()) return out_.state_estimate;  // hold rather than fly on a NaN
+  State p;
+  for (int i = 0; i < 12; ++i) p[i] = next(i) * EModel::kStateScale[i];
+  return p;
 }
 
+void FlightLoop::predict_estimate() { out_.state_estimate = predicted_estimate(); }
+
 void FlightLoop::estimate(const Measurement* z) {
-  const bool valid = z != nullptr && finite(*z);
+  bool valid = z != nullptr && finite(*z);
   out_.measurement_missing = !valid;
   out_.estimator_restarted = false;
   if (valid) {
+    if (!have_measurement_) {
+      // The shaping starts where the vehicle is, not at the origin.
+      setpoint_supervisor_.restart_at({z->state[0], z->state[1], z->state[2]});
+      have_measurement_ = true;
+    }
     samples_above_ = z->state[2] > settings_.liftoff_altitude_m ? samples_above_ + 1 : 0;
-    if (!airborne_ && samples_above_ >= settings_.liftoff_samples) {
+    if (!airborne_ && !landed_ && samples_above_ >= settings_.liftoff_samples) {
       // Lift-off: start the window at the current measurement and the prior parameters.
-      out_.KF_estimate = EModel::kArrivalPrior[12] * EModel::kStateScale[12];
-      out_.Ktau_estimate = EModel::kArrivalPrior[13] * EModel::kStateScale[13];
+      out_.KF_estimate = prior_KF();
+      out_.Ktau_estimate = prior_Ktau();
       restart_estimator(*z);
       airborne_ = true;
       estimator_gap_ = false;
+      gate_ready_ = false;
+      innovation_.reset();
     }
   }
   out_.estimator_running = airborne_;
@@ -93,13 +183,46 @@ void FlightLoop::estimate(const Measurement* z) {
     if (valid) out_.state_estimate = z->state;
     out_.nmhe_status = valid ? nmpc::SolverStatus::kSuccess : nmpc::SolverStatus::kInvalidInput;
     out_.nmhe_qp_iterations = 0;
+    if (!valid) out_.health |= kHealthMeasurementMissing;
     return;
   }
   if (!runs(settings_.nmhe_every, tick_)) return;
+  const SupervisorSettings& sv = settings_.supervisor;
+  // The innovation gate: the measurement against the one-sample prediction of
+  // the last estimate (only after an accepted sample: after a gap the window
+  // restarts from the measurement anyway).
+  if (valid && gate_ready_) {
+    const State predicted = predicted_estimate();
+    const double chi2 = InnovationMonitor::chi2(z->state.data(), predicted.data(), EModel::kStageWeight.data(), 12);
+    if (chi2 > sv.innovation_gate) {
+      valid = false;
+      out_.measurement_missing = true;
+      out_.health |= kHealthMeasurementOutlier;
+      if (++consecutive_outliers_ >= sv.diverged_after_outliers) {
+        // Not a glitch: the estimate left the measurements. Start over from
+        // the measurement and the prior; what was learnt is not trusted.
+        out_.health |= kHealthEstimatorDiverged;
+        out_.KF_estimate = prior_KF();
+        out_.Ktau_estimate = prior_Ktau();
+        out_.state_estimate = z->state;
+        estimator_gap_ = true;
+        valid = true;
+        out_.measurement_missing = false;
+        out_.health &= ~kHealthMeasurementOutlier;
+        consecutive_outliers_ = 0;
+        innovation_.reset();
+      }
+    } else {
+      consecutive_outliers_ = 0;
+      out_.innovation = innovation_.add(chi2, sv.innovation_window);
+      if (out_.innovation > sv.innovation_limit) out_.health |= kHealthInnovationHigh;
+    }
+  }
   if (valid && estimator_gap_) {
     restart_estimator(*z);
     estimator_gap_ = false;
     out_.estimator_restarted = true;
+    out_.health |= kHealthEstimatorRestarted;
   }
   nmpc::SolverStatus st = nmpc::SolverStatus::kInvalidInput;
   if (valid) {
@@ -112,27 +235,75 @@ void FlightLoop::estimate(const Measurement* z) {
       if (st == nmpc::SolverStatus::kInvalidInput) out_.measurement_missing = true;  // implausible
     }
     if (st == nmpc::SolverStatus::kSuccess) st = nmhe_.feedback();
+    if (injected(InjectedFault::kEstimatorFailure)) st = nmpc::SolverStatus::kQpFailure;
+  }
+  Estimator::VecX x = Estimator::VecX::Zero();
+  if (nmpc::usable(st)) {
+    x = nmhe_.state_si();
+    if (!x.allFinite()) {
+      out_.health |= kHealthNonFiniteOutput;
+      st = nmpc::SolverStatus::kNumericalError;
+    }
   }
   out_.nmhe_status = st;
   out_.nmhe_qp_iterations = nmhe_.qp_iterations();
   if (out_.measurement_missing) {
+    out_.health |= kHealthMeasurementMissing;
     predict_estimate();
     estimator_gap_ = true;
+    gate_ready_ = false;
   } else if (nmpc::usable(st)) {
-    const Estimator::VecX x = nmhe_.state_si();
     for (int i = 0; i < 12; ++i) out_.state_estimate[i] = x(i);
     out_.KF_estimate = x(12);
     out_.Ktau_estimate = x(13);
+    if (injected(InjectedFault::kEstimateOffset)) out_.state_estimate[0] += injected_offset_m_;
+    gate_ready_ = true;
+  } else {
+    // The NMHE failed on a valid measurement: bridge by prediction, restart the window.
+    out_.health |= kHealthNmheFailed;
+    predict_estimate();
+    estimator_gap_ = true;
+    gate_ready_ = false;
   }
-  // Otherwise the last estimate is held (the NMHE failed).
+  // A coefficient pinned at an NMHE bound: the plant is outside what the
+  // estimator may believe (flagged, flown on).
+  const double kf = out_.KF_estimate / EModel::kStateScale[12], kt = out_.Ktau_estimate / EModel::kStateScale[13];
+  const double margin = 1e-3;
+  const bool at_bound = kf <= EModel::kStateMin[12] + margin || kf >= EModel::kStateMax[12] - margin ||
+                        kt <= EModel::kStateMin[13] + margin || kt >= EModel::kStateMax[13] - margin;
+  at_bound_samples_ = at_bound ? at_bound_samples_ + 1 : 0;
+  if (at_bound_samples_ * kSampleS > sv.parameter_at_bound_s) out_.health |= kHealthParameterAtBound;
+}
+
+// The set-points the H-NMPC tracks this sample: the user's, supervised, in
+// normal flight; the safe mode's own hold or descent otherwise.
+void FlightLoop::supervise_setpoints(SetpointOrigin origin) {
+  if (origin == SetpointOrigin::kFailsafe && mode_ != FlightMode::kSafeHold && mode_ != FlightMode::kSafeDescent) {
+    setpoint_supervisor_.follow(setpoints_m_[0]);
+  } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
+    for (int k = 0; k <= HModel::kN; ++k) {
+      const double t = safe_elapsed_s_ + k * HModel::kIntervalS;
+      const double descent = std::max(0.0, t - settings_.supervisor.safe_hold_s) * settings_.supervisor.safe_descent_m_s;
+      // Down to below the ground, so that the vehicle settles on it.
+      setpoints_m_[k] = {safe_hold_m_[0], safe_hold_m_[1], std::max(safe_hold_m_[2] - descent, -0.5)};
+    }
+    setpoint_supervisor_.follow(setpoints_m_[0]);
+  } else {
+    if (!setpoint_supervisor_.started()) {
+      setpoint_supervisor_.restart_at({out_.state_estimate[0], out_.state_estimate[1], out_.state_estimate[2]});
+    }
+    out_.health |= setpoint_supervisor_.supervise(settings_.supervisor, setpoints_m_.data(), HModel::kN + 1, kSampleS,
+                                                  HModel::kIntervalS);
+  }
+  out_.setpoint_m = setpoints_m_[0];
 }
 
 nmpc::SolverStatus FlightLoop::prepare_high(int ahead) {
   const State& x = out_.state_estimate;
-  high_.set_parameters(HighSolver::VecP(out_.KF_estimate));
   HighSolver::VecOd od;
   od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2];
-  high_.set_online_data(od);
+  nmpc::SolverStatus st =
+      first_failure({high_.set_parameters(HighSolver::VecP(out_.KF_estimate)), high_.set_online_data(od)});
   // Stage k tracks the set-point due k intervals ahead (the mission is known in
   // advance, so the controller sees a step coming over its horizon).
   HighSolver::VecY y;
@@ -141,68 +312,201 @@ nmpc::SolverStatus FlightLoop::prepare_high(int ahead) {
   // prepare()): node k is then set-point k + ahead (sample = interval), the last held.
   for (int k = 0; k < HModel::kN; ++k) {
     for (int i = 0; i < 3; ++i) y(i) = setpoints_m_[std::min(k + ahead, HModel::kN)][i];
-    high_.set_reference(k, y);
+    st = first_failure({st, high_.set_reference(k, y)});
   }
   HighSolver::VecYN yN;
   for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
   for (int i = 0; i < 3; ++i) yN(i) = setpoints_m_[HModel::kN][i];
-  high_.set_terminal_reference(yN);
-  return high_.preparation();
+  st = first_failure({st, high_.set_terminal_reference(yN)});
+  return st == nmpc::SolverStatus::kSuccess ? high_.preparation() : st;
 }
 
 void FlightLoop::feedback_high() {
   const HighSolver::VecX x0 = Eigen::Map<const HighSolver::VecX>(out_.state_estimate.data());
   nmpc::SolverStatus st = feedback_first() && high_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_high(0);
   if (st == nmpc::SolverStatus::kSuccess) st = high_.feedback(x0);
+  if (injected(InjectedFault::kHighFailure)) st = nmpc::SolverStatus::kQpFailure;
+  std::array<double, 4> u0{};
+  for (int i = 0; i < 4; ++i) u0[i] = high_.u(0)(i);
+  if (nmpc::usable(st) && injected(InjectedFault::kHighNonFinite)) u0[0] = std::nan("");
+  if (nmpc::usable(st) && !all_finite(u0)) {
+    out_.health |= kHealthNonFiniteOutput;
+    st = nmpc::SolverStatus::kNumericalError;
+  }
   out_.h_nmpc_status = st;
   out_.h_nmpc_qp_iterations = high_.qp_iterations();
-  if (nmpc::usable(st)) {
-    for (int i = 0; i < 4; ++i) out_.high_command[i] = high_.u(0)(i);
-    if (!feedback_first()) high_.shift();
+  if (st == nmpc::SolverStatus::kSuccess) {
+    out_.high_command = u0;
+    for (int k = 0; k < HModel::kN; ++k) {
+      for (int i = 0; i < 4; ++i) high_plan_.u[k][i] = high_.u(k)(i);
+    }
+    high_plan_.age = 0;
+    high_plan_.valid = true;
   } else {
-    high_.initialize_state(x0);  // start over from the estimate; hold the last command
+    // Not converged or failed: the previous plan, shifted to now.
+    out_.health |= kHealthHighFallback;
+    ++high_plan_.age;
+    if (high_plan_.valid && high_plan_.age < HModel::kN) {
+      out_.high_command = high_plan_.u[high_plan_.age];
+    } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
+      // No plan left in the safe mode: level, with an altitude hold of its own.
+      const double dz = setpoints_m_[0][2] - out_.state_estimate[2];
+      const double thrust = safe_thrust_N_ + settings_.mass_kg * (2.0 * dz - 2.5 * vertical_speed(out_.state_estimate));
+      out_.high_command = {0.0, 0.0, safe_psi_rad_, std::clamp(thrust, HModel::kControlMin[3], HModel::kControlMax[3])};
+    }  // else: hold the last command
+  }
+  if (!feedback_first()) {
+    if (trajectory_kept(st)) {
+      high_.shift();
+    } else {
+      high_.initialize_state(x0);
+    }
+  } else if (!trajectory_kept(st)) {
+    high_.initialize_state(x0);
   }
 }
 
 nmpc::SolverStatus FlightLoop::prepare_low() {
-  low_.set_parameters(LowSolver::VecP(out_.KF_estimate, out_.Ktau_estimate));
-  low_.set_online_data(LowSolver::VecOd(out_.high_share[0], out_.high_share[1], out_.high_share[2]));
   // References: the H-NMPC's attitude command on every stage (spec section 3).
   // Its planned attitude stage by stage decays over the horizon as the H-NMPC
   // expects the vehicle to respond at once; the L-NMPC then rolled to a third
   // of the command and the position steps took 40 % longer (y RMSE 0.250 vs
-  // 0.186 m on the square scenario).
+  // 0.186 m on the square scenario). Roll and pitch are held inside the
+  // attitude envelope, away from the Euler singularity.
+  std::array<double, 3> attitude{out_.high_command[0], out_.high_command[1], out_.high_command[2]};
+  const double lim = settings_.supervisor.max_attitude_rad;
+  for (int i = 0; i < 2; ++i) {
+    const double c = std::clamp(attitude[i], -lim, lim);
+    if (c != attitude[i]) out_.health |= kHealthAttitudeLimited;
+    attitude[i] = c;
+  }
   LowSolver::VecY y;
   for (int i = 0; i < LModel::kNy; ++i) y(i) = LModel::kStageReference[i];
-  for (int i = 0; i < 3; ++i) y(i) = out_.high_command[i];
-  low_.set_reference(y);
+  for (int i = 0; i < 3; ++i) y(i) = attitude[i];
   LowSolver::VecYN yN = LowSolver::VecYN::Zero();
-  for (int i = 0; i < 3; ++i) yN(i) = out_.high_command[i];
-  low_.set_terminal_reference(yN);
-  return low_.preparation();
+  for (int i = 0; i < 3; ++i) yN(i) = attitude[i];
+  const nmpc::SolverStatus st = first_failure(
+      {low_.set_parameters(LowSolver::VecP(out_.KF_estimate, out_.Ktau_estimate)),
+       low_.set_online_data(LowSolver::VecOd(out_.high_share[0], out_.high_share[1], out_.high_share[2])),
+       low_.set_reference(y), low_.set_terminal_reference(yN)});
+  return st == nmpc::SolverStatus::kSuccess ? low_.preparation() : st;
 }
 
 void FlightLoop::feedback_low() {
   const LowSolver::VecX x0 = Eigen::Map<const LowSolver::VecX>(out_.state_estimate.data() + 6);
   nmpc::SolverStatus st = feedback_first() && low_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_low();
   if (st == nmpc::SolverStatus::kSuccess) st = low_.feedback(x0);
+  if (injected(InjectedFault::kLowFailure)) st = nmpc::SolverStatus::kQpFailure;
+  std::array<double, 4> u0{};
+  for (int i = 0; i < 4; ++i) u0[i] = low_.u(0)(i);
+  if (nmpc::usable(st) && injected(InjectedFault::kLowNonFinite)) u0[1] = std::nan("");
+  if (nmpc::usable(st) && !all_finite(u0)) {
+    out_.health |= kHealthNonFiniteOutput;
+    st = nmpc::SolverStatus::kNumericalError;
+  }
   out_.l_nmpc_status = st;
   out_.l_nmpc_qp_iterations = low_.qp_iterations();
-  if (nmpc::usable(st)) {
-    for (int i = 0; i < 3; ++i) out_.low_share[i] = low_.u(0)(i);
-    out_.low_tilt_rad = low_.u(0)(3);
-    if (!feedback_first()) low_.shift();
+  if (st == nmpc::SolverStatus::kSuccess) {
+    for (int k = 0; k < LModel::kN; ++k) {
+      for (int i = 0; i < 4; ++i) low_plan_.u[k][i] = low_.u(k)(i);
+    }
+    low_plan_.age = 0;
+    low_plan_.valid = true;
   } else {
+    out_.health |= kHealthLowFallback;
+    ++low_plan_.age;
+    if (low_plan_.valid && low_plan_.age < LModel::kN) {
+      u0 = low_plan_.u[low_plan_.age];
+    } else {
+      // No plan left: the high level's share alone, no differential thrust.
+      u0 = {0.0, 0.0, 0.0, 0.0};
+    }
+  }
+  for (int i = 0; i < 3; ++i) out_.low_share[i] = u0[i];
+  out_.low_tilt_rad = u0[3];
+  if (!feedback_first()) {
+    if (trajectory_kept(st)) {
+      low_.shift();
+    } else {
+      low_.initialize_state(x0);
+    }
+  } else if (!trajectory_kept(st)) {
     low_.initialize_state(x0);
   }
 }
 
-const LoopOutput& FlightLoop::feedback(const Measurement* z, const PositionPreview& setpoints_m) {
+// Solver health -> mode, after this sample's solvers ran.
+void FlightLoop::update_mode() {
+  const bool failed = !nmpc::usable(out_.nmhe_status) && !out_.measurement_missing && airborne_;
+  const bool sample_failed = failed || (out_.health & (kHealthHighFallback | kHealthLowFallback)) != 0;
+  failing_samples_ = sample_failed ? failing_samples_ + 1 : 0;
+  // Healthy: every solver usable on a measured (not predicted) sample.
+  healthy_samples_ = sample_failed || out_.measurement_missing ? 0 : healthy_samples_ + 1;
+  if (!sample_failed && airborne_) {
+    last_good_position_m_ = {out_.state_estimate[0], out_.state_estimate[1], out_.state_estimate[2]};
+  }
+  const SupervisorSettings& sv = settings_.supervisor;
+  switch (mode_) {
+    case FlightMode::kOnGround:
+      if (airborne_) mode_ = FlightMode::kNormal;
+      break;
+    case FlightMode::kNormal:
+      if (failing_samples_ >= sv.safe_mode_after_failures) {
+        mode_ = FlightMode::kSafeHold;
+        safe_elapsed_s_ = 0.0;
+        safe_hold_m_ = last_good_position_m_;
+        safe_psi_rad_ = out_.state_estimate[8];
+        safe_thrust_N_ = high_plan_.valid ? high_plan_.u[0][3] : HModel::kStageReference[9];
+        healthy_samples_ = 0;
+      }
+      break;
+    case FlightMode::kSafeHold:
+    case FlightMode::kSafeDescent:
+      safe_elapsed_s_ += kSampleS;
+      if (healthy_samples_ >= sv.recovery_samples) {
+        mode_ = FlightMode::kNormal;
+      } else if (safe_elapsed_s_ >= sv.safe_hold_s) {
+        mode_ = FlightMode::kSafeDescent;
+        // On the ground: the measured altitude is down and the vehicle is slow.
+        if (out_.state_estimate[2] < settings_.liftoff_altitude_m && std::fabs(vertical_speed(out_.state_estimate)) < 0.1 &&
+            !out_.measurement_missing) {
+          mode_ = FlightMode::kOnGround;
+          landed_ = true;
+          airborne_ = false;
+        }
+      }
+      break;
+  }
+}
+
+const LoopOutput& FlightLoop::feedback(const Measurement* z, const PositionPreview& setpoints_m, SetpointOrigin origin) {
   const std::uint64_t t0 = nmpc::now_ns();
+  out_.health = 0;
+  if (settings_error_ != nullptr) {  // refusing: idle
+    out_.command = {};
+    out_.nmhe_status = out_.h_nmpc_status = out_.l_nmpc_status = nmpc::SolverStatus::kInvalidInput;
+    ++tick_;
+    return out_;
+  }
   setpoints_m_ = setpoints_m;
   estimate(z);
+  supervise_setpoints(origin);
   const std::uint64_t t1 = nmpc::now_ns();
   out_.nmhe_us = 1e-3 * static_cast<double>(t1 - t0);
+  if (landed_) {
+    // Landed by the safe mode: idle until reset().
+    out_.command = {};
+    out_.high_share = out_.low_share = {};
+    out_.low_tilt_rad = 0.0;
+    out_.mode = mode_;
+    out_.h_nmpc_us = out_.allocation_us = out_.l_nmpc_us = 0.0;
+    out_.feedback_us = out_.loop_us = elapsed_us(t0);
+    out_.prepare_us = 0.0;
+    high_ran_ = low_ran_ = false;
+    for (int& n : injected_) n = std::max(0, n - 1);
+    ++tick_;
+    return out_;
+  }
   high_ran_ = runs(settings_.h_nmpc_every, tick_);
   if (high_ran_) feedback_high();
   const std::uint64_t t2 = nmpc::now_ns();
@@ -215,28 +519,41 @@ const LoopOutput& FlightLoop::feedback(const Measurement* z, const PositionPrevi
   if (low_ran_) feedback_low();
   out_.l_nmpc_us = elapsed_us(t3);
   const RotorSpeeds omega = combine_shares(out_.high_share, out_.low_share, settings_.rotor_speed_max_rad_s);
-  std::copy(omega.begin(), omega.end(), out_.command.begin());
-  out_.command[3] = std::clamp(out_.low_tilt_rad, -settings_.tilt_max_rad, settings_.tilt_max_rad);
+  for (int i = 0; i < 3; ++i) {
+    const double wanted = std::sqrt(out_.high_share[i] * out_.high_share[i] + out_.low_share[i] * out_.low_share[i]);
+    if (omega[i] < wanted * (1.0 - 1e-12)) out_.health |= kHealthCommandSaturated;
+  }
+  Input command{omega[0], omega[1], omega[2], std::clamp(out_.low_tilt_rad, -settings_.tilt_max_rad, settings_.tilt_max_rad)};
+  if (command[3] != out_.low_tilt_rad) out_.health |= kHealthCommandSaturated;
+  if (all_finite(command)) {
+    out_.command = command;
+  } else {
+    out_.health |= kHealthNonFiniteOutput;  // the last command is held
+  }
+  update_mode();
+  if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) out_.health |= kHealthSafeMode;
+  out_.mode = mode_;
   out_.feedback_us = elapsed_us(t0);
   out_.prepare_us = 0.0;
   out_.loop_us = out_.feedback_us;
+  for (int& n : injected_) n = std::max(0, n - 1);
   ++tick_;
   return out_;
 }
 
 void FlightLoop::prepare() {
-  if (!feedback_first()) return;
+  if (!feedback_first() || settings_error_ != nullptr) return;
   // tick_ is the next sample's now: prepare the solvers that run in it.
   const std::uint64_t t0 = nmpc::now_ns();
   if (airborne_ && !estimator_gap_ && runs(settings_.nmhe_every, tick_)) nmhe_.preparation();
   const std::uint64_t t1 = nmpc::now_ns();
-  if (high_ran_ && nmpc::usable(out_.h_nmpc_status)) high_.shift();
+  if (high_ran_ && trajectory_kept(out_.h_nmpc_status)) high_.shift();
   high_ran_ = false;
-  if (runs(settings_.h_nmpc_every, tick_)) prepare_high(1);
+  if (!landed_ && runs(settings_.h_nmpc_every, tick_)) prepare_high(1);
   const std::uint64_t t2 = nmpc::now_ns();
-  if (low_ran_ && nmpc::usable(out_.l_nmpc_status)) low_.shift();
+  if (low_ran_ && trajectory_kept(out_.l_nmpc_status)) low_.shift();
   low_ran_ = false;
-  if (runs(settings_.l_nmpc_every, tick_)) prepare_low();
+  if (!landed_ && runs(settings_.l_nmpc_every, tick_)) prepare_low();
   const std::uint64_t t3 = nmpc::now_ns();
   out_.nmhe_us += 1e-3 * static_cast<double>(t1 - t0);
   out_.h_nmpc_us += 1e-3 * static_cast<double>(t2 - t1);
@@ -250,7 +567,9 @@ void FlightLoop::skip(int samples) {
   if (airborne_) {
     for (int i = 0; i < samples; ++i) predict_estimate();
     estimator_gap_ = true;
+    gate_ready_ = false;
   }
+  if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) safe_elapsed_s_ += samples * kSampleS;
   tick_ += samples;
 }
 

@@ -78,7 +78,8 @@ Exit FlightComputer::run(const std::atomic<bool>& stop) {
       c.command = {0.0, 0.0, 0.0, 0.0};  // motors idle, tilt centred
       c.measurement_missing = use == nullptr ? 1 : 0;
     } else {
-      const LoopOutput& out = loop_.feedback(use, setpoints);
+      const LoopOutput& out = loop_.feedback(
+          use, setpoints, mode == sitl::Mode::kFailsafeDescent ? SetpointOrigin::kFailsafe : SetpointOrigin::kMission);
       sitl::pack(out, c);
       if (!nmpc::usable(out.h_nmpc_status) || !nmpc::usable(out.l_nmpc_status) ||
           (!out.measurement_missing && !nmpc::usable(out.nmhe_status))) {

@@ -36,6 +36,17 @@
 // from that measurement with the last K_F, K_tau estimates as its prior (the
 // window's fixed sample grid cannot hold the gap).
 //
+// The supervisor (tricopter/supervisor.hpp, tricopter/health.hpp) sits in the
+// loop: set-points are made finite, fenced and shaped before the H-NMPC sees
+// them; a measurement whose innovation against the one-sample prediction is
+// beyond the gate is refused as an outlier (predicted over), and a run of
+// refusals restarts the NMHE from the measurement and the prior; a solver
+// that fails (no usable status, a non-finite output, a QP that did not
+// converge) flies its shifted previous plan, and after
+// `safe_mode_after_failures` failing samples the safe mode levels, holds the
+// last good position, then descends and idles on the ground (FlightMode). Each
+// sample's decisions are in LoopOutput::mode and ::health.
+//
 // The object holds every solver in place (no heap, no exceptions); feedback(),
 // prepare() and step() do not allocate. Not thread-safe. Units SI.
 #pragma once
@@ -69,12 +80,35 @@ struct FlightLoopSettings {
   // Actuator limits the combined command is clipped to.
   double rotor_speed_max_rad_s = 1100.0;
   double tilt_max_rad = 0.5236;
+  // Vehicle mass [kg]: the safe mode's altitude hold when the H-NMPC is down.
+  double mass_kg = 1.412;
   // The NMHE's prior of K_F and K_tau at lift-off, relative to the generated
   // one (config/nmhe.yaml).
   double KF_prior_factor = 1.0;
   double Ktau_prior_factor = 1.0;
   SupervisorSettings supervisor;
 };
+
+// nullptr if the settings are usable, else what is wrong (the first problem).
+const char* validate(const FlightLoopSettings& settings);
+
+// Failure injection (as PX4's `failure` command in SITL): makes a part of the
+// cascade misbehave for a number of samples so that tests and scenarios can
+// show the supervisor's answer. Not used in normal flight.
+enum class InjectedFault : int {
+  kHighFailure = 0,   // the H-NMPC's result is treated as a QP failure
+  kLowFailure,        // the L-NMPC's
+  kEstimatorFailure,  // the NMHE's
+  kHighNonFinite,     // the H-NMPC returns success with a NaN command
+  kLowNonFinite,      // the L-NMPC returns success with a NaN command
+  kEstimateOffset,    // the NMHE's position estimate is off by `magnitude` [m] in x
+};
+inline constexpr int kInjectedFaultCount = 6;
+
+// Who set the set-points: the mission's are supervised (fenced, shaped); a
+// failsafe's own (the firmware's link-loss descent, which ends below the
+// minimum altitude, on the ground) are flown as they are.
+enum class SetpointOrigin { kMission, kFailsafe };
 
 // What one sample measured: the full state and the input applied over the
 // previous sample (spec: z = [x; u]).
@@ -116,6 +150,8 @@ class FlightLoop {
   using LowSolver = nmpc::RtiSolver<nmpc_generated::l_nmpc::Model>;
   using Estimator = nmpc::MheSolver<nmpc_generated::nmhe::Model>;
 
+  // Invalid settings (validate()) leave the loop refusing: every sample then
+  // commands idle with status kInvalidInput; settings_error() says why.
   explicit FlightLoop(const FlightLoopSettings& settings = {});
   FlightLoop(const FlightLoop&) = delete;
   FlightLoop& operator=(const FlightLoop&) = delete;
@@ -125,11 +161,13 @@ class FlightLoop {
 
   // Position set-points [m, F_E, z up] at the H-NMPC's nodes: entry k is due
   // k intervals (k * kIntervalS) from now; entry 0 is the current one.
-  using PositionPreview = std::array<std::array<double, 3>, nmpc_generated::h_nmpc::Model::kN + 1>;
+  using HModel = nmpc_generated::h_nmpc::Model;
+  using PositionPreview = std::array<std::array<double, 3>, HModel::kN + 1>;
 
   // The measurement -> command part of one sample; z == nullptr: none arrived
   // in time. The command is output().command afterwards.
-  const LoopOutput& feedback(const Measurement* z, const PositionPreview& setpoints_m);
+  const LoopOutput& feedback(const Measurement* z, const PositionPreview& setpoints_m,
+                             SetpointOrigin origin = SetpointOrigin::kMission);
   // Shifts and prepares for the next sample (kFeedbackFirst; nothing to do in
   // kPrepareThenFeedback). Call once after each feedback(), after the command
   // has been sent.
@@ -142,7 +180,11 @@ class FlightLoop {
   const LoopOutput& step(const Measurement* z, const PositionPreview& setpoints_m);
   const LoopOutput& step(const Measurement& z, const PositionPreview& setpoints_m) { return step(&z, setpoints_m); }
 
+  // See InjectedFault; `samples` >= 0 from the next feedback() on.
+  void inject(InjectedFault fault, int samples, double magnitude = 0.0);
+
   const LoopOutput& output() const { return out_; }
+  const char* settings_error() const { return settings_error_; }
   const FlightLoopSettings& settings() const { return settings_; }
   const HighSolver& high() const { return high_; }
   const LowSolver& low() const { return low_; }
@@ -153,13 +195,29 @@ class FlightLoop {
   bool runs(int every, std::int64_t tick) const { return tick % every == 0; }
   void estimate(const Measurement* z);
   void predict_estimate();
+  State predicted_estimate() const;
+  double prior_KF() const;
+  double prior_Ktau() const;
   void restart_estimator(const Measurement& z);
   nmpc::SolverStatus prepare_high(int ahead);
   nmpc::SolverStatus prepare_low();
   void feedback_high();
   void feedback_low();
+  void supervise_setpoints(SetpointOrigin origin);
+  void update_mode();
+  bool injected(InjectedFault f) const { return injected_[static_cast<int>(f)] > 0; }
+
+  using Plan = std::array<std::array<double, 4>, HModel::kN>;
+  static_assert(HModel::kN == nmpc_generated::l_nmpc::Model::kN, "one plan length for both levels");
+  // A solver's last usable plan and how many samples old it is.
+  struct StoredPlan {
+    Plan u{};
+    int age = 0;
+    bool valid = false;
+  };
 
   FlightLoopSettings settings_;
+  const char* settings_error_ = nullptr;
   Estimator nmhe_;
   HighSolver high_;
   LowSolver low_;
@@ -170,6 +228,21 @@ class FlightLoop {
   bool estimator_gap_ = false;      // measurements were missing since the last NMHE sample
   bool high_ran_ = false, low_ran_ = false;  // this sample: fed back, awaiting the shift
   int samples_above_ = 0;
+  // Supervisor state.
+  SetpointSupervisor setpoint_supervisor_;
+  InnovationMonitor innovation_;
+  StoredPlan high_plan_, low_plan_;
+  bool have_measurement_ = false;  // a valid one since reset()
+  bool gate_ready_ = false;        // the last sample was an accepted NMHE sample
+  int consecutive_outliers_ = 0, at_bound_samples_ = 0;
+  int failing_samples_ = 0, healthy_samples_ = 0;
+  FlightMode mode_ = FlightMode::kOnGround;
+  bool landed_ = false;           // by the safe mode: idle until reset()
+  double safe_elapsed_s_ = 0.0;
+  std::array<double, 3> last_good_position_m_{}, safe_hold_m_{};
+  double safe_psi_rad_ = 0.0, safe_thrust_N_ = 0.0;
+  std::array<int, kInjectedFaultCount> injected_{};
+  double injected_offset_m_ = 0.0;
 };
 
 }  // namespace tricopter
