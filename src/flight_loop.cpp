@@ -251,7 +251,10 @@ void FlightLoop::estimate(const Measurement* z) {
     out_.health |= kHealthMeasurementMissing;
     predict_estimate();
     estimator_gap_ = true;
-    gate_ready_ = false;
+    // A refused outlier keeps the gate on (a run of them is a divergence); a
+    // sample that did not come, or came broken, turns it off until the window
+    // has restarted (the prediction over a dropout drifts).
+    if (!(out_.health & kHealthMeasurementOutlier)) gate_ready_ = false;
   } else if (nmpc::usable(st)) {
     for (int i = 0; i < 12; ++i) out_.state_estimate[i] = x(i);
     out_.KF_estimate = x(12);
@@ -349,10 +352,7 @@ void FlightLoop::feedback_high() {
     if (high_plan_.valid && high_plan_.age < HModel::kN) {
       out_.high_command = high_plan_.u[high_plan_.age];
     } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
-      // No plan left in the safe mode: level, with an altitude hold of its own.
-      const double dz = setpoints_m_[0][2] - out_.state_estimate[2];
-      const double thrust = safe_thrust_N_ + settings_.mass_kg * (2.0 * dz - 2.5 * vertical_speed(out_.state_estimate));
-      out_.high_command = {0.0, 0.0, safe_psi_rad_, std::clamp(thrust, HModel::kControlMin[3], HModel::kControlMax[3])};
+      out_.high_command = safe_hold_command();
     }  // else: hold the last command
   }
   if (!feedback_first()) {
@@ -433,6 +433,27 @@ void FlightLoop::feedback_low() {
   } else if (!trajectory_kept(st)) {
     low_.initialize_state(x0);
   }
+}
+
+// The safe mode's attitude and thrust when the H-NMPC has no plan left: near
+// level (the H-NMPC's trim roll, which balances the tilted back rotor's side
+// force), a PD hold of the set-point (hold position, or the descent) of its own.
+std::array<double, 4> FlightLoop::safe_hold_command() const {
+  constexpr double kG = 9.81, kP = 1.0, kD = 1.5, kTilt = 0.2;  // [m/s^2], [1/s^2], [1/s], [rad]
+  const State& x = out_.state_estimate;
+  const double cph = std::cos(x[6]), sph = std::sin(x[6]), cth = std::cos(x[7]), sth = std::sin(x[7]);
+  const double cps = std::cos(x[8]), sps = std::sin(x[8]);
+  // Earth-frame horizontal velocity (ZYX Euler angles).
+  const double vx = cth * cps * x[3] + (sph * sth * cps - cph * sps) * x[4] + (cph * sth * cps + sph * sps) * x[5];
+  const double vy = cth * sps * x[3] + (sph * sth * sps + cph * cps) * x[4] + (cph * sth * sps - sph * cps) * x[5];
+  const double ax = kP * (setpoints_m_[0][0] - x[0]) - kD * vx, ay = kP * (setpoints_m_[0][1] - x[1]) - kD * vy;
+  // In the heading frame: pitch accelerates forward, roll to the left negatively.
+  const double forward = cps * ax + sps * ay, left = -sps * ax + cps * ay;
+  const double theta = std::clamp(forward / kG, -kTilt, kTilt);
+  const double phi = HModel::kStageReference[6] + std::clamp(-left / kG, -kTilt, kTilt);
+  const double dz = setpoints_m_[0][2] - x[2];
+  const double thrust = safe_thrust_N_ + settings_.mass_kg * (2.0 * dz - 2.5 * vertical_speed(x));
+  return {phi, theta, safe_psi_rad_, std::clamp(thrust, HModel::kControlMin[3], HModel::kControlMax[3])};
 }
 
 // Solver health -> mode, after this sample's solvers ran.

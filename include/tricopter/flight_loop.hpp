@@ -205,6 +205,7 @@ class FlightLoop {
   void feedback_low();
   void supervise_setpoints(SetpointOrigin origin);
   void update_mode();
+  std::array<double, 4> safe_hold_command() const;
   bool injected(InjectedFault f) const { return injected_[static_cast<int>(f)] > 0; }
 
   using Plan = std::array<std::array<double, 4>, HModel::kN>;

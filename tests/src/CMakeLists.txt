@@ -5,6 +5,9 @@ if(NMPC_BUILD_HOST_TOOLS)
   nmpc_add_test(test_flight_loop SOURCES test_flight_loop.cpp
     LIBS tricopter_flight_loop tricopter_plant nmpc_test_support)
   target_compile_definitions(test_flight_loop PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+  nmpc_add_test(test_supervisor SOURCES test_supervisor.cpp
+    LIBS tricopter_flight_loop tricopter_plant nmpc_test_support)
+  target_compile_definitions(test_supervisor PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
 endif()
 
 # Link-time proof (host and cross builds, with the target's nm): the static

@@ -4,7 +4,7 @@
 #include "tricopter/flight_loop.hpp"
 
 #include "allocation_counter.hpp"
-#include "sim/plant.hpp"
+#include "flight_fixture.hpp"
 
 #include <gtest/gtest.h>
 
@@ -19,42 +19,8 @@ using tricopter::FlightLoop;
 using tricopter::FlightLoopSettings;
 using tricopter::LoopOutput;
 using tricopter::Measurement;
-
-// A hover at 1.5 m, flown from the ground: the loop against the plant,
-// measurements noise-free.
-struct Flight {
-  explicit Flight(const FlightLoopSettings& settings = {})
-      : plant(nmpc::sim::load_tricopter_params(std::string(NMPC_CONFIG_DIR) + "/tricopter.yaml")),
-        loop(std::make_unique<FlightLoop>(settings)) {
-    EXPECT_EQ(plant.reset(nmpc::sim::State{}), nmpc::sim::PlantStatus::kOk);
-    for (auto& p : preview) p = {0.0, 0.0, 1.5};
-  }
-  Measurement measure() const {
-    Measurement m;
-    for (int i = 0; i < 12; ++i) m.state[i] = plant.state()[i];
-    for (int i = 0; i < 4; ++i) m.applied_input[i] = plant.applied_input()[i];
-    return m;
-  }
-  const LoopOutput& step(const Measurement& m) {
-    const LoopOutput& out = loop->step(m, preview);
-    EXPECT_EQ(plant.step(out.command, 0.01), nmpc::sim::PlantStatus::kOk);
-    return out;
-  }
-  const LoopOutput& step() { return step(measure()); }
-
-  nmpc::sim::Plant plant;
-  std::unique_ptr<FlightLoop> loop;  // ~1 MB of solvers
-  FlightLoop::PositionPreview preview{};
-};
-
-void expect_command_within_limits(const LoopOutput& out, const FlightLoopSettings& s) {
-  for (int i = 0; i < 3; ++i) {
-    EXPECT_TRUE(std::isfinite(out.command[i]));
-    EXPECT_GE(out.command[i], 0.0);
-    EXPECT_LE(out.command[i], s.rotor_speed_max_rad_s);
-  }
-  EXPECT_LE(std::fabs(out.command[3]), s.tilt_max_rad);
-}
+using tricopter::test::expect_command_within_limits;
+using tricopter::test::Flight;
 
 TEST(FlightLoop, TakesOffHoversAndDoesNotAllocate) {
   Flight f;
