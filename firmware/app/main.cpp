@@ -131,6 +131,10 @@ int main(int argc, char** argv) {
     source = &replay;
     sink = replay_check.get();
   }
+  if (const char* why = tricopter::validate(loop_settings)) {
+    std::fprintf(stderr, "tricopter-fc: invalid flight-loop settings: %s\n", why);
+    return 1;
+  }
   fc::FlightLog log;
   if (!log_path.empty() && !log.open(log_path, &error)) {
     std::fprintf(stderr, "tricopter-fc: %s\n", error.c_str());

@@ -31,6 +31,10 @@ inline void pack(const LoopOutput& o, CommandMsg& c) {
   c.allocation_us = o.allocation_us;
   c.l_nmpc_us = o.l_nmpc_us;
   c.loop_us = o.loop_us;
+  c.health = o.health;
+  c.flight_mode = static_cast<std::uint8_t>(o.mode);
+  c.setpoint_m = o.setpoint_m;
+  c.innovation = o.innovation;
 }
 
 // The inverse of pack() (the fields a Command does not carry are zero).
@@ -57,6 +61,10 @@ inline LoopOutput unpack(const CommandMsg& c) {
   o.allocation_us = c.allocation_us;
   o.l_nmpc_us = c.l_nmpc_us;
   o.loop_us = c.loop_us;
+  o.health = c.health;
+  o.mode = static_cast<FlightMode>(c.flight_mode);
+  o.setpoint_m = c.setpoint_m;
+  o.innovation = c.innovation;
   return o;
 }
 

@@ -202,6 +202,10 @@ std::size_t encode(const Header& h, const CommandMsg& m, std::uint8_t* buf, std:
     w.f64(m.l_nmpc_us);
     w.f64(m.loop_us);
     w.f64(m.previous_latency_us);
+    w.u32(m.health);
+    w.u8(m.flight_mode);
+    w.f64s(m.setpoint_m);
+    w.f64(m.innovation);
   });
 }
 
@@ -286,6 +290,10 @@ Reject decode(const std::uint8_t* buf, std::size_t size, Header& h, CommandMsg& 
   out.l_nmpc_us = r.f64();
   out.loop_us = r.f64();
   out.previous_latency_us = r.f64();
+  out.health = r.u32();
+  out.flight_mode = r.u8();
+  r.f64s(out.setpoint_m);
+  out.innovation = r.f64();
   return Reject::kNone;
 }
 

@@ -30,7 +30,7 @@
 
 namespace tricopter::sitl {
 
-inline constexpr std::uint8_t kVersion = 1;
+inline constexpr std::uint8_t kVersion = 2;
 inline constexpr std::size_t kHeaderBytes = 20;
 inline constexpr std::size_t kCrcBytes = 4;
 // Nodes of the position set-point preview (the H-NMPC's N + 1; the firmware
@@ -99,6 +99,11 @@ struct CommandMsg {
   // and the latency of the previous sample (measurement received -> command sent).
   double nmhe_us = 0.0, h_nmpc_us = 0.0, allocation_us = 0.0, l_nmpc_us = 0.0, loop_us = 0.0;
   double previous_latency_us = 0.0;
+  // The supervisor's word on this sample (tricopter/health.hpp).
+  std::uint32_t health = 0;               // HealthBit flags
+  std::uint8_t flight_mode = 0;           // tricopter::FlightMode
+  std::array<double, 3> setpoint_m{};     // the supervised set-point tracked [m]
+  double innovation = 0.0;                // averaged normalised innovation
 };
 
 // kEnd payload: 0 bytes.
@@ -123,7 +128,7 @@ struct ReportMsg {
 };
 
 inline constexpr std::size_t kMeasurementPayload = 8 * (12 + 4 + 3 * kPreviewNodes);
-inline constexpr std::size_t kCommandPayload = 4 + 6 + 3 * 2 + 8 * (4 + 4 + 3 + 3 + 1 + 12 + 2 + 6);
+inline constexpr std::size_t kCommandPayload = 4 + 6 + 3 * 2 + 8 * (4 + 4 + 3 + 3 + 1 + 12 + 2 + 6) + 4 + 1 + 8 * (3 + 1);
 inline constexpr std::size_t kEndPayload = 0;
 inline constexpr std::size_t kReportPayload = 8 * 8 + 8 * (static_cast<int>(Reject::kCount) - 1) + 6 * 8 + 8;
 inline constexpr std::size_t kMaxDatagram = kHeaderBytes + kMeasurementPayload + kCrcBytes;

@@ -179,6 +179,9 @@ def square(a):
 MAGIC = b"TRIC"
 
 
+VERSION = 2  # firmware/protocol/sitl_protocol.hpp kVersion
+
+
 def datagram(version, mtype, seq, stamp, payload):
     body = MAGIC + struct.pack("<BBHIQ", version, mtype, len(payload), seq, stamp) + payload
     return body + struct.pack("<I", zlib.crc32(body) & 0xFFFFFFFF)
@@ -194,7 +197,7 @@ def bad_packets(rng, n):
     out = []
     for i in range(n):
         kind = i % 8
-        good = datagram(1, 1, 0, 0, measurement_payload(rng))
+        good = datagram(VERSION, 1, 0, 0, measurement_payload(rng))
         if kind == 0:
             out.append((bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 1200))), None))
         elif kind == 1:  # one flipped bit after the magic: CRC
@@ -205,11 +208,11 @@ def bad_packets(rng, n):
         elif kind == 2:
             out.append((good[: rng.randrange(0, len(good))], "truncated"))
         elif kind == 3:
-            out.append((datagram(2, 1, 5, 0, measurement_payload(rng)), "bad_version"))
+            out.append((datagram(VERSION + 1, 1, 5, 0, measurement_payload(rng)), "bad_version"))
         elif kind == 4:  # a command sent to the firmware
-            out.append((datagram(1, 2, 5, 0, bytes(296)), "bad_type"))
+            out.append((datagram(VERSION, 2, 5, 0, bytes(333)), "bad_type"))
         elif kind == 5:
-            out.append((datagram(1, 1, 5, 0, measurement_payload(rng)[:-8]), "bad_length"))
+            out.append((datagram(VERSION, 1, 5, 0, measurement_payload(rng)[:-8]), "bad_length"))
         elif kind == 6:  # valid but older than what the simulator already sent
             out.append((good, "stale"))
         else:

@@ -115,6 +115,10 @@ sitl::CommandMsg sample_command() {
   m.l_nmpc_us = distinctive(i++);
   m.loop_us = distinctive(i++);
   m.previous_latency_us = distinctive(i++);
+  m.health = 0x8001F00Du;
+  m.flight_mode = 0xFE;
+  fill(m.setpoint_m, i);
+  m.innovation = distinctive(i++);
   return m;
 }
 
@@ -284,7 +288,7 @@ TEST(SitlProtocol, PayloadSizesAgreeWithTheEncoder) {
   EXPECT_EQ(sitl::kHeaderBytes, 20u);
   EXPECT_EQ(sitl::kCrcBytes, 4u);
   EXPECT_EQ(sitl::kMeasurementPayload, 872u);
-  EXPECT_EQ(sitl::kCommandPayload, 296u);
+  EXPECT_EQ(sitl::kCommandPayload, 333u);
   EXPECT_EQ(sitl::kEndPayload, 0u);
   EXPECT_EQ(sitl::kReportPayload, 184u);
   EXPECT_EQ(sitl::kMaxDatagram, 896u);
@@ -303,7 +307,7 @@ TEST(SitlLayout, MeasurementBytesByHand) {
   ASSERT_EQ(d.size(), 896u);
   const Bytes expected_head = {
       0x54, 0x52, 0x49, 0x43,                          // "TRIC"
-      0x01,                                            // version
+      0x02,                                            // version
       0x01,                                            // type: measurement
       0x68, 0x03,                                      // payload length 872
       0x04, 0x03, 0x02, 0x01,                          // sequence
@@ -336,16 +340,25 @@ TEST(SitlLayout, CommandFieldOffsets) {
   m.h_nmpc_qp_iterations = 0x8899;
   m.l_nmpc_qp_iterations = 0xAABB;
   m.command[0] = 1.0;
-  m.previous_latency_us = 2.0;  // 0x4000000000000000, the last field
+  m.previous_latency_us = 2.0;  // 0x4000000000000000
+  m.health = 0x0A0B0C0Du;
+  m.flight_mode = 0x03;
+  m.setpoint_m[0] = 1.0;
+  m.innovation = -0.0;  // 0x8000000000000000, the last field
   const Bytes d = encode_bytes(header_of(sitl::MessageType::kCommand, 1, 2), m);
-  ASSERT_EQ(d.size(), 320u);
+  ASSERT_EQ(d.size(), 357u);
   EXPECT_EQ(d[5], 2);
-  EXPECT_EQ(read_le(d, 6, 2), 296u);
+  EXPECT_EQ(read_le(d, 6, 2), 333u);
   const Bytes expected = {0xD4, 0xC3, 0xB2, 0xA1, 0x03, 0x11, 0x22, 0x33, 0x44, 0x55,
                           0x77, 0x66, 0x99, 0x88, 0xBB, 0xAA, 0x00, 0x00, 0x00, 0x00,
                           0x00, 0x00, 0xF0, 0x3F};
   EXPECT_EQ(Bytes(d.begin() + 20, d.begin() + 44), expected);
   EXPECT_EQ(read_le(d, 308, 8), 0x4000000000000000ull);
+  EXPECT_EQ(read_le(d, 316, 4), 0x0A0B0C0Du);
+  EXPECT_EQ(d[320], 0x03);
+  EXPECT_EQ(read_le(d, 321, 8), 0x3FF0000000000000ull);
+  EXPECT_EQ(read_le(d, 345, 8), 0x8000000000000000ull);
+  EXPECT_EQ(read_le(d, 353, 4), sitl::crc32(d.data(), 353));
 }
 
 TEST(SitlLayout, ReportAndEndFieldOffsets) {
@@ -380,7 +393,7 @@ TEST(SitlLayout, ReportAndEndFieldOffsets) {
 TEST(SitlLayout, TheTypeByteIsTheMessagesNotTheHeaders) {
   // Header::type is not consulted by encode(): the overload decides.
   const Bytes d = encode_bytes(header_of(sitl::MessageType::kMeasurement, 1, 2), sample_command());
-  ASSERT_EQ(d.size(), 320u);
+  ASSERT_EQ(d.size(), 357u);
   EXPECT_EQ(d[5], static_cast<std::uint8_t>(sitl::MessageType::kCommand));
   sitl::Header h;
   sitl::CommandMsg c;
@@ -438,6 +451,10 @@ TEST(SitlRoundTrip, Command) {
   EXPECT_EQ(bits_of(out.l_nmpc_us), bits_of(m.l_nmpc_us));
   EXPECT_EQ(bits_of(out.loop_us), bits_of(m.loop_us));
   EXPECT_EQ(bits_of(out.previous_latency_us), bits_of(m.previous_latency_us));
+  EXPECT_EQ(out.health, m.health);
+  EXPECT_EQ(out.flight_mode, m.flight_mode);
+  expect_bits_eq(out.setpoint_m, m.setpoint_m, "setpoint_m");
+  EXPECT_EQ(bits_of(out.innovation), bits_of(m.innovation));
   EXPECT_EQ(encode_bytes(h, out), d);
 }
 
@@ -509,7 +526,7 @@ TEST(SitlEncode, ReturnsZeroForTooSmallABuffer) {
   std::uint8_t buf[sitl::kMaxDatagram];
   std::memset(buf, 0xAA, sizeof buf);
   EXPECT_EQ(sitl::encode(h, sample_measurement(), buf, sitl::kMaxDatagram - 1), 0u);
-  EXPECT_EQ(sitl::encode(h, sample_command(), buf, 319), 0u);
+  EXPECT_EQ(sitl::encode(h, sample_command(), buf, 356), 0u);
   EXPECT_EQ(sitl::encode(h, sitl::EndMsg{}, buf, 23), 0u);
   EXPECT_EQ(sitl::encode(h, sample_report(), buf, 199), 0u);
   EXPECT_EQ(sitl::encode(h, sitl::EndMsg{}, buf, 0), 0u);
@@ -517,7 +534,7 @@ TEST(SitlEncode, ReturnsZeroForTooSmallABuffer) {
   for (std::uint8_t b : buf) ASSERT_EQ(b, 0xAA) << "a refused encode wrote into the buffer";
   // Exactly enough is enough.
   EXPECT_EQ(sitl::encode(h, sample_measurement(), buf, sitl::kMaxDatagram), 896u);
-  EXPECT_EQ(sitl::encode(h, sample_command(), buf, 320), 320u);
+  EXPECT_EQ(sitl::encode(h, sample_command(), buf, 357), 357u);
   EXPECT_EQ(sitl::encode(h, sitl::EndMsg{}, buf, 24), 24u);
   EXPECT_EQ(sitl::encode(h, sample_report(), buf, 208), 208u);
 }
@@ -573,7 +590,7 @@ TEST(SitlReject, BadMagic) {
 
 TEST(SitlReject, BadVersion) {
   for (const Bytes& d : valid_datagrams()) {
-    for (std::uint8_t v : {0, 2, 255}) {
+    for (std::uint8_t v : {0, 1, 3, 255}) {  // 1: the layout before the health word
       Bytes b = d;
       b[4] = v;
       fix_crc(b);
@@ -668,10 +685,10 @@ TEST(SitlReject, ValidationOrder) {
   };
   const std::size_t full = m.size();
   // Short of header + CRC beats everything, bad magic included.
-  EXPECT_EQ(with({{0, 'X'}, {4, 2}}, 23), Reject::kTruncated);
+  EXPECT_EQ(with({{0, 'X'}, {4, 7}}, 23), Reject::kTruncated);
   // Magic before version, version before type, type before length.
-  EXPECT_EQ(with({{0, 'X'}, {4, 2}, {5, 9}, {6, 0}}, full), Reject::kBadMagic);
-  EXPECT_EQ(with({{4, 2}, {5, 9}, {6, 0}}, full), Reject::kBadVersion);
+  EXPECT_EQ(with({{0, 'X'}, {4, 7}, {5, 9}, {6, 0}}, full), Reject::kBadMagic);
+  EXPECT_EQ(with({{4, 7}, {5, 9}, {6, 0}}, full), Reject::kBadVersion);
   EXPECT_EQ(with({{5, 9}, {6, 0}}, full), Reject::kBadType);
   // Length field before the datagram's size: a wrong field on a short datagram.
   EXPECT_EQ(with({{6, 0}}, 100), Reject::kBadLength);
