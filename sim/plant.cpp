@@ -25,7 +25,7 @@ bool all_finite(const double* v, std::size_t n) noexcept {
 
 bool disturbance_finite(const ProcessDisturbance& d) noexcept {
   return all_finite(d.force_B.data(), 3) && all_finite(d.moment_B.data(), 3) &&
-         all_finite(d.xdot.data(), d.xdot.size());
+         all_finite(d.force_E.data(), 3) && all_finite(d.xdot.data(), d.xdot.size());
 }
 
 // Earth-frame vertical velocity R_EB[2,:] [u v w].
@@ -87,6 +87,11 @@ struct Plant::Impl {
   TricopterParams params;
   PlantOptions options;
 
+  // CVODE's state: the 12 rigid-body states, plus the 4 actuator states when a lag
+  // is modelled (the first-order lags are part of the ODE: the rotor speeds and the
+  // tilt the forces act with change continuously within a step).
+  int n = kNumStates;
+  std::array<double, kNumInputs> lag_s{};  // per actuator channel; 0: follows the command
   SUNContext ctx = nullptr;
   void* cvode = nullptr;
   N_Vector y = nullptr;
@@ -100,6 +105,7 @@ struct Plant::Impl {
   long touchdowns = 0;
   long nrhs = 0;
   Input applied{};
+  Input actuator{};  // the actuators' actual state (== the command without a lag)
   bool saturated = false;
   std::string error;
   std::string cvode_message;  // last message of CVODE's error handler
@@ -120,14 +126,43 @@ struct Plant::Impl {
     if (flag < 0) throw std::runtime_error("Plant: " + flag_message(call, flag));
   }
 
+  bool lagged() const noexcept { return n > kNumStates; }
+
+  // The input the forces act with: the actuator state of the lagged channels, the
+  // command of the others. act: the 4 actuator states.
+  Input effective_input(const double* act) const noexcept {
+    Input u = u_rhs;
+    for (int i = 0; i < kNumInputs; ++i) {
+      if (lag_s[i] > 0.0) u[i] = act[i];
+    }
+    return u;
+  }
+
+  // The exact solution of the lags with the command held for dt (a resting vehicle's
+  // actuators, which CVODE does not integrate).
+  void advance_actuators(Input& act, double dt) const noexcept {
+    for (int i = 0; i < kNumInputs; ++i) {
+      act[i] = lag_s[i] > 0.0 ? u_rhs[i] + (act[i] - u_rhs[i]) * std::exp(-dt / lag_s[i]) : u_rhs[i];
+    }
+  }
+
   static int rhs(realtype /*t*/, N_Vector yv, N_Vector ydot, void* user_data) {
     auto* self = static_cast<Impl*>(user_data);
     ++self->nrhs;
     const double* xv = N_VGetArrayPointer(yv);
     double* dx = N_VGetArrayPointer(ydot);
-    tricopter_dynamics(self->params, xv, self->u_rhs.data(), self->KF, self->Ktau, dx,
-                       &self->dist);
-    if (!all_finite(dx, kNumStates)) {
+    if (self->lagged()) {
+      const double* act = xv + kNumStates;
+      const Input u = self->effective_input(act);
+      tricopter_dynamics(self->params, xv, u.data(), self->KF, self->Ktau, dx, &self->dist);
+      for (int i = 0; i < kNumInputs; ++i) {
+        dx[kNumStates + i] = self->lag_s[i] > 0.0 ? (self->u_rhs[i] - act[i]) / self->lag_s[i] : 0.0;
+      }
+    } else {
+      tricopter_dynamics(self->params, xv, self->u_rhs.data(), self->KF, self->Ktau, dx,
+                         &self->dist);
+    }
+    if (!all_finite(dx, static_cast<std::size_t>(self->n))) {
       self->rhs_nonfinite = true;
       return 1;  // recoverable: CVODE may retry with a smaller step
     }
@@ -150,10 +185,12 @@ struct Plant::Impl {
     }
   }
 
-  // Earth-frame vertical acceleration at the resting state r with this step's input.
-  double resting_vertical_acceleration(const State& r) const noexcept {
+  // Earth-frame vertical acceleration at the resting state r with this step's input
+  // (the actuators' state act where they lag).
+  double resting_vertical_acceleration(const State& r, const Input& act) const noexcept {
     State xdot{};
-    tricopter_dynamics(params, r.data(), u_rhs.data(), KF, Ktau, xdot.data(), &dist);
+    const Input u = effective_input(act.data());
+    tricopter_dynamics(params, r.data(), u.data(), KF, Ktau, xdot.data(), &dist);
     const double sth = std::sin(r[kTheta]), cth = std::cos(r[kTheta]);
     const double sph = std::sin(r[kPhi]), cph = std::cos(r[kPhi]);
     return -sth * xdot[kU] + sph * cth * xdot[kV] + cph * cth * xdot[kW];
@@ -171,12 +208,17 @@ Plant::Impl::Impl(const TricopterParams& p, const PlantOptions& o) : params(p), 
     throw std::invalid_argument("Plant: max_internal_steps must be positive");
   if (!(o.max_internal_step >= 0.0) || !std::isfinite(o.max_internal_step))
     throw std::invalid_argument("Plant: max_internal_step must be >= 0 and finite");
+  if (!(o.motor_lag_s >= 0.0) || !std::isfinite(o.motor_lag_s) || !(o.servo_lag_s >= 0.0) ||
+      !std::isfinite(o.servo_lag_s))
+    throw std::invalid_argument("Plant: motor_lag_s and servo_lag_s must be >= 0 and finite");
+  lag_s = {o.motor_lag_s, o.motor_lag_s, o.motor_lag_s, o.servo_lag_s};
+  if (o.motor_lag_s > 0.0 || o.servo_lag_s > 0.0) n = kNumStates + kNumInputs;
 
   // A throwing constructor does not run the destructor: free what was created here.
   try {
     if (SUNContext_Create(nullptr, &ctx) != 0 || ctx == nullptr)
       throw std::runtime_error("Plant: SUNContext_Create failed");
-    y = N_VNew_Serial(kNumStates, ctx);
+    y = N_VNew_Serial(n, ctx);
     if (y == nullptr) throw std::runtime_error("Plant: N_VNew_Serial failed");
     N_VConst(0.0, y);
     const int lmm = o.method == IntegrationMethod::kAdamsFixedPoint ? CV_ADAMS : CV_BDF;
@@ -191,7 +233,7 @@ Plant::Impl::Impl(const TricopterParams& p, const PlantOptions& o) : params(p), 
       if (NLS == nullptr) throw std::runtime_error("Plant: SUNNonlinSol_FixedPoint failed");
       check(CVodeSetNonlinearSolver(cvode, NLS), "CVodeSetNonlinearSolver");
     } else {
-      A = SUNDenseMatrix(kNumStates, kNumStates, ctx);
+      A = SUNDenseMatrix(n, n, ctx);
       if (A == nullptr) throw std::runtime_error("Plant: SUNDenseMatrix failed");
       LS = SUNLinSol_Dense(y, A, ctx);
       if (LS == nullptr) throw std::runtime_error("Plant: SUNLinSol_Dense failed");
@@ -253,6 +295,7 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
 
   // Work on copies; commit only on success.
   State xw = x;
+  Input act = actuator;
   bool rest = resting;
   long touch = 0;
   double tl = 0.0;  // local time within the step, [0, dt]
@@ -267,12 +310,15 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
       // Touchdown within rounding of the step's end: too short an interval for CVODE;
       // the lift-off test is made again at the start of the next step.
       if (dt - tl <= 1e-9 * dt) break;
-      if (!(resting_vertical_acceleration(xw) > 0.0)) break;  // held for the rest of dt
+      // With lagging actuators the test is made with their state at tl: rotors that
+      // spin up on the ground lift the vehicle at the next step start (or touchdown).
+      if (!(resting_vertical_acceleration(xw, act) > 0.0)) break;  // held for the rest of dt
       rest = false;  // lift-off from rest at time tl
     }
 
     double* yv = N_VGetArrayPointer(y);
     std::copy(xw.begin(), xw.end(), yv);
+    if (lagged()) std::copy(act.begin(), act.end(), yv + kNumStates);
     rhs_nonfinite = false;
     cvode_message.clear();
     int flag = CVodeReInit(cvode, tl, y);
@@ -290,7 +336,8 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
       return PlantStatus::kIntegratorFailure;
     }
     std::copy(yv, yv + kNumStates, xw.begin());
-    if (!all_finite(xw.data(), xw.size())) {
+    if (lagged()) std::copy(yv + kNumStates, yv + n, act.begin());
+    if (!all_finite(xw.data(), xw.size()) || !all_finite(act.data(), act.size())) {
       error = "CVode returned a non-finite state";
       return PlantStatus::kIntegratorFailure;
     }
@@ -304,6 +351,8 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
     tl = dt;  // CV_SUCCESS / CV_TSTOP_RETURN (tret == dt) or a warning (> 0)
   }
 
+  if (rest && lagged() && tl < dt) advance_actuators(act, dt - tl);  // held on the ground
+  if (!lagged()) act = u_sat;
   if (!rest && xw[kZ] < 0.0) {  // fallback: a crossing the root finder did not see
     xw = rest_state(xw, options.level_on_touchdown);
     rest = true;
@@ -315,7 +364,9 @@ PlantStatus Plant::Impl::step(const Input& input, double KF_in, double Ktau_in, 
   t += dt;
   touchdowns += touch;
   saturated = u_sat != input;
-  applied = u_sat;
+  actuator = act;
+  // What the actuators report: the saturated command, or with a lag their actual state.
+  applied = lagged() ? effective_input(act.data()) : u_sat;
   return PlantStatus::kOk;
 }
 
@@ -363,6 +414,7 @@ PlantStatus Plant::reset(const State& x0) noexcept {
   s.t = 0.0;
   s.touchdowns = 0;
   s.applied = Input{};
+  s.actuator = Input{};  // rotors stopped, tilt servo centred
   s.saturated = false;
   return PlantStatus::kOk;
 }
@@ -380,6 +432,22 @@ PlantStatus Plant::step(const Input& input, double KF, double Ktau, double dt_s,
 PlantStatus Plant::step(const Input& input, double dt_s) noexcept {
   if (!impl_) return PlantStatus::kInvalidArgument;
   return step(input, impl_->params.KF0, impl_->params.Ktau0, dt_s);
+}
+
+PlantStatus Plant::set_rotor_KF_factors(const std::array<double, 3>& factors) noexcept {
+  Impl& s = *impl_;
+  s.error.clear();
+  for (double f : factors) {
+    if (!std::isfinite(f) || f < 0.0) {
+      try {
+        s.error = "set_rotor_KF_factors: factors must be finite and >= 0";
+      } catch (...) {
+      }
+      return PlantStatus::kInvalidArgument;
+    }
+  }
+  s.params.rotor_KF_factor = factors;
+  return PlantStatus::kOk;
 }
 
 PlantStatus Plant::set_tolerances(double rtol, double atol) noexcept {

@@ -6,7 +6,8 @@
 //   step(input, KF, Ktau, dt) holds the input constant over [t, t + dt] (zero-order hold).
 //   The input is first saturated to the physical limits of config/tricopter.yaml
 //   (rotor speeds to [rotor_speed_min, rotor_speed_max], tilt to [tilt_min, tilt_max]);
-//   applied_input() returns what was applied. A process disturbance, if given, is held
+//   applied_input() returns what was applied (PlantOptions::motor_lag_s / servo_lag_s:
+//   the actuators' actual state instead). A process disturbance, if given, is held
 //   over the step as well. CVODE is re-initialised at every step (the right-hand side is
 //   discontinuous at the step boundaries) and stops exactly at t + dt (CVodeSetStopTime).
 //   Integrator: CV_ADAMS with the fixed-point nonlinear solver by default (the system is
@@ -80,6 +81,16 @@ struct PlantOptions {
   long max_internal_steps = 20000;  // CVodeSetMaxNumSteps (per CVode call)
   double max_internal_step = 0.0;   // CVodeSetMaxStep; 0 = no limit
   bool level_on_touchdown = true;   // settle level (phi = theta = 0) at a touchdown
+  // First-order actuator lags, time constants [s] (0: the actuator follows the
+  // command at once): tau dOmega_i/dt = Omega_cmd_i - Omega_i for the three rotors,
+  // tau_servo dmu/dt = mu_cmd - mu for the tilt. Saturation applies to the command.
+  // With either > 0 the four actuator states are integrated by CVODE with the rigid
+  // body (they start at 0 after reset()), applied_input() is their actual state at
+  // the end of the step (what ESC and servo telemetry report), and on the ground
+  // they follow their exact exponential; lift-off is tested at step starts with the
+  // actual rotor speeds.
+  double motor_lag_s = 0.0;
+  double servo_lag_s = 0.0;
 };
 
 enum class PlantStatus {
@@ -114,13 +125,18 @@ class Plant {
   // Same with the nominal KF0, Ktau0 of the parameters.
   PlantStatus step(const Input& input, double dt_s) noexcept;
 
+  // Each rotor's thrust coefficient relative to the K_F of step() (a rotor losing
+  // thrust); TricopterParams::rotor_KF_factor. Finite, >= 0; takes effect at the
+  // next step; reset() keeps it.
+  PlantStatus set_rotor_KF_factors(const std::array<double, 3>& factors) noexcept;
+
   // Changes the CVODE tolerances (both > 0); takes effect at the next step.
   PlantStatus set_tolerances(double rtol, double atol) noexcept;
 
   const State& state() const noexcept;
   bool on_ground() const noexcept;            // RESTING mode
   double time() const noexcept;               // s since the last reset
-  const Input& applied_input() const noexcept;  // saturated input of the last good step
+  const Input& applied_input() const noexcept;  // saturated input (or actuator state) after the last good step
   bool input_was_saturated() const noexcept;  // did saturation change it?
   long touchdown_count() const noexcept;      // touchdowns since the last reset
   long rhs_evaluations() const noexcept;      // model evaluations since construction

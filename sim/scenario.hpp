@@ -1,14 +1,19 @@
-// A simulation scenario (config/square.yaml): time line of position set-points,
-// the in-flight variation of K_F and K_tau, noise levels and seed, solver rates
-// and plant tolerances. SI units.
+// A simulation scenario (config/square.yaml, config/scenarios/): time line of
+// position set-points, the in-flight variation of K_F and K_tau, noise levels and
+// seed, solver rates and plant tolerances; the plant's mismatch with the
+// controllers' models, faults injected into the plant, the measurements or the
+// set-points, and the acceptance criteria of the run. SI units. The keys are
+// documented in config/README.md.
 #pragma once
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "tricopter/rti_scheme.hpp"
+#include "tricopter/supervisor.hpp"
 
 namespace nmpc::sim {
 
@@ -28,6 +33,59 @@ struct PlantMismatch {
   double motor_lag_s = 0.0;         // first-order rotor-speed lag, time constant (0: none)
   double servo_lag_s = 0.0;         // first-order tilt-servo lag, time constant (0: none)
   int actuation_delay_samples = 0;  // whole samples from a command to the actuators
+};
+
+// A fault injected at a time (list `faults`). Only the plant, the measurement
+// stream or the set-point stream see it, never the controllers' models.
+enum class FaultKind {
+  kRotorThrustLoss,     // rotor `rotor`'s K_F times `factor` from t_s on
+  kForce,               // earth-frame force_N over [t_s, t_s + duration_s)
+  kWind,                // from t_s on: force_N (mean) + first-order filtered noise
+  kMeasurementDropout,  // no measurement reaches the flight loop over [t_s, t_s + duration_s)
+  kOutlier,             // the sample at t_s: measured state `state_index` + offset
+  kSetpointNan,         // the set-points are NaN over [t_s, t_s + duration_s)
+};
+const char* to_string(FaultKind kind);
+
+struct Fault {
+  FaultKind kind = FaultKind::kForce;
+  double t_s = 0.0;
+  double duration_s = 0.0;                // kForce, kMeasurementDropout, kSetpointNan
+  int rotor = 1;                          // kRotorThrustLoss: 1 right, 2 left, 3 back
+  double factor = 1.0;                    // kRotorThrustLoss: that rotor's K_F factor
+  std::array<double, 3> force_N{};        // kForce, kWind (mean): F_E [N], z up
+  std::array<double, 3> turbulence_sigma_N{};  // kWind: stationary sigma per F_E axis [N]
+  double correlation_time_s = 1.0;        // kWind: the turbulence's filter time constant
+  std::uint64_t seed = 0;                 // kWind: the turbulence's own noise source
+  int state_index = 0;                    // kOutlier: x y z u v w phi theta psi p q r
+  double offset = 0.0;                    // kOutlier: added to that measured state [SI]
+  // End of the fault's effect (t_s + duration_s; t_s for an outlier; infinite for a
+  // rotor loss and wind).
+  double end_s() const;
+};
+
+// What "survived" means for a scenario (key `acceptance`; each criterion is
+// checked only when given, but non-finite samples always fail a run). All
+// figures are the plant's (RunSummary's envelope), never the solvers' own.
+struct Acceptance {
+  std::optional<double> min_altitude_after_liftoff_m;  // lowest true z after lift-off >= this
+  std::optional<double> max_tilt_rad;                   // largest true |phi|, |theta| <= this
+  int max_nonfinite_samples = 0;                        // NaN/Inf command or estimate samples
+  std::optional<int> max_solver_failures;               // unusable solver statuses
+  std::optional<int> max_ground_contacts_after_liftoff;
+  std::optional<int> max_safe_mode_entries;
+  std::optional<std::array<double, 3>> max_rmse_position_m;  // x, y, z against the mission
+  // Largest relative K_F / K_tau estimate error more than 2 s after lift-off and
+  // after each change (RunSummary::KF_error_after_settle).
+  std::optional<double> max_KF_error_after_settle, max_Ktau_error_after_settle;
+  // The true position error |p - p_ref| (the mission's set-point) is under
+  // error_m for hold_s without a break, starting within within_s after after_s.
+  struct Recovery {
+    double after_s = 0.0, error_m = 0.1, within_s = 3.0, hold_s = 0.5;
+  };
+  std::optional<Recovery> recovery;
+  std::vector<int> required_health_bits;  // tricopter::HealthBit indices that must be seen
+  bool required_liftoff = true;           // false: staying on the ground is no failure
 };
 
 struct Scenario {
@@ -67,14 +125,26 @@ struct Scenario {
   // keeps its nominal weights.
   double noise_scale = 1.0;
 
-  // Position set-point at time t.
+  // Faults, in the order written (key `faults`).
+  std::vector<Fault> faults;
+  // The NMHE's K_F, K_tau prior relative to the generated one (key
+  // estimator_prior: {KF_factor, Ktau_factor}): FlightLoopSettings.
+  double estimator_KF_prior_factor = 1.0;
+  double estimator_Ktau_prior_factor = 1.0;
+  // The flight loop's supervisor (key `supervisor`: member names, defaults otherwise).
+  tricopter::SupervisorSettings supervisor;
+  Acceptance acceptance;
+
+  // Position set-point at time t (the mission: without a kSetpointNan fault).
   std::array<double, 3> setpoint(double t_s) const;
-  // K(t) / K_nominal: 1 until nominal_until_s, then 1 +- amplitude, + first.
+  // K(t) / K_nominal: 1 until nominal_until_s, then 1 +- amplitude, + first
+  // (shifted by variation_phase periods).
   double parameter_factor(double t_s) const;
 };
 
 // Reads and validates a scenario file; throws std::runtime_error with
-// "FILE:LINE: message" on malformed input.
+// "FILE:LINE: message" on malformed input, and names the path tried when the
+// model file does not exist (relative to the scenario file's folder).
 Scenario load_scenario(const std::string& path);
 // The same from text; `origin` names it in messages and locates `model:`.
 Scenario parse_scenario(const std::string& yaml_text, const std::string& origin);

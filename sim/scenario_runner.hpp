@@ -1,8 +1,17 @@
 // Runs a scenario: the cascade flight loop against the CVODE plant with seeded
-// noise, and the figures of merit of the run.
+// noise, the scenario's plant mismatch and faults, the figures of merit of the
+// run and its acceptance (Scenario::acceptance).
+//
+// Output (RunOptions::out_dir): log.csv is written as the run goes, one row per
+// sample, flushed after every row, so that a run killed at any point leaves a log
+// whose complete rows parse; summary.json is written at the end through a
+// temporary file and a rename (never half written). A run stopped through
+// RunOptions::stop_requested writes a summary of the samples so far, marked
+// "partial": true.
 #pragma once
 
 #include <array>
+#include <csignal>
 #include <optional>
 #include <string>
 #include <vector>
@@ -21,7 +30,10 @@ struct RunSummary {
   std::array<double, 3> rmse_attitude_deg{};  // true attitude vs H-NMPC command, airborne samples
   double KF_error_after_settle = 0.0;         // largest relative error > 2 s after each change
   double Ktau_error_after_settle = 0.0;
-  int bound_violations = 0;                   // samples x solvers with a bound violated
+  // Samples x solvers with an output outside the solver's own bounds (informative:
+  // the solvers clamp their outputs, so it cannot detect a bad flight; the
+  // acceptance uses the plant's envelope below).
+  int bound_violations = 0;
   int solver_failures = 0;                    // statuses after which nothing could be applied
   int qp_max_iterations = 0;                  // statuses "QP iteration limit" (usable)
   double liftoff_time_s = -1.0;
@@ -39,6 +51,11 @@ struct RunSummary {
   // Samples with each health bit set (tricopter/health.hpp), safe-mode entries.
   std::array<int, tricopter::kHealthBitCount> health_samples{};
   int safe_mode_entries = 0;
+  // Acceptance recovery: seconds from its after_s to the start of the first stretch
+  // of hold_s with the true position error under error_m; -1 if none (or no criterion).
+  double recovery_s = -1.0;
+  double max_position_error_m = 0.0;          // largest true |p - p_ref| after lift-off
+  bool partial = false;                       // stopped early (RunOptions::stop_requested)
   // Against the scenario's acceptance criteria: each failed criterion, in words.
   bool passed = true;
   std::vector<std::string> failures;
@@ -51,10 +68,19 @@ struct RunOptions {
   std::string sitl_address;
   double sitl_timeout_s = 10.0;  // a silent firmware ends the run after this long
   bool sitl_realtime = false;    // plant paced by the wall clock instead of lock-step
+  // Polled once per sample: non-zero ends the run after the current sample, with a
+  // partial summary (a SIGINT handler sets it).
+  const volatile std::sig_atomic_t* stop_requested = nullptr;
 };
 
 // Throws std::runtime_error if the plant fails, the output cannot be written or
 // (SITL) the firmware stops answering; log.csv then holds every sample so far.
+// A non-finite command is counted (nonfinite_samples) and not applied: the
+// actuators keep the last finite one, as an ESC ignores a corrupt frame.
 RunSummary run_scenario(const Scenario& scenario, const RunOptions& options);
+
+// Checks a run's figures against the scenario's acceptance: fills r.passed and
+// r.failures (one sentence per failed criterion, with the figure and the limit).
+void check_acceptance(const Scenario& scenario, RunSummary& r);
 
 }  // namespace nmpc::sim

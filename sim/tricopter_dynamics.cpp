@@ -34,9 +34,13 @@ void validate_tricopter_params(const TricopterParams& p) {
   const double all[] = {p.m,   p.g,   p.l1,  p.l2,  p.l3,  p.l4,
                         p.Ixx, p.Iyy, p.Izz, p.Ixz, p.KF0, p.Ktau0,
                         p.limits.rotor_speed_min, p.limits.rotor_speed_max,
-                        p.limits.tilt_min, p.limits.tilt_max};
+                        p.limits.tilt_min, p.limits.tilt_max,
+                        p.rotor_KF_factor[0], p.rotor_KF_factor[1], p.rotor_KF_factor[2]};
   for (double v : all) {
     if (!std::isfinite(v)) throw std::invalid_argument("tricopter parameters: non-finite value");
+  }
+  for (double f : p.rotor_KF_factor) {
+    if (f < 0.0) throw std::invalid_argument("tricopter parameters: rotor_KF_factor must be >= 0");
   }
   if (!(p.m > 0.0)) throw std::invalid_argument("tricopter parameters: mass must be positive");
   if (!(p.Ixx > 0.0 && p.Iyy > 0.0 && p.Izz > 0.0))
@@ -106,7 +110,9 @@ BodyWrench rotor_wrench(const TricopterParams& P, const double* u, double KF,
   const double O2s = u[kOmega2] * u[kOmega2];
   const double O3s = u[kOmega3] * u[kOmega3];
   const double smu = std::sin(u[kMu]), cmu = std::cos(u[kMu]);
-  const double F1 = KF * O1s, F2 = KF * O2s, F3 = KF * O3s;
+  // (A factor of exactly 1 leaves KF bit for bit as it was.)
+  const double KF1 = KF * P.rotor_KF_factor[0], KF2 = KF * P.rotor_KF_factor[1], KF3 = KF * P.rotor_KF_factor[2];
+  const double F1 = KF1 * O1s, F2 = KF2 * O2s, F3 = KF3 * O3s;
   const double t1 = Ktau * O1s, t2 = Ktau * O2s, t3 = Ktau * O3s;
   BodyWrench w;
   w.force = {0.0, -F3 * smu, F1 + F2 + F3 * cmu};
@@ -128,6 +134,11 @@ void tricopter_dynamics(const TricopterParams& P, const double* x, const double*
     for (int i = 0; i < 3; ++i) {
       wr.force[i] += d->force_B[i];
       wr.moment[i] += d->moment_B[i];
+    }
+    const std::array<double, 3>& fe = d->force_E;
+    if (fe[0] != 0.0 || fe[1] != 0.0 || fe[2] != 0.0) {  // F_B = R_EB^T F_E
+      const std::array<double, 9> R = rotation_earth_from_body(x[kPhi], x[kTheta], x[kPsi]);
+      for (int i = 0; i < 3; ++i) wr.force[i] += R[i] * fe[0] + R[3 + i] * fe[1] + R[6 + i] * fe[2];
     }
   }
   const double Fx = wr.force[0], Fy = wr.force[1], Fz = wr.force[2];

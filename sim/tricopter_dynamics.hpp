@@ -58,15 +58,20 @@ struct TricopterParams {
   double Ixz = 0.0202;   // kg m^2 (+Ixz off-diagonal)
   double KF0 = 6.85e-6;  // N s^2, nominal thrust coefficient
   double Ktau0 = 3.35e-7;  // N m s^2, nominal drag-moment coefficient
+  // Each rotor's thrust coefficient relative to the K_F passed per call (a damaged
+  // propeller: rotor_KF_factor[i] < 1). Not in the model file; 1 unless a scenario's
+  // fault sets it. The drag moment of the rotor is left as it is.
+  std::array<double, 3> rotor_KF_factor{1.0, 1.0, 1.0};
   TricopterLimits limits;
 };
 
 // Reads `constants` (each either `{value: ...}` or a plain number) and `limits`
 // (`rotor_speed_rad_s: {min, max}`, `tilt_rad: {min, max}`) from a YAML file of the form
-// of config/tricopter.yaml. Every field above is required. Throws std::runtime_error
+// of config/tricopter.yaml. Every field above is required but rotor_KF_factor (1). Throws std::runtime_error
 // (message names the file and the key) if the file cannot be read or parsed, a key is
 // missing or not a number, or the values are not physical (m, inertias not positive,
-// Ixx Izz - Ixz^2 <= 0, a limit's min > max, anything non-finite).
+// Ixx Izz - Ixz^2 <= 0, a limit's min > max, a negative rotor_KF_factor, anything
+// non-finite).
 TricopterParams load_tricopter_params(const std::string& path);
 
 // Throws std::invalid_argument if the parameters are not physical (see above).
@@ -74,11 +79,15 @@ void validate_tricopter_params(const TricopterParams& params);
 
 // Additive process disturbance, held constant by the caller over a step.
 //   force_B, moment_B: added to the rotor forces / moments in F_B (N, N m);
+//   force_E:           a force fixed in F_E (N, z up: a gust or wind), rotated into
+//                      F_B with the attitude at each evaluation, so it keeps its
+//                      earth-frame direction while the vehicle turns within a step;
 //   xdot:              added to the state derivative (any units of x per second),
 //                      e.g. the w_k of the estimator's model divided by the step.
 struct ProcessDisturbance {
   std::array<double, 3> force_B{};
   std::array<double, 3> moment_B{};
+  std::array<double, 3> force_E{};
   State xdot{};
 };
 

@@ -3,17 +3,24 @@
 //   tricopter-sim --scenario config/square.yaml --out DIR [--no-plots] [--quiet]
 //                 [--rti-scheme feedback_first] [--sitl HOST:PORT [--sitl-realtime] [--sitl-timeout S]]
 // Writes DIR/log.csv, DIR/summary.json and, through sim/plot_results.py, PNG plots.
+// Exit status: 0 the scenario's acceptance passed, 1 an error, 2 plotting failed,
+// 3 the acceptance failed (each failed criterion printed), 130 stopped by SIGINT
+// (the summary of the samples so far is marked "partial": true; no plots).
 #include "sim/scenario.hpp"
 #include "sim/scenario_runner.hpp"
 
 #include <CLI/CLI.hpp>
 
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
 
 namespace {
+
+volatile std::sig_atomic_t g_stop = 0;
+extern "C" void on_sigint(int) { g_stop = 1; }
 
 void print_summary(const nmpc::sim::RunSummary& r) {
   std::printf("\n%-34s %10s %10s %10s\n", "", "x / phi", "y / theta", "z / psi");
@@ -34,6 +41,16 @@ void print_summary(const nmpc::sim::RunSummary& r) {
       {"NMHE", &r.nmhe_us}, {"H-NMPC", &r.h_nmpc_us}, {"L-NMPC", &r.l_nmpc_us}, {"whole loop", &r.loop_us}};
   for (const auto& [name, t] : rows) std::printf("%-34s %10.1f %10.1f %10.1f\n", name, t->median, t->p99, t->max);
   if (r.measurements_missing) std::printf("%-34s %10d\n", "samples without a measurement", r.measurements_missing);
+  std::printf("\n%-34s %10.3f\n", "min altitude after lift-off [m]", r.min_altitude_after_liftoff_m);
+  std::printf("%-34s %10.3f\n", "max tilt |phi|, |theta| [rad]", r.max_tilt_rad);
+  std::printf("%-34s %10d\n", "ground contacts after lift-off", r.ground_contacts_after_liftoff);
+  std::printf("%-34s %10d\n", "samples with saturated actuators", r.actuator_saturated_samples);
+  std::printf("%-34s %10d\n", "non-finite samples", r.nonfinite_samples);
+  std::printf("%-34s %10d\n", "safe-mode entries", r.safe_mode_entries);
+  if (r.recovery_s >= 0) std::printf("%-34s %10.2f\n", "recovery [s]", r.recovery_s);
+  for (int b = 0; b < tricopter::kHealthBitCount; ++b) {
+    if (r.health_samples[b]) std::printf("  health %-27s %10d samples\n", tricopter::health_bit_name(b), r.health_samples[b]);
+  }
   if (r.sitl) {
     std::printf("(SITL: times as the firmware reports them with each command, i.e. up to the command; its whole\n"
                 " step, preparation included, is the firmware's step_us in summary.json)\n");
@@ -88,9 +105,16 @@ int main(int argc, char** argv) {
     }
     options.out_dir = out_dir;
     options.progress = !quiet;
+    options.stop_requested = &g_stop;
+    std::signal(SIGINT, on_sigint);
     const nmpc::sim::RunSummary r = nmpc::sim::run_scenario(scenario, options);
     print_summary(r);
     std::printf("\nresults: %s/summary.json, %s/log.csv\n", out_dir.c_str(), out_dir.c_str());
+    if (r.partial) {
+      std::fprintf(stderr, "tricopter-sim: interrupted after %d samples (partial summary)\n", r.samples);
+      return 130;
+    }
+    for (const std::string& f : r.failures) std::fprintf(stderr, "tricopter-sim: acceptance failed: %s\n", f.c_str());
     if (!no_plots) {
       const std::string cmd = std::string(NMPC_PYTHON3) + " " + NMPC_PLOT_SCRIPT + " '" + out_dir + "'";
       if (std::system(cmd.c_str()) != 0) {
@@ -98,7 +122,7 @@ int main(int argc, char** argv) {
         return 2;
       }
     }
-    return 0;
+    return r.passed ? 0 : 3;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "tricopter-sim: error: %s\n", e.what());
     return 1;

@@ -16,3 +16,14 @@ target_compile_definitions(test_square_scenario PRIVATE NMPC_CONFIG_DIR="${PROJE
 # Issue #3: RTI iterated to convergence against Ipopt on the same NLP.
 nmpc_add_test(test_rti_vs_ipopt SOURCES test_rti_vs_ipopt.cpp
   LIBS nmpc_ipopt_reference h_nmpc_model l_nmpc_model)
+
+# Issue #10: the scenario file's fault, mismatch and acceptance keys; every
+# scenario of config/scenarios/ against its acceptance; logs that survive a kill.
+nmpc_add_test(test_scenario_file SOURCES test_scenario_file.cpp LIBS tricopter_scenario)
+target_compile_definitions(test_scenario_file PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+nmpc_add_test(test_fault_scenarios SOURCES test_fault_scenarios.cpp LIBS tricopter_scenario)
+target_compile_definitions(test_fault_scenarios PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+nmpc_add_test(test_sim_logs SOURCES test_sim_logs.cpp)
+target_compile_definitions(test_sim_logs PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
+  NMPC_TRICOPTER_SIM="$<TARGET_FILE:tricopter-sim>")
+add_dependencies(test_sim_logs tricopter-sim)

@@ -576,6 +576,100 @@ TEST(PlantSaturation, ClampsToPhysicalLimits) {
 }
 
 // ---------------------------------------------------------------------------------------
+// Actuator lags, per-rotor thrust, earth-frame force (issue #10 plant faults)
+
+// A first-order lag integrated with the body: the actuators' state after a step
+// command is the exponential, in flight and on the ground.
+TEST(PlantActuatorLag, FollowsTheFirstOrderResponse) {
+  PlantOptions o;
+  o.motor_lag_s = 0.03;
+  o.servo_lag_s = 0.05;
+  Plant plant(params(), o);
+  ASSERT_EQ(plant.reset(trim_state(0.0, 10.0)), PlantStatus::kOk);
+  const Input cmd = {800.0, 810.0, 700.0, 0.2};
+  double t = 0.0;
+  for (int k = 0; k < 5; ++k) {
+    ASSERT_EQ(plant.step(cmd, 0.01), PlantStatus::kOk);
+    t += 0.01;
+    const Input& a = plant.applied_input();
+    for (int i = 0; i < 3; ++i) EXPECT_NEAR(a[i], cmd[i] * (1.0 - std::exp(-t / 0.03)), 1e-5 * cmd[i]) << k;
+    EXPECT_NEAR(a[3], cmd[3] * (1.0 - std::exp(-t / 0.05)), 1e-7) << k;
+  }
+  EXPECT_FALSE(plant.input_was_saturated());
+
+  // On the ground (rotors too slow to lift it) the same exponential, analytically.
+  Plant ground(params(), o);
+  ASSERT_EQ(ground.reset(State{}), PlantStatus::kOk);
+  const Input idle = {300.0, 300.0, 300.0, -0.1};
+  ASSERT_EQ(ground.step(idle, 0.02), PlantStatus::kOk);
+  EXPECT_TRUE(ground.on_ground());
+  EXPECT_NEAR(ground.applied_input()[0], 300.0 * (1.0 - std::exp(-0.02 / 0.03)), 1e-9);
+  EXPECT_NEAR(ground.applied_input()[3], -0.1 * (1.0 - std::exp(-0.02 / 0.05)), 1e-12);
+}
+
+// Saturation acts on the command, and the lagging rotors give the vehicle less
+// thrust at first: it climbs less than without the lag.
+TEST(PlantActuatorLag, SaturatesTheCommandAndDelaysTheThrust) {
+  PlantOptions lag;
+  lag.motor_lag_s = 0.05;
+  Plant a(params(), lag), b(params());
+  const Trim tr = exact_trim();
+  Input u = tr.u;
+  for (int i = 0; i < 3; ++i) u[i] *= 1.1;
+  ASSERT_EQ(a.reset(trim_state(tr.phi, 5.0)), PlantStatus::kOk);
+  ASSERT_EQ(b.reset(trim_state(tr.phi, 5.0)), PlantStatus::kOk);
+  for (int k = 0; k < 10; ++k) {
+    ASSERT_EQ(a.step(u, 0.01), PlantStatus::kOk);
+    ASSERT_EQ(b.step(u, 0.01), PlantStatus::kOk);
+  }
+  EXPECT_LT(a.state()[sim::kZ], 5.0);  // rotors started from rest
+  EXPECT_GT(b.state()[sim::kZ], 5.0);
+  ASSERT_EQ(a.step(Input{5000.0, 5000.0, 5000.0, 2.0}, 0.01), PlantStatus::kOk);
+  EXPECT_TRUE(a.input_was_saturated());
+  EXPECT_LT(a.applied_input()[0], params().limits.rotor_speed_max);
+  EXPECT_EQ(a.applied_input()[3], params().limits.tilt_max);  // the servo has no lag here
+}
+
+TEST(PlantRotorFactors, OneRotorLosesThrustOnly) {
+  TricopterParams p = params();
+  const double u[4] = {800.0, 800.0, 800.0, 0.1};
+  const sim::BodyWrench w0 = sim::rotor_wrench(p, u, p.KF0, p.Ktau0);
+  p.rotor_KF_factor = {0.75, 1.0, 1.0};
+  const sim::BodyWrench w1 = sim::rotor_wrench(p, u, p.KF0, p.Ktau0);
+  const double F = p.KF0 * 800.0 * 800.0;
+  EXPECT_NEAR(w0.force[2] - w1.force[2], 0.25 * F, 1e-12);
+  EXPECT_NEAR(w1.moment[0] - w0.moment[0], 0.25 * F * p.l2, 1e-12);  // rolls to the right rotor's side
+  EXPECT_EQ(w0.force[1], w1.force[1]);
+
+  Plant plant(params());
+  EXPECT_EQ(plant.set_rotor_KF_factors({-1.0, 1.0, 1.0}), PlantStatus::kInvalidArgument);
+  ASSERT_EQ(plant.set_rotor_KF_factors({0.75, 1.0, 1.0}), PlantStatus::kOk);
+  EXPECT_EQ(plant.params().rotor_KF_factor[0], 0.75);
+  p.rotor_KF_factor = {1.0, 1.0, -0.1};
+  EXPECT_THROW(sim::validate_tricopter_params(p), std::invalid_argument);
+}
+
+// An earth-frame force keeps its direction whatever the attitude.
+TEST(TricopterDynamics, EarthFrameForceIsRotatedIntoTheBody) {
+  const TricopterParams& P = params();
+  State x = trim_state(0.3, 2.0);
+  x[sim::kTheta] = -0.2;
+  x[sim::kPsi] = 1.0;
+  const Input u = {0.0, 0.0, 0.0, 0.0};
+  ProcessDisturbance d;
+  d.force_E = {0.0, 3.0, 0.0};
+  const State a = sim::tricopter_dynamics(P, x, u, P.KF0, P.Ktau0, &d);
+  const State b = sim::tricopter_dynamics(P, x, u, P.KF0, P.Ktau0);
+  // Body acceleration difference rotated back to F_E: the force over the mass, along y_E.
+  const std::array<double, 9> R = sim::rotation_earth_from_body(x[sim::kPhi], x[sim::kTheta], x[sim::kPsi]);
+  for (int i = 0; i < 3; ++i) {
+    double e = 0.0;
+    for (int j = 0; j < 3; ++j) e += R[3 * i + j] * (a[sim::kU + j] - b[sim::kU + j]);
+    EXPECT_NEAR(e, d.force_E[i] / P.m, 1e-12) << i;
+  }
+}
+
+// ---------------------------------------------------------------------------------------
 // Errors
 
 TEST(PlantErrors, BadArgumentsLeaveStateAndPlantUsable) {

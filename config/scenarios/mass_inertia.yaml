@@ -1,0 +1,27 @@
+# The plant is 15 % heavier and 20 % more inert than the controllers' model.
+name: mass_inertia
+model: ../tricopter.yaml
+duration_s: 40.0
+sample_s: 0.01
+# The first three legs of the square (config/square.yaml), 40 s.
+waypoints:
+  - {t_s: 0.0,  position_m: [0.0, 0.0, 1.5]}
+  - {t_s: 10.0, position_m: [1.5, 0.0, 1.5]}
+  - {t_s: 20.0, position_m: [1.5, 1.5, 1.5]}
+  - {t_s: 30.0, position_m: [0.0, 1.5, 1.5]}
+reference_preview: true
+parameter_variation: {nominal_until_s: 10.0, period_s: 20.0, amplitude: 0.2}
+rates_hz: {nmhe: 100, h_nmpc: 100, l_nmpc: 100}
+plant: {rtol: 1.0e-8, atol: 1.0e-8}
+noise:
+  seed: 2018
+  measurement_sigma: {position_m: 0.03, velocity_m_s: 0.045, attitude_rad: 0.022, rate_rad_s: 0.224, rotor_speed_rad_s: 0.003, tilt_rad: 0.002}
+  process_sigma: {force_N: 0.02, moment_N_m: 0.002}
+plant_mismatch: {mass_factor: 1.15, inertia_factor: 1.2}
+acceptance:
+  min_altitude_after_liftoff_m: 0.2
+  max_tilt_rad: 0.6
+  max_ground_contacts_after_liftoff: 0
+  max_nonfinite_samples: 0
+  max_rmse_position_m: [0.3494, 0.3071, 0.2848]   # the paper's square figures
+  max_solver_failures: 0

@@ -1,0 +1,30 @@
+# The NMHE's prior of K_F and K_tau 40 % low (0.6 of the truth, the edge of
+# its bounds) while the square's parameter variation runs: it must learn them.
+name: prior_off
+model: ../tricopter.yaml
+duration_s: 40.0
+sample_s: 0.01
+# The first three legs of the square (config/square.yaml), 40 s.
+waypoints:
+  - {t_s: 0.0,  position_m: [0.0, 0.0, 1.5]}
+  - {t_s: 10.0, position_m: [1.5, 0.0, 1.5]}
+  - {t_s: 20.0, position_m: [1.5, 1.5, 1.5]}
+  - {t_s: 30.0, position_m: [0.0, 1.5, 1.5]}
+reference_preview: true
+parameter_variation: {nominal_until_s: 10.0, period_s: 20.0, amplitude: 0.2}
+rates_hz: {nmhe: 100, h_nmpc: 100, l_nmpc: 100}
+plant: {rtol: 1.0e-8, atol: 1.0e-8}
+noise:
+  seed: 2018
+  measurement_sigma: {position_m: 0.03, velocity_m_s: 0.045, attitude_rad: 0.022, rate_rad_s: 0.224, rotor_speed_rad_s: 0.003, tilt_rad: 0.002}
+  process_sigma: {force_N: 0.02, moment_N_m: 0.002}
+estimator_prior: {KF_factor: 0.6, Ktau_factor: 0.6}
+acceptance:
+  min_altitude_after_liftoff_m: 0.2
+  max_tilt_rad: 0.6
+  max_ground_contacts_after_liftoff: 0
+  max_nonfinite_samples: 0
+  max_rmse_position_m: [0.3494, 0.3071, 0.2848]   # the paper's square figures
+  max_solver_failures: 0
+  max_KF_error_after_settle: 0.05
+  max_Ktau_error_after_settle: 0.05

@@ -1,0 +1,25 @@
+# A set-point 1 m under the ground at t = 10 s: the supervisor must clamp it to
+# the geofence's minimum altitude (0.3 m) instead of flying into the ground.
+name: setpoint_underground
+model: ../tricopter.yaml
+duration_s: 20.0
+sample_s: 0.01
+waypoints:
+  - {t_s: 0.0,  position_m: [0.0, 0.0, 1.5]}
+  - {t_s: 10.0, position_m: [0.0, 0.0, -1.0]}
+reference_preview: true
+parameter_variation: {nominal_until_s: 1000.0, period_s: 20.0, amplitude: 0.2}   # none
+rates_hz: {nmhe: 100, h_nmpc: 100, l_nmpc: 100}
+plant: {rtol: 1.0e-8, atol: 1.0e-8}
+noise:
+  seed: 2018
+  measurement_sigma: {position_m: 0.03, velocity_m_s: 0.045, attitude_rad: 0.022, rate_rad_s: 0.224, rotor_speed_rad_s: 0.003, tilt_rad: 0.002}
+  process_sigma: {force_N: 0.02, moment_N_m: 0.002}
+supervisor: {geofence_min_m: [-50.0, -50.0, 0.3]}
+acceptance:
+  min_altitude_after_liftoff_m: 0.2
+  max_tilt_rad: 0.6
+  max_ground_contacts_after_liftoff: 0
+  max_nonfinite_samples: 0
+  max_solver_failures: 0
+  required_health: [setpoint_clamped]
