@@ -208,8 +208,8 @@ void check_acceptance(const Scenario& s, RunSummary& r) {
   auto num = [](double v) { return g(v); };
   const bool lifted = r.liftoff_time_s >= 0;
   if (a.required_liftoff && !lifted) f.push_back("never lifted off");
-  if (a.min_altitude_after_liftoff_m && lifted && r.min_altitude_after_liftoff_m < *a.min_altitude_after_liftoff_m)
-    f.push_back("min altitude after lift-off " + num(r.min_altitude_after_liftoff_m) + " m < " +
+  if (a.min_altitude_after_liftoff_m && r.min_altitude_after_liftoff_m < *a.min_altitude_after_liftoff_m)
+    f.push_back("min altitude after take-off " + num(r.min_altitude_after_liftoff_m) + " m < " +
                 num(*a.min_altitude_after_liftoff_m) + " m");
   if (a.max_tilt_rad && r.max_tilt_rad > *a.max_tilt_rad)
     f.push_back("max tilt " + num(r.max_tilt_rad) + " rad > " + num(*a.max_tilt_rad) + " rad");
@@ -283,6 +283,11 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   if (options.sitl_address.empty()) {
     loop = std::make_unique<tricopter::FlightLoop>(settings);  // ~1 MB of solvers: not on the stack
   } else {
+    // The link has no "no measurement" datagram (the firmware's own timeout is its dropout).
+    for (const Fault& f : s.faults) {
+      if (f.kind == FaultKind::kMeasurementDropout)
+        throw std::runtime_error(s.name + ": a measurement_dropout fault cannot be flown over the SITL link");
+    }
     sitl = std::make_unique<SitlClient>(options.sitl_address, options.sitl_timeout_s, options.sitl_realtime);
   }
   const std::uint64_t start_ns = nmpc::now_ns();
@@ -328,6 +333,7 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   long touchdowns_at_liftoff = 0;
   double recovery_run_start = -1.0;
   bool was_safe = false;
+  bool took_off = false;
   Input applied{}, previous_command{}, last_finite_command{};
   // Actuation delay: the command of sample k reaches the actuators at sample k + N
   // (until then they hold what they were given before the run: rotors stopped).
@@ -378,8 +384,7 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     // Real time: commands are taken until shortly before the sample ends (the plant's own step needs ~1 ms).
     const std::uint64_t collect_until = start_ns + static_cast<std::uint64_t>(k + 1) * sample_ns - sample_ns / 8;
     const tricopter::Measurement* delivered = dropped ? nullptr : &m;
-    const tricopter::LoopOutput& out = sitl ? sitl->step(delivered ? *delivered : m, preview, t, collect_until)
-                                            : loop->step(delivered, preview);
+    const tricopter::LoopOutput& out = sitl ? sitl->step(m, preview, t, collect_until) : loop->step(delivered, preview);
     if (out.measurement_missing) ++r.measurements_missing;
     ++samples;
 
@@ -392,14 +397,17 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
       if (r.liftoff_time_s < 0) {
         r.liftoff_time_s = t;
         touchdowns_at_liftoff = plant.touchdown_count();
-        r.min_altitude_after_liftoff_m = x[kZ];
       }
     }
-    const double error_m = std::sqrt(std::pow(x[0] - ref[0], 2) + std::pow(x[1] - ref[1], 2) + std::pow(x[2] - ref[2], 2));
-    if (r.liftoff_time_s >= 0) {
-      r.min_altitude_after_liftoff_m = std::min(r.min_altitude_after_liftoff_m, x[kZ]);
-      r.max_position_error_m = std::max(r.max_position_error_m, error_m);
+    // The take-off ends when the vehicle first reaches half its first set-point's
+    // altitude; from then on the envelope's altitude counts.
+    if (!took_off && r.liftoff_time_s >= 0 && x[kZ] >= 0.5 * s.waypoints.front().position_m[2]) {
+      took_off = true;
+      r.min_altitude_after_liftoff_m = x[kZ];
     }
+    const double error_m = std::sqrt(std::pow(x[0] - ref[0], 2) + std::pow(x[1] - ref[1], 2) + std::pow(x[2] - ref[2], 2));
+    if (took_off) r.min_altitude_after_liftoff_m = std::min(r.min_altitude_after_liftoff_m, x[kZ]);
+    if (took_off) r.max_position_error_m = std::max(r.max_position_error_m, error_m);
     r.max_tilt_rad = std::max({r.max_tilt_rad, std::fabs(x[kPhi]), std::fabs(x[kTheta])});
     if (const auto& rc = s.acceptance.recovery; rc && t + 1e-9 >= rc->after_s && r.recovery_s < 0) {
       if (error_m < rc->error_m) {

@@ -43,7 +43,9 @@ struct RunSummary {
   std::optional<SitlFigures> sitl;            // with RunOptions::sitl_address
 
   // The physical envelope, from the plant (never the solvers' own bounds).
-  double min_altitude_after_liftoff_m = 0.0;  // lowest true z after lift-off (0: touched the ground)
+  // Lowest true z after the take-off (from the first time the vehicle reached half
+  // its first set-point's altitude; 0: touched the ground or never got there).
+  double min_altitude_after_liftoff_m = 0.0;
   double max_tilt_rad = 0.0;                  // largest true |phi| or |theta|
   int ground_contacts_after_liftoff = 0;      // touchdowns after lift-off
   int actuator_saturated_samples = 0;         // samples the plant saturated the command
@@ -54,7 +56,7 @@ struct RunSummary {
   // Acceptance recovery: seconds from its after_s to the start of the first stretch
   // of hold_s with the true position error under error_m; -1 if none (or no criterion).
   double recovery_s = -1.0;
-  double max_position_error_m = 0.0;          // largest true |p - p_ref| after lift-off
+  double max_position_error_m = 0.0;          // largest true |p - p_ref| after the take-off
   bool partial = false;                       // stopped early (RunOptions::stop_requested)
   // Against the scenario's acceptance criteria: each failed criterion, in words.
   bool passed = true;

@@ -51,15 +51,23 @@ TEST(SquareScenario, CascadeMeetsTheAcceptanceFigures) {
             << r.rmse_attitude_deg[1] << " " << r.rmse_attitude_deg[2] << "\nK_F, K_tau error after settle "
             << r.KF_error_after_settle << " " << r.Ktau_error_after_settle << "\nbound violations "
             << r.bound_violations << ", solver failures " << r.solver_failures << ", lift-off at "
-            << r.liftoff_time_s << " s\nloop median " << r.loop_us.median << " us\n";
+            << r.liftoff_time_s << " s\nmin altitude after lift-off " << r.min_altitude_after_liftoff_m
+            << " m, max tilt " << r.max_tilt_rad << " rad, saturated samples " << r.actuator_saturated_samples
+            << ", ground contacts after lift-off " << r.ground_contacts_after_liftoff << "\nloop median "
+            << r.loop_us.median << " us\n";
   EXPECT_LE(r.rmse_position_m[0], 0.25);
   EXPECT_LE(r.rmse_position_m[1], 0.25);
   EXPECT_LE(r.rmse_position_m[2], 0.17);
   EXPECT_LE(r.rmse_attitude_deg[0], 3.92);
   EXPECT_LE(r.rmse_attitude_deg[1], 5.74);
   EXPECT_LE(r.rmse_attitude_deg[2], 2.32);
-  EXPECT_EQ(r.bound_violations, 0);
+  // The plant's envelope (the solvers' own bounds cannot be violated: they clamp).
+  EXPECT_GE(r.min_altitude_after_liftoff_m, 0.2);
+  EXPECT_EQ(r.ground_contacts_after_liftoff, 0);
+  EXPECT_LE(r.max_tilt_rad, 0.6);
+  EXPECT_EQ(r.nonfinite_samples, 0);
   EXPECT_EQ(r.solver_failures, 0);
+  EXPECT_TRUE(r.passed);
   EXPECT_LE(r.KF_error_after_settle, 0.05);
   EXPECT_LE(r.Ktau_error_after_settle, 0.05);
   EXPECT_TRUE(fs::exists(dir / "one" / "summary.json"));
