@@ -104,6 +104,10 @@ TEST(SimLogs, SigkillHalfWayLeavesCompleteRowsThatParse) {
   ASSERT_EQ(::waitpid(pid, &status, 0), pid);
   ASSERT_TRUE(WIFSIGNALED(status));
   const long rows = complete_rows_that_parse(dir / "run" / "log.csv");
+  // Rows are flushed whole, one at a time: the file ends at a row's end (a buffered
+  // stream would have cut a row where its buffer filled).
+  const std::string text = read(dir / "run" / "log.csv");
+  EXPECT_EQ(text.back(), '\n');
   EXPECT_GE(rows, 1499);
   EXPECT_LT(rows, 6001);  // killed half-way, not after the end
   EXPECT_FALSE(fs::exists(dir / "run" / "summary.json"));  // no half-written summary either
