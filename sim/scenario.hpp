@@ -90,7 +90,7 @@ struct Acceptance {
 
 struct Scenario {
   std::string name;
-  std::string model_file;  // tricopter.yaml beside the scenario
+  std::string model_file;  // key `model`, relative to the scenario file (default tricopter.yaml beside it)
   double duration_s = 60.0;
   double sample_s = 0.01;
   std::vector<Waypoint> waypoints;  // sorted by time, first at t = 0

@@ -9,6 +9,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
+#include <vector>
 #include <stdexcept>
 #include <string>
 
@@ -239,6 +241,72 @@ TEST(ScenarioFaults, NanSetpointsReachTheLoopOverTheirWindow) {
   EXPECT_EQ(rows, 401);
   EXPECT_EQ(nan_rows, 50);
   fs::remove_all(dir);
+}
+
+// log.csv's columns by name.
+struct Log {
+  std::vector<std::string> header;
+  std::vector<std::vector<double>> rows;
+  double at(size_t row, const std::string& name) const {
+    for (size_t c = 0; c < header.size(); ++c) {
+      if (header[c] == name) return rows[row][c];
+    }
+    ADD_FAILURE() << "no column " << name;
+    return 0.0;
+  }
+};
+
+Log read_log(const fs::path& csv) {
+  Log log;
+  std::ifstream in(csv);
+  std::string line, cell;
+  std::getline(in, line);
+  std::stringstream h(line);
+  while (std::getline(h, cell, ',')) log.header.push_back(cell);
+  while (std::getline(in, line)) {
+    std::stringstream r(line);
+    std::vector<double> row;
+    while (std::getline(r, cell, ',')) row.push_back(std::stod(cell));
+    log.rows.push_back(row);
+  }
+  return log;
+}
+
+Log fly(const std::string& extra, const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  nmpc::sim::RunOptions o;
+  o.out_dir = dir.string();
+  nmpc::sim::run_scenario(nmpc::sim::parse_scenario(base(extra, "1.0"), kOrigin), o);
+  Log log = read_log(dir / "log.csv");
+  fs::remove_all(dir);
+  return log;
+}
+
+// The measured input (rotor speed noise 0.003 rad/s) is what the actuators did:
+// the previous sample's command, or with an actuation delay of one sample the one
+// before; the vehicle starts where initial_position_m puts it.
+TEST(ScenarioMismatch, ActuationDelayAndInitialPositionReachThePlant) {
+  const Log now = fly("initial_position_m: [1.0, -2.0]\n", "mismatch_now");
+  const Log late = fly("plant_mismatch: {actuation_delay_samples: 1}\n", "mismatch_late");
+  EXPECT_EQ(now.at(0, "x"), 1.0);
+  EXPECT_EQ(now.at(0, "y"), -2.0);
+  EXPECT_EQ(late.at(0, "x"), 0.0);
+  ASSERT_EQ(now.rows.size(), 101u);
+  ASSERT_EQ(late.rows.size(), 101u);
+  for (size_t k = 2; k < 100; ++k) {
+    EXPECT_NEAR(now.at(k + 1, "Om1_meas"), now.at(k, "Om1"), 0.02) << k;
+    EXPECT_NEAR(late.at(k + 1, "Om1_meas"), late.at(k - 1, "Om1"), 0.02) << k;
+  }
+  EXPECT_NEAR(late.at(1, "Om1_meas"), 0.0, 0.02);  // nothing had arrived yet
+}
+
+// With a motor lag the measured rotor speed is the actual one, behind the command.
+TEST(ScenarioMismatch, MotorLagIsMeasuredAsTheActualRotorSpeed) {
+  const Log lag = fly("plant_mismatch: {motor_lag_s: 0.05}\n", "mismatch_lag");
+  // The first command of a take-off (from rest): after one sample the rotor has reached
+  // 1 - exp(-0.01 / 0.05) of it.
+  EXPECT_NEAR(lag.at(1, "Om1_meas"), lag.at(0, "Om1") * (1.0 - std::exp(-0.2)), 0.05);
+  EXPECT_LT(lag.at(1, "Om1_meas"), 0.5 * lag.at(0, "Om1"));
 }
 
 }  // namespace
