@@ -277,6 +277,8 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   settings.KF_prior_factor = s.estimator_KF_prior_factor;
   settings.Ktau_prior_factor = s.estimator_Ktau_prior_factor;
   settings.supervisor = s.supervisor;
+  settings.mass_kg = params.m;
+  if (const char* why = tricopter::validate(settings)) throw std::runtime_error(s.name + ": flight-loop settings: " + why);
   // The controller: the flight loop in-process, or the firmware over the SITL link.
   std::unique_ptr<tricopter::FlightLoop> loop;
   std::unique_ptr<SitlClient> sitl;

@@ -193,7 +193,10 @@ void FlightLoop::estimate(const Measurement* z) {
   // restarts from the measurement anyway).
   if (valid && gate_ready_) {
     const State predicted = predicted_estimate();
-    const double chi2 = InnovationMonitor::chi2(z->state.data(), predicted.data(), EModel::kStageWeight.data(), 12);
+    // Position, velocity and attitude: where a glitch shows. Not the body
+    // rates: a sudden moment (a rotor failing) moves them by ~1 rad/s per
+    // sample, 5 sigma, at once, and refusing them would hide the real motion.
+    const double chi2 = InnovationMonitor::chi2(z->state.data(), predicted.data(), EModel::kStageWeight.data(), 9);
     if (chi2 > sv.innovation_gate) {
       valid = false;
       out_.measurement_missing = true;

@@ -1,5 +1,8 @@
-# The NMHE's prior of K_F and K_tau 40 % low (0.6 of the truth, the edge of
-# its bounds) while the square's parameter variation runs: it must learn them.
+# The NMHE's prior 40 % off at lift-off while the square's parameter variation
+# runs: it must learn them. The factors scale the generated prior
+# (config/nmhe.yaml: 0.730 K_F0, 0.896 K_tau0): K_F 40 % low, 0.6 K_F0 (the
+# NMHE's lower bound), K_tau 40 % high, 1.4 K_tau0 (40 % low is below the
+# NMHE's K_tau bound, 0.737 K_tau0, and refused by the settings check).
 name: prior_off
 model: ../tricopter.yaml
 duration_s: 40.0
@@ -18,7 +21,7 @@ noise:
   seed: 2018
   measurement_sigma: {position_m: 0.03, velocity_m_s: 0.045, attitude_rad: 0.022, rate_rad_s: 0.224, rotor_speed_rad_s: 0.003, tilt_rad: 0.002}
   process_sigma: {force_N: 0.02, moment_N_m: 0.002}
-estimator_prior: {KF_factor: 0.6, Ktau_factor: 0.6}
+estimator_prior: {KF_factor: 0.8220, Ktau_factor: 1.5634}
 acceptance:
   min_altitude_after_liftoff_m: 0.2
   max_tilt_rad: 0.6

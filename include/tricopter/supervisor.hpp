@@ -29,13 +29,14 @@ struct SupervisorSettings {
   double safe_descent_m_s = 0.3;     // descend at this rate to the ground
   int recovery_samples = 50;         // healthy samples that end the safe mode
   // Estimator health: a measurement whose normalised innovation (chi^2 over the
-  // 12 measured states, against the one-sample prediction) exceeds
+  // measured position, velocity and attitude, against the one-sample
+  // prediction) exceeds
   // innovation_gate is refused as an outlier; the innovation averaged over
   // innovation_window samples above innovation_limit is flagged; this many
   // consecutive refusals mean the estimate diverged: the NMHE restarts from the
   // measurement and the prior.
   double innovation_gate = 400.0;
-  double innovation_limit = 60.0;
+  double innovation_limit = 45.0;
   int innovation_window = 50;
   int diverged_after_outliers = 10;
   // K_F or K_tau at an NMHE bound for longer than this is flagged [s].

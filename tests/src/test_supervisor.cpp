@@ -165,7 +165,9 @@ TEST(Supervisor, LastingFailureHoldsThenDescendsAndIdlesOnTheGround) {
     f.fly(1);
     held = held || f.loop->output().mode == FlightMode::kSafeHold;
     descended = descended || f.loop->output().mode == FlightMode::kSafeDescent;
-    if (f.loop->output().mode == FlightMode::kSafeHold) EXPECT_GT(f.plant.state()[2], 1.2) << k;
+    if (f.loop->output().mode == FlightMode::kSafeHold) {
+      EXPECT_GT(f.plant.state()[2], 1.2) << k;
+    }
   }
   EXPECT_TRUE(held);
   EXPECT_TRUE(descended);
