@@ -3,7 +3,8 @@
 #   build:     cmake, ninja, g++, pkg-config
 #   runtime:   Eigen 3.4, SUNDIALS 6.4 (CVODE plant), Ipopt (reference solver)
 #   generator: GiNaC (symbolic differentiation), yaml-cpp (config), CLI11 (command lines)
-#   tests:     GoogleTest, Google Benchmark
+#   tests:     GoogleTest, Google Benchmark; slurm-wlm and munge (the Monte Carlo
+#              campaign's test starts a single-node Slurm on localhost)
 #   reports:   python3-matplotlib (plots of the scenario runner)
 # With --firmware, also what the aarch64 Linux firmware build needs
 # (cmake --workflow --preset aarch64):
@@ -15,7 +16,7 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libsundials-dev coinor-libipopt-dev
   libginac-dev libyaml-cpp-dev libcli11-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
+  libgtest-dev libgmock-dev libbenchmark-dev slurm-wlm munge
   python3 python3-matplotlib python3-numpy
 )
 FIRMWARE_PACKAGES=(crossbuild-essential-arm64 qemu-user valgrind)

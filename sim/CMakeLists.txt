@@ -62,3 +62,14 @@ target_compile_definitions(tricopter-sim PRIVATE
 # is checked against.
 add_library(nmpc_ipopt_mhe_reference INTERFACE)
 target_link_libraries(nmpc_ipopt_mhe_reference INTERFACE nmpc_ipopt_reference)
+
+# Monte Carlo campaigns (issue #10, sim/monte_carlo.hpp): the library (its tests
+# call it in-process) and tricopter-mc, which runs each variant in a worker
+# process of itself and draws the report's PNGs with mc_report.py.
+add_library(tricopter_monte_carlo STATIC monte_carlo.cpp)
+target_link_libraries(tricopter_monte_carlo PUBLIC tricopter_scenario PRIVATE yaml-cpp)
+add_executable(tricopter-mc tricopter_mc.cpp)
+target_link_libraries(tricopter-mc PRIVATE tricopter_monte_carlo CLI11::CLI11)
+target_compile_definitions(tricopter-mc PRIVATE
+  NMPC_PYTHON3="${NMPC_PYTHON3}"
+  NMPC_MC_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/mc_report.py")

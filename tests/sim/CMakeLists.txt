@@ -16,3 +16,18 @@ target_compile_definitions(test_square_scenario PRIVATE NMPC_CONFIG_DIR="${PROJE
 # Issue #3: RTI iterated to convergence against Ipopt on the same NLP.
 nmpc_add_test(test_rti_vs_ipopt SOURCES test_rti_vs_ipopt.cpp
   LIBS nmpc_ipopt_reference h_nmpc_model l_nmpc_model)
+
+# Issue #10 sections 3 and 4: Monte Carlo campaigns (tricopter-mc). The 20-run
+# square campaign flies 20 x 60 s on both cores (about 1-2 min).
+nmpc_add_test(test_monte_carlo SOURCES test_monte_carlo.cpp LIBS tricopter_monte_carlo yaml-cpp)
+target_compile_definitions(test_monte_carlo PRIVATE
+  NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
+  TRICOPTER_MC="$<TARGET_FILE:tricopter-mc>")
+add_dependencies(test_monte_carlo tricopter-mc)
+# A real single-node Slurm (slurmctld, slurmd, munged on localhost, started and
+# stopped by the test): an 8-run campaign as a job array and its merge, equal to
+# the local campaign. Skipped (77) only where the daemons cannot start.
+add_test(NAME MonteCarlo.slurm
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_slurm_campaign.sh $<TARGET_FILE:tricopter-mc>
+    ${PROJECT_SOURCE_DIR}/config/hover.yaml)
+set_tests_properties(MonteCarlo.slurm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600)
