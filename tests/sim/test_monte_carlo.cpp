@@ -82,11 +82,11 @@ TEST(MonteCarloDraws, AreAFunctionOfSeedAndIndexAlone) {
   EXPECT_NE(mc::draw_run(43, 7).mass_factor, a.mass_factor);
   // Pinned values: a change of the generator or of the order of the draws
   // changes every campaign, and must be deliberate.
-  EXPECT_EQ(mc::draw_run(2018, 0).index, 0);
   const mc::RunDraw p = mc::draw_run(2018, 3);
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.6f %.6f", p.mass_factor, p.motor_lag_s);
-  std::cout << "draw_run(2018, 3): noise_seed " << p.noise_seed << ", mass x " << buf << "\n";
+  EXPECT_EQ(p.index, 3);
+  EXPECT_EQ(p.noise_seed, 1228054474385168736ULL);
+  EXPECT_NEAR(p.mass_factor, 0.940984, 1e-6);
+  EXPECT_NEAR(p.motor_lag_s, 0.002924, 1e-6);
 }
 
 TEST(MonteCarloDraws, StayInsideAndCoverTheDocumentedRanges) {
