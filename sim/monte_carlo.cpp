@@ -65,6 +65,13 @@ std::string short_number(double v) {
   return buf;
 }
 
+// A measured time [s] to 0.1 ms: the worker overhead (~10 ms) is a difference of two of them.
+std::string seconds_text(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.4f", v);
+  return buf;
+}
+
 std::string json_string(const std::string& s) {
   std::string o = "\"";
   for (char c : s) {
@@ -247,8 +254,8 @@ std::vector<Cell> run_cells(const RunRecord& r) {
   for (const std::string& f : r.failures) reasons += (reasons.empty() ? "" : "; ") + f;
   std::replace(reasons.begin(), reasons.end(), '\n', ' ');
   add("failures", ColumnKind::kOutcome, reasons);
-  add("wall_run_s", ColumnKind::kTiming, r.wall_run_s >= 0 ? short_number(r.wall_run_s) : "");
-  add("wall_process_s", ColumnKind::kTiming, r.wall_process_s >= 0 ? short_number(r.wall_process_s) : "");
+  add("wall_run_s", ColumnKind::kTiming, r.wall_run_s >= 0 ? seconds_text(r.wall_run_s) : "");
+  add("wall_process_s", ColumnKind::kTiming, r.wall_process_s >= 0 ? seconds_text(r.wall_process_s) : "");
   return c;
 }
 
@@ -452,7 +459,7 @@ int run_slice(const CampaignSpec& spec, const std::string& campaign_dir, const s
     if (reason.empty()) {
       CsvTable t = read_csv(row_path);
       if (t.rows.size() != 1) throw std::runtime_error(row_path + ": expected one row");
-      t.rows[0][t.column("wall_process_s")] = short_number(wall);
+      t.rows[0][t.column("wall_process_s")] = seconds_text(wall);
       write_row_text(campaign_dir, w.index, t.header, t.rows[0]);
       ok = t.rows[0][t.column("passed")] == "1";
       fs::remove(log);
@@ -644,9 +651,11 @@ CampaignReport merge_campaign(const std::string& campaign_dir, const std::string
   const double campaign_wall_s = unix_now_s() - spec.started_unix_s;  // plots included
 
   // report.json: the figures for programs (the Slurm test compares them).
-  const auto json_p = [](const Percentiles& p) {
-    return "{\"p5\": " + exact(p.p5) + ", \"p50\": " + exact(p.p50) + ", \"p95\": " + exact(p.p95) +
-           ", \"max\": " + exact(p.max) + ", \"n\": " + std::to_string(p.n) + "}";
+  // Figures at full precision (compared between campaigns); measured times as measured (4 digits).
+  const auto json_p = [](const Percentiles& p, bool measured = false) {
+    const auto num = measured ? short_number : exact;
+    return "{\"p5\": " + num(p.p5) + ", \"p50\": " + num(p.p50) + ", \"p95\": " + num(p.p95) +
+           ", \"max\": " + num(p.max) + ", \"n\": " + std::to_string(p.n) + "}";
   };
   std::ostringstream j;
   j << "{\n  \"scenario\": " << json_string(spec.scenario_path) << ",\n  \"seed\": " << spec.seed
@@ -663,8 +672,9 @@ CampaignReport merge_campaign(const std::string& campaign_dir, const std::string
   }
   j << "\n  },\n  \"worst_run\": {\"index\": " << rep.worst_index
     << ", \"replay_command\": " << json_string(rep.replay_command) << "},\n  \"timing_s\": {\"campaign_wall\": "
-    << exact(campaign_wall_s) << ", \"workers_total\": " << exact(cpu_s) << ", \"run\": " << json_p(p_run)
-    << ", \"worker_process\": " << json_p(p_process) << ", \"worker_overhead\": " << json_p(p_overhead)
+    << short_number(campaign_wall_s) << ", \"workers_total\": " << short_number(cpu_s)
+    << ", \"run\": " << json_p(p_run, true) << ", \"worker_process\": " << json_p(p_process, true)
+    << ", \"worker_overhead\": " << json_p(p_overhead, true)
     << "},\n  \"plots\": [";
   for (size_t i = 0; i < pngs.size(); ++i) j << (i ? ", " : "") << json_string(pngs[i]);
   j << "],\n  \"plots_note\": " << json_string(rep.plots_note) << "\n}\n";
