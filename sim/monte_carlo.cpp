@@ -232,6 +232,7 @@ std::vector<Cell> run_cells(const RunRecord& r) {
   fig("liftoff_time_s", s.liftoff_time_s);
   fig("min_altitude_m", s.min_altitude_after_liftoff_m);
   fig("max_tilt_rad", s.max_tilt_rad);
+  fig("max_position_error_m", s.max_position_error_m);
   count("ground_contacts", s.ground_contacts_after_liftoff);
   count("actuator_saturated_samples", s.actuator_saturated_samples);
   count("nonfinite_samples", s.nonfinite_samples);

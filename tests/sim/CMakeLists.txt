@@ -27,6 +27,7 @@ nmpc_add_test(test_sim_logs SOURCES test_sim_logs.cpp)
 target_compile_definitions(test_sim_logs PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
   NMPC_TRICOPTER_SIM="$<TARGET_FILE:tricopter-sim>")
 add_dependencies(test_sim_logs tricopter-sim)
+
 # Issue #10 sections 3 and 4: Monte Carlo campaigns (tricopter-mc). The 20-run
 # square campaign flies 20 x 60 s on both cores (about 1-2 min).
 nmpc_add_test(test_monte_carlo SOURCES test_monte_carlo.cpp LIBS tricopter_monte_carlo yaml-cpp)
