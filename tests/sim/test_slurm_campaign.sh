@@ -44,7 +44,12 @@ cleanup() {
     done
   fi
   for pid in $CTLD_PID $SLURMD_PID; do kill -9 "$pid" 2>/dev/null; done
-  [ -f "$D/munged.pid" ] && kill "$(cat "$D/munged.pid")" 2>/dev/null
+  if [ -f "$D/munged.pid" ]; then
+    munged_pid=$(cat "$D/munged.pid")
+    kill "$munged_pid" 2>/dev/null
+    # It writes its seed file as it ends: wait, or that file outlives the rm below.
+    for _ in $(seq 50); do kill -0 "$munged_pid" 2>/dev/null || break; sleep 0.1; done
+  fi
   if [ "$FAILED" -ne 0 ] || { [ "$rc" -ne 0 ] && [ "$rc" -ne 77 ]; }; then
     for log in slurmctld.log slurmd.log munged.log; do
       [ -f "$D/$log" ] && { echo "--- $log (last lines)"; tail -n 15 "$D/$log"; }
