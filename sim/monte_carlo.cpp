@@ -1,5 +1,7 @@
 #include "sim/monte_carlo.hpp"
 
+#include "nmpc/sample_stats.hpp"
+
 #include <yaml-cpp/yaml.h>
 
 #include <fcntl.h>
@@ -354,10 +356,9 @@ Percentiles percentiles(std::vector<double> v) {
   p.n = static_cast<int>(v.size());
   if (v.empty()) return p;
   std::sort(v.begin(), v.end());
-  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))]; };
-  p.p5 = at(0.05);
-  p.p50 = at(0.5);
-  p.p95 = at(0.95);
+  p.p5 = nmpc::quantile(v, 0.05);
+  p.p50 = nmpc::quantile(v, 0.5);
+  p.p95 = nmpc::quantile(v, 0.95);
   p.max = v.back();
   return p;
 }

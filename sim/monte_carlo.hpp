@@ -124,8 +124,7 @@ CsvTable read_csv(const std::string& path);
 void write_row_file(const std::string& campaign_dir, const RunRecord& record);
 std::string row_file_path(const std::string& campaign_dir, int index);
 
-// Nearest-rank percentiles, the rule nmpc::sample_stats uses (which has no
-// p5/p95): zeros when `v` is empty.
+// p5, p50, p95 and max of v (nmpc::quantile, nearest rank): zeros when `v` is empty.
 struct Percentiles {
   double p5 = 0.0, p50 = 0.0, p95 = 0.0, max = 0.0;
   int n = 0;  // number of samples

@@ -12,12 +12,17 @@ struct SampleStats {
   double median = 0.0, p99 = 0.0, max = 0.0;
 };
 
-// Nearest-rank quantiles of v (taken by value: it is sorted); zeros when empty.
+// The nearest-rank q-quantile (q in [0, 1]) of sorted, non-empty samples: the
+// one rule every figure of this project uses.
+inline double quantile(const std::vector<double>& sorted, double q) {
+  return sorted[std::min(sorted.size() - 1, static_cast<std::size_t>(q * (sorted.size() - 1) + 0.5))];
+}
+
+// Median, p99 and maximum of v (taken by value: it is sorted); zeros when empty.
 inline SampleStats sample_stats(std::vector<double> v) {
   if (v.empty()) return {};
   std::sort(v.begin(), v.end());
-  const auto at = [&](double q) { return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))]; };
-  return {at(0.5), at(0.99), v.back()};
+  return {quantile(v, 0.5), quantile(v, 0.99), v.back()};
 }
 
 }  // namespace nmpc
