@@ -52,6 +52,30 @@ if(NMPC_WERROR)
   add_compile_options(-Werror)
 endif()
 
+# Sanitized builds (presets asan and fuzz): every target, the generator
+# included, is compiled and linked with -fsanitize=${NMPC_SANITIZE}; UBSan
+# findings abort, or a test would only print "runtime error" and pass.
+# NMPC_FUZZ (clang only) adds libFuzzer's coverage instrumentation and the
+# targets in tests/fuzz/.
+set(NMPC_SANITIZE "" CACHE STRING "Sanitizers of every target, e.g. address,undefined (empty: none)")
+option(NMPC_FUZZ "Build the libFuzzer targets (tests/fuzz/, clang)" OFF)
+set(NMPC_SANITIZER_LINK_OPTIONS "")
+if(NMPC_SANITIZE)
+  add_compile_options(-fsanitize=${NMPC_SANITIZE} -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  set(NMPC_SANITIZER_LINK_OPTIONS -fsanitize=${NMPC_SANITIZE})
+  add_link_options(${NMPC_SANITIZER_LINK_OPTIONS})
+  # LeakSanitizer reports CLN's (GiNaC's number library) never-freed
+  # allocations when nmpc-codegen exits: third-party, suppressed wherever the
+  # generator runs (cmake/NmpcGenerate.cmake, the test presets' LSAN_OPTIONS).
+  set(NMPC_LSAN_OPTIONS "suppressions=${CMAKE_CURRENT_SOURCE_DIR}/tests/sanitizers/lsan.supp")
+endif()
+if(NMPC_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "NMPC_FUZZ needs clang++ (libFuzzer): configure with the fuzz preset")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+
 if(CMAKE_CROSSCOMPILING)
   # Header-only: the host's Eigen serves every target, but the toolchain's package
   # search sees the target's sysroot only.

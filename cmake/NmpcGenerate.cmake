@@ -56,6 +56,9 @@ function(nmpc_generate)
     list(APPEND outputs ${solver_sources})
   endif()
   set(command ${NMPC_CODEGEN_COMMAND} ${G_CONFIG} -o ${out})
+  if(NMPC_LSAN_OPTIONS AND TARGET nmpc-codegen)  # a sanitized generator (CMakeLists.txt)
+    set(command ${CMAKE_COMMAND} -E env LSAN_OPTIONS=${NMPC_LSAN_OPTIONS} ${command})
+  endif()
   add_custom_command(
     OUTPUT ${outputs}
     COMMAND ${command}
@@ -71,6 +74,10 @@ function(nmpc_generate)
   # Generated code is straight-line arithmetic: no exceptions, no RTTI, no heap.
   target_compile_options(${G_NAME}_model PRIVATE -fno-exceptions -fno-rtti)
   set_target_properties(${G_NAME}_model PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  # A sanitized build's archives reference the sanitizers' runtime: the installed
+  # package says so (the solvers link the model), and a consumer's link brings it
+  # in (tests/install) whatever flags the consumer compiles its own code with.
+  target_link_options(${G_NAME}_model INTERFACE $<INSTALL_INTERFACE:${NMPC_SANITIZER_LINK_OPTIONS}>)
   install(TARGETS ${G_NAME}_model EXPORT nmpc-targets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
   install(FILES ${out}/${G_NAME}_model.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/${G_NAME})
 

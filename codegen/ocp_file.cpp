@@ -8,7 +8,9 @@
 #include <cctype>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <map>
+#include <iterator>
 #include <set>
 
 namespace codegen {
@@ -141,16 +143,14 @@ class ExpressionScanner {
   std::vector<size_t> columns_;
 };
 
-// Reads one file with positions for messages.
+// Reads one file's text with positions for messages.
 class Reader {
  public:
   explicit Reader(std::string file) : file_(std::move(file)) {}
 
-  YAML::Node load() {
+  YAML::Node load(const std::string& text) {
     try {
-      return YAML::LoadFile(file_);
-    } catch (const YAML::BadFile&) {
-      throw InputError(file_ + ": cannot open file");
+      return YAML::Load(text);
     } catch (const YAML::ParserException& e) {
       throw InputError(file_ + ":" + std::to_string(e.mark.line + 1) + ": YAML syntax error: " + e.msg);
     }
@@ -297,9 +297,15 @@ class NameTable {
   std::map<std::string, std::string> kinds_;
 };
 
-std::vector<Constant> read_model(const std::string& path, std::string& model_name) {
-  Reader r(path);
-  const YAML::Node root = r.load();
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open file");
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+std::vector<Constant> read_model(const ModelSource& source, std::string& model_name) {
+  Reader r(source.origin);
+  const YAML::Node root = r.load(source.text);
   r.check_map(root, "the model file", {"name", "constants"}, {"limits", "description"});
   model_name = r.string(root["name"], "name");
   const YAML::Node cs = root["constants"];
@@ -333,13 +339,21 @@ std::vector<Constant> read_model(const std::string& path, std::string& model_nam
 std::vector<std::string> scan_expression(const Expression& e) { return ExpressionScanner(e).run(); }
 
 OcpDescription read_ocp_file(const std::string& ocp_path) {
-  Reader r(ocp_path);
-  const YAML::Node root = r.load();
+  return parse_ocp(read_text(ocp_path), ocp_path, [&](const std::string& model) {
+    const std::string path = (std::filesystem::path(ocp_path).parent_path() / model).string();
+    return ModelSource{read_text(path), path};
+  });
+}
+
+OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
+                         const ModelLoader& load_model) {
+  Reader r(origin);
+  const YAML::Node root = r.load(ocp_text);
   r.check_map(root, "the OCP file",
               {"name", "kind", "model", "states", "controls", "dynamics", "cost", "horizon", "integrator"},
               {"description", "parameters", "online_data", "definitions", "estimator"});
   OcpDescription ocp;
-  ocp.source_file = ocp_path;
+  ocp.source_file = origin;
   ocp.name = r.string(root["name"], "name");
   if (!is_identifier(ocp.name)) r.fail(root["name"], "name '" + ocp.name + "' is not a C identifier");
   if (root["description"]) ocp.description = r.string(root["description"], "description");
@@ -348,9 +362,7 @@ OcpDescription read_ocp_file(const std::string& ocp_path) {
   else if (kind == "estimator") ocp.kind = ProblemKind::kEstimator;
   else r.fail(root["kind"], "kind must be 'controller' or 'estimator', got '" + kind + "'");
 
-  const std::string model_file = r.string(root["model"], "model");
-  const std::filesystem::path model_path = std::filesystem::path(ocp_path).parent_path() / model_file;
-  ocp.constants = read_model(model_path.string(), ocp.model_name);
+  ocp.constants = read_model(load_model(r.string(root["model"], "model")), ocp.model_name);
 
   NameTable names(r);
   for (const Constant& c : ocp.constants) names.declare(root["model"], c.name, "model constant");

@@ -7,6 +7,7 @@
 // The schema is documented in config/README.md.
 #pragma once
 
+#include <functional>
 #include <limits>
 #include <optional>
 #include <stdexcept>
@@ -93,6 +94,22 @@ struct OcpDescription {
 // Reads `ocp_path` and the model file it names (relative to it).
 // Throws InputError on any malformed input.
 OcpDescription read_ocp_file(const std::string& ocp_path);
+
+// A model file's text and its name in messages.
+struct ModelSource {
+  std::string text;
+  std::string origin;
+};
+// Gives the model file an OCP file names (its `model:` value, as written);
+// throws InputError where there is none.
+using ModelLoader = std::function<ModelSource(const std::string& model)>;
+
+// The same from text (read_ocp_file reads the files and calls this; the fuzz
+// target tests/fuzz/fuzz_ocp.cpp passes both texts): `origin` names the OCP
+// text in messages and becomes source_file. Throws InputError on any
+// malformed input.
+OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
+                         const ModelLoader& load_model);
 
 // The functions an expression may call.
 const std::vector<std::string>& known_functions();

@@ -9,6 +9,10 @@
 # (cmake --workflow --preset aarch64):
 #   firmware:  the aarch64-linux-gnu cross compiler, qemu-aarch64 (runs its tests),
 #              valgrind (callgrind instruction counts of scripts/firmware-report.sh)
+# With --fuzz, also what the fuzz targets need (cmake --workflow --preset fuzz):
+#   fuzz:      clang and its compiler-rt (libFuzzer, the sanitizers' runtimes and
+#              FuzzedDataProvider.h; a Recommends of clang, so named here, as
+#              packages are installed without their Recommends)
 # --list prints the packages instead of installing them (--list --firmware: both sets).
 set -euo pipefail
 PACKAGES=(
@@ -19,12 +23,14 @@ PACKAGES=(
   python3 python3-matplotlib python3-numpy
 )
 FIRMWARE_PACKAGES=(crossbuild-essential-arm64 qemu-user valgrind)
+FUZZ_PACKAGES=(clang libclang-rt-14-dev)
 list=0
 for arg in "$@"; do
   case "$arg" in
     --list) list=1 ;;
     --firmware) PACKAGES+=("${FIRMWARE_PACKAGES[@]}") ;;
-    *) echo "usage: $0 [--firmware] [--list]" >&2; exit 2 ;;
+    --fuzz) PACKAGES+=("${FUZZ_PACKAGES[@]}") ;;
+    *) echo "usage: $0 [--firmware] [--fuzz] [--list]" >&2; exit 2 ;;
   esac
 done
 if [ "$list" -eq 1 ]; then printf '%s\n' "${PACKAGES[@]}"; exit 0; fi

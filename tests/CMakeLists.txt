@@ -61,6 +61,9 @@ if(NMPC_BUILD_HOST_TOOLS)
   add_subdirectory(sim)
 endif()
 add_subdirectory(src)
+if(NMPC_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 # cmake --install, then a separate C project links the installed H-NMPC solver
 # (with the host's compiler: host builds only).

@@ -21,9 +21,12 @@ class RtiCApi : public SolverCApi<Solver> {
   static constexpr int NX = Solver::NX, NU = Solver::NU, NP = Solver::NP, NOD = Solver::NOD;
   static constexpr int NY = Solver::NY, NYN = Solver::NYN, N = Solver::N;
 
-  // stage in [0, N), or -1 for every stage.
+  // stage in [0, N), or -1 for every stage. Indices are checked before the
+  // array is read (here and in set_online_data): passing it on converts it to
+  // a vector, which reads all NY values even when the solver then rejects the
+  // index, and a caller with a bad index may well hold a shorter array.
   int set_reference(int stage, const double* y) {
-    if (y == nullptr) return invalid();
+    if (y == nullptr || stage < -1 || stage >= N) return invalid();
     const Eigen::Map<const typename Solver::VecY> v(y);
     return code(stage == -1 ? solver_.set_reference(v) : solver_.set_reference(stage, v));
   }
@@ -33,7 +36,7 @@ class RtiCApi : public SolverCApi<Solver> {
   }
   // node in [0, N], or -1 for every node.
   int set_online_data(int node, const double* od) {
-    if (od == nullptr && NOD > 0) return invalid();
+    if ((od == nullptr && NOD > 0) || node < -1 || node > N) return invalid();
     const Eigen::Map<const typename Solver::VecOd> v(od);
     return code(node == -1 ? solver_.set_online_data(v) : solver_.set_online_data(node, v));
   }

@@ -66,7 +66,13 @@ TEST(GeneratedCApi, RejectsBadInput) {
   EXPECT_EQ(h_nmpc_feedback(nullptr, u), NMPC_INVALID_INPUT);
   const double bad_y[H_NMPC_NY] = {INFINITY, 0, 0, 0, 0, 0, 0, 0, 0, 0};
   EXPECT_EQ(h_nmpc_set_reference(-1, bad_y), NMPC_INVALID_INPUT);
+  // An index out of range is rejected before the array is read: the arrays
+  // here are one value short (the asan preset sees a read past them).
   EXPECT_EQ(h_nmpc_set_reference(H_NMPC_N, bad_y + 1), NMPC_INVALID_INPUT);
+  EXPECT_EQ(h_nmpc_set_reference(-2, bad_y + 1), NMPC_INVALID_INPUT);
+  const double od[H_NMPC_NOD] = {0, 0, 0, 0, 0, 0, 0};
+  EXPECT_EQ(h_nmpc_set_online_data(H_NMPC_N + 1, od + 1), NMPC_INVALID_INPUT);
+  EXPECT_EQ(h_nmpc_set_online_data(-2, od + 1), NMPC_INVALID_INPUT);
   const double lb[H_NMPC_NU] = {1, 1, 1, 1}, ub[H_NMPC_NU] = {0, 0, 0, 0};
   EXPECT_EQ(h_nmpc_set_control_bounds(lb, ub), NMPC_INVALID_INPUT);
   const double p[H_NMPC_NP] = {NAN};
