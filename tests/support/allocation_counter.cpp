@@ -4,9 +4,13 @@
 #include <cstdlib>
 #include <new>
 
-// The replacements below forward to glibc's own functions (glibc_allocation.hpp:
-// replaced in dynamic executables, wrapped by the link in static ones).
-#include "glibc_allocation.hpp"
+#if defined(__SANITIZE_ADDRESS__)
+#define NMPC_SANITIZER_ALLOCATOR 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define NMPC_SANITIZER_ALLOCATOR 1
+#endif
+#endif
 
 namespace {
 std::atomic<std::size_t> g_allocations{0};
@@ -15,6 +19,24 @@ void note() {
   if (g_active_scopes > 0) g_allocations.fetch_add(1, std::memory_order_relaxed);
 }
 }  // namespace
+
+#if defined(NMPC_SANITIZER_ALLOCATOR)
+// Under AddressSanitizer (the asan preset) the sanitizer's allocator must serve
+// every allocation: a replacement forwarding to glibc would hide heap errors
+// from it and crash on memory one of its interceptors allocated (strdup, ...)
+// and the replacement's free then hands to glibc. The sanitizer calls a hook
+// on every allocation it serves instead (malloc family and operator new alike).
+// Declared here: GCC ships no <sanitizer/allocator_interface.h>.
+extern "C" int __sanitizer_install_malloc_and_free_hooks(void (*malloc_hook)(const volatile void*, std::size_t),
+                                                         void (*free_hook)(const volatile void*));
+namespace {
+void on_malloc(const volatile void*, std::size_t) { note(); }
+const int g_hooks_installed = __sanitizer_install_malloc_and_free_hooks(on_malloc, nullptr);
+}  // namespace
+#else
+// The replacements below forward to glibc's own functions (glibc_allocation.hpp:
+// replaced in dynamic executables, wrapped by the link in static ones).
+#include "glibc_allocation.hpp"
 
 extern "C" void* NMPC_REPLACE(malloc)(std::size_t n) {
   note();
@@ -40,6 +62,7 @@ void operator delete(void* p) noexcept { NMPC_GLIBC(free)(p); }
 void operator delete[](void* p) noexcept { NMPC_GLIBC(free)(p); }
 void operator delete(void* p, std::size_t) noexcept { NMPC_GLIBC(free)(p); }
 void operator delete[](void* p, std::size_t) noexcept { NMPC_GLIBC(free)(p); }
+#endif
 
 namespace nmpc::test {
 
