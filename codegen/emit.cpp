@@ -10,6 +10,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <stdexcept>
 #include <unistd.h>
 
 namespace codegen {
@@ -437,6 +438,9 @@ std::string params(const std::vector<std::string>& names) {
 }  // namespace
 
 std::string format_double(double value) {
+  // "nan" or "inf" in generated code does not compile, or computes nonsense;
+  // the front end refuses such constants (symbolic.cpp), so this is a bug.
+  if (!std::isfinite(value)) throw std::logic_error("format_double: " + std::to_string(value) + " is not finite");
   char buf[64];
   const auto result = std::to_chars(buf, buf + sizeof buf, value);  // shortest round trip
   std::string s(buf, result.ptr);

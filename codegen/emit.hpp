@@ -37,7 +37,8 @@ HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
                                    const std::vector<const SymbolVector*>& inputs,
                                    const SymbolVector& varying);
 
-// A double as the shortest literal that reads back to the same value.
+// A finite double as the shortest literal that reads back to the same value
+// (std::logic_error for NaN and infinities: the front end rejects them).
 std::string format_double(double value);
 
 struct GeneratedFile {

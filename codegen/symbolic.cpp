@@ -2,9 +2,16 @@
 
 #include <cmath>
 #include <map>
+#include <sstream>
 
 namespace codegen {
 namespace {
+
+std::string to_string(const GiNaC::ex& e) {
+  std::ostringstream os;
+  os << e;
+  return os.str();
+}
 
 GiNaC::symtab constant_table(const std::vector<Constant>& constants) {
   GiNaC::symtab table;
@@ -15,13 +22,34 @@ GiNaC::symtab constant_table(const std::vector<Constant>& constants) {
 
 // scan_expression has already checked the syntax and the names; GiNaC may still
 // refuse (e.g. a function called with the wrong number of arguments).
+// Every constant part of an expression must be a finite real double: the
+// printer writes doubles and would print only the real part of a complex one
+// (sqrt(-1)*x became 0.0) and "nan" or "inf" for the others ((-8)^(1/3),
+// 1e400), code that means nothing or does not compile (found with hand-made
+// inputs replayed through tests/fuzz/fuzz_ocp; regressions there).
+void check_constants(const Expression& e, const GiNaC::ex& value) {
+  for (auto it = value.preorder_begin(); it != value.preorder_end(); ++it) {
+    if (GiNaC::is_a<GiNaC::symbol>(*it)) continue;
+    const GiNaC::ex v = it->evalf();
+    if (!GiNaC::is_a<GiNaC::numeric>(v)) continue;  // depends on a variable
+    const GiNaC::numeric& n = GiNaC::ex_to<GiNaC::numeric>(v);
+    if (!n.is_real() || !std::isfinite(n.to_double())) {
+      throw InputError(e.where.str() + ": expression '" + e.text + "' has the constant " + to_string(*it) +
+                       ", which is not a finite real number");
+    }
+  }
+}
+
 GiNaC::ex parse(const Expression& e, const GiNaC::symtab& table) {
+  GiNaC::ex value;
   try {
     GiNaC::parser reader(table, /*strict=*/true);
-    return reader(e.text);
+    value = reader(e.text);
   } catch (const std::exception& error) {
     throw InputError(e.where.str() + ": cannot use expression '" + e.text + "': " + error.what());
   }
+  check_constants(e, value);
+  return value;
 }
 
 SymbolVector make_symbols(const std::string& argument, const std::vector<Variable>& vars,

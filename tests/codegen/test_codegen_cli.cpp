@@ -181,6 +181,14 @@ TEST_F(CodegenCli, DynamicsOfUnknownState) {
 TEST_F(CodegenCli, MissingDynamics) {
   expect_refused(replace(base(), "  a: -k*a + b/m\n", "  {}\n"), "missing dynamics of state 'a'", 0);
 }
+// Constants that are no finite real double: the printer wrote the real part
+// of a complex one (sqrt(-1)*b became 0.0) and "nan" or "inf" for the others.
+TEST_F(CodegenCli, ConstantNotFiniteReal) {
+  for (const char* bad : {"sqrt(-1)*b/m", "(-8)^(1/3)*b", "1e400*b", "log(-2)*a", "asin(2)"}) {
+    expect_refused(replace(base(), "  a: -k*a + b/m\n", std::string("  a: -k*a + ") + bad + "\n"),
+                   "which is not a finite real number", 9);
+  }
+}
 TEST_F(CodegenCli, YamlSyntaxError) {
   expect_refused(replace(base(), "outputs: [a, b]", "outputs: [a, b"), "YAML syntax error", 0);
 }
