@@ -240,11 +240,17 @@ class RtiSolver {
   }
 
   // Moves the trajectory one interval ahead as the next initial guess; the new
-  // last node is the model's prediction from the old one with the last control.
+  // last node is the model's prediction from the old one with the last control,
+  // or a copy of the old one where the prediction is not finite (finite but
+  // extreme parameters or online data): a NaN in the guess would stay there
+  // through every later shift, and the getters would hand it out (found by
+  // tests/fuzz/fuzz_l_nmpc_c_api). The next preparation() then reports the
+  // model's overflow as kNumericalError.
   void shift() {
     for (int k = 0; k < N; ++k) X_[k] = X_[k + 1];
     for (int k = 0; k + 1 < N; ++k) U_[k] = U_[k + 1];
-    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], X_[N]);
+    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next_);
+    X_[N] = x_next_.allFinite() ? x_next_ : X_[N - 1];
     prepared_ = false;
   }
 

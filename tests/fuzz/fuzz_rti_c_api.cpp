@@ -30,6 +30,7 @@ using Model = nmpc_generated::NMPC_FUZZ_SOLVER::Model;
 using nmpc::fuzz::check;
 using nmpc::fuzz::draw_doubles;
 using nmpc::fuzz::known;
+using nmpc::fuzz::trace;
 using nmpc::fuzz::usable;
 constexpr int NX = Model::kNx, NU = Model::kNu, NP = Model::kNp, NOD = Model::kNod;
 constexpr int NY = Model::kNy, NYN = Model::kNyN, N = Model::kN;
@@ -60,6 +61,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         const int stage = draw_index(in, N - 1);
         draw_doubles(in, y, Model::kStageReference.data());
         const int s = known(API(set_reference)(stage, exact(y).get()));
+        trace("set_reference", stage, y, s);
         check(s == ((stage >= -1 && stage < N && nmpc::fuzz::all_finite(y)) ? NMPC_SUCCESS : NMPC_INVALID_INPUT),
               "set_reference: wrong status", s);
         break;
@@ -67,6 +69,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       case 1: {
         draw_doubles(in, yN, Model::kTerminalReference.data());
         const int s = known(API(set_terminal_reference)(exact(yN).get()));
+        trace("set_terminal_reference", 0, yN, s);
         check(s == (nmpc::fuzz::all_finite(yN) ? NMPC_SUCCESS : NMPC_INVALID_INPUT), "set_terminal_reference", s);
         break;
       }
@@ -74,6 +77,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         const int node = draw_index(in, N);
         draw_doubles(in, od, Model::kOnlineDataDefault.data());
         const int s = known(API(set_online_data)(node, exact(od).get()));
+        trace("set_online_data", node, od, s);
         check(s == ((node >= -1 && node <= N && nmpc::fuzz::all_finite(od)) ? NMPC_SUCCESS : NMPC_INVALID_INPUT),
               "set_online_data: wrong status", s);
         break;
@@ -81,25 +85,29 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       case 3: {
         draw_doubles(in, p, Model::kParameterDefault.data());
         const int s = known(API(set_parameters)(exact(p).get()));
+        trace("set_parameters", 0, p, s);
         check(s == (nmpc::fuzz::all_finite(p) ? NMPC_SUCCESS : NMPC_INVALID_INPUT), "set_parameters", s);
         break;
       }
       case 4:
         draw_doubles(in, lbu, Model::kControlMin.data());
         draw_doubles(in, ubu, Model::kControlMax.data());
-        known(API(set_control_bounds)(exact(lbu).get(), exact(ubu).get()));
+        trace("set_control_bounds lb", 0, lbu, known(API(set_control_bounds)(exact(lbu).get(), exact(ubu).get())));
+        trace("set_control_bounds ub", 0, ubu, 0);
         break;
       case 5:
         draw_doubles(in, lbx, Model::kStateMin.data());
         draw_doubles(in, ubx, Model::kStateMax.data());
-        known(API(set_state_bounds)(exact(lbx).get(), exact(ubx).get()));
+        trace("set_state_bounds lb", 0, lbx, known(API(set_state_bounds)(exact(lbx).get(), exact(ubx).get())));
+        trace("set_state_bounds ub", 0, ubx, 0);
         break;
       case 6:
         draw_doubles(in, x);
-        known(API(initialize_state)(exact(x).get()));
+        trace("initialize_state", 0, x, known(API(initialize_state)(exact(x).get())));
         break;
       case 7: {
         const int s = known(API(preparation)());
+        trace("preparation", 0, {API(get_objective)()}, s);
         if (s == NMPC_SUCCESS) {
           const double objective = API(get_objective)();
           check(std::isfinite(objective) && objective >= 0, "prepared with an objective not finite and >= 0", s);
@@ -112,6 +120,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         double u0[NU];
         for (double& v : u0) v = kUntouched;
         const int s = known(API(feedback)(exact(x).get(), u0));
+        trace("feedback x0", 0, x, s);
+        trace("feedback u0", 0, u0, s);
         if (usable(s)) {
           check(nmpc::fuzz::all_finite(u0), "usable feedback with a non-finite u0", s);
         } else {
@@ -122,6 +132,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       }
       case 9:
         API(shift)();
+        trace("shift", 0, {0.0}, 0);
         break;
       case 10:
         check(known(API(init)()) == NMPC_SUCCESS, "init failed", -1);
@@ -129,9 +140,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       default: {
         const int node = draw_index(in, N);
         const int s = known(API(get_state)(node, x));
+        trace("get_state", node, x, s);
         check((s == NMPC_SUCCESS) == (node >= 0 && node <= N), "get_state: wrong status", s);
         if (s == NMPC_SUCCESS) check(nmpc::fuzz::all_finite(x), "non-finite state", s);
         const int t = known(API(get_control)(node, u));
+        trace("get_control", node, u, t);
         check((t == NMPC_SUCCESS) == (node >= 0 && node < N), "get_control: wrong status", t);
         if (t == NMPC_SUCCESS) check(nmpc::fuzz::all_finite(u), "non-finite control", t);
         check(API(get_qp_iterations)() >= 0, "negative QP iterations", known(API(get_status)()));

@@ -49,6 +49,20 @@ bool all_finite(const double (&v)[M]) {
   return true;
 }
 
+// With NMPC_FUZZ_TRACE set, each call and what it got, on stderr: replaying a
+// crash with it shows the sequence that led there.
+inline bool tracing() {
+  static const bool on = std::getenv("NMPC_FUZZ_TRACE") != nullptr;
+  return on;
+}
+template <int M>
+void trace(const char* call, int index, const double (&v)[M], int status) {
+  if (!tracing()) return;
+  std::fprintf(stderr, "%s(%d) -> %d:", call, index, status);
+  for (double d : v) std::fprintf(stderr, " %.17g", d);
+  std::fprintf(stderr, "\n");
+}
+
 // A property of the C API failed: report it as a crash, with the input
 // libFuzzer saves next to it.
 [[noreturn]] inline void violated(const char* what, int status) {
