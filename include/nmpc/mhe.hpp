@@ -912,10 +912,16 @@ class MheSolver {
         zu_[k] = zu_[k + 1];
       }
     }
-    // The new interval: the latest measured controls held, the new node predicted.
+    // The new interval: the latest measured controls held, the new node
+    // predicted, or a copy of the previous one where the prediction is not
+    // finite (extreme but finite measurements): a NaN in the window would be
+    // handed out by the getters and never leave it (as in RtiSolver::shift;
+    // found by tests/fuzz/fuzz_nmhe_c_api). linearise() then reports the
+    // model's overflow as kNumericalError.
     U_[n_ - 1] = u_last_;
     zu_[n_ - 1] = u_last_;
-    Integrator::simulate(X_[n_ - 1], U_[n_ - 1], kNoP, kNoOd, X_[n_]);
+    Integrator::simulate(X_[n_ - 1], U_[n_ - 1], kNoP, kNoOd, x_next_);
+    X_[n_] = x_next_.allFinite() ? x_next_ : X_[n_ - 1];
     zy_[n_].setZero();
     newest_measured_ = false;
   }
