@@ -31,7 +31,11 @@ extern "C" int __sanitizer_install_malloc_and_free_hooks(void (*malloc_hook)(con
                                                          void (*free_hook)(const volatile void*));
 namespace {
 void on_malloc(const volatile void*, std::size_t) { note(); }
-const int g_hooks_installed = __sanitizer_install_malloc_and_free_hooks(on_malloc, nullptr);
+void on_free(const volatile void*) {}  // the sanitizer installs no hook pair without one
+const int g_hooks_installed = [] {
+  if (__sanitizer_install_malloc_and_free_hooks(on_malloc, on_free) == 0) std::abort();  // counting nothing
+  return 1;
+}();
 }  // namespace
 #else
 // The replacements below forward to glibc's own functions (glibc_allocation.hpp:
