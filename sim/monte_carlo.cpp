@@ -1,5 +1,7 @@
 #include "sim/monte_carlo.hpp"
 
+#include "sim/text_io.hpp"
+
 #include "nmpc/sample_stats.hpp"
 
 #include <yaml-cpp/yaml.h>
@@ -72,34 +74,6 @@ std::string seconds_text(double v) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.4f", v);
   return buf;
-}
-
-std::string json_string(const std::string& s) {
-  std::string o = "\"";
-  for (char c : s) {
-    if (c == '"' || c == '\\') {
-      o += '\\';
-      o += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof buf, "\\u%04x", c);
-      o += buf;
-    } else {
-      o += c;
-    }
-  }
-  return o + "\"";
-}
-
-void write_atomically(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    out.close();
-    if (!out) throw std::runtime_error("cannot write " + tmp.string());
-  }
-  fs::rename(tmp, path);
 }
 
 std::string read_text(const fs::path& path) {

@@ -1,6 +1,7 @@
 #include "sim/scenario_runner.hpp"
 
 #include "sim/plant.hpp"
+#include "sim/text_io.hpp"
 #include "sim/tricopter_dynamics.hpp"
 #include "tricopter/flight_loop.hpp"
 
@@ -100,23 +101,6 @@ std::array<std::array<double, 2>, 4> control_bounds() {
   std::array<std::array<double, 2>, 4> b{};
   for (int i = 0; i < 4; ++i) b[i] = {Model::kControlMin[i], Model::kControlMax[i]};
   return b;
-}
-
-std::string json_string(const std::string& v) {
-  std::string o = "\"";
-  for (char c : v) {
-    if (c == '"' || c == '\\') {
-      o += '\\';
-      o += c;
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      char buf[8];
-      std::snprintf(buf, sizeof buf, "\\u%04x", c);
-      o += buf;
-    } else {
-      o += c;
-    }
-  }
-  return o + "\"";
 }
 
 // Written to PATH.tmp and renamed over PATH: a reader never sees half a summary.

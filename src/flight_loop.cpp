@@ -56,6 +56,18 @@ double vertical_speed(const State& x) {
   return -std::sin(x[7]) * x[3] + std::sin(x[6]) * std::cos(x[7]) * x[4] + std::cos(x[6]) * std::cos(x[7]) * x[5];
 }
 
+// After a feedback: a trajectory that is still a guess is shifted to the next
+// sample (here, or in prepare() when feeding back first); one that is not
+// starts over from the state x0.
+template <class Solver>
+void settle_trajectory(Solver& solver, nmpc::SolverStatus st, const typename Solver::VecX& x0, bool shift_now) {
+  if (!trajectory_kept(st)) {
+    solver.initialize_state(x0);
+  } else if (shift_now) {
+    solver.shift();
+  }
+}
+
 bool finite(const Measurement& z) {
   for (double v : z.state) {
     if (!std::isfinite(v)) return false;
@@ -358,15 +370,7 @@ void FlightLoop::feedback_high() {
       out_.high_command = safe_hold_command();
     }  // else: hold the last command
   }
-  if (!feedback_first()) {
-    if (trajectory_kept(st)) {
-      high_.shift();
-    } else {
-      high_.initialize_state(x0);
-    }
-  } else if (!trajectory_kept(st)) {
-    high_.initialize_state(x0);
-  }
+  settle_trajectory(high_, st, x0, !feedback_first());
 }
 
 nmpc::SolverStatus FlightLoop::prepare_low() {
@@ -427,15 +431,7 @@ void FlightLoop::feedback_low() {
   }
   for (int i = 0; i < 3; ++i) out_.low_share[i] = u0[i];
   out_.low_tilt_rad = u0[3];
-  if (!feedback_first()) {
-    if (trajectory_kept(st)) {
-      low_.shift();
-    } else {
-      low_.initialize_state(x0);
-    }
-  } else if (!trajectory_kept(st)) {
-    low_.initialize_state(x0);
-  }
+  settle_trajectory(low_, st, x0, !feedback_first());
 }
 
 // The safe mode's attitude and thrust when the H-NMPC has no plan left: near
