@@ -11,7 +11,13 @@ set(config ${PROJECT_SOURCE_DIR}/config)
 if(NOT CMAKE_CROSSCOMPILING AND NMPC_BUILD_HOST_TOOLS)
   nmpc_add_test(test_failsafe_flight SOURCES test_failsafe_flight.cpp LIBS tricopter_fc_app tricopter_plant)
   target_compile_definitions(test_failsafe_flight PRIVATE NMPC_CONFIG_DIR="${config}")
-  foreach(check square fuzz kill realtime replay)
+  # realtime checks deadlines against the wall clock: meaningless for instrumented
+  # code (~5-10x slower under ASan), so only uninstrumented builds run it.
+  set(checks square fuzz kill replay)
+  if(NOT NMPC_SANITIZE)
+    list(APPEND checks realtime)
+  endif()
+  foreach(check ${checks})
     add_test(NAME Sitl.native.${check}
       COMMAND ${NMPC_TEST_PYTHON3} ${sitl_test} ${check} --sim $<TARGET_FILE:tricopter-sim>
               --fc $<TARGET_FILE:tricopter-fc> --config ${config} --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-${check})
@@ -23,7 +29,9 @@ if(NOT CMAKE_CROSSCOMPILING AND NMPC_BUILD_HOST_TOOLS)
             --fc $<TARGET_FILE:tricopter-fc> --config ${config} --work ${CMAKE_CURRENT_BINARY_DIR}/sitl-square-ff)
   set_tests_properties(Sitl.native.square_feedback_first PROPERTIES TIMEOUT 600)
   # The wall clock paces it: not beside other tests.
-  set_tests_properties(Sitl.native.realtime PROPERTIES RUN_SERIAL TRUE)
+  if(TEST Sitl.native.realtime)
+    set_tests_properties(Sitl.native.realtime PROPERTIES RUN_SERIAL TRUE)
+  endif()
 elseif(CMAKE_CROSSCOMPILING)
   # The target's tricopter-fc under the emulator against the host's simulator
   # (the preset points NMPC_HOST_SIM at the host build's tricopter-sim).

@@ -29,9 +29,15 @@ target_compile_definitions(test_sim_logs PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOUR
 add_dependencies(test_sim_logs tricopter-sim)
 
 # Issue #10 sections 3 and 4: Monte Carlo campaigns (tricopter-mc). The 20-run
-# square campaign flies 20 x 60 s on both cores (about 1-2 min).
+# square campaign flies 20 x 60 s on both cores (about 1-2 min); sanitized, a run
+# is ~10x slower and 4 runs exercise the same code (the campaign is the host test's).
 nmpc_add_test(test_monte_carlo SOURCES test_monte_carlo.cpp LIBS tricopter_monte_carlo yaml-cpp)
-target_compile_definitions(test_monte_carlo PRIVATE
+if(NMPC_SANITIZE)
+  set(mc_test_runs 4)
+else()
+  set(mc_test_runs 20)
+endif()
+target_compile_definitions(test_monte_carlo PRIVATE NMPC_MC_TEST_RUNS=${mc_test_runs}
   NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config"
   TRICOPTER_MC="$<TARGET_FILE:tricopter-mc>")
 add_dependencies(test_monte_carlo tricopter-mc)

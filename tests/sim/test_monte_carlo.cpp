@@ -217,19 +217,21 @@ TEST(MonteCarloSlices, PartitionTheRuns) {
   }
 }
 
-// Issue #10 section 3: 20 runs of the square campaign, all passed; the report's
-// figures are those of runs.csv; the replay command of the worst run flies it
-// again alone and gives the same row.
+// Issue #10 section 3: NMPC_MC_TEST_RUNS (20; fewer in sanitized builds, where a
+// run is ~10x slower) runs of the square campaign, all passed; the report's figures
+// are those of runs.csv; the replay command of the worst run flies it again alone
+// and gives the same row.
 TEST(MonteCarloCampaign, SquareTwentyRunsPassAndTheWorstReplaysExactly) {
+  constexpr int kRuns = NMPC_MC_TEST_RUNS;
   const fs::path dir = scratch("square20");
   const auto t0 = std::chrono::steady_clock::now();
-  const int rc = run(kMc + " --scenario " + kConfig + "/campaigns/square_mc.yaml --runs 20 --jobs 2 --seed 10 --out " +
-                     dir.string());
+  const int rc = run(kMc + " --scenario " + kConfig + "/campaigns/square_mc.yaml --runs " + std::to_string(kRuns) +
+                     " --jobs 2 --seed 10 --out " + dir.string());
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::cout << "20-run campaign: " << wall << " s wall\n" << read_text(dir / "report.md");
+  std::cout << kRuns << "-run campaign: " << wall << " s wall\n" << read_text(dir / "report.md");
   EXPECT_EQ(rc, 0);
   const mc::CsvTable t = mc::read_csv((dir / "runs.csv").string());
-  ASSERT_EQ(t.rows.size(), 20u);
+  ASSERT_EQ(t.rows.size(), static_cast<size_t>(kRuns));
   for (size_t i = 0; i < t.rows.size(); ++i) {
     EXPECT_EQ(t.rows[i][0], std::to_string(i));
     EXPECT_EQ(t.rows[i][t.column("completed")], "1") << t.rows[i][t.column("failures")];
@@ -238,8 +240,8 @@ TEST(MonteCarloCampaign, SquareTwentyRunsPassAndTheWorstReplaysExactly) {
 
   // report.json's percentiles are the runs' (recomputed here from runs.csv).
   const YAML::Node report = YAML::LoadFile((dir / "report.json").string());
-  EXPECT_EQ(report["runs"].as<int>(), 20);
-  EXPECT_EQ(report["passed"].as<int>(), 20);
+  EXPECT_EQ(report["runs"].as<int>(), kRuns);
+  EXPECT_EQ(report["passed"].as<int>(), kRuns);
   for (const char* figure : {"rmse_x_m", "rmse_z_m", "KF_error", "max_tilt_rad", "actuator_saturated_samples"}) {
     std::vector<double> v;
     for (const auto& row : t.rows) v.push_back(std::stod(row[t.column(figure)]));
