@@ -33,6 +33,7 @@
 #include <iostream>
 #include <random>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
@@ -93,6 +94,9 @@ SolverFigures run(const char* name, const Api& api, int steps, const std::vector
                   const std::vector<double>& p,
                   const std::function<void(int, std::vector<double>&, std::vector<double>&)>& reference) {
   using Integrator = nmpc::Rk4Integrator<Model>;
+  if (od.size() != static_cast<size_t>(Model::kNod) || p.size() != static_cast<size_t>(Model::kNp)) {
+    throw std::invalid_argument(std::string(name) + ": online data or parameters of the wrong size");
+  }
   SolverFigures fig;
   fig.name = name;
   fig.steps = steps;
@@ -364,7 +368,7 @@ int main(int argc, char** argv) {
               h_nmpc_set_parameters, h_nmpc_preparation, h_nmpc_feedback, h_nmpc_shift,
               h_nmpc_get_qp_iterations, h_nmpc_get_objective};
   if (wanted("h_nmpc")) figs.push_back(run<nmpc_generated::h_nmpc::Model>(
-      "h_nmpc", h, steps, {0, 0, 0, 0.1414, share[0], share[1], share[2]}, {6.85e-6},
+      "h_nmpc", h, steps, {0, 0, 0, 0.1414, share[0], share[1], share[2], 0, 0}, {6.85e-6},
       [](int s, std::vector<double>& y, std::vector<double>& yN) {
         static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
         const double* w = wp[(s / 200) % 4];
@@ -376,7 +380,7 @@ int main(int argc, char** argv) {
               l_nmpc_set_parameters, l_nmpc_preparation, l_nmpc_feedback, l_nmpc_shift,
               l_nmpc_get_qp_iterations, l_nmpc_get_objective};
   if (wanted("l_nmpc")) figs.push_back(run<nmpc_generated::l_nmpc::Model>(
-      "l_nmpc", l, steps, {share[0], share[1], share[2]}, {6.85e-6, 3.35e-7},
+      "l_nmpc", l, steps, {share[0], share[1], share[2], 0, 0}, {6.85e-6, 3.35e-7},
       [](int s, std::vector<double>& y, std::vector<double>& yN) {
         static const double att[4][3] = {{0.3, 0, 0}, {0, -0.3, 0}, {0, 0, 0.3}, {0, 0, 0}};
         const double* a = att[(s / 100) % 4];

@@ -29,6 +29,8 @@ online_data:
   - {name: Om1_lo, unit: rad/s, default: 0, doc: low level's rotor-1 share Omega+_1}
   - {name: Om2_lo, unit: rad/s, default: 0, doc: low level's rotor-2 share Omega+_2}
   - {name: Om3_lo, unit: rad/s, default: 0, doc: low level's rotor-3 share Omega+_3}
+  - {name: Fd_x, unit: N, default: 0, doc: disturbance force along x_E (NMHE estimate)}
+  - {name: Fd_y, unit: N, default: 0, doc: disturbance force along y_E (NMHE estimate)}
 
 definitions:
   Fz: Fz_c + KF*(Om1_lo^2 + Om2_lo^2 + Om3_lo^2*cos(mu))
@@ -44,9 +46,10 @@ dynamics:
   x: cth*cps*u + (sph*sth*cps - cph*sps)*v + (cph*sth*cps + sph*sps)*w
   y: cth*sps*u + (sph*sth*sps + cph*cps)*v + (cph*sth*sps - sph*cps)*w
   z: -sth*u + sph*cth*v + cph*cth*w
-  u: r*v - q*w + g*sth
-  v: p*w - r*u - g*sph*cth + Fy/m
-  w: q*u - p*v - g*cph*cth + Fz/m
+  # The disturbance force in F_B is R_EB^T [Fd_x, Fd_y, 0].
+  u: r*v - q*w + g*sth + (cth*cps*Fd_x + cth*sps*Fd_y)/m
+  v: p*w - r*u - g*sph*cth + Fy/m + ((sph*sth*cps - cph*sps)*Fd_x + (sph*sth*sps + cph*cps)*Fd_y)/m
+  w: q*u - p*v - g*cph*cth + Fz/m + ((cph*sth*cps + sph*sps)*Fd_x + (cph*sth*sps - sph*cps)*Fd_y)/m
 
 cost:
   stage:

@@ -26,6 +26,8 @@ online_data:
   - {name: Om1_hi, unit: rad/s, default: 0, doc: high level's rotor-1 share Omega*_1}
   - {name: Om2_hi, unit: rad/s, default: 0, doc: high level's rotor-2 share Omega*_2}
   - {name: Om3_hi, unit: rad/s, default: 0, doc: high level's rotor-3 share Omega*_3}
+  - {name: Md_x, unit: N m, default: 0, doc: disturbance moment about x_B (NMHE estimate)}
+  - {name: Md_y, unit: N m, default: 0, doc: disturbance moment about y_B (NMHE estimate)}
 
 definitions:
   W1: Om1_hi^2 + Om1^2
@@ -34,8 +36,8 @@ definitions:
   F1: KF*W1
   F2: KF*W2
   F3: KF*W3
-  tau_x: F2*l4 - F1*l2
-  tau_y: F3*cos(mu)*l1 - (F1 + F2)*l3 + Ktau*W3*sin(mu)
+  tau_x: F2*l4 - F1*l2 + Md_x
+  tau_y: F3*cos(mu)*l1 - (F1 + F2)*l3 + Ktau*W3*sin(mu) + Md_y
   tau_z: Ktau*W1 - Ktau*W2 - Ktau*W3*cos(mu) + F3*sin(mu)*l1
   A: -p*q*Ixz + q*r*(Iyy - Izz)
   C: q*r*Ixz + p*q*(Ixx - Iyy)

@@ -1,6 +1,15 @@
 # NMHE: moving horizon estimation of the full state and of K_F, K_tau
 # (spec section 3). The parameters are appended as constant states; the applied
 # controls are measured, so the measurement is z = [x (12); u (4)].
+# Disturbance states (decision, beyond the spec): a horizontal force fixed in F_E
+# (Fd_x, Fd_y: wind) and a roll and pitch moment in F_B (Md_x, Md_y: a weak rotor,
+# a displaced centre of mass), random walks handed to the H-NMPC and the L-NMPC
+# as online data, so that both are offset-free. Without them one weak rotor's
+# roll moment can only be explained by K_F and K_tau: with rotor 1 at 75 % the
+# estimate ran to both bounds within 0.1 s and the vehicle crashed
+# (config/scenarios/rotor_loss.yaml), and a steady 1 N wind left a 0.4 m offset.
+# The vertical force and the yaw moment have none: there they would compete with
+# K_F and K_tau, which the estimator learns from exactly those two channels.
 # Window: N = 30 intervals, i.e. 30 measurements z at nodes 0..29 plus the state
 # measurement at node 30 (the terminal output).
 name: nmhe
@@ -25,6 +34,10 @@ states:
   # below are on O(1) quantities; estimates are reported in SI units.
   - {name: KF, unit: N s^2, scale: KF0, min: 4.11e-6, max: 9.59e-6, doc: thrust coefficient}
   - {name: Ktau, unit: N m s^2, scale: Ktau0, min: 2.47e-7, max: 5.75e-7, doc: drag-moment coefficient}
+  - {name: Fd_x, unit: N, min: -5, max: 5, doc: disturbance force along x_E}
+  - {name: Fd_y, unit: N, min: -5, max: 5, doc: disturbance force along y_E}
+  - {name: Md_x, unit: N m, min: -1, max: 1, doc: disturbance moment about x_B}
+  - {name: Md_y, unit: N m, min: -1, max: 1, doc: disturbance moment about y_B}
 controls:
   - {name: Om1, unit: rad/s, doc: applied rotor-1 speed (measured)}
   - {name: Om2, unit: rad/s, doc: applied rotor-2 speed (measured)}
@@ -35,8 +48,8 @@ definitions:
   F1: KF*Om1^2
   F2: KF*Om2^2
   F3: KF*Om3^2
-  tau_x: F2*l4 - F1*l2
-  tau_y: F3*cos(mu)*l1 - (F1 + F2)*l3 + Ktau*Om3^2*sin(mu)
+  tau_x: F2*l4 - F1*l2 + Md_x
+  tau_y: F3*cos(mu)*l1 - (F1 + F2)*l3 + Ktau*Om3^2*sin(mu) + Md_y
   tau_z: Ktau*Om1^2 - Ktau*Om2^2 - Ktau*Om3^2*cos(mu) + F3*sin(mu)*l1
   A: -p*q*Ixz + q*r*(Iyy - Izz)
   C: q*r*Ixz + p*q*(Ixx - Iyy)
@@ -46,9 +59,10 @@ dynamics:
   x: cos(theta)*cos(psi)*u + (sin(phi)*sin(theta)*cos(psi) - cos(phi)*sin(psi))*v + (cos(phi)*sin(theta)*cos(psi) + sin(phi)*sin(psi))*w
   y: cos(theta)*sin(psi)*u + (sin(phi)*sin(theta)*sin(psi) + cos(phi)*cos(psi))*v + (cos(phi)*sin(theta)*sin(psi) - sin(phi)*cos(psi))*w
   z: -sin(theta)*u + sin(phi)*cos(theta)*v + cos(phi)*cos(theta)*w
-  u: r*v - q*w + g*sin(theta)
-  v: p*w - r*u - g*sin(phi)*cos(theta) - F3*sin(mu)/m
-  w: q*u - p*v - g*cos(phi)*cos(theta) + (F1 + F2 + F3*cos(mu))/m
+  # The disturbance force in F_B is R_EB^T [Fd_x, Fd_y, 0].
+  u: r*v - q*w + g*sin(theta) + (cos(theta)*cos(psi)*Fd_x + cos(theta)*sin(psi)*Fd_y)/m
+  v: p*w - r*u - g*sin(phi)*cos(theta) - F3*sin(mu)/m + ((sin(phi)*sin(theta)*cos(psi) - cos(phi)*sin(psi))*Fd_x + (sin(phi)*sin(theta)*sin(psi) + cos(phi)*cos(psi))*Fd_y)/m
+  w: q*u - p*v - g*cos(phi)*cos(theta) + (F1 + F2 + F3*cos(mu))/m + ((cos(phi)*sin(theta)*cos(psi) + sin(phi)*sin(psi))*Fd_x + (cos(phi)*sin(theta)*sin(psi) - sin(phi)*cos(psi))*Fd_y)/m
   phi: p + sin(phi)*tan(theta)*q + cos(phi)*tan(theta)*r
   theta: cos(phi)*q - sin(phi)*r
   psi: sin(phi)/cos(theta)*q + cos(phi)/cos(theta)*r
@@ -57,6 +71,10 @@ dynamics:
   r: (C*Ixx - A*Ixz + tau_z*Ixx - tau_x*Ixz)/G
   KF: 0
   Ktau: 0
+  Fd_x: 0
+  Fd_y: 0
+  Md_x: 0
+  Md_y: 0
 
 # Weights (decision, replacing the spec's): every weight is 1/sigma^2, the
 # Gaussian maximum-a-posteriori reading of V, W and P_L. The measurement sigmas
@@ -84,8 +102,10 @@ estimator:
   # initial one, then the previous window's estimate of its second node.
   arrival_weights: [1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2,
                     1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2, 1/0.1^2,
-                    1/0.032^2, 1/0.032^2]
-  arrival_prior: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5e-6, 3e-7]
+                    1/0.032^2, 1/0.032^2,
+                    1/0.3^2, 1/0.3^2, 1/0.05^2, 1/0.05^2]
+  # The disturbances' prior: none, with 0.3 N and 0.05 N m of doubt.
+  arrival_prior: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 5e-6, 3e-7, 0, 0, 0, 0]
   # Arrival update (decision, measured on config/square.yaml): the filter update
   # (the information the window's first node carries to its second, as an
   # information-form Kalman filter would) instead of the paper's fixed weights
@@ -96,12 +116,16 @@ estimator:
   arrival_update: filter
   # Additive process noise w_k on the discrete map, x_{k+1} = f_d(x_k, u_k) + w_k,
   # per 10 ms step: position 1 mm, velocity 3 mm/s, attitude 1 mrad, rates
-  # 0.01 rad/s, K_F/K_F0 0.003 and K_tau/K_tau0 0.002 (random walks that follow
-  # a 20 % step within about a second; K_tau's is smaller as the yaw rates that
-  # carry it are noisier).
+  # 0.01 rad/s, K_F/K_F0 0.003 and K_tau/K_tau0 0.004 (random walks that follow
+  # a 20 % step within about a second), the disturbance force 0.01 N and moment
+  # 0.002 N m (a weak rotor's 0.4 N m within ~0.5 s). K_tau's was 0.002 before
+  # the disturbance states; with them a K_tau step is first taken up in part by
+  # Md_x (the roll and yaw equations share tau_x and tau_z through I_xz) and its
+  # error 2 s after a change was 8.8 %; at 0.004 it is 3.5 % (config/square.yaml).
   process_noise_weights: [1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.003^2, 1/0.003^2, 1/0.003^2,
                           1/0.001^2, 1/0.001^2, 1/0.001^2, 1/0.01^2, 1/0.01^2, 1/0.01^2,
-                          1/0.003^2, 1/0.002^2]
+                          1/0.003^2, 1/0.004^2,
+                          1/0.01^2, 1/0.01^2, 1/0.002^2, 1/0.002^2]
 
 horizon: {N: 30, interval_s: 0.01}
 integrator: {method: rk4, steps: 2}

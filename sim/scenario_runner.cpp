@@ -39,7 +39,9 @@ class Log {
     for (const char* s : state) out << "," << s << "_meas";
     out << ",Om1_meas,Om2_meas,Om3_meas,mu_meas";
     // The supervisor's view (tricopter/health.hpp): mode and health word as integers.
-    out << ",mode,health,setpoint_x,setpoint_y,setpoint_z,innovation\n";
+    out << ",mode,health,setpoint_x,setpoint_y,setpoint_z,innovation";
+    // The NMHE's disturbance estimates (tricopter::Disturbance).
+    out << ",Fd_x_est,Fd_y_est,Md_x_est,Md_y_est\n";
   }
 };
 
@@ -470,7 +472,9 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
       for (double v : m.applied_input) o << "," << exact(v);
       o << "," << static_cast<int>(out.mode) << "," << out.health;
       for (double v : out.setpoint_m) o << "," << g(v);
-      o << "," << g(out.innovation) << "\n";
+      o << "," << g(out.innovation);
+      for (double v : out.disturbance_estimate) o << "," << g(v);
+      o << "\n";
       // Every row reaches the file as it is written: a killed run leaves whole rows.
       o.flush();
       if (!o) throw std::runtime_error("cannot write " + (std::filesystem::path(options.out_dir) / "log.csv").string());

@@ -2,6 +2,7 @@
 
 #include "nmpc/clock.hpp"
 #include "nmpc/rk4.hpp"
+#include "nmpc/steady_state.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -16,12 +17,73 @@ using EModel = nmpc_generated::nmhe::Model;
 
 double elapsed_us(std::uint64_t since_ns) { return 1e-3 * static_cast<double>(nmpc::now_ns() - since_ns); }
 
-// The NMHE's state (solver units) of a state [SI] and the two coefficients.
-FlightLoop::Estimator::VecX estimator_state(const State& x_si, double KF, double Ktau) {
+constexpr bool same_name(const char* a, const char* b) {
+  while (*a != '\0' && *a == *b) ++a, ++b;
+  return *a == *b;
+}
+
+// Index of a named entry of a generated problem's name table (compile time: a
+// renamed or removed entry in config/ fails the build here, not in flight).
+template <std::size_t N>
+constexpr int index_of(const std::array<const char*, N>& names, const char* name) {
+  for (std::size_t i = 0; i < N; ++i) {
+    if (same_name(names[i], name)) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+constexpr int kKF = index_of(EModel::kStateNames, "KF");
+constexpr int kKtau = index_of(EModel::kStateNames, "Ktau");
+constexpr int kFdX = index_of(EModel::kStateNames, "Fd_x");
+constexpr int kMdX = index_of(EModel::kStateNames, "Md_x");
+static_assert(kKF == 12 && kKtau == 13, "the NMHE's states: the 12 of the vehicle, then K_F and K_tau");
+static_assert(kFdX == 14 && index_of(EModel::kStateNames, "Fd_y") == 15 && kMdX == 16 &&
+                  index_of(EModel::kStateNames, "Md_y") == 17 && EModel::kNx == 18,
+              "the NMHE's disturbance states: Fd_x, Fd_y, Md_x, Md_y after K_tau");
+constexpr int kHighFdX = index_of(HModel::kOnlineDataNames, "Fd_x");
+static_assert(kHighFdX >= 0 && index_of(HModel::kOnlineDataNames, "Fd_y") == kHighFdX + 1 && HModel::kNod == 9,
+              "the H-NMPC's online data: p, q, r, mu, Omega+ (3), Fd_x, Fd_y");
+static_assert(index_of(LModel::kOnlineDataNames, "Md_x") == 3 && index_of(LModel::kOnlineDataNames, "Md_y") == 4 &&
+                  LModel::kNod == 5,
+              "the L-NMPC's online data: Omega* (3), Md_x, Md_y");
+
+static_assert(HModel::kNy == HModel::kNx + HModel::kNu && LModel::kNy == LModel::kNx + LModel::kNu,
+              "the controllers' stage outputs are their states, then their controls");
+
+// The stage cost's input reference, offset-free (nmpc/steady_state.hpp): the
+// nominal one (config/) moved by what the disturbance changes in the input that
+// holds `x_rest` at rest, u_ref + u_ss(od) - u_ss(od_undisturbed). The rows that
+// must vanish are the velocity (H-NMPC) or rate (L-NMPC) derivatives, states 3-5
+// of both. Without it the H-NMPC flew a steady 1 N wind 0.18 m downwind and the
+// L-NMPC held a weak rotor's roll 0.07 rad short of its command.
+template <class Model>
+Eigen::Matrix<double, Model::kNu, 1> offset_free_input_reference(
+    const Eigen::Matrix<double, Model::kNx, 1>& x_rest, const Eigen::Matrix<double, Model::kNp, 1>& p,
+    const Eigen::Matrix<double, Model::kNod, 1>& od, const Eigen::Matrix<double, Model::kNod, 1>& od_undisturbed,
+    const std::array<bool, Model::kNu>& free) {
+  using Target = nmpc::SteadyStateTarget<Model, 3>;
+  typename Target::VecU nominal, weight;
+  for (int i = 0; i < Model::kNu; ++i) {
+    nominal(i) = Model::kStageReference[Model::kNx + i];
+    weight(i) = Model::kStageWeight[Model::kNx + i];
+  }
+  const Target target({3, 4, 5}, free, weight);
+  typename Target::VecU with, without;
+  target.solve(x_rest, nominal, p, od, with);
+  target.solve(x_rest, nominal, p, od_undisturbed, without);
+  const typename Target::VecU u_ref = nominal + (with - without);
+  // An iterate that left the finite numbers: the nominal reference.
+  return u_ref.allFinite() ? u_ref : nominal;
+}
+
+// The NMHE's state (solver units) of a state [SI], the two coefficients and
+// the disturbances.
+FlightLoop::Estimator::VecX estimator_state(const State& x_si, double KF, double Ktau, const Disturbance& d) {
   FlightLoop::Estimator::VecX x;
   for (int i = 0; i < 12; ++i) x(i) = x_si[i] / EModel::kStateScale[i];
-  x(12) = KF / EModel::kStateScale[12];
-  x(13) = Ktau / EModel::kStateScale[13];
+  x(kKF) = KF / EModel::kStateScale[kKF];
+  x(kKtau) = Ktau / EModel::kStateScale[kKtau];
+  for (int i = 0; i < 4; ++i) x(kFdX + i) = d[i] / EModel::kStateScale[kFdX + i];
   return x;
 }
 
@@ -92,10 +154,10 @@ const char* validate(const FlightLoopSettings& s) {
     return "rotor_speed_max_rad_s must be positive";
   if (!(s.tilt_max_rad > 0.0 && s.tilt_max_rad < 1.5)) return "tilt_max_rad must be in (0, 1.5)";
   if (!(s.mass_kg > 0.0) || !std::isfinite(s.mass_kg)) return "mass_kg must be positive";
-  const double kf = EModel::kArrivalPrior[12] * s.KF_prior_factor, kt = EModel::kArrivalPrior[13] * s.Ktau_prior_factor;
-  if (!(kf >= EModel::kStateMin[12] && kf <= EModel::kStateMax[12]))
+  const double kf = EModel::kArrivalPrior[kKF] * s.KF_prior_factor, kt = EModel::kArrivalPrior[kKtau] * s.Ktau_prior_factor;
+  if (!(kf >= EModel::kStateMin[kKF] && kf <= EModel::kStateMax[kKF]))
     return "KF_prior_factor puts the NMHE's K_F prior outside its bounds (config/nmhe.yaml)";
-  if (!(kt >= EModel::kStateMin[13] && kt <= EModel::kStateMax[13]))
+  if (!(kt >= EModel::kStateMin[kKtau] && kt <= EModel::kStateMax[kKtau]))
     return "Ktau_prior_factor puts the NMHE's K_tau prior outside its bounds (config/nmhe.yaml)";
   return validate(s.supervisor);
 }
@@ -138,23 +200,31 @@ void FlightLoop::reset() {
 }
 
 double FlightLoop::prior_KF() const {
-  return EModel::kArrivalPrior[12] * settings_.KF_prior_factor * EModel::kStateScale[12];
+  return EModel::kArrivalPrior[kKF] * settings_.KF_prior_factor * EModel::kStateScale[kKF];
 }
 double FlightLoop::prior_Ktau() const {
-  return EModel::kArrivalPrior[13] * settings_.Ktau_prior_factor * EModel::kStateScale[13];
+  return EModel::kArrivalPrior[kKtau] * settings_.Ktau_prior_factor * EModel::kStateScale[kKtau];
 }
 
-// A fresh window at measurement z, its parameters' prior (K_F, K_tau) the
-// latest estimates: at lift-off the prior itself, after a gap what was learnt.
+// A fresh window at measurement z, its parameters' prior (K_F, K_tau and the
+// disturbances) the latest estimates: at lift-off the prior itself, after a gap
+// what was learnt.
 void FlightLoop::restart_estimator(const Measurement& z) {
   nmhe_.reset();
-  nmhe_.set_arrival_prior(estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate));
+  nmhe_.set_arrival_prior(estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate));
+}
+
+void FlightLoop::forget_estimates() {
+  out_.KF_estimate = prior_KF();
+  out_.Ktau_estimate = prior_Ktau();
+  for (int i = 0; i < 4; ++i) out_.disturbance_estimate[i] = EModel::kArrivalPrior[kFdX + i] * EModel::kStateScale[kFdX + i];
 }
 
 // One NMHE interval of the estimate with the NMHE's own model and the command
 // the actuators were given.
 State FlightLoop::predicted_estimate() const {
-  const Estimator::VecX x = estimator_state(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate);
+  const Estimator::VecX x =
+      estimator_state(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate);
   Estimator::VecX next;
   const Estimator::VecU u = Eigen::Map<const Estimator::VecU>(out_.command.data());
   using Integrator = nmpc::Rk4Integrator<EModel>;
@@ -180,8 +250,7 @@ void FlightLoop::estimate(const Measurement* z) {
     samples_above_ = z->state[2] > settings_.liftoff_altitude_m ? samples_above_ + 1 : 0;
     if (!airborne_ && !landed_ && samples_above_ >= settings_.liftoff_samples) {
       // Lift-off: start the window at the current measurement and the prior parameters.
-      out_.KF_estimate = prior_KF();
-      out_.Ktau_estimate = prior_Ktau();
+      forget_estimates();
       restart_estimator(*z);
       airborne_ = true;
       estimator_gap_ = false;
@@ -217,8 +286,7 @@ void FlightLoop::estimate(const Measurement* z) {
         // Not a glitch: the estimate left the measurements. Start over from
         // the measurement and the prior; what was learnt is not trusted.
         out_.health |= kHealthEstimatorDiverged;
-        out_.KF_estimate = prior_KF();
-        out_.Ktau_estimate = prior_Ktau();
+        forget_estimates();
         out_.state_estimate = z->state;
         estimator_gap_ = true;
         valid = true;
@@ -272,8 +340,9 @@ void FlightLoop::estimate(const Measurement* z) {
     if (!(out_.health & kHealthMeasurementOutlier)) gate_ready_ = false;
   } else if (nmpc::usable(st)) {
     for (int i = 0; i < 12; ++i) out_.state_estimate[i] = x(i);
-    out_.KF_estimate = x(12);
-    out_.Ktau_estimate = x(13);
+    out_.KF_estimate = x(kKF);
+    out_.Ktau_estimate = x(kKtau);
+    for (int i = 0; i < 4; ++i) out_.disturbance_estimate[i] = x(kFdX + i);
     if (injected(InjectedFault::kEstimateOffset)) out_.state_estimate[0] += injected_offset_m_;
     gate_ready_ = true;
   } else {
@@ -285,10 +354,10 @@ void FlightLoop::estimate(const Measurement* z) {
   }
   // A coefficient pinned at an NMHE bound: the plant is outside what the
   // estimator may believe (flagged, flown on).
-  const double kf = out_.KF_estimate / EModel::kStateScale[12], kt = out_.Ktau_estimate / EModel::kStateScale[13];
+  const double kf = out_.KF_estimate / EModel::kStateScale[kKF], kt = out_.Ktau_estimate / EModel::kStateScale[kKtau];
   const double margin = 1e-3;
-  const bool at_bound = kf <= EModel::kStateMin[12] + margin || kf >= EModel::kStateMax[12] - margin ||
-                        kt <= EModel::kStateMin[13] + margin || kt >= EModel::kStateMax[13] - margin;
+  const bool at_bound = kf <= EModel::kStateMin[kKF] + margin || kf >= EModel::kStateMax[kKF] - margin ||
+                        kt <= EModel::kStateMin[kKtau] + margin || kt >= EModel::kStateMax[kKtau] - margin;
   at_bound_samples_ = at_bound ? at_bound_samples_ + 1 : 0;
   if (at_bound_samples_ * kSampleS > sv.parameter_at_bound_s) out_.health |= kHealthParameterAtBound;
 }
@@ -319,13 +388,25 @@ void FlightLoop::supervise_setpoints(SetpointOrigin origin) {
 nmpc::SolverStatus FlightLoop::prepare_high(int ahead) {
   const State& x = out_.state_estimate;
   HighSolver::VecOd od;
-  od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2];
+  od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2],
+      out_.disturbance_estimate[0], out_.disturbance_estimate[1];
   nmpc::SolverStatus st =
       first_failure({high_.set_parameters(HighSolver::VecP(out_.KF_estimate)), high_.set_online_data(od)});
   // Stage k tracks the set-point due k intervals ahead (the mission is known in
   // advance, so the controller sees a step coming over its horizon).
   HighSolver::VecY y;
   for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
+  {
+    HighSolver::VecOd od_rest = od, od_undisturbed;
+    od_rest.head<3>().setZero();  // at rest: no body rates
+    od_undisturbed = od_rest;
+    od_undisturbed.segment<2>(kHighFdX).setZero();
+    HighSolver::VecX x_rest = HighSolver::VecX::Zero();
+    // The attitude is commanded (phi, theta, Fz move; yaw is the user's).
+    const auto u_ref = offset_free_input_reference<HModel>(x_rest, HighSolver::VecP(out_.KF_estimate), od_rest,
+                                                           od_undisturbed, {true, true, false, true});
+    y.tail<HModel::kNu>() = u_ref;
+  }
   // Prepared for a sample `ahead` samples from the set-points' (the next one in
   // prepare()): node k is then set-point k + ahead (sample = interval), the last held.
   for (int k = 0; k < HModel::kN; ++k) {
@@ -387,15 +468,25 @@ nmpc::SolverStatus FlightLoop::prepare_low() {
     if (c != attitude[i]) out_.health |= kHealthAttitudeLimited;
     attitude[i] = c;
   }
+  const LowSolver::VecP p(out_.KF_estimate, out_.Ktau_estimate);
+  LowSolver::VecOd od;
+  od << out_.high_share[0], out_.high_share[1], out_.high_share[2], out_.disturbance_estimate[2],
+      out_.disturbance_estimate[3];
   LowSolver::VecY y;
   for (int i = 0; i < LModel::kNy; ++i) y(i) = LModel::kStageReference[i];
   for (int i = 0; i < 3; ++i) y(i) = attitude[i];
+  {
+    LowSolver::VecOd od_undisturbed = od;
+    od_undisturbed.tail<2>().setZero();
+    LowSolver::VecX x_rest = LowSolver::VecX::Zero();
+    for (int i = 0; i < 3; ++i) x_rest(i) = attitude[i];
+    y.tail<LModel::kNu>() =
+        offset_free_input_reference<LModel>(x_rest, p, od, od_undisturbed, {true, true, true, true});
+  }
   LowSolver::VecYN yN = LowSolver::VecYN::Zero();
   for (int i = 0; i < 3; ++i) yN(i) = attitude[i];
   const nmpc::SolverStatus st = first_failure(
-      {low_.set_parameters(LowSolver::VecP(out_.KF_estimate, out_.Ktau_estimate)),
-       low_.set_online_data(LowSolver::VecOd(out_.high_share[0], out_.high_share[1], out_.high_share[2])),
-       low_.set_reference(y), low_.set_terminal_reference(yN)});
+      {low_.set_parameters(p), low_.set_online_data(od), low_.set_reference(y), low_.set_terminal_reference(yN)});
   return st == nmpc::SolverStatus::kSuccess ? low_.preparation() : st;
 }
 

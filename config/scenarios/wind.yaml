@@ -23,7 +23,9 @@ faults:
   - {kind: wind, t_s: 5.0, mean_force_N: [1.0, 0.0, 0.0], turbulence_sigma_N: [0.5, 0.5, 0.0], correlation_time_s: 1.0, seed: 77}
 acceptance:
   min_altitude_after_liftoff_m: 0.2
-  max_tilt_rad: 0.6
+  # The square's own peak tilt (0.48 rad) plus what holds a 2 N gust (the mean
+  # plus 2 sigma of the turbulence): asin(2 / (m g)) = 0.15 rad.
+  max_tilt_rad: 0.65
   max_ground_contacts_after_liftoff: 0
   max_nonfinite_samples: 0
   max_rmse_position_m: [0.3494, 0.3071, 0.2848]   # the paper's square figures

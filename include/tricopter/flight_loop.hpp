@@ -69,6 +69,9 @@ namespace tricopter {
 
 using State = std::array<double, 12>;  // x y z u v w phi theta psi p q r
 using Input = std::array<double, 4>;   // Omega1 Omega2 Omega3 [rad/s], mu [rad]
+// What no model term explains, as the NMHE estimates it: a force along x_E and
+// y_E [N] (wind) and a moment about x_B and y_B [N m] (a weak rotor).
+using Disturbance = std::array<double, 4>;  // Fd_x Fd_y [N], Md_x Md_y [N m]
 
 struct FlightLoopSettings {
   RtiScheme rti_scheme = RtiScheme::kPrepareThenFeedback;
@@ -127,6 +130,7 @@ struct LoopOutput {
   State state_estimate{};
   double KF_estimate = 0.0;           // [N s^2]
   double Ktau_estimate = 0.0;         // [N m s^2]
+  Disturbance disturbance_estimate{};  // to the H-NMPC (force) and the L-NMPC (moment)
   bool estimator_running = false;     // false while held on the ground
   bool measurement_missing = false;   // this sample's estimate is a prediction
   bool estimator_restarted = false;   // the NMHE window restarted this sample (after a gap)
@@ -199,6 +203,7 @@ class FlightLoop {
   double prior_KF() const;
   double prior_Ktau() const;
   void restart_estimator(const Measurement& z);
+  void forget_estimates();  // K_F, K_tau and the disturbances back to the prior
   nmpc::SolverStatus prepare_high(int ahead);
   nmpc::SolverStatus prepare_low();
   void feedback_high();

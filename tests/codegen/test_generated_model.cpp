@@ -24,12 +24,15 @@ using Low = nmpc_generated::l_nmpc::Model;
 constexpr double kKF = 6.85e-6;
 constexpr double kKtau = 3.35e-7;
 
+// disturbance: Fd_x, Fd_y [N] (F_E), Md_x, Md_y [N m] (F_B), the NMHE's states 14-17.
 std::array<double, 12> full_dynamics(const std::array<double, 12>& x, const std::array<double, 4>& u,
-                                     double KF = kKF, double Ktau = kKtau) {
+                                     double KF = kKF, double Ktau = kKtau,
+                                     const std::array<double, 4>& disturbance = {}) {
   std::array<double, Full::kNx> xs{};
   for (int i = 0; i < 12; ++i) xs[i] = x[i];
   xs[12] = KF / Full::kStateScale[12];
   xs[13] = Ktau / Full::kStateScale[13];
+  for (int i = 0; i < 4; ++i) xs[14 + i] = disturbance[i] / Full::kStateScale[14 + i];
   std::array<double, Full::kNx> f{};
   Full::dynamics(xs.data(), u.data(), nullptr, nullptr, f.data());
   std::array<double, 12> out{};
@@ -230,6 +233,8 @@ TEST(GeneratedModel, JacobiansMatchCentralDifferences) {
     for (int i = 0; i < 12; ++i) full.x[i] = x12[i];
     full.x[12] = s(0.6, 1.4);
     full.x[13] = s(0.7, 1.7);
+    for (int i = 14; i < 16; ++i) full.x[i] = s(-3, 3);
+    for (int i = 16; i < 18; ++i) full.x[i] = s(-0.5, 0.5);
     full.u = u4;
     check_all_jacobians(full);
 
@@ -237,14 +242,14 @@ TEST(GeneratedModel, JacobiansMatchCentralDifferences) {
     for (int i = 0; i < 6; ++i) high.x[i] = x12[i];
     high.u = {s(-0.7, 0.7), s(-0.7, 0.7), s(-0.7, 0.7), s(0.5, 13)};
     high.p = {s(4e-6, 1e-5)};
-    high.od = {s(-2, 2), s(-2, 2), s(-2, 2), s(-0.4, 0.4), s(0, 700), s(0, 700), s(0, 700)};
+    high.od = {s(-2, 2), s(-2, 2), s(-2, 2), s(-0.4, 0.4), s(0, 700), s(0, 700), s(0, 700), s(-3, 3), s(-3, 3)};
     check_all_jacobians(high);
 
     Point<Low> low;
     for (int i = 0; i < 6; ++i) low.x[i] = x12[6 + i];
     low.u = {s(0, 700), s(0, 700), s(0, 700), s(-0.4, 0.4)};
     low.p = {s(4e-6, 1e-5), s(2e-7, 6e-7)};
-    low.od = {s(0, 700), s(0, 700), s(0, 700)};
+    low.od = {s(0, 700), s(0, 700), s(0, 700), s(-0.5, 0.5), s(-0.5, 0.5)};
     check_all_jacobians(low);
   }
 }
@@ -263,12 +268,14 @@ TEST(GeneratedModel, CascadeLevelsAreConsistentWithFullModel) {
     std::array<double, 4> u{};
     for (int i = 0; i < 3; ++i) u[i] = std::sqrt(hi[i] * hi[i] + lo[i] * lo[i]);
     u[3] = mu;
-    const auto f = full_dynamics(x, u, KF, Ktau);
+    // The NMHE's disturbance estimates reach each level as online data.
+    const std::array<double, 4> d = {s(-3, 3), s(-3, 3), s(-0.5, 0.5), s(-0.5, 0.5)};
+    const auto f = full_dynamics(x, u, KF, Ktau, d);
 
     const std::array<double, 6> xh = {x[0], x[1], x[2], x[3], x[4], x[5]};
     const std::array<double, 4> uh = {x[6], x[7], x[8], Fz_hi};
     const std::array<double, 1> ph = {KF};
-    const std::array<double, 7> odh = {x[9], x[10], x[11], mu, lo[0], lo[1], lo[2]};
+    const std::array<double, High::kNod> odh = {x[9], x[10], x[11], mu, lo[0], lo[1], lo[2], d[0], d[1]};
     std::array<double, 6> fh{};
     High::dynamics(xh.data(), uh.data(), ph.data(), odh.data(), fh.data());
     for (int i = 0; i < 6; ++i) ASSERT_NEAR(fh[i], f[i], 1e-9 * (1 + std::fabs(f[i]))) << "H-NMPC " << i;
@@ -277,7 +284,8 @@ TEST(GeneratedModel, CascadeLevelsAreConsistentWithFullModel) {
     const std::array<double, 4> ul = {lo[0], lo[1], lo[2], mu};
     const std::array<double, 2> pl = {KF, Ktau};
     std::array<double, 6> fl{};
-    Low::dynamics(xl.data(), ul.data(), pl.data(), hi.data(), fl.data());
+    const std::array<double, Low::kNod> odl = {hi[0], hi[1], hi[2], d[2], d[3]};
+    Low::dynamics(xl.data(), ul.data(), pl.data(), odl.data(), fl.data());
     for (int i = 0; i < 6; ++i) ASSERT_NEAR(fl[i], f[6 + i], 1e-9 * (1 + std::fabs(f[6 + i]))) << "L-NMPC " << i;
   }
 }

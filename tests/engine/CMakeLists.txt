@@ -11,6 +11,10 @@ nmpc_replace_glibc_allocation(test_ocp_qp_ipm PRIVATE
 nmpc_add_test(test_ocp_qp_active_set SOURCES test_ocp_qp_active_set.cpp LIBS nmpc_engine nmpc_test_support)
 # Against the Ipopt reference and the CVODE plant: host builds.
 if(NMPC_BUILD_HOST_TOOLS)
+  # Checked against the hand-written plant.
+  nmpc_add_test(test_steady_state SOURCES test_steady_state.cpp
+    LIBS h_nmpc_model l_nmpc_model tricopter_allocation tricopter_plant nmpc_test_support)
+  target_compile_definitions(test_steady_state PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
   nmpc_add_test(test_mhe SOURCES test_mhe.cpp
     LIBS nmhe_model nmpc_engine nmpc_test_support nmpc_ipopt_mhe_reference tricopter_plant)
 endif()

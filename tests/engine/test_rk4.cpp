@@ -29,10 +29,16 @@ void check_sensitivities(std::uint64_t seed) {
       const double hi = std::isfinite(Model::kControlMax[i]) ? Model::kControlMax[i] : 1.0;
       u(i) = lo + (hi - lo) * (0.5 + 0.4 * unit(rng));
     }
-    if constexpr (Model::kNu == 4 && Model::kNx == 14) u << 800 + 50 * unit(rng), 800, 700, 0.1;
+    if constexpr (Model::kIsEstimator) u << 800 + 50 * unit(rng), 800, 700, 0.1;
     for (int i = 0; i < I::NP; ++i) p(i) = Model::kParameterDefault[i] * (1 + 0.2 * unit(rng));
     for (int i = 0; i < I::NOD; ++i) od(i) = 300 * std::fabs(unit(rng));
-    if constexpr (I::NOD == 7) od.template head<4>() << 0.2 * unit(rng), 0.2 * unit(rng), 0.2 * unit(rng), 0.2 * unit(rng);
+    // H-NMPC: rates and tilt, Omega+ (3), the disturbance force [N]; L-NMPC:
+    // Omega* (3), the disturbance moment [N m].
+    if constexpr (I::NOD == 9) {
+      od.template head<4>() << 0.2 * unit(rng), 0.2 * unit(rng), 0.2 * unit(rng), 0.2 * unit(rng);
+      od.template tail<2>() << 0.5 * unit(rng), 0.5 * unit(rng);
+    }
+    if constexpr (I::NOD == 5) od.template tail<2>() << 0.05 * unit(rng), 0.05 * unit(rng);
 
     typename I::VecX xn, xs;
     typename I::MatXX A;
@@ -88,7 +94,8 @@ TEST(Rk4Integrator, IsFourthOrder) {
   x << 0.3, -0.2, 0.1, 2.0, -1.5, 1.0;
   I::VecU u(650, 500, 600, 0.2);
   I::VecP p(6.85e-6, 3.35e-7);
-  I::VecOd od(400, 450, 420);
+  I::VecOd od;
+  od << 400, 450, 420, 0.03, -0.02;
   // Reference: the same map with 64x finer steps, by composing simulate over sub-intervals
   // is not possible (fixed interval), so compare the step-doubling error ratio instead.
   I::VecX one;
@@ -112,8 +119,9 @@ TEST(Rk4Integrator, IsFourthOrder) {
 }
 
 // The pattern the products skip by: for the NMHE, positions drive nothing
-// (their columns of dF/dx are unit vectors), the parameters are constant
-// (their rows too), yaw drives only x, y and itself; 104 of 196 entries.
+// (their columns of dF/dx are unit vectors), the parameters and disturbances
+// are constant (their rows too), yaw drives only the positions, the velocities
+// (it rotates the disturbance force into F_B) and itself; 148 of 324 entries.
 TEST(SensitivityPattern, IsTheClosureOfTheJacobianPattern) {
   using M = nmpc_generated::nmhe::Model;
   constexpr auto t = nmpc::SensitivityPattern<M, M::kNx>::closure(true, std::array<std::uint16_t, 0>{},
@@ -122,17 +130,17 @@ TEST(SensitivityPattern, IsTheClosureOfTheJacobianPattern) {
   int count = 0;
   for (int i = 0; i < M::kNx; ++i)
     for (int j = 0; j < M::kNx; ++j) count += at(i, j);
-  EXPECT_EQ(count, 104);
+  EXPECT_EQ(count, 148);
   for (int j = 0; j < 3; ++j)
     for (int i = 0; i < M::kNx; ++i) EXPECT_EQ(at(i, j), i == j) << i << "," << j;
-  for (int i = 12; i < 14; ++i)
+  for (int i = 12; i < M::kNx; ++i)
     for (int j = 0; j < M::kNx; ++j) EXPECT_EQ(at(i, j), i == j) << i << "," << j;
-  for (int i = 0; i < M::kNx; ++i) EXPECT_EQ(at(i, 8), i == 0 || i == 1 || i == 8) << i;
+  for (int i = 0; i < M::kNx; ++i) EXPECT_EQ(at(i, 8), i <= 5 || i == 8) << i;
   // Every entry outside the pattern is exactly zero in the integrated A.
   using I = nmpc::Rk4Integrator<M>;
   I integrator;
   I::VecX x, xn;
-  x << 0.1, -0.2, 1.3, 0.4, -0.3, 0.2, 0.05, -0.08, 0.3, 0.2, -0.1, 0.15, 1.1, 0.9;
+  x << 0.1, -0.2, 1.3, 0.4, -0.3, 0.2, 0.05, -0.08, 0.3, 0.2, -0.1, 0.15, 1.1, 0.9, 0.4, -0.3, 0.02, -0.01;
   I::MatXX A;
   I::MatXU B;
   integrator.integrate(x, I::VecU(800, 870, 760, 0.2), I::VecP(), I::VecOd(), xn, A, B);

@@ -25,7 +25,7 @@ constexpr double kHoverTilt = 0.1414;
 
 HSolver::VecOd high_online_data() {
   HSolver::VecOd od;
-  od << 0, 0, 0, kHoverTilt, kHoverShare[0], kHoverShare[1], kHoverShare[2];
+  od << 0, 0, 0, kHoverTilt, kHoverShare[0], kHoverShare[1], kHoverShare[2], 0, 0;  // no disturbance force
   return od;
 }
 
@@ -68,7 +68,8 @@ TEST(RtiSolver, HighLevelFliesPositionStep) {
 
 TEST(RtiSolver, LowLevelTracksAttitudeSteps) {
   static LSolver solver;
-  LSolver::VecOd od(kHoverShare[0], kHoverShare[1], kHoverShare[2]);
+  LSolver::VecOd od;
+  od << kHoverShare[0], kHoverShare[1], kHoverShare[2], 0, 0;  // no disturbance moment
   const LSolver::VecP p(6.85e-6, 3.35e-7);
   for (int axis = 0; axis < 3; ++axis) {
     solver.reset();

@@ -30,45 +30,9 @@ TEST_P(FaultScenario, MeetsItsAcceptance) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Scenarios, FaultScenario,
-                         ::testing::Values("gust", "motor_lag", "actuation_delay", "mass_inertia",
+                         ::testing::Values("rotor_loss", "gust", "wind", "motor_lag", "actuation_delay", "mass_inertia",
                                            "noise_x3", "dropout", "outliers", "prior_off", "kf_outside_bound",
                                            "step_20m", "setpoint_underground", "setpoint_nan"),
                          [](const ::testing::TestParamInfo<const char*>& info) { return std::string(info.param); });
-
-// Scenarios the cascade does not survive today, each with what fails and why;
-// when a change makes one pass, this test says so and it moves to the list above.
-//   rotor_loss: one rotor's 25 % thrust loss is a constant roll moment (~115
-//     rad/s^2 with this inertia) that the NMHE's model (one K_F for all rotors,
-//     no moment disturbance) cannot explain: its rate estimate lags the truth
-//     by several rad/s, K_F runs to its lower bound and the L-NMPC flips the
-//     vehicle. Needs a moment-disturbance state in the NMHE and the L-NMPC.
-//   wind: a 1 N steady wind leaves a steady position offset (no offset-free
-//     action in the cascade): x RMSE and tilt just beyond their limits.
-struct KnownFailure {
-  const char* scenario;
-  const char* expected;  // a substring of one of its failures
-};
-
-class KnownFailingScenario : public ::testing::TestWithParam<KnownFailure> {};
-
-TEST_P(KnownFailingScenario, StillFailsAsDocumented) {
-  const std::string path = std::string(NMPC_CONFIG_DIR) + "/scenarios/" + GetParam().scenario + ".yaml";
-  const nmpc::sim::RunSummary r = nmpc::sim::run_scenario(nmpc::sim::load_scenario(path), {});
-  std::string failures;
-  bool found = false;
-  for (const std::string& f : r.failures) {
-    failures += "\n  " + f;
-    found = found || f.find(GetParam().expected) != std::string::npos;
-  }
-  EXPECT_FALSE(r.passed) << path << " passes now: move it to the scenarios that must pass";
-  EXPECT_TRUE(found) << path << " fails differently than documented:" << failures;
-}
-
-INSTANTIATE_TEST_SUITE_P(Scenarios, KnownFailingScenario,
-                         ::testing::Values(KnownFailure{"rotor_loss", "ground contacts"},
-                                           KnownFailure{"wind", "position RMSE x"}),
-                         [](const ::testing::TestParamInfo<KnownFailure>& info) {
-                           return std::string(info.param.scenario);
-                         });
 
 }  // namespace

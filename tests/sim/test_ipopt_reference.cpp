@@ -46,7 +46,7 @@ using Ref = IpoptReference<Model>;
 Ref<HModel> make_h_nmpc() {
   Ref<HModel> ref;
   Ref<HModel>::VecOd od;
-  od << 0.0, 0.0, 0.0, kMuTrim, kShare[0], kShare[1], kShare[2];
+  od << 0.0, 0.0, 0.0, kMuTrim, kShare[0], kShare[1], kShare[2], 0.0, 0.0;  // no disturbance force
   ref.set_online_data(od);
   ref.set_initial_state(Ref<HModel>::VecX::Zero());
   return ref;
@@ -59,7 +59,7 @@ Ref<LModel> make_l_nmpc() {
   p << 6.85e-6, 3.35e-7;
   ref.set_parameters(p);
   Ref<LModel>::VecOd od;
-  od << kShare[0], kShare[1], kShare[2];
+  od << kShare[0], kShare[1], kShare[2], 0.0, 0.0;  // no disturbance moment
   ref.set_online_data(od);
   ref.set_initial_state(Ref<LModel>::VecX::Zero());
   return ref;

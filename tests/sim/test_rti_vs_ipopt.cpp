@@ -84,7 +84,7 @@ Case<H> high_case(double x_target) {
   c.x0.setZero();
   c.yref << x_target, 0, 0, 0, 0, 0, -0.0414, 0, 0, 0.5 * 1.412 * 9.81;
   c.yN << x_target, 0, 0, 0, 0, 0;
-  c.od << 0, 0, 0, 0.1414, kShare[0], kShare[1], kShare[2];
+  c.od << 0, 0, 0, 0.1414, kShare[0], kShare[1], kShare[2], 0.2, -0.1;  // and a disturbance force [N]
   c.p << 6.85e-6;
   return c;
 }
@@ -94,7 +94,7 @@ Case<L> low_case(double roll_target) {
   c.x0.setZero();
   c.yref << roll_target, 0, 0, 0, 0, 0, 595, 605, 544, 0.173;
   c.yN << roll_target, 0, 0, 0, 0, 0;
-  c.od << kShare[0], kShare[1], kShare[2];
+  c.od << kShare[0], kShare[1], kShare[2], 0.02, -0.01;  // and a disturbance moment [N m]
   c.p << 6.85e-6, 3.35e-7;
   return c;
 }
