@@ -195,9 +195,9 @@ SolverFigures run_nmhe(int steps) {
   Eigen::Matrix4d J;
   {
     std::array<double, Model::kNumIntervalConstants> c{};
-    Eigen::Matrix<double, 14, 1> f;
-    Eigen::Matrix<double, 14, 14> fx = Eigen::Matrix<double, 14, 14>::Zero();
-    Eigen::Matrix<double, 14, 4> fu = Eigen::Matrix<double, 14, 4>::Zero();
+    Eigen::Matrix<double, Model::kNx, 1> f;
+    Eigen::Matrix<double, Model::kNx, Model::kNx> fx = Eigen::Matrix<double, Model::kNx, Model::kNx>::Zero();
+    Eigen::Matrix<double, Model::kNx, Model::kNu> fu = Eigen::Matrix<double, Model::kNx, Model::kNu>::Zero();
     Model::interval_constants(u_trim.data(), nullptr, nullptr, c.data());
     Model::dynamics_jacobian(x.data(), u_trim.data(), nullptr, nullptr, c.data(), f.data(), fx.data(), fu.data(),
                              nullptr);

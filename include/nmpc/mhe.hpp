@@ -558,7 +558,7 @@ enum class MheArrival {
 // measured controls (kNu, functions of the controls only)] and whose terminal
 // outputs are the first kNyN states; the remaining states are the appended
 // parameters (zero dynamics). No parameters or online data (kNp = kNod = 0).
-// The shipped NMHE: kNx = 14 (12 states, KF/KF0, Ktau/Ktau0), kNu = 4, kNy = 16.
+// The shipped NMHE: kNx = 18 (12 states, KF/KF0, Ktau/Ktau0, 4 disturbances), kNu = 4, kNy = 16.
 //
 // One sample (10 ms):
 //   mhe.preparation();        // before the measurement: window moved, linearised, factorised

@@ -708,7 +708,7 @@ TEST(MheCApi, GivesTheSameEstimatesAsTheClass) {
   ASSERT_EQ(api.init(), NMPC_SUCCESS);
   direct.reset();
   HoverFlight flight(8, nominal);
-  double x_si[Model::kNx], p_si[2], x[Model::kNx];
+  double x_si[Model::kNx], p_si[Model::kNx - Model::kNyN], x[Model::kNx];  // parameters: the unmeasured states
   for (int j = 0; j < 40; ++j) {
     const Sample s = flight.next();
     ASSERT_EQ(api.preparation(), NMPC_SUCCESS);
@@ -721,8 +721,7 @@ TEST(MheCApi, GivesTheSameEstimatesAsTheClass) {
   }
   EXPECT_EQ(api.window_intervals(), N);
   ASSERT_EQ(api.get_parameters_si(p_si), NMPC_SUCCESS);
-  EXPECT_EQ(p_si[0], direct.parameters_si()(0));
-  EXPECT_EQ(p_si[1], direct.parameters_si()(1));
+  for (int i = 0; i < Model::kNx - Model::kNyN; ++i) EXPECT_EQ(p_si[i], direct.parameters_si()(i)) << i;
   ASSERT_EQ(api.get_state(N, x), NMPC_SUCCESS);
   EXPECT_EQ(x[12], direct.state()(12));
   EXPECT_EQ(api.get_state(N + 1, x), NMPC_INVALID_INPUT);
