@@ -7,15 +7,20 @@
 // object's size and the peak stack of one preparation + feedback. The NMHE
 // estimates the state of its own model flown by a PD hover controller on the
 // estimate, with the spec's measurement noise and K_F, K_tau square waves.
-//   nmpc-bench [--steps N] [--json FILE]
+// Feedback times are also reported by the QP path each step took; with
+// --worst-case each path is forced on every step of a further run (nothing
+// predicted, so every step repairs its whole active set; the interior point
+// from a cold start; the interior point run to its iteration cap), which gives
+// each path's worst case and the peak stack of a run on it.
+//   nmpc-bench [--steps N] [--json FILE] [--worst-case]
 #include "h_nmpc_model.hpp"
-#include "h_nmpc_solver.h"
 #include "l_nmpc_model.hpp"
-#include "l_nmpc_solver.h"
 #include "nmhe_model.hpp"
 #include "nmpc/clock.hpp"
 #include "nmpc/mhe_c_api.hpp"
 #include "nmpc/rti.hpp"
+#include "nmpc/rti_c_api.hpp"
+#include "nmpc/status.h"
 #include "nmpc/sample_stats.hpp"
 #include "sim/ipopt_mhe_reference.hpp"
 #include "sim/ipopt_reference.hpp"
@@ -46,8 +51,20 @@ using nmpc::bench::thread_baseline_stack;
 using Stats = nmpc::SampleStats;
 using nmpc::sample_stats;
 
+// Feedback time and peak stack of one QP path: as taken in the closed loop, or
+// forced on every step (worst-case mode).
+struct PathFigures {
+  std::string name;
+  int steps = 0;
+  Stats feedback_us;
+  double qp_iterations_max = 0;
+  size_t stack_bytes = 0;  // peak of a whole forced run (preparation + feedback), 0 if not measured
+};
+
 struct SolverFigures {
   std::string name;
+  std::vector<PathFigures> paths;       // closed loop, by the path each step took
+  std::vector<PathFigures> worst_case;  // each path forced
   int steps = 0;
   Stats preparation_us, feedback_us, total_us;
   double qp_median = 0, qp_max = 0;
@@ -59,114 +76,185 @@ struct SolverFigures {
   int failures = 0;
 };
 
-// The C API of one generated controller, as function pointers.
-struct Api {
-  int (*init)();
-  int (*set_reference)(int, const double*);
-  int (*set_terminal_reference)(const double*);
-  int (*set_online_data)(int, const double*);
-  int (*set_parameters)(const double*);
-  int (*preparation)();
-  int (*feedback)(const double*, double*);
-  void (*shift)();
-  int (*qp_iterations)();
-  double (*objective)();
+// The per-step samples of a closed loop.
+struct LoopSamples {
+  std::vector<double> prep, fb, total, qp;
+  std::vector<int> path;
+  int fast = 0, failures = 0;
 };
 
-// Closed loop of one controller against its own model. `reference(step, y, yN)`
-// sets the references of each step.
 // The closed-loop figures from the per-step samples (times in us, QP
 // iterations) and the count of steps solved on the fast path.
-void record_closed_loop(const std::vector<double>& prep, const std::vector<double>& fb,
-                        const std::vector<double>& total, const std::vector<double>& qp, int fast,
-                        SolverFigures& fig) {
-  fig.preparation_us = sample_stats(prep);
-  fig.feedback_us = sample_stats(fb);
-  fig.total_us = sample_stats(total);
-  const Stats q = sample_stats(qp);
+void record_closed_loop(const LoopSamples& l, SolverFigures& fig) {
+  fig.preparation_us = sample_stats(l.prep);
+  fig.feedback_us = sample_stats(l.fb);
+  fig.total_us = sample_stats(l.total);
+  const Stats q = sample_stats(l.qp);
   fig.qp_median = q.median;
   fig.qp_max = q.max;
-  fig.fast_path_fraction = double(fast) / static_cast<double>(qp.size());
+  fig.fast_path_fraction = double(l.fast) / static_cast<double>(l.qp.size());
+  fig.failures = l.failures;
 }
 
-template <class Model>
-SolverFigures run(const char* name, const Api& api, int steps, const std::vector<double>& od,
-                  const std::vector<double>& p,
-                  const std::function<void(int, std::vector<double>&, std::vector<double>&)>& reference) {
-  using Integrator = nmpc::Rk4Integrator<Model>;
-  if (od.size() != static_cast<size_t>(Model::kNod) || p.size() != static_cast<size_t>(Model::kNp)) {
-    throw std::invalid_argument(std::string(name) + ": online data or parameters of the wrong size");
+// Feedback figures of the steps of `l` that took path `code`.
+PathFigures path_figures(const char* name, const LoopSamples& l, int code) {
+  PathFigures f;
+  f.name = name;
+  std::vector<double> fb;
+  for (size_t s = 0; s < l.fb.size(); ++s) {
+    if (l.path[s] != code) continue;
+    fb.push_back(l.fb[s]);
+    f.qp_iterations_max = std::max(f.qp_iterations_max, l.qp[s]);
   }
-  SolverFigures fig;
-  fig.name = name;
-  fig.steps = steps;
-  api.init();
-  api.set_online_data(-1, od.data());
-  api.set_parameters(p.data());
-  std::vector<double> y(Model::kStageReference.begin(), Model::kStageReference.end());
-  std::vector<double> yN(Model::kTerminalReference.begin(), Model::kTerminalReference.end());
-  typename Integrator::VecX x = Integrator::VecX::Zero();
-  typename Integrator::VecU u;
-  const Eigen::Map<const typename Integrator::VecP> pv(p.data());
-  const Eigen::Map<const typename Integrator::VecOd> odv(od.data());
-  std::vector<double> prep, fb, total, qp;
-  int fast = 0;
-  for (int s = 0; s < steps; ++s) {
-    reference(s, y, yN);
-    api.set_reference(-1, y.data());
-    api.set_terminal_reference(yN.data());
-    const std::uint64_t t0 = nmpc::now_ns();
-    const int ps = api.preparation();
-    const std::uint64_t t1 = nmpc::now_ns();
-    const int fs = api.feedback(x.data(), u.data());
-    const std::uint64_t t2 = nmpc::now_ns();
-    if (ps != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++fig.failures;
-    prep.push_back(1e-3 * double(t1 - t0));
-    fb.push_back(1e-3 * double(t2 - t1));
-    total.push_back(1e-3 * double(t2 - t0));
-    qp.push_back(api.qp_iterations());
-    if (api.qp_iterations() == 0) ++fast;
-    Integrator::simulate(x, u, pv, odv, x);
-    api.shift();
-  }
-  record_closed_loop(prep, fb, total, qp, fast, fig);
+  f.steps = static_cast<int>(fb.size());
+  if (!fb.empty()) f.feedback_us = sample_stats(fb);
+  return f;
+}
 
-  // One Ipopt solve of the NLP of the first step after a reference change
-  // (cold start from x0), and RTI iterated to convergence on it for the cost.
-  reference(0, y, yN);
-  nmpc::sim::IpoptReference<Model> ipopt;
-  ipopt.set_initial_state(Integrator::VecX::Zero());
-  ipopt.set_parameters(pv);
-  ipopt.set_online_data(typename Integrator::VecOd(odv));
-  ipopt.set_stage_references(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecY>(y.data()));
-  ipopt.set_terminal_reference(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecYN>(yN.data()));
-  const auto result = ipopt.solve();
-  fig.ipopt_us = result.solve_time_us;
-  fig.ipopt_iterations = result.iterations;
-  fig.ipopt_objective = result.objective;
-
-  api.init();
-  api.set_online_data(-1, od.data());
-  api.set_parameters(p.data());
-  api.set_reference(-1, y.data());
-  api.set_terminal_reference(yN.data());
-  x.setZero();
-  for (int i = 0; i < 50; ++i) {
-    api.preparation();
-    api.feedback(x.data(), u.data());
-  }
-  api.preparation();
-  fig.rti_objective = api.objective();
-
-  fig.object_bytes = sizeof(nmpc::RtiSolver<Model>);
+// A forced run `loop()` on a painted stack: every step's feedback, and the
+// peak stack of the whole run.
+PathFigures forced_path(const char* name, const std::function<LoopSamples()>& loop) {
+  LoopSamples l;
   const size_t base = thread_baseline_stack();
-  const size_t used = peak_stack_bytes([&] {
-    api.preparation();
-    api.feedback(x.data(), u.data());
-  });
-  fig.stack_bytes = used > base ? used - base : 0;
-  return fig;
+  const size_t used = peak_stack_bytes([&] { l = loop(); });
+  PathFigures f;
+  f.name = name;
+  f.steps = static_cast<int>(l.fb.size());
+  f.feedback_us = sample_stats(l.fb);
+  f.qp_iterations_max = sample_stats(l.qp).max;
+  f.stack_bytes = used > base ? used - base : 0;
+  return f;
 }
+
+// Closed loop of one controller against its own model, through the C API
+// object the generated <name>_solver.cpp holds (RtiCApi). `reference(step, y,
+// yN)` sets the references of each step.
+template <class Model>
+class ControllerBench {
+ public:
+  using Solver = nmpc::RtiSolver<Model>;
+  using QpSolver = nmpc::OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN>;
+  using Path = typename QpSolver::Path;
+  using Reference = std::function<void(int, std::vector<double>&, std::vector<double>&)>;
+
+  ControllerBench(std::vector<double> od, std::vector<double> p, Reference reference)
+      : od_(std::move(od)), p_(std::move(p)), reference_(std::move(reference)) {
+    if (od_.size() != static_cast<size_t>(Model::kNod) || p_.size() != static_cast<size_t>(Model::kNp)) {
+      throw std::invalid_argument("online data or parameters of the wrong size");
+    }
+  }
+
+  LoopSamples loop(int steps) {
+    using Integrator = nmpc::Rk4Integrator<Model>;
+    api_.init();
+    api_.set_online_data(-1, od_.data());
+    api_.set_parameters(p_.data());
+    std::vector<double> y(Model::kStageReference.begin(), Model::kStageReference.end());
+    std::vector<double> yN(Model::kTerminalReference.begin(), Model::kTerminalReference.end());
+    typename Integrator::VecX x = Integrator::VecX::Zero();
+    typename Integrator::VecU u;
+    const Eigen::Map<const typename Integrator::VecP> pv(p_.data());
+    const Eigen::Map<const typename Integrator::VecOd> odv(od_.data());
+    LoopSamples l;
+    for (int s = 0; s < steps; ++s) {
+      reference_(s, y, yN);
+      api_.set_reference(-1, y.data());
+      api_.set_terminal_reference(yN.data());
+      const std::uint64_t t0 = nmpc::now_ns();
+      const int ps = api_.preparation();
+      const std::uint64_t t1 = nmpc::now_ns();
+      const int fs = api_.feedback(x.data(), u.data());
+      const std::uint64_t t2 = nmpc::now_ns();
+      if (ps != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++l.failures;
+      l.prep.push_back(1e-3 * double(t1 - t0));
+      l.fb.push_back(1e-3 * double(t2 - t1));
+      l.total.push_back(1e-3 * double(t2 - t0));
+      l.qp.push_back(api_.qp_iterations());
+      const Path path = qp_solver().last_path();
+      l.path.push_back(static_cast<int>(path));
+      if (path == Path::kPredictedActiveSet) ++l.fast;
+      Integrator::simulate(x, u, pv, odv, x);
+      api_.shift();
+    }
+    return l;
+  }
+
+  QpSolver& qp_solver() { return api_.solver().qp_solver(); }
+
+  SolverFigures run(const char* name, int steps, bool worst_case) {
+    SolverFigures fig;
+    fig.name = name;
+    fig.steps = steps;
+    const LoopSamples l = loop(steps);
+    record_closed_loop(l, fig);
+    fig.paths.push_back(path_figures("predicted_active_set", l, static_cast<int>(Path::kPredictedActiveSet)));
+    fig.paths.push_back(path_figures("repaired_active_set", l, static_cast<int>(Path::kRepairedActiveSet)));
+    fig.paths.push_back(path_figures("interior_point", l, static_cast<int>(Path::kInteriorPoint)));
+    if (worst_case) {
+      const nmpc::OcpQpActiveSetOptions saved = qp_solver().options();
+      const nmpc::OcpQpIpmOptions saved_ipm = qp_solver().fallback().options();
+      const int forced_steps = std::min(steps, 1000);
+      // Nothing predicted: every step repairs the whole active set.
+      qp_solver().options().active_tolerance = -1.0;
+      fig.worst_case.push_back(forced_path("active_set_change", [&] { return loop(forced_steps); }));
+      qp_solver().options() = saved;
+      qp_solver().options().use_prepared = false;
+      fig.worst_case.push_back(forced_path("cold_interior_point", [&] { return loop(forced_steps); }));
+      // tol 0 never converges: every step runs to the iteration cap, then polishes.
+      qp_solver().fallback().options().tol = 0.0;
+      fig.worst_case.push_back(forced_path("iteration_cap", [&] { return loop(forced_steps); }));
+      qp_solver().options() = saved;
+      qp_solver().fallback().options() = saved_ipm;
+    }
+
+    // One Ipopt solve of the NLP of the first step after a reference change
+    // (cold start from x0), and RTI iterated to convergence on it for the cost.
+    using Integrator = nmpc::Rk4Integrator<Model>;
+    std::vector<double> y(Model::kStageReference.begin(), Model::kStageReference.end());
+    std::vector<double> yN(Model::kTerminalReference.begin(), Model::kTerminalReference.end());
+    reference_(0, y, yN);
+    const Eigen::Map<const typename Integrator::VecP> pv(p_.data());
+    const Eigen::Map<const typename Integrator::VecOd> odv(od_.data());
+    nmpc::sim::IpoptReference<Model> ipopt;
+    ipopt.set_initial_state(Integrator::VecX::Zero());
+    ipopt.set_parameters(pv);
+    ipopt.set_online_data(typename Integrator::VecOd(odv));
+    ipopt.set_stage_references(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecY>(y.data()));
+    ipopt.set_terminal_reference(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecYN>(yN.data()));
+    const auto result = ipopt.solve();
+    fig.ipopt_us = result.solve_time_us;
+    fig.ipopt_iterations = result.iterations;
+    fig.ipopt_objective = result.objective;
+
+    api_.init();
+    api_.set_online_data(-1, od_.data());
+    api_.set_parameters(p_.data());
+    api_.set_reference(-1, y.data());
+    api_.set_terminal_reference(yN.data());
+    typename Integrator::VecX x = Integrator::VecX::Zero();
+    typename Integrator::VecU u;
+    for (int i = 0; i < 50; ++i) {
+      api_.preparation();
+      api_.feedback(x.data(), u.data());
+    }
+    api_.preparation();
+    fig.rti_objective = api_.objective();
+
+    fig.object_bytes = sizeof(Solver);
+    const size_t base = thread_baseline_stack();
+    const size_t used = peak_stack_bytes([&] {
+      api_.preparation();
+      api_.feedback(x.data(), u.data());
+    });
+    fig.stack_bytes = used > base ? used - base : 0;
+    return fig;
+  }
+
+ private:
+  static inline nmpc::RtiCApi<Solver> api_;  // static storage, as in <name>_solver.cpp
+  std::vector<double> od_, p_;
+  Reference reference_;
+};
 
 // The NMHE in the loop: its own model (RK4 of the generated dynamics, the
 // parameters held as states) at hover, a PD controller on the estimate
@@ -174,7 +262,7 @@ SolverFigures run(const char* name, const Api& api, int steps, const std::vector
 // rotor speeds and tilt by the inverse of the model's input Jacobian at the
 // trim), measurements with the spec's noise, and K_F, K_tau square waves of
 // +-20 % (period 4 s, K_tau a quarter period behind).
-SolverFigures run_nmhe(int steps) {
+SolverFigures run_nmhe(int steps, bool worst_case) {
   using Model = nmpc_generated::nmhe::Model;
   using Solver = nmpc::MheSolver<Model>;
   using Integrator = nmpc::Rk4Integrator<Model>;
@@ -187,10 +275,11 @@ SolverFigures run_nmhe(int steps) {
 
   const VecU u_trim(839.7951, 853.4021, 769.9278, 0.141417);
   const double phi_trim = -0.041330, g = 9.81;
-  VecX x = VecX::Zero();
-  x(2) = 1.5;
-  x(6) = phi_trim;
-  x(12) = x(13) = 1.0;
+  VecX x_start = VecX::Zero();
+  x_start(2) = 1.5;
+  x_start(6) = phi_trim;
+  x_start(12) = x_start(13) = 1.0;
+  const VecX& x = x_start;
   // d(wdot, pdot, qdot, rdot)/du at the trim.
   Eigen::Matrix4d J;
   {
@@ -222,36 +311,60 @@ SolverFigures run_nmhe(int steps) {
   std::normal_distribution<double> normal;
   const auto square = [](double t, double phase) { return std::fmod(t + phase, 4.0) < 2.0 ? 1.2 : 0.8; };
 
-  api.init();
-  VecU u = u_trim, u_prev = u_trim;
+  using Path = Solver::QpSolver::Path;
   Solver::VecY z;
   VecX x_hat;
-  std::vector<double> prep, fb, total, qp;
-  int fast = 0;
-  for (int s = 0; s < steps; ++s) {
-    const double t = s * Model::kIntervalS;
-    for (int i = 0; i < 12; ++i) z(i) = x(i) + sigma[i] * normal(rng);
-    for (int i = 0; i < 4; ++i) z(12 + i) = u_prev(i) + sigma[12 + i] * normal(rng);
-    const std::uint64_t t0 = nmpc::now_ns();
-    const int ps = api.preparation();
-    const std::uint64_t t1 = nmpc::now_ns();
-    const int ms = api.push_measurement(z.data());
-    const int fs = api.feedback(x_hat.data());
-    const std::uint64_t t2 = nmpc::now_ns();
-    if (ps != NMPC_SUCCESS || ms != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++fig.failures;
-    prep.push_back(1e-3 * double(t1 - t0));
-    fb.push_back(1e-3 * double(t2 - t1));
-    total.push_back(1e-3 * double(t2 - t0));
-    qp.push_back(api.qp_iterations());
-    if (api.qp_iterations() == 0) ++fast;
-    // The controller sees the estimate (solver units = SI for the 12 states).
-    u = control(Solver::to_solver_units(x_hat));
-    x(12) = t < 2.0 ? 1.0 : square(t, 0.0);
-    x(13) = t < 3.0 ? 1.0 : square(t, 1.0);
-    Integrator::simulate(x, u, Integrator::VecP(), Integrator::VecOd(), x);
-    u_prev = u;
+  // The closed loop from the start (the plant, the noise and the solver reset).
+  const auto loop = [&](int n) {
+    api.init();
+    VecX x = x_start;
+    VecU u = u_trim, u_prev = u_trim;
+    rng.seed(1);
+    LoopSamples l;
+    for (int s = 0; s < n; ++s) {
+      const double t = s * Model::kIntervalS;
+      for (int i = 0; i < 12; ++i) z(i) = x(i) + sigma[i] * normal(rng);
+      for (int i = 0; i < 4; ++i) z(12 + i) = u_prev(i) + sigma[12 + i] * normal(rng);
+      const std::uint64_t t0 = nmpc::now_ns();
+      const int ps = api.preparation();
+      const std::uint64_t t1 = nmpc::now_ns();
+      const int ms = api.push_measurement(z.data());
+      const int fs = api.feedback(x_hat.data());
+      const std::uint64_t t2 = nmpc::now_ns();
+      if (ps != NMPC_SUCCESS || ms != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++l.failures;
+      l.prep.push_back(1e-3 * double(t1 - t0));
+      l.fb.push_back(1e-3 * double(t2 - t1));
+      l.total.push_back(1e-3 * double(t2 - t0));
+      l.qp.push_back(api.qp_iterations());
+      const Path path = api.solver().qp_solver().last_path();
+      l.path.push_back(static_cast<int>(path));
+      if (path == Path::kRiccati) ++l.fast;
+      // The controller sees the estimate (solver units = SI for the 12 states).
+      u = control(Solver::to_solver_units(x_hat));
+      x(12) = t < 2.0 ? 1.0 : square(t, 0.0);
+      x(13) = t < 3.0 ? 1.0 : square(t, 1.0);
+      Integrator::simulate(x, u, Integrator::VecP(), Integrator::VecOd(), x);
+      u_prev = u;
+    }
+    return l;
+  };
+  const LoopSamples l = loop(steps);
+  record_closed_loop(l, fig);
+  fig.paths.push_back(path_figures("riccati", l, static_cast<int>(Path::kRiccati)));
+  fig.paths.push_back(path_figures("active_set", l, static_cast<int>(Path::kActiveSet)));
+  fig.paths.push_back(path_figures("interior_point", l, static_cast<int>(Path::kInteriorPoint)));
+  if (worst_case) {
+    auto& qps = api.solver().qp_solver();
+    const nmpc::OcpQpIpmOptions saved = qps.fallback_options();
+    const int forced_steps = std::min(steps, 300);
+    qps.use_prepared() = false;
+    fig.worst_case.push_back(forced_path("cold_interior_point", [&] { return loop(forced_steps); }));
+    qps.fallback_options().tol = 0.0;  // never converges: every step to the cap
+    fig.worst_case.push_back(forced_path("iteration_cap", [&] { return loop(forced_steps); }));
+    qps.fallback_options() = saved;
+    qps.use_prepared() = true;
+    loop(steps);  // the nominal window again, for the Ipopt check below
   }
-  record_closed_loop(prep, fb, total, qp, fast, fig);
 
   // Ipopt on the last window's NLP; RTI iterated to convergence on it.
   Solver& mhe = api.solver();
@@ -314,11 +427,38 @@ void print_table(const std::vector<SolverFigures>& figs) {
                 std::fabs(f.rti_objective - f.ipopt_objective) / std::max(1e-12, std::fabs(f.ipopt_objective)),
                 f.object_bytes, f.stack_bytes);
   }
+  std::printf("\n%-8s %-20s %6s %9s %9s %9s %6s %9s\n", "solver", "feedback by path", "steps", "median", "p99",
+              "max [us]", "qp_it", "stack_B");
+  for (const auto& f : figs) {
+    bool first = true;
+    const auto row = [&](const PathFigures& p, const char* tag) {
+      std::printf("%-8s %-20s %6d %9.2f %9.2f %9.2f %6.0f %9s\n", first ? f.name.c_str() : "",
+                  (p.name + tag).c_str(), p.steps, p.feedback_us.median, p.feedback_us.p99, p.feedback_us.max,
+                  p.qp_iterations_max, p.stack_bytes ? std::to_string(p.stack_bytes).c_str() : "-");
+      first = false;
+    };
+    for (const auto& p : f.paths) row(p, "");
+    for (const auto& p : f.worst_case) row(p, " (forced)");
+  }
 }
 
 std::string json_stats(const Stats& s) {
   std::ostringstream o;
   o << "{\"median\": " << s.median << ", \"p99\": " << s.p99 << ", \"max\": " << s.max << "}";
+  return o.str();
+}
+
+// {"path": {"steps", "feedback_us", "worst_case_us", "qp_iterations_max", "stack_bytes"}, ...}
+std::string json_paths(const std::vector<PathFigures>& paths) {
+  std::ostringstream o;
+  o << "{";
+  for (size_t i = 0; i < paths.size(); ++i) {
+    const auto& p = paths[i];
+    o << (i ? ", " : "") << "\"" << p.name << "\": {\"steps\": " << p.steps
+      << ", \"feedback_us\": " << json_stats(p.feedback_us) << ", \"worst_case_us\": " << p.feedback_us.max
+      << ", \"qp_iterations_max\": " << p.qp_iterations_max << ", \"stack_bytes\": " << p.stack_bytes << "}";
+  }
+  o << "}";
   return o.str();
 }
 
@@ -337,7 +477,9 @@ void write_json(const std::string& path, const std::vector<SolverFigures>& figs)
         << "    \"ipopt_us\": " << f.ipopt_us << ",\n"
         << "    \"ipopt_iterations\": " << f.ipopt_iterations << ",\n"
         << "    \"failures\": " << f.failures << ",\n"
-        << "    \"memory_bytes\": {\"object\": " << f.object_bytes << ", \"stack\": " << f.stack_bytes << "}\n"
+        << "    \"memory_bytes\": {\"object\": " << f.object_bytes << ", \"stack\": " << f.stack_bytes << "},\n"
+        << "    \"paths\": " << json_paths(f.paths) << ",\n"
+        << "    \"worst_case\": " << json_paths(f.worst_case) << "\n"
         << "  }" << (i + 1 < figs.size() ? "," : "") << "\n";
   }
   out << "}\n";
@@ -354,6 +496,10 @@ int main(int argc, char** argv) {
   std::vector<std::string> only;
   app.add_option("--solver", only, "time only these solvers (h_nmpc, l_nmpc, nmhe; default all)")
       ->check(CLI::IsMember({"h_nmpc", "l_nmpc", "nmhe"}));
+  bool worst_case = false;
+  app.add_flag("--worst-case", worst_case,
+               "also force each QP path on every step (active-set change, cold interior point, iteration cap) "
+               "and report its time and peak stack");
   CLI11_PARSE(app, argc, argv);
 
   const double share[3] = {839.795 / M_SQRT2, 853.402 / M_SQRT2, 769.928 / M_SQRT2};
@@ -364,30 +510,30 @@ int main(int argc, char** argv) {
   };
 
   // H-NMPC: way points of a 1.5 m square, a new one every 2 s.
-  const Api h{h_nmpc_init, h_nmpc_set_reference, h_nmpc_set_terminal_reference, h_nmpc_set_online_data,
-              h_nmpc_set_parameters, h_nmpc_preparation, h_nmpc_feedback, h_nmpc_shift,
-              h_nmpc_get_qp_iterations, h_nmpc_get_objective};
-  if (wanted("h_nmpc")) figs.push_back(run<nmpc_generated::h_nmpc::Model>(
-      "h_nmpc", h, steps, {0, 0, 0, 0.1414, share[0], share[1], share[2], 0, 0}, {6.85e-6},
-      [](int s, std::vector<double>& y, std::vector<double>& yN) {
-        static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
-        const double* w = wp[(s / 200) % 4];
-        for (int i = 0; i < 3; ++i) y[i] = yN[i] = w[i];
-      }));
+  if (wanted("h_nmpc")) {
+    ControllerBench<nmpc_generated::h_nmpc::Model> h(
+        {0, 0, 0, 0.1414, share[0], share[1], share[2], 0, 0}, {6.85e-6},
+        [](int s, std::vector<double>& y, std::vector<double>& yN) {
+          static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
+          const double* w = wp[(s / 200) % 4];
+          for (int i = 0; i < 3; ++i) y[i] = yN[i] = w[i];
+        });
+    figs.push_back(h.run("h_nmpc", steps, worst_case));
+  }
 
   // L-NMPC: attitude steps of 0.3 rad, a new one every second.
-  const Api l{l_nmpc_init, l_nmpc_set_reference, l_nmpc_set_terminal_reference, l_nmpc_set_online_data,
-              l_nmpc_set_parameters, l_nmpc_preparation, l_nmpc_feedback, l_nmpc_shift,
-              l_nmpc_get_qp_iterations, l_nmpc_get_objective};
-  if (wanted("l_nmpc")) figs.push_back(run<nmpc_generated::l_nmpc::Model>(
-      "l_nmpc", l, steps, {share[0], share[1], share[2], 0, 0}, {6.85e-6, 3.35e-7},
-      [](int s, std::vector<double>& y, std::vector<double>& yN) {
-        static const double att[4][3] = {{0.3, 0, 0}, {0, -0.3, 0}, {0, 0, 0.3}, {0, 0, 0}};
-        const double* a = att[(s / 100) % 4];
-        for (int i = 0; i < 3; ++i) y[i] = yN[i] = a[i];
-      }));
+  if (wanted("l_nmpc")) {
+    ControllerBench<nmpc_generated::l_nmpc::Model> l(
+        {share[0], share[1], share[2], 0, 0}, {6.85e-6, 3.35e-7},
+        [](int s, std::vector<double>& y, std::vector<double>& yN) {
+          static const double att[4][3] = {{0.3, 0, 0}, {0, -0.3, 0}, {0, 0, 0.3}, {0, 0, 0}};
+          const double* a = att[(s / 100) % 4];
+          for (int i = 0; i < 3; ++i) y[i] = yN[i] = a[i];
+        });
+    figs.push_back(l.run("l_nmpc", steps, worst_case));
+  }
 
-  if (wanted("nmhe")) figs.push_back(run_nmhe(steps));
+  if (wanted("nmhe")) figs.push_back(run_nmhe(steps, worst_case));
 
   std::printf("nmpc-bench on %s\n\n", machine().c_str());
   print_table(figs);

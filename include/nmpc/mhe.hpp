@@ -191,7 +191,7 @@ class MheQpRiccati {
   // iteration's; the interior-point fallback without a successful prepare()
   // since the last solve() or when the active-set iteration gives up.
   QpStatus solve(const Qp& qp, Solution& sol) {
-    const bool prepared = prepared_;
+    const bool prepared = prepared_ && use_prepared_;
     prepared_ = false;
     if (prepared && riccati(qp, sol)) {
       if (within_bounds(qp, sol)) {
@@ -216,6 +216,9 @@ class MheQpRiccati {
   // iterations (one per change of the active set) or interior-point iterations.
   int iterations() const { return iterations_; }
   int& max_active_set_iterations() { return max_active_set_iterations_; }
+  // false: every solve() by the interior-point fallback, cold (a worst-case
+  // measurement).
+  bool& use_prepared() { return use_prepared_; }
   Path last_path() const { return path_; }
   // The cost of the first node and stage given x_1, 1/2 dx_1'Pt dx_1 + pt'dx_1
   // (without node 1's own cost), from the last prepare() and solve() with n >= 1:
@@ -533,6 +536,7 @@ class MheQpRiccati {
   int m_ = 0, columns_ = 0;
   bool bounded_fit_ = true;
   int max_active_set_iterations_ = 20;
+  bool use_prepared_ = true;
   double active_tolerance_ = 1e-7;
   Fallback ipm_;
   double bound_tolerance_ = 1e-9;

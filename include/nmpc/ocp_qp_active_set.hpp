@@ -1,21 +1,45 @@
 // OCP QP solver for real-time iterations: a Riccati solve on the predicted
-// active set, checked for optimality, with the interior-point method as fallback.
+// active set, repaired by a primal-dual active-set iteration on the same
+// factorisation, with the interior-point method as the last resort.
 //
 // In an RTI loop the active set rarely changes from one sample to the next. The
 // QP of a real-time iteration is written in deltas around the previous (shifted)
 // solution, so a control bound that was active there has lbu_k ~ 0 or ubu_k ~ 0
 // now. prepare() fixes those controls at their bounds and factorises the
 // equality-constrained LQ problem by a backward Riccati recursion; it needs no
-// x0, so it belongs to the RTI preparation phase. solve() then only rolls the
-// affine feedback law forward from x0 (O(N NX (NX + NU))) and checks the KKT
-// conditions of the full QP: the free controls and the states inside their
-// bounds, the multipliers of the fixed controls non-negative. If they hold, the
-// result is the exact QP solution; if not (the active set changed), solve() runs
-// OcpQpIpm on the same data, whose solution predicts the next active set.
+// x0, so it belongs to the RTI preparation phase. solve() then rolls the affine
+// feedback law forward from x0 (O(N NX (NX + NU))) and checks the KKT conditions
+// of the full QP: the free controls inside their bounds, the multipliers of the
+// fixed ones non-negative, the states inside their bounds. If they hold, the
+// result is the exact QP solution (path kPredictedActiveSet).
+//
+// Repair (path kRepairedActiveSet). If the check fails, the active set is
+// corrected by the primal-dual active-set iteration of Hintermueller, Ito &
+// Kunisch (SIAM J. Optim. 13(3), 2003) without refactorising: a control that
+// leaves the prepared set is a low-rank change of the prepared LQ problem. Let
+// J*(g, c) be the optimal cost of the prepared problem as a function of a
+// gradient offset g on the free controls and of the values c of the fixed ones.
+// Then u_free = dJ*/dg and the multiplier of a fixed control is dJ*/dc, so a
+// control newly at a bound (unknown: its multiplier, a gradient offset) and a
+// fixed control released (unknown: the shift of its value) are coupled through
+// the Hessian of J*, which is symmetric: one column per changed control, each
+// one backward and forward sweep with the prepared factors (O(N NX^2)), read at
+// the other changed controls. A small dense solve gives the unknowns, one more
+// sweep the solution, and the KKT check the next active set. Each iteration
+// costs a sweep per newly changed control plus one; at most MaxChanges controls
+// may differ from the prepared set and max_repair_iterations iterations are
+// made. The result, when the check passes, is again the exact QP solution.
+//
+// Fallback (path kInteriorPoint). Otherwise OcpQpIpm solves the QP; its active
+// set is then factorised and checked (and repaired) the same way, so that a
+// kSuccess from this path is the exact solution too, not the interior point's
+// approximation to within its tolerance (polished_last() says whether that
+// worked; with an active state bound it is not tried).
 //
 // Sizes are fixed at compile time; no allocation, no exceptions. The data
 // conventions, multiplier signs and preconditions are those of OcpQpIpm
-// (ocp_qp_ipm.hpp).
+// (ocp_qp_ipm.hpp). State bounds are checked, never repaired: a violated one
+// goes to the interior-point method.
 #pragma once
 
 #include <Eigen/Core>
@@ -37,45 +61,82 @@ struct OcpQpActiveSetOptions {
   // max(1, |bound|)) and multiplier sign (relative to max(1, |gradient|)).
   double primal_tolerance = 1e-9;
   double dual_tolerance = 1e-9;
+  // Active-set iterations on the prepared factorisation before the
+  // interior-point fallback (0: no repair).
+  int max_repair_iterations = 8;
+  // Factorise and check the interior-point solution's active set, repairing
+  // it with at most this many iterations (0: return the interior point as is).
+  int polish_iterations = 8;
+  // false: ignore the prepared factorisation and solve every QP by the
+  // interior-point fallback from a cold start (a worst-case measurement).
+  bool use_prepared = true;
 };
 
-template <int NX_, int NU_, int N_>
+template <int NX_, int NU_, int N_, int MaxChanges_ = 16>
 class OcpQpActiveSetRiccati {
  public:
   static constexpr int NX = NX_, NU = NU_, N = N_;
+  static constexpr int MaxChanges = MaxChanges_;
+  static_assert(MaxChanges > 0, "OcpQpActiveSetRiccati needs room for one change");
   using Qp = OcpQp<NX, NU, N>;
   using Solution = OcpQpSolution<NX, NU, N>;
   using Fallback = OcpQpIpm<NX, NU, N>;
 
   // Which path the last solve() took.
-  enum class Path { kNone, kPredictedActiveSet, kInteriorPoint };
+  enum class Path { kNone, kPredictedActiveSet, kRepairedActiveSet, kInteriorPoint };
 
   OcpQpActiveSetRiccati() = default;
 
   // Predicts the active set from the data and factorises the LQ problem with
   // those controls fixed. Call after the data (all but x0) is final.
   void prepare(const Qp& qp) {
+    predict_active_set(qp);
     prepared_ = factorise(qp);
   }
 
   // Solves qp (prepared or not) into sol.
   QpStatus solve(const Qp& qp, Solution& sol) {
-    if (prepared_ && rollout(qp, sol) && optimal(qp, sol)) {
-      path_ = Path::kPredictedActiveSet;
-      iterations_ = 0;
-      prepared_ = false;
-      return QpStatus::kSuccess;
-    }
+    const bool prepared = prepared_ && options_.use_prepared;
     prepared_ = false;
+    polished_ = false;
+    iterations_ = 0;
+    repairs_ = 0;
+    refactorisations_ = 0;
+    if (prepared && rollout(qp, sol)) {
+      if (optimal(qp, sol)) {
+        path_ = Path::kPredictedActiveSet;
+        return QpStatus::kSuccess;
+      }
+      if (repair(qp, sol, options_.max_repair_iterations)) {
+        path_ = Path::kRepairedActiveSet;
+        return QpStatus::kSuccess;
+      }
+    }
     path_ = Path::kInteriorPoint;
     const QpStatus s = ipm_.solve(qp, sol);
     iterations_ = ipm_.iterations();
+    if ((s == QpStatus::kSuccess || s == QpStatus::kMaxIterations) && options_.polish_iterations > 0) {
+      if (polish(qp, sol)) {
+        polished_ = true;
+        return QpStatus::kSuccess;
+      }
+      // The polish works in sol: give back the interior point's solution (a
+      // second solve, on a path that has failed twice, keeps no copy in memory).
+      return ipm_.solve(qp, sol);
+    }
     return s;
   }
 
-  // Interior-point iterations of the last solve (0 on the predicted active set).
+  // Interior-point iterations of the last solve (0 unless it took that path).
   int iterations() const { return iterations_; }
+  // Active-set repair iterations of the last solve (also those of the polish).
+  int repair_iterations() const { return repairs_; }
+  // Factorisations of a changed active set in the last solve (past MaxChanges
+  // changes, and one for the polish), besides prepare()'s.
+  int refactorisations() const { return refactorisations_; }
   Path last_path() const { return path_; }
+  // Whether the last interior-point solution was replaced by the exact one.
+  bool polished_last() const { return polished_; }
   OcpQpActiveSetOptions& options() { return options_; }
   Fallback& fallback() { return ipm_; }
 
@@ -87,21 +148,35 @@ class OcpQpActiveSetRiccati {
   using MatUX = typename Qp::MatUX;
   using MatUU = typename Qp::MatUU;
 
+  // Past this many new columns in one iteration, refactorising is cheaper: a
+  // sweep costs about 4 NX^2 + 4 NX NU flops per stage, a factorisation
+  // about 2 NX^3 + 6 NX^2 NU (~5x more at 6 states and 4 controls).
+  static constexpr int kRefactorisationSweeps = 8;
+  static_assert(MaxChanges <= 127, "slot_ holds signed char");
+
   static double scale(double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; }
 
-  // Backward Riccati recursion of the LQ problem with the predicted active
-  // controls fixed: u_i = c_i enters as data (B c moves into b, the cross terms
-  // into the gradients), and row i of the stage becomes u_i = c_i.
-  bool factorise(const Qp& qp) {
+  void predict_active_set(const Qp& qp) {
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
         const double lb = qp.lbu[k](i), ub = qp.ubu[k](i);
-        fixed_[k][i] = 0;
-        if (std::fabs(lb) <= options_.active_tolerance * scale(lb)) fixed_[k][i] = -1;
-        if (std::fabs(ub) <= options_.active_tolerance * scale(ub)) fixed_[k][i] = 1;
-        c_[k](i) = fixed_[k][i] < 0 ? lb : (fixed_[k][i] > 0 ? ub : 0.0);
+        signed char f = 0;
+        if (std::fabs(lb) <= options_.active_tolerance * scale(lb)) f = -1;
+        if (std::fabs(ub) <= options_.active_tolerance * scale(ub)) f = 1;
+        fix(qp, k, i, f);
       }
     }
+  }
+
+  void fix(const Qp& qp, int k, int i, signed char side) {
+    fixed_[k][i] = side;
+    c_[k](i) = side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
+  }
+
+  // Backward Riccati recursion of the LQ problem with the controls in fixed_
+  // held at c_: u_i = c_i enters as data (B c moves into b, the cross terms
+  // into the gradients), and row i of the stage becomes u_i = c_i.
+  bool factorise(const Qp& qp) {
     P_[N] = qp.Q[N];
     p_[N] = qp.q[N];
     for (int k = N - 1; k >= 0; --k) {
@@ -127,22 +202,27 @@ class OcpQpActiveSetRiccati {
       // lazyProduct throughout: Eigen would send these small fixed sizes through
       // its general (GEMM) kernel.
       PB_ = P_[k + 1].lazyProduct(B);
-      G_ = R + B.transpose().lazyProduct(PB_);
+      MatUU& G = Lg_[k];
+      G = R + B.transpose().lazyProduct(PB_);
       H_ = S + PB_.transpose().lazyProduct(qp.A[k]);
       w_ = P_[k + 1] * b + p_[k + 1];
       g_ = r;
       g_.noalias() += B.transpose() * w_;
-      if (!cholesky_in_place(G_)) return false;
+      if (!cholesky_in_place(G)) return false;
       K_[k] = -H_;
-      cholesky_solve_in_place(G_, K_[k]);
+      cholesky_solve_in_place(G, K_[k]);
       kff_[k] = -g_;
-      cholesky_solve_in_place(G_, kff_[k]);
+      cholesky_solve_in_place(G, kff_[k]);
       PA_ = P_[k + 1].lazyProduct(qp.A[k]);
       P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA_) + H_.transpose().lazyProduct(K_[k]);
       P_[k] = 0.5 * (P_[k] + P_[k].transpose()).eval();
       p_[k] = q;
       p_[k].noalias() += qp.A[k].transpose() * w_;
       p_[k].noalias() += H_.transpose() * kff_[k];
+    }
+    if (!qp.x0_fixed) {
+      LP0_ = P_[0];
+      if (!cholesky_in_place(LP0_)) return false;
     }
     return P_[0].allFinite() && p_[0].allFinite();
   }
@@ -151,10 +231,8 @@ class OcpQpActiveSetRiccati {
     if (qp.x0_fixed) {
       sol.x[0] = qp.x0;
     } else {
-      MatXX L = P_[0];
-      if (!cholesky_in_place(L)) return false;
       sol.x[0] = -p_[0];
-      cholesky_solve_in_place(L, sol.x[0]);
+      cholesky_solve_in_place(LP0_, sol.x[0]);
     }
     for (int k = 0; k < N; ++k) {
       sol.u[k].noalias() = K_[k] * sol.x[k];
@@ -168,25 +246,24 @@ class OcpQpActiveSetRiccati {
     return sol.x[N].allFinite();
   }
 
-  // KKT of the full QP at the rollout; fills the bound multipliers.
+  // Gradient of the QP's Lagrangian in u_k (without bound multipliers).
+  static VecU control_gradient(const Qp& qp, const Solution& sol, int k) {
+    VecU grad = qp.r[k];
+    grad.noalias() += qp.R[k] * sol.u[k];
+    grad.noalias() += qp.S[k] * sol.x[k];
+    grad.noalias() += qp.B[k].transpose() * sol.pi[k];
+    return grad;
+  }
+
+  // KKT of the full QP at sol with the controls in fixed_ at their bounds;
+  // fills the bound multipliers.
   bool optimal(const Qp& qp, Solution& sol) const {
+    if (!states_within_bounds(qp, sol)) return false;
     const double tp = options_.primal_tolerance, td = options_.dual_tolerance;
-    for (int k = 0; k <= N; ++k) {
-      sol.lam_lbx[k].setZero();
-      sol.lam_ubx[k].setZero();
-      if (k == 0 && qp.x0_fixed) continue;
-      for (int i = 0; i < NX; ++i) {
-        const double x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
-        if (x < lb - tp * scale(lb) || x > ub + tp * scale(ub)) return false;
-      }
-    }
     for (int k = 0; k < N; ++k) {
       sol.lam_lbu[k].setZero();
       sol.lam_ubu[k].setZero();
-      VecU grad = qp.r[k];
-      grad.noalias() += qp.R[k] * sol.u[k];
-      grad.noalias() += qp.S[k] * sol.x[k];
-      grad.noalias() += qp.B[k].transpose() * sol.pi[k];
+      const VecU grad = control_gradient(qp, sol, k);
       for (int i = 0; i < NU; ++i) {
         const double u = sol.u[k](i), lb = qp.lbu[k](i), ub = qp.ubu[k](i);
         if (fixed_[k][i] == 0) {
@@ -203,25 +280,327 @@ class OcpQpActiveSetRiccati {
     return true;
   }
 
+  bool states_within_bounds(const Qp& qp, Solution& sol) const {
+    const double tp = options_.primal_tolerance;
+    for (int k = 0; k <= N; ++k) {
+      sol.lam_lbx[k].setZero();
+      sol.lam_ubx[k].setZero();
+      if (k == 0 && qp.x0_fixed) continue;
+      for (int i = 0; i < NX; ++i) {
+        const double x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+        if (x < lb - tp * scale(lb) || x > ub + tp * scale(ub)) return false;
+      }
+    }
+    return true;
+  }
+
+  // --- Repair.
+  // Adds to the perturbation db_, dq_, dr_ a theta of control (k, i): a
+  // gradient offset if it is free in the prepared set, a shift of its value if
+  // it is fixed there.
+  void add_perturbation(const Qp& qp, int k, int i, double theta) {
+    if (fixed_[k][i] == 0) {
+      dr_[k](i) += theta;
+    } else {
+      db_[k] += qp.B[k].col(i) * theta;
+      dq_[k] += qp.S[k].row(i).transpose() * theta;
+      for (int l = 0; l < NU; ++l)
+        if (fixed_[k][l] == 0) dr_[k](l) += qp.R[k](l, i) * theta;
+      dr_[k](i) -= theta;
+    }
+    kmax_ = std::max(kmax_, k);
+  }
+
+  void clear_perturbation() {
+    for (int k = 0; k <= kmax_; ++k) {
+      db_[k].setZero();
+      dq_[k].setZero();
+      dr_[k].setZero();
+    }
+    kmax_ = -1;
+  }
+
+  // The response (dx_, du_, dpi_) of the prepared problem to the perturbation
+  // on stages <= kmax_: backward through the affine terms, then forward from
+  // dx_0 (0 with x0 fixed).
+  void sweep(const Qp& qp) {
+    for (int k = N - 1; k > kmax_; --k) {
+      dkff_[k].setZero();
+      dp_[k + 1].setZero();
+    }
+    VecX dp = VecX::Zero();  // dp_{k+1}
+    for (int k = kmax_; k >= 0; --k) {
+      dp_[k + 1] = dp;
+      VecX w = dp;
+      w.noalias() += P_[k + 1] * db_[k];
+      VecU g;
+      g.noalias() = qp.B[k].transpose() * w;
+      for (int i = 0; i < NU; ++i)
+        if (fixed_[k][i]) g(i) = 0.0;
+      g += dr_[k];
+      dkff_[k] = -g;
+      cholesky_solve_in_place(Lg_[k], dkff_[k]);
+      dp = dq_[k];
+      dp.noalias() += qp.A[k].transpose() * w;
+      dp.noalias() += K_[k].transpose() * g;  // H' dkff = K' g
+    }
+    dp_[0] = dp;
+    if (qp.x0_fixed) {
+      dx_[0].setZero();
+    } else {
+      dx_[0] = -dp;
+      cholesky_solve_in_place(LP0_, dx_[0]);
+    }
+    for (int k = 0; k < N; ++k) {
+      du_[k].noalias() = K_[k] * dx_[k];
+      du_[k] += dkff_[k];
+      VecU free_du = du_[k];  // the fixed controls act through db_
+      for (int i = 0; i < NU; ++i)
+        if (fixed_[k][i]) free_du(i) = 0.0;
+      dx_[k + 1] = db_[k];
+      dx_[k + 1].noalias() += qp.A[k] * dx_[k];
+      dx_[k + 1].noalias() += qp.B[k] * free_du;
+      dpi_[k] = dp_[k + 1];
+      dpi_[k].noalias() += P_[k + 1] * dx_[k + 1];
+    }
+  }
+
+  // The part of dJ*/dtheta of control (k, i) that is linear in the solution:
+  // u for a prepared-free control; for a prepared-fixed one its Lagrangian
+  // gradient (the multiplier of its fixing) less r (a response has none).
+  double dual_value(const Qp& qp, const VecX& x, const VecU& u, const VecX& pi, int k, int i) const {
+    if (fixed_[k][i] == 0) return u(i);
+    return qp.R[k].row(i).dot(u) + qp.S[k].row(i).dot(x) + qp.B[k].col(i).dot(pi);
+  }
+
+  // The next active set from sol (state_ is the current one): free controls
+  // outside their bounds join the bound, bound ones with a wrong-signed
+  // multiplier are released; fills the multipliers. Returns the number of
+  // controls that changed state, or -1 if a state bound is violated.
+  int update_active_set(const Qp& qp, Solution& sol) {
+    if (!states_within_bounds(qp, sol)) return -1;
+    const double tp = options_.primal_tolerance, td = options_.dual_tolerance;
+    int changed = 0;
+    for (int k = 0; k < N; ++k) {
+      sol.lam_lbu[k].setZero();
+      sol.lam_ubu[k].setZero();
+      const VecU grad = control_gradient(qp, sol, k);
+      for (int i = 0; i < NU; ++i) {
+        const signed char side = state_[k][i];
+        const double u = sol.u[k](i), lb = qp.lbu[k](i), ub = qp.ubu[k](i);
+        signed char next = side;
+        if (side == 0) {
+          if (u < lb - tp * scale(lb)) next = -1;
+          else if (u > ub + tp * scale(ub)) next = 1;
+        } else {
+          // The bound's multiplier: from theta (nu = lam_ub - lam_lb, a gradient
+          // offset) for a prepared-free control, else from the gradient.
+          const double g = fixed_[k][i] == 0 ? -theta_[slot_[k][i]] : grad(i);
+          const double lam = side < 0 ? g : -g;
+          if (lam < -td * scale(lam)) next = 0;
+          else if (side < 0) sol.lam_lbu[k](i) = std::max(0.0, lam);
+          else sol.lam_ubu[k](i) = std::max(0.0, lam);
+        }
+        if (next != side) {
+          state_[k][i] = next;
+          ++changed;
+        }
+      }
+    }
+    return changed;
+  }
+
+  void save_base(const Solution& sol) {
+    base_x_ = sol.x;
+    base_u_ = sol.u;
+    base_pi_ = sol.pi;
+  }
+
+  // Primal-dual active-set iteration from sol, the rollout of the prepared
+  // factorisation. Small changes of the prepared set are low-rank updates
+  // (a sweep per changed control); more than MaxChanges, or more new ones than
+  // a refactorisation costs, and the current set is factorised instead.
+  bool repair(const Qp& qp, Solution& sol, int max_iterations) {
+    if (max_iterations <= 0) return false;
+    state_ = fixed_;
+    for (auto& row : slot_) row.fill(-1);
+    nslots_ = 0;
+    save_base(sol);
+    for (int it = 0; it <= max_iterations; ++it) {
+      const int changed = update_active_set(qp, sol);
+      if (changed < 0) return false;
+      if (changed == 0) return it > 0;
+      if (it == max_iterations) return false;
+      repairs_ = it + 1;
+      int nchanges = 0, nnew = 0;
+      for (int k = 0; k < N; ++k)
+        for (int i = 0; i < NU; ++i)
+          if (state_[k][i] != fixed_[k][i]) {
+            ++nchanges;
+            nnew += slot_[k][i] < 0;
+          }
+      if (nchanges > MaxChanges || nnew > kRefactorisationSweeps) {
+        // Factorise the current set: a new base, nothing cached.
+        for (int k = 0; k < N; ++k)
+          for (int i = 0; i < NU; ++i) fix(qp, k, i, state_[k][i]);
+        for (auto& row : slot_) row.fill(-1);
+        nslots_ = 0;
+        ++refactorisations_;
+        if (!factorise(qp) || !rollout(qp, sol)) return false;
+        save_base(sol);
+        continue;
+      }
+      // Columns of the new changes: one sweep each, read at every cached one.
+      for (int k = 0; k < N; ++k) {
+        for (int i = 0; i < NU; ++i) {
+          if (state_[k][i] == fixed_[k][i] || slot_[k][i] >= 0) continue;
+          clear_perturbation();
+          add_perturbation(qp, k, i, 1.0);
+          sweep(qp);
+          const int s = nslots_++;
+          slot_[k][i] = static_cast<signed char>(s);
+          where_[s] = {k, i};
+          for (int t = 0; t <= s; ++t) {
+            const int kt = where_[t][0], it2 = where_[t][1];
+            const double v = dual_value(qp, dx_[kt], du_[kt], dpi_[kt], kt, it2);
+            M_(t, s) = v;
+            M_(s, t) = v;  // the Hessian of J* is symmetric
+          }
+          value0_[s] = dual_value(qp, base_x_[k], base_u_[k], base_pi_[k], k, i) + (fixed_[k][i] ? qp.r[k](i) : 0.0);
+        }
+      }
+      if (!solve_changes(qp)) return false;
+      // The solution for theta: the base plus one combined sweep.
+      clear_perturbation();
+      for (int s = 0; s < nslots_; ++s)
+        if (theta_[s] != 0.0) add_perturbation(qp, where_[s][0], where_[s][1], theta_[s]);
+      sweep(qp);
+      for (int k = 0; k <= N; ++k) sol.x[k] = base_x_[k] + dx_[k];
+      for (int k = 0; k < N; ++k) {
+        sol.u[k] = base_u_[k] + du_[k];
+        sol.pi[k] = base_pi_[k] + dpi_[k];
+      }
+      if (!sol.x[N].allFinite()) return false;
+    }
+    return false;
+  }
+
+  // theta of every cached control from its equation: prepared-free and now on
+  // a bound, u = bound; prepared-fixed and released, multiplier 0; prepared-
+  // fixed and now on its other bound, theta known; back in its prepared state,
+  // theta 0. Dense LU with partial pivoting of the unknown part (the matrix is
+  // symmetric but indefinite).
+  bool solve_changes(const Qp& qp) {
+    int nu = 0;
+    for (int s = 0; s < nslots_; ++s) {
+      const int k = where_[s][0], i = where_[s][1];
+      const signed char f = fixed_[k][i], side = state_[k][i];
+      theta_[s] = 0.0;
+      if (side == f) continue;
+      if (f != 0 && side != 0) theta_[s] = (side < 0 ? qp.lbu[k](i) : qp.ubu[k](i)) - c_[k](i);
+      else unknown_[nu++] = s;
+    }
+    if (nu == 0) return true;
+    for (int a = 0; a < nu; ++a) {
+      const int s = unknown_[a], k = where_[s][0], i = where_[s][1];
+      double target = 0.0;  // released: multiplier 0
+      if (fixed_[k][i] == 0) target = state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
+      double rhs = target - value0_[s];
+      for (int t = 0; t < nslots_; ++t) rhs -= M_(s, t) * theta_[t];
+      rhs_[a] = rhs;
+      for (int b = 0; b < nu; ++b) lu_(a, b) = M_(s, unknown_[b]);
+    }
+    for (int j = 0; j < nu; ++j) {
+      int piv = j;
+      for (int i = j + 1; i < nu; ++i)
+        if (std::fabs(lu_(i, j)) > std::fabs(lu_(piv, j))) piv = i;
+      if (!(std::fabs(lu_(piv, j)) > 0.0)) return false;
+      if (piv != j) {
+        lu_.row(piv).swap(lu_.row(j));
+        std::swap(rhs_[piv], rhs_[j]);
+      }
+      for (int i = j + 1; i < nu; ++i) {
+        const double l = lu_(i, j) / lu_(j, j);
+        for (int b = j + 1; b < nu; ++b) lu_(i, b) -= l * lu_(j, b);
+        rhs_[i] -= l * rhs_[j];
+      }
+    }
+    for (int a = nu - 1; a >= 0; --a) {
+      double v = rhs_[a];
+      for (int b = a + 1; b < nu; ++b) v -= lu_(a, b) * rhs_[b];
+      rhs_[a] = v / lu_(a, a);
+      if (!std::isfinite(rhs_[a])) return false;
+    }
+    for (int a = 0; a < nu; ++a) theta_[unknown_[a]] = rhs_[a];
+    return true;
+  }
+
+  // The interior-point solution's active set, factorised, checked, repaired.
+  bool polish(const Qp& qp, Solution& sol) {
+    for (int k = 0; k <= N; ++k) {
+      if (k == 0 && qp.x0_fixed) continue;
+      for (int i = 0; i < NX; ++i)
+        if (sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0) {
+          const double xl = sol.x[k](i) - qp.lbx[k](i), xu = qp.ubx[k](i) - sol.x[k](i);
+          if (sol.lam_lbx[k](i) > xl || sol.lam_ubx[k](i) > xu) return false;  // an active state bound
+        }
+    }
+    for (int k = 0; k < N; ++k) {
+      for (int i = 0; i < NU; ++i) {
+        const double sl = sol.u[k](i) - qp.lbu[k](i), su = qp.ubu[k](i) - sol.u[k](i);
+        signed char f = 0;
+        if (sol.lam_lbu[k](i) > sl) f = -1;
+        else if (sol.lam_ubu[k](i) > su) f = 1;
+        fix(qp, k, i, f);
+      }
+    }
+    ++refactorisations_;
+    if (!factorise(qp) || !rollout(qp, sol)) return false;
+    return optimal(qp, sol) || repair(qp, sol, options_.polish_iterations);
+  }
+
   OcpQpActiveSetOptions options_;
   Fallback ipm_;
-  // The prepared factorisation: u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1}.
+  // The prepared factorisation: u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1};
+  // Lg_ the Cholesky factors of the reduced Hessians R + B'PB, LP0_ that of P_0
+  // (only without a fixed x0).
   std::array<MatXX, N + 1> P_;
   std::array<VecX, N + 1> p_;
   std::array<MatUX, N> K_;
   std::array<VecU, N> kff_;
+  std::array<MatUU, N> Lg_;
+  MatXX LP0_;
   std::array<std::array<signed char, NU>, N> fixed_{};  // -1 lower, +1 upper, 0 free
   std::array<VecU, N> c_;
   // Workspace of the recursion.
   MatXU PB_;
   MatXX PA_;
-  MatUU G_;
   MatUX H_;
   VecX w_;
   VecU g_;
+  // Workspace of the repair: the perturbation, its response, the base solution,
+  // the changes and the symmetric matrix M_ of their responses.
+  std::array<VecX, N> db_, dq_;
+  std::array<VecU, N> dr_, dkff_, du_;
+  std::array<VecX, N + 1> dp_, dx_;
+  std::array<VecX, N> dpi_;
+  int kmax_ = -1;
+  std::array<VecX, N + 1> base_x_;  // the base solution of the repair
+  std::array<VecU, N> base_u_;
+  std::array<VecX, N> base_pi_;
+  std::array<std::array<signed char, NU>, N> state_{};  // the repair's current set
+  std::array<std::array<signed char, NU>, N> slot_{};   // column of M_, -1 none
+  std::array<std::array<int, 2>, MaxChanges> where_{};  // (k, i) of each column
+  std::array<int, MaxChanges> unknown_{};
+  std::array<double, MaxChanges> theta_{}, value0_{}, rhs_{};
+  Eigen::Matrix<double, MaxChanges, MaxChanges> M_, lu_;
+  int nslots_ = 0;
   bool prepared_ = false;
+  bool polished_ = false;
   Path path_ = Path::kNone;
   int iterations_ = 0;
+  int repairs_ = 0;
+  int refactorisations_ = 0;
 };
 
 }  // namespace nmpc

@@ -273,7 +273,9 @@ class RtiSolver {
   const VecX& state_upper_bound() const { return ubx_; }
   bool prepared() const { return prepared_; }
   QpSolver& qp_solver() { return qp_solver_; }
+  // The last QP (x0 included after feedback()) and its solution (the step).
   const Qp& qp() const { return qp_; }
+  const QpSolution& qp_solution() const { return qp_sol_; }
 
  private:
 

@@ -5,6 +5,7 @@ nmpc_add_test(test_rti SOURCES test_rti.cpp
   LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)
 nmpc_add_test(test_c_api SOURCES test_c_api.cpp LIBS h_nmpc_solver l_nmpc_solver)
 nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine)
+target_include_directories(test_ocp_qp_ipm PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
 # Its own counting allocator (malloc family and every operator new).
 nmpc_replace_glibc_allocation(test_ocp_qp_ipm PRIVATE
   malloc calloc realloc free memalign aligned_alloc posix_memalign)

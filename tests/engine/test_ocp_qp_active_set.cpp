@@ -1,11 +1,15 @@
-// OcpQpActiveSetRiccati: the predicted-active-set path gives the same solution
-// as the interior-point method, and falls back to it when the prediction fails.
+// OcpQpActiveSetRiccati: every path (predicted active set, repaired by low-rank
+// updates or by a refactorisation, interior point with polish) gives the exact
+// QP solution, checked against a dense KKT solve.
 #include "allocation_counter.hpp"
+#include "dense_qp.hpp"
 #include "nmpc/ocp_qp_active_set.hpp"
 
 #include <gtest/gtest.h>
 
 #include <random>
+#include <string>
+#include <vector>
 
 namespace {
 
@@ -57,48 +61,70 @@ void random_qp(nmpc::OcpQp<NX, NU, N>& qp, std::uint64_t seed, bool push, bool x
 }
 
 template <int NX, int NU, int N>
-double max_difference(const nmpc::OcpQpSolution<NX, NU, N>& a, const nmpc::OcpQpSolution<NX, NU, N>& b) {
-  double d = 0;
-  for (int k = 0; k <= N; ++k) d = std::max(d, (a.x[k] - b.x[k]).template lpNorm<Eigen::Infinity>());
-  for (int k = 0; k < N; ++k) {
-    d = std::max(d, (a.u[k] - b.u[k]).template lpNorm<Eigen::Infinity>());
-    d = std::max(d, (a.pi[k] - b.pi[k]).template lpNorm<Eigen::Infinity>());
-    d = std::max(d, (a.lam_lbu[k] - b.lam_lbu[k]).template lpNorm<Eigen::Infinity>());
-  }
-  return d;
-}
+using Path = typename nmpc::OcpQpActiveSetRiccati<NX, NU, N>::Path;
 
+// Solves a random instance with the active-set solver (options as given) and
+// checks the path it took and that its answer is exact.
 template <int NX, int NU, int N>
-void compare(std::uint64_t seed, bool push, bool x0_fixed) {
+void solve_and_check(std::uint64_t seed, bool push, bool x0_fixed, Path<NX, NU, N> expected,
+                     const nmpc::OcpQpActiveSetOptions& options = {}, int flips = -1) {
   static nmpc::OcpQp<NX, NU, N> qp;
-  static nmpc::OcpQpSolution<NX, NU, N> fast, ipm_sol;
+  static nmpc::OcpQpSolution<NX, NU, N> sol;
   static nmpc::OcpQpActiveSetRiccati<NX, NU, N> solver;
-  static nmpc::OcpQpIpm<NX, NU, N> ipm;
   random_qp(qp, seed, push, x0_fixed);
-  ASSERT_EQ(ipm.solve(qp, ipm_sol), nmpc::QpStatus::kSuccess)
-      << "seed " << seed << " NX " << NX << " x0_fixed " << x0_fixed << " iterations " << ipm.iterations()
-      << " stat " << ipm.stats().stationarity << " dyn " << ipm.stats().dynamics << " compl "
-      << ipm.stats().complementarity;
+  // flips >= 0: pushed bounds everywhere except `flips` of them, pulled away.
+  for (int k = 0, f = 0; k < N && f < flips; ++k)
+    for (int i = 0; i < NU && f < flips; ++i)
+      if (qp.lbu[k](i) == 0.0) qp.r[k](i) = -20.0, ++f;
+  solver.options() = options;
   solver.prepare(qp);
-  ASSERT_EQ(solver.solve(qp, fast), nmpc::QpStatus::kSuccess);
-  using Path = typename nmpc::OcpQpActiveSetRiccati<NX, NU, N>::Path;
-  EXPECT_EQ(solver.last_path(), push ? Path::kPredictedActiveSet : Path::kInteriorPoint)
-      << "seed " << seed;
-  EXPECT_LT(max_difference(fast, ipm_sol), 1e-8) << "seed " << seed;
+  const std::string name = "seed " + std::to_string(seed) + " " + std::to_string(NX) + "/" +
+                           std::to_string(NU) + "/" + std::to_string(N) + (x0_fixed ? " x0 fixed" : " x0 free");
+  ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess) << name;
+  EXPECT_EQ(solver.last_path(), expected) << name;
+  if (expected == Path<NX, NU, N>::kInteriorPoint) {
+    EXPECT_TRUE(solver.polished_last()) << name;
+  }
+  if (flips > 0) {
+    EXPECT_EQ(solver.refactorisations(), 0) << name << ": a few changes are low-rank updates";
+    EXPECT_GE(solver.repair_iterations(), 1) << name;
+  }
+  nmpc::test::expectExactSolution(qp, sol, name);
 }
 
-TEST(OcpQpActiveSetRiccati, PredictedActiveSetMatchesInteriorPoint) {
+TEST(OcpQpActiveSetRiccati, PredictedActiveSetIsExact) {
   for (std::uint64_t seed = 1; seed <= 10; ++seed) {
-    compare<6, 4, 30>(seed, true, true);
-    compare<3, 2, 5>(seed, true, true);
-    compare<6, 4, 30>(seed, true, false);
+    solve_and_check<6, 4, 30>(seed, true, true, Path<6, 4, 30>::kPredictedActiveSet);
+    solve_and_check<3, 2, 5>(seed, true, true, Path<3, 2, 5>::kPredictedActiveSet);
+    solve_and_check<6, 4, 30>(seed, true, false, Path<6, 4, 30>::kPredictedActiveSet);
   }
 }
 
-TEST(OcpQpActiveSetRiccati, WrongPredictionFallsBackToInteriorPoint) {
+TEST(OcpQpActiveSetRiccati, AFewChangedBoundsAreRepairedByLowRankUpdates) {
+  for (std::uint64_t seed = 21; seed <= 30; ++seed) {
+    for (int flips : {1, 2, 4}) {
+      solve_and_check<6, 4, 30>(seed, true, true, Path<6, 4, 30>::kRepairedActiveSet, {}, flips);
+      solve_and_check<6, 4, 30>(seed, true, false, Path<6, 4, 30>::kRepairedActiveSet, {}, flips);
+    }
+  }
+}
+
+TEST(OcpQpActiveSetRiccati, AWrongPredictionIsRepaired) {
+  // About a third of the controls predicted on a bound they leave: more than
+  // MaxChanges, so the repair refactorises.
   for (std::uint64_t seed = 11; seed <= 20; ++seed) {
-    compare<6, 4, 30>(seed, false, true);
-    compare<3, 2, 5>(seed, false, false);
+    solve_and_check<6, 4, 30>(seed, false, true, Path<6, 4, 30>::kRepairedActiveSet);
+    solve_and_check<3, 2, 5>(seed, false, false, Path<3, 2, 5>::kRepairedActiveSet);
+  }
+}
+
+TEST(OcpQpActiveSetRiccati, InteriorPointFallbackIsPolishedToTheExactSolution) {
+  nmpc::OcpQpActiveSetOptions no_repair;
+  no_repair.max_repair_iterations = 0;
+  for (std::uint64_t seed = 31; seed <= 40; ++seed) {
+    solve_and_check<6, 4, 30>(seed, false, true, Path<6, 4, 30>::kInteriorPoint, no_repair);
+    solve_and_check<6, 4, 30>(seed, true, false, Path<6, 4, 30>::kPredictedActiveSet, no_repair);
+    solve_and_check<3, 2, 5>(seed, false, false, Path<3, 2, 5>::kInteriorPoint, no_repair);
   }
 }
 
@@ -110,19 +136,39 @@ TEST(OcpQpActiveSetRiccati, UnpreparedSolveUsesInteriorPoint) {
   EXPECT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
   EXPECT_EQ(solver.last_path(), (nmpc::OcpQpActiveSetRiccati<6, 4, 30>::Path::kInteriorPoint));
   EXPECT_GT(solver.iterations(), 0);
+  EXPECT_TRUE(solver.polished_last());
+  nmpc::test::expectExactSolution(qp, sol, "unprepared");
 }
 
-TEST(OcpQpActiveSetRiccati, DoesNotAllocate) {
+TEST(OcpQpActiveSetRiccati, NoPathAllocates) {
   static nmpc::OcpQp<6, 4, 30> qp;
   static nmpc::OcpQpSolution<6, 4, 30> sol;
-  random_qp(qp, 5, true, true);
-  nmpc::test::AllocationScope scope;
+  using P = Path<6, 4, 30>;
   static nmpc::OcpQpActiveSetRiccati<6, 4, 30> solver;
-  for (int i = 0; i < 10; ++i) {
+  // Each path once: predicted, repaired by low-rank updates, repaired by a
+  // refactorisation, interior point with polish.
+  const struct {
+    bool push;
+    int flips, repairs;
+    P path;
+  } cases[] = {{true, -1, 8, P::kPredictedActiveSet},
+               {true, 2, 8, P::kRepairedActiveSet},
+               {false, -1, 8, P::kRepairedActiveSet},
+               {false, -1, 0, P::kInteriorPoint}};
+  for (const auto& c : cases) {
+    random_qp(qp, 5, c.push, true);
+    for (int k = 0, f = 0; k < 30 && f < c.flips; ++k)
+      for (int i = 0; i < 4 && f < c.flips; ++i)
+        if (qp.lbu[k](i) == 0.0) qp.r[k](i) = -20.0, ++f;
+    solver.options().max_repair_iterations = c.repairs;
+    nmpc::test::AllocationScope scope;
     solver.prepare(qp);
-    solver.solve(qp, sol);
+    const auto status = solver.solve(qp, sol);
+    const auto allocations = scope.count();
+    EXPECT_EQ(status, nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(solver.last_path(), c.path);
+    EXPECT_EQ(allocations, 0u);
   }
-  EXPECT_EQ(scope.count(), 0u);
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // RtiSolver on the shipped H-NMPC and L-NMPC: closed loop on the solver's own
 // model, input validation, no allocation.
 #include "allocation_counter.hpp"
+#include "dense_qp.hpp"
 #include "nmpc/rti.hpp"
 
 #include "h_nmpc_model.hpp"
@@ -9,6 +10,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
 #include <memory>
 #include <new>
 
@@ -64,6 +68,61 @@ TEST(RtiSolver, HighLevelFliesPositionStep) {
   EXPECT_NEAR(x(1), 0.0, 0.02);
   EXPECT_NEAR(x(2), 0.0, 0.02);
   EXPECT_LT(x.tail<3>().norm(), 0.02);
+}
+
+// The H-NMPC closed loop of nmpc-bench (1.5 m square, a way point every 2 s),
+// whose QP at step 625 once ended on the interior-point path ~3e-4 N inside
+// the weakly weighted Fz_c's lower bound (weight 0.005) with kSuccess. Around
+// it, every QP the RTI solved, and the same QP solved with the repair turned
+// off (interior point, then polish), is the exact solution: checked against a
+// dense KKT solve at 1e-8.
+TEST(RtiSolver, BenchClosedLoopQpsAreExactOnEveryPath) {
+  static HSolver solver;
+  solver.reset();
+  HSolver::VecOd od = high_online_data();
+  ASSERT_EQ(solver.set_online_data(od), nmpc::SolverStatus::kSuccess);
+  const HSolver::VecP p = HSolver::VecP::Constant(6.85e-6);
+  ASSERT_EQ(solver.set_parameters(p), nmpc::SolverStatus::kSuccess);
+  HSolver::VecY y;
+  HSolver::VecYN yN;
+  for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
+  for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
+  static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
+  static nmpc::OcpQpActiveSetRiccati<HModel::kNx, HModel::kNu, HModel::kN> ipm_then_polish, raw_ipm;
+  ipm_then_polish.options().max_repair_iterations = 0;
+  raw_ipm.options().max_repair_iterations = 0;
+  raw_ipm.options().polish_iterations = 0;
+  static HSolver::Qp qp;
+  static HSolver::QpSolution sol;
+  HSolver::VecX x = HSolver::VecX::Zero();
+  double raw_ipm_error = 0.0;
+  int repaired = 0;
+  for (int step = 0; step <= 650; ++step) {
+    for (int i = 0; i < 3; ++i) y(i) = yN(i) = wp[(step / 200) % 4][i];
+    solver.set_reference(y);
+    solver.set_terminal_reference(yN);
+    ASSERT_EQ(solver.preparation(), nmpc::SolverStatus::kSuccess) << step;
+    ASSERT_EQ(solver.feedback(x), nmpc::SolverStatus::kSuccess) << step;
+    if (step >= 600) {
+      const std::string name = "step " + std::to_string(step);
+      qp = solver.qp();
+      nmpc::test::expectExactSolution(qp, solver.qp_solution(), name + " (RTI)");
+      repaired += solver.qp_solver().last_path() == decltype(raw_ipm)::Path::kRepairedActiveSet;
+      ipm_then_polish.prepare(qp);
+      ASSERT_EQ(ipm_then_polish.solve(qp, sol), nmpc::QpStatus::kSuccess) << name;
+      EXPECT_TRUE(ipm_then_polish.polished_last() ||
+                  ipm_then_polish.last_path() == decltype(raw_ipm)::Path::kPredictedActiveSet) << name;
+      nmpc::test::expectExactSolution(qp, sol, name + " (interior point + polish)");
+      raw_ipm.solve(qp, sol);
+      for (int k = 0; k < HModel::kN; ++k)
+        raw_ipm_error = std::max(raw_ipm_error, (sol.u[k] - solver.qp_solution().u[k]).cwiseAbs().maxCoeff());
+    }
+    nmpc::Rk4Integrator<HModel>::simulate(x, solver.u(0), p, od, x);
+    solver.shift();
+  }
+  EXPECT_GT(repaired, 0) << "the window should exercise the repair";
+  std::printf("[rti] steps 600-650: %d repaired; the unpolished interior point is off by up to %.2e\n",
+              repaired, raw_ipm_error);
 }
 
 TEST(RtiSolver, LowLevelTracksAttitudeSteps) {
