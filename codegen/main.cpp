@@ -1,7 +1,10 @@
 // nmpc-codegen: turns an OCP file (config/*.yaml) into the C++ model sources of
 // one problem. Usage: nmpc-codegen OCP.yaml -o OUTDIR
+// Exit status: 0 written (or checked), 1 the input is refused, 2 usage, 3 a bug,
+// 4 the output folder cannot be written (the earlier output is left as it was).
 #include "emit.hpp"
 #include "ocp_file.hpp"
+#include "output_set.hpp"
 #include "symbolic.hpp"
 
 #include <CLI/CLI.hpp>
@@ -25,7 +28,7 @@ int main(int argc, char** argv) {
     const codegen::SymbolicProblem sp = codegen::build_symbolic(ocp);
     std::vector<codegen::GeneratedFile> files = codegen::emit_model(ocp, sp);
     for (auto& f : codegen::emit_solver(ocp)) files.push_back(std::move(f));
-    if (!check_only) codegen::write_files_atomically(out_dir, files);
+    if (!check_only) codegen::write_output_set(out_dir, files);
     std::cout << "nmpc-codegen: " << ocp.name << " (nx=" << ocp.states.size()
               << ", nu=" << ocp.controls.size() << ", np=" << ocp.parameters.size()
               << ", nod=" << ocp.online_data.size() << ", N=" << ocp.horizon_N << "): "
@@ -38,6 +41,9 @@ int main(int argc, char** argv) {
   } catch (const codegen::InputError& e) {
     std::cerr << "nmpc-codegen: error: " << e.what() << "\n";
     return 1;
+  } catch (const codegen::OutputError& e) {
+    std::cerr << "nmpc-codegen: error: " << e.what() << "\n";
+    return 4;
   } catch (const std::exception& e) {
     std::cerr << "nmpc-codegen: internal error: " << e.what() << "\n";
     return 3;

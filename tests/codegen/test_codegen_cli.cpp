@@ -1,13 +1,23 @@
 // nmpc-codegen as a user runs it: deterministic output, and every malformed
 // input refused with a message naming the file and line, a non-zero exit, and
-// an earlier output left untouched.
+// an earlier output left untouched; the output written as a set (all files or
+// none, codegen/output_set.hpp), also when the generator fails or dies midway.
 #include <gtest/gtest.h>
 
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <set>
 #include <sstream>
 #include <string>
+#include <vector>
+
+#include <fcntl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 namespace fs = std::filesystem;
 
@@ -35,6 +45,42 @@ CodegenRun run_codegen(const std::string& args) {
   fs::remove(log);
   return r;
 }
+
+// Runs the generator with every file it writes limited to `max_file_bytes`
+// (RLIMIT_FSIZE): the write that passes the limit fails with EFBIG where
+// SIGXFSZ is ignored, or the kernel kills the generator with SIGXFSZ where
+// `die` asks for the default action. exit_code: the exit status, or -signal.
+CodegenRun run_codegen_file_limited(const std::vector<std::string>& args, rlim_t max_file_bytes, bool die) {
+  const fs::path log = fs::temp_directory_path() / ("codegen_log_" + std::to_string(::getpid()));
+  const pid_t child = ::fork();
+  if (child == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    const rlimit no_core{0, 0}, limit{max_file_bytes, max_file_bytes};
+    ::setrlimit(RLIMIT_CORE, &no_core);
+    ::setrlimit(RLIMIT_FSIZE, &limit);
+    std::signal(SIGXFSZ, die ? SIG_DFL : SIG_IGN);
+    std::vector<char*> argv{const_cast<char*>(NMPC_CODEGEN_EXE)};
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ::execv(NMPC_CODEGEN_EXE, argv.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  CodegenRun r{WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status), read(log)};
+  fs::remove(log);
+  return r;
+}
+
+std::set<std::string> names_in(const fs::path& dir) {
+  std::set<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+  return names;
+}
+
+std::string config(const char* problem) { return std::string(NMPC_CONFIG_DIR) + "/" + problem + ".yaml"; }
 
 class CodegenCli : public ::testing::Test {
  protected:
@@ -97,6 +143,37 @@ class CodegenCli : public ::testing::Test {
     EXPECT_EQ(files, 4) << "left a temporary behind";
   }
 
+  // The output folder's siblings that are not the test's own files (model.yaml
+  // and the *.yaml it wrote): the folder itself and what the generator keeps
+  // next to it.
+  std::set<std::string> generator_entries() const {
+    std::set<std::string> names;
+    for (const std::string& n : names_in(dir_)) {
+      if (n != "model.yaml" && n.find(".yaml") == std::string::npos) names.insert(n);
+    }
+    return names;
+  }
+
+  // A file size limit between the sizes of h_nmpc_model.hpp and
+  // h_nmpc_model.cpp, the first two files of h_nmpc's set: generating h_nmpc
+  // under it writes one file of the set and fails at the next.
+  rlim_t mid_set_limit() const {
+    const fs::path sizes = dir_ / "sizes";
+    EXPECT_EQ(run_codegen(config("h_nmpc") + " -o " + (sizes / "out").string()).exit_code, 0);
+    const auto hpp = fs::file_size(sizes / "out" / "h_nmpc_model.hpp");
+    const auto cpp = fs::file_size(sizes / "out" / "h_nmpc_model.cpp");
+    EXPECT_LT(hpp + 1000, cpp) << "the tests need a first file well below the second";
+    fs::remove_all(sizes);
+    return (hpp + cpp) / 2;
+  }
+
+  // The contents of every file of the set in `out`, by name.
+  static std::map<std::string, std::string> contents(const fs::path& out) {
+    std::map<std::string, std::string> files;
+    for (const std::string& n : names_in(out)) files[n] = read(out / n);
+    return files;
+  }
+
   fs::path dir_;
 };
 
@@ -123,6 +200,95 @@ TEST_F(CodegenCli, TwoRunsGiveIdenticalBytes) {
       EXPECT_EQ(a, b) << name;
     }
   }
+}
+
+// The set is replaced as a whole: a write that fails after another file of
+// the new set was written (h_nmpc_model.hpp fits the file size limit,
+// h_nmpc_model.cpp does not) leaves the old set (toy's) as it was, exit 4,
+// and no temporary.
+TEST_F(CodegenCli, FailureMidSetLeavesTheOldSet) {
+  const fs::path out = dir_ / "out";
+  const rlim_t limit = mid_set_limit();
+  write(dir_ / "toy.yaml", base());
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + out.string()).exit_code, 0);
+  const auto old_files = contents(out);
+  const auto old_entries = generator_entries();
+  ASSERT_EQ(old_files.size(), 4u);
+
+  const CodegenRun r = run_codegen_file_limited({config("h_nmpc"), "-o", out.string()}, limit, false);
+  EXPECT_EQ(r.exit_code, 4) << r.out;
+  EXPECT_NE(r.out.find("cannot write " + (out / "h_nmpc_model.cpp").string()), std::string::npos) << r.out;
+  EXPECT_EQ(contents(out), old_files);
+  EXPECT_EQ(generator_entries(), old_entries) << "left a temporary behind";
+}
+
+// Killed midway (SIGXFSZ at the same write): the old set is still the one in
+// the folder, and the next run removes what the dead generator left.
+TEST_F(CodegenCli, KilledMidSetLeavesTheOldSetAndTheNextRunCleansUp) {
+  const fs::path out = dir_ / "out";
+  const rlim_t limit = mid_set_limit();
+  write(dir_ / "toy.yaml", base());
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + out.string()).exit_code, 0);
+  const auto old_files = contents(out);
+  const auto old_entries = generator_entries();
+
+  const CodegenRun r = run_codegen_file_limited({config("h_nmpc"), "-o", out.string()}, limit, true);
+  ASSERT_EQ(r.exit_code, -SIGXFSZ) << r.out;
+  EXPECT_EQ(contents(out), old_files);
+  EXPECT_GT(generator_entries().size(), old_entries.size()) << "the kill left nothing: not midway";
+
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + out.string()).exit_code, 0);
+  EXPECT_EQ(contents(out), old_files);
+  EXPECT_EQ(generator_entries(), old_entries);
+}
+
+// Unchanged files of a new set are the old files (same inode, same timestamp:
+// the build does not recompile them); a run that changes nothing touches nothing.
+TEST_F(CodegenCli, UnchangedFilesAreLeftUntouched) {
+  const fs::path out = dir_ / "out";
+  write(dir_ / "toy.yaml", base());
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + out.string()).exit_code, 0);
+  const auto past = fs::file_time_type::clock::now() - std::chrono::hours(24);
+  for (const std::string& n : names_in(out)) fs::last_write_time(out / n, past);
+  const fs::path set = fs::read_symlink(out);
+
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + out.string()).exit_code, 0);
+  EXPECT_EQ(fs::read_symlink(out), set) << "an unchanged set was replaced";
+
+  write(dir_ / "toy.yaml", replace(base(), "weights: [2]", "weights: [3]"));  // the header only
+  const auto before = contents(out);
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + out.string()).exit_code, 0);
+  EXPECT_NE(read(out / "toy_model.hpp"), before.at("toy_model.hpp"));
+  EXPECT_NE(fs::last_write_time(out / "toy_model.hpp"), past);
+  for (const char* n : {"toy_model.cpp", "toy_solver.h", "toy_solver.cpp"}) {
+    EXPECT_EQ(read(out / n), before.at(n)) << n;
+    EXPECT_EQ(fs::last_write_time(out / n), past) << n;
+  }
+  EXPECT_EQ(generator_entries(), (std::set<std::string>{"out", fs::read_symlink(out).string()}));
+}
+
+// A plain folder of an earlier generator (or the empty one a build tool made)
+// becomes the set's link; a folder with anything else is refused, untouched.
+TEST_F(CodegenCli, PlainOutputFolder) {
+  const fs::path out = dir_ / "out";
+  write(dir_ / "toy.yaml", base());
+  fs::create_directories(out);
+  write(out / "toy_model.cpp", "old\n");
+  write(out / "toy_solver.h", "old\n");
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + out.string() + "/").exit_code, 0);
+  EXPECT_TRUE(fs::is_symlink(out));
+  EXPECT_EQ(names_in(out), (std::set<std::string>{"toy_model.hpp", "toy_model.cpp", "toy_solver.h", "toy_solver.cpp"}));
+  EXPECT_NE(read(out / "toy_model.cpp"), "old\n");
+  EXPECT_EQ(generator_entries(), (std::set<std::string>{"out", fs::read_symlink(out).string()}));
+
+  const fs::path mine = dir_ / "mine";
+  fs::create_directories(mine);
+  write(mine / "notes.txt", "mine\n");
+  const CodegenRun r = run_codegen((dir_ / "toy.yaml").string() + " -o " + mine.string());
+  EXPECT_EQ(r.exit_code, 4) << r.out;
+  EXPECT_NE(r.out.find("holds notes.txt"), std::string::npos) << r.out;
+  EXPECT_EQ(names_in(mine), std::set<std::string>{"notes.txt"});
+  EXPECT_EQ(read(mine / "notes.txt"), "mine\n");
 }
 
 TEST_F(CodegenCli, UnknownKey) { expect_refused(base() + "horizn: 3\n", "unknown key 'horizn'", 17); }

@@ -1,0 +1,136 @@
+// The solver files of one problem (emit.hpp): the C API header <name>_solver.h
+// and <name>_solver.cpp, which instantiates the engine's solver for the model.
+#include "emit.hpp"
+
+#include <cctype>
+#include <filesystem>
+#include <sstream>
+#include <string>
+
+namespace codegen {
+namespace {
+
+// One function of a generated C API: `<ret> <prefix>_<name>(<params>)`, which
+// forwards to the engine's C API template as `g_solver.<call>`.
+struct CFunction {
+  const char* doc;  // may be empty
+  const char* ret;
+  const char* name;
+  const char* params;
+  const char* call;
+};
+
+const std::vector<CFunction>& controller_api() {
+  static const std::vector<CFunction> f = {
+      {"Back to the config's defaults (references, parameters, online data, bounds)\n"
+       " * and a zero initial guess.", "int", "init", "void", "init()"},
+      {"Stage reference (NY values) of stage in [0, N), or of every stage for -1.", "int", "set_reference",
+       "int stage, const double* y", "set_reference(stage, y)"},
+      {"", "int", "set_terminal_reference", "const double* yN", "set_terminal_reference(yN)"},
+      {"Online data (NOD values) of node in [0, N], or of every node for -1.", "int", "set_online_data",
+       "int node, const double* od", "set_online_data(node, od)"},
+      {"", "int", "set_parameters", "const double* p", "set_parameters(p)"},
+      {"Bounds on every control / state (k >= 1); +-INFINITY for none; lb <= ub.", "int",
+       "set_control_bounds", "const double* lb, const double* ub", "set_control_bounds(lb, ub)"},
+      {"", "int", "set_state_bounds", "const double* lb, const double* ub", "set_state_bounds(lb, ub)"},
+      {"Initial guess: every node at state x.", "int", "initialize_state", "const double* x",
+       "initialize_state(x)"},
+      {"RTI: linearise and build the QP (no measurement needed yet).", "int", "preparation", "void",
+       "preparation()"},
+      {"RTI: solve for the measured state x0; writes the first control to u0 (may be NULL).", "int",
+       "feedback", "const double* x0, double* u0", "feedback(x0, u0)"},
+      {"Shift the trajectory one interval as the next initial guess.", "void", "shift", "void", "shift()"},
+      {"Reading never changes the solver.", "int", "get_state", "int node, double* x", "get_state(node, x)"},
+      {"", "int", "get_control", "int stage, double* u", "get_control(stage, u)"},
+      {"", "double", "get_objective", "void", "objective()"},
+      {"", "int", "get_status", "void", "status()"},
+      {"", "int", "get_qp_iterations", "void", "qp_iterations()"},
+      {"", "double", "get_preparation_time_us", "void", "preparation_us()"},
+      {"", "double", "get_feedback_time_us", "void", "feedback_us()"},
+  };
+  return f;
+}
+
+const std::vector<CFunction>& estimator_api() {
+  static const std::vector<CFunction> f = {
+      {"Back to the config's defaults and an empty window.", "int", "init", "void", "init()"},
+      {"Measurement of this sample: NY values, SI, the model's output order.", "int", "push_measurement",
+       "const double* z", "push_measurement(z)"},
+      {"Plausibility range of measurements (SI); +-INFINITY for none.", "int", "set_measurement_bounds",
+       "const double* lb, const double* ub", "set_measurement_bounds(lb, ub)"},
+      {"Bounds on every node's state (solver units).", "int", "set_state_bounds",
+       "const double* lb, const double* ub", "set_state_bounds(lb, ub)"},
+      {"Arrival prior of the window's first node (solver units).", "int", "set_arrival_prior",
+       "const double* xbar", "set_arrival_prior(xbar)"},
+      {"Arrival cost update: 0 fixed weights (the paper's), 1 filter (EKF-style).", "int",
+       "set_arrival_update", "int mode", "set_arrival_update(mode)"},
+      {"RTI: move the window, linearise and factorise (before the measurement).", "int", "preparation",
+       "void", "preparation()"},
+      {"RTI: take the pushed measurement, solve; writes the newest state in SI to x (may be NULL).", "int",
+       "feedback", "double* x", "feedback(x)"},
+      {"Reading never changes the estimator. Node in [0, window intervals], solver units.", "int",
+       "get_state", "int node, double* x", "get_state(node, x)"},
+      {"", "int", "get_state_si", "double* x", "get_state_si(x)"},
+      {"", "int", "get_parameters_si", "double* p", "get_parameters_si(p)"},
+      {"", "int", "get_window_intervals", "void", "window_intervals()"},
+      {"", "int", "get_status", "void", "status()"},
+      {"", "int", "get_qp_iterations", "void", "qp_iterations()"},
+      {"", "double", "get_preparation_time_us", "void", "preparation_us()"},
+      {"", "double", "get_feedback_time_us", "void", "feedback_us()"},
+  };
+  return f;
+}
+
+}  // namespace
+
+std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp) {
+  const std::string n = ocp.name;
+  std::string N = n;
+  for (char& c : N) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  const bool estimator = ocp.kind == ProblemKind::kEstimator;
+  const std::string source = std::filesystem::path(ocp.source_file).filename().string();
+  const std::vector<CFunction>& api = estimator ? estimator_api() : controller_api();
+  const std::string what = estimator ? "moving horizon estimator" : "RTI solver";
+
+  std::ostringstream h;
+  h << "/* Generated by nmpc-codegen from " << source << ". Do not edit: regenerate. */\n"
+    << "/* C API of the " << n << " " << what << ": " << ocp.description << ".\n"
+    << " * One instance in static storage. Arrays are in the order of " << n << "_model.hpp\n"
+    << " * (names and units there); every int function returns an nmpc_status. */\n"
+    << "#ifndef " << N << "_SOLVER_H\n#define " << N << "_SOLVER_H\n\n"
+    << "#include \"nmpc/status.h\"\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+    << "enum {\n"
+    << "  " << N << "_NX = " << ocp.states.size() << ",\n"
+    << "  " << N << "_NU = " << ocp.controls.size() << ",\n"
+    << "  " << N << "_NP = " << ocp.parameters.size() << ",\n"
+    << "  " << N << "_NOD = " << ocp.online_data.size() << ",\n"
+    << "  " << N << "_NY = " << ocp.stage_cost.outputs.size() << ",\n"
+    << "  " << N << "_NYN = " << ocp.terminal_cost.outputs.size() << ",\n"
+    << "  " << N << "_N = " << ocp.horizon_N << "\n};\n\n";
+  for (const CFunction& f : api) {
+    if (*f.doc) h << "/* " << f.doc << " */\n";
+    h << f.ret << " " << n << "_" << f.name << "(" << f.params << ");\n";
+  }
+  h << "\n#ifdef __cplusplus\n}\n#endif\n\n#endif /* " << N << "_SOLVER_H */\n";
+
+  std::ostringstream c;
+  c << "// Generated by nmpc-codegen from " << source << ". Do not edit: regenerate.\n"
+    << "// The engine's " << (estimator ? "MheSolver" : "RtiSolver")
+    << " instantiated for this problem, behind the C API.\n"
+    << "#include \"" << n << "_solver.h\"\n\n#include \"" << n << "_model.hpp\"\n"
+    << (estimator ? "#include \"nmpc/mhe_c_api.hpp\"\n" : "#include \"nmpc/rti_c_api.hpp\"\n") << "\n"
+    << "namespace {\n"
+    << "using Api = " << (estimator ? "nmpc::MheCApi<nmpc::MheSolver<" : "nmpc::RtiCApi<nmpc::RtiSolver<")
+    << "nmpc_generated::" << n << "::Model>>;\n"
+    << "Api g_solver;  // static storage: no heap\n"
+    << "}  // namespace\n\n"
+    << "extern \"C\" {\n";
+  for (const CFunction& f : api) {
+    c << f.ret << " " << n << "_" << f.name << "(" << f.params << ") { "
+      << (std::string(f.ret) == "void" ? "" : "return ") << "g_solver." << f.call << "; }\n";
+  }
+  c << "}  // extern \"C\"\n";
+  return {{n + "_solver.h", h.str()}, {n + "_solver.cpp", c.str()}};
+}
+
+}  // namespace codegen
