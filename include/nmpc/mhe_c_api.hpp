@@ -1,6 +1,7 @@
 // The C API of a generated moving horizon estimator, written once: a generated
-// <name>_estimator.cpp holds one MheCApi<MheSolver<Model>> in static storage and
-// forwards its extern "C" functions to it (as rti_c_api.hpp does for the
+// <name>_solver.cpp wraps an MheCApi<MheSolver<Model>> as its opaque instance
+// type (caller-provided memory, or the one static instance) and forwards its
+// extern "C" functions to it (as rti_c_api.hpp does for the
 // controllers). Arrays are plain double pointers in the Model's order; every
 // function that can fail returns an nmpc::SolverStatus as int. init,
 // preparation, status, timings: SolverCApi (solver_c_api.hpp).

@@ -1,6 +1,7 @@
 // The C API of a generated RTI solver, written once: each generated
-// <name>_solver.cpp holds one RtiCApi<RtiSolver<Model>> in static storage and
-// forwards its extern "C" functions to it. Arrays are plain double pointers in
+// <name>_solver.cpp wraps an RtiCApi<RtiSolver<Model>> as its opaque instance
+// type (caller-provided memory, or the one static instance) and forwards its
+// extern "C" functions to it. Arrays are plain double pointers in
 // the Model's order and units; every function returns an nmpc::SolverStatus as int.
 // init, preparation, status, timings: SolverCApi (solver_c_api.hpp).
 #pragma once

@@ -4,6 +4,12 @@ nmpc_add_test(test_rk4 SOURCES test_rk4.cpp
 nmpc_add_test(test_rti SOURCES test_rti.cpp
   LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)
 nmpc_add_test(test_c_api SOURCES test_c_api.cpp LIBS h_nmpc_solver l_nmpc_solver)
+# The C API's instances in caller-provided memory, from a C program.
+enable_language(C)
+add_executable(test_c_api_instances test_c_api_instances.c)
+target_link_libraries(test_c_api_instances PRIVATE l_nmpc_solver nmhe_solver m)
+set_target_properties(test_c_api_instances PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON LINKER_LANGUAGE CXX)
+add_test(NAME CApiInstances COMMAND test_c_api_instances)
 nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine)
 # Its own counting allocator (malloc family and every operator new).
 nmpc_replace_glibc_allocation(test_ocp_qp_ipm PRIVATE
