@@ -121,10 +121,13 @@ double vertical_speed(const State& x) {
 // After a feedback: a trajectory that is still a guess is shifted to the next
 // sample (here, or in prepare() when feeding back first); one that is not
 // starts over from the state x0.
+// An x0 the solver refuses as a guess (not finite) leaves the failed
+// trajectory in place: then it starts over from the config's defaults (the
+// references and data are set again before every preparation).
 template <class Solver>
 void settle_trajectory(Solver& solver, nmpc::SolverStatus st, const typename Solver::VecX& x0, bool shift_now) {
   if (!trajectory_kept(st)) {
-    solver.initialize_state(x0);
+    if (solver.initialize_state(x0) != nmpc::SolverStatus::kSuccess) solver.reset();
   } else if (shift_now) {
     solver.shift();
   }
@@ -209,9 +212,18 @@ double FlightLoop::prior_Ktau() const {
 // A fresh window at measurement z, its parameters' prior (K_F, K_tau and the
 // disturbances) the latest estimates: at lift-off the prior itself, after a gap
 // what was learnt.
-void FlightLoop::restart_estimator(const Measurement& z) {
+// A prior the NMHE refuses (a non-finite estimate) is replaced by the config's
+// priors; the status is that of the prior finally set (refused only for a
+// non-finite z, which the callers never pass).
+nmpc::SolverStatus FlightLoop::restart_estimator(const Measurement& z) {
   nmhe_.reset();
-  nmhe_.set_arrival_prior(estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate));
+  nmpc::SolverStatus st = nmhe_.set_arrival_prior(
+      estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate));
+  if (st != nmpc::SolverStatus::kSuccess) {
+    forget_estimates();
+    st = nmhe_.set_arrival_prior(estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate));
+  }
+  return st;
 }
 
 void FlightLoop::forget_estimates() {
@@ -251,9 +263,9 @@ void FlightLoop::estimate(const Measurement* z) {
     if (!airborne_ && !landed_ && samples_above_ >= settings_.liftoff_samples) {
       // Lift-off: start the window at the current measurement and the prior parameters.
       forget_estimates();
-      restart_estimator(*z);
       airborne_ = true;
-      estimator_gap_ = false;
+      // Refused: treated as a gap, so the next valid sample restarts it again.
+      estimator_gap_ = restart_estimator(*z) != nmpc::SolverStatus::kSuccess;
       gate_ready_ = false;
       innovation_.reset();
     }
@@ -302,10 +314,13 @@ void FlightLoop::estimate(const Measurement* z) {
     }
   }
   if (valid && estimator_gap_) {
-    restart_estimator(*z);
-    estimator_gap_ = false;
-    out_.estimator_restarted = true;
-    out_.health |= kHealthEstimatorRestarted;
+    if (restart_estimator(*z) == nmpc::SolverStatus::kSuccess) {
+      estimator_gap_ = false;
+      out_.estimator_restarted = true;
+      out_.health |= kHealthEstimatorRestarted;
+    } else {
+      valid = false;  // no window to run: an estimator failure this sample (kInvalidInput)
+    }
   }
   nmpc::SolverStatus st = nmpc::SolverStatus::kInvalidInput;
   if (valid) {
@@ -656,15 +671,17 @@ void FlightLoop::prepare() {
   if (!feedback_first() || settings_error_ != nullptr) return;
   // tick_ is the next sample's now: prepare the solvers that run in it.
   const std::uint64_t t0 = nmpc::now_ns();
-  if (airborne_ && !estimator_gap_ && runs(settings_.nmhe_every, tick_)) nmhe_.preparation();
+  // The statuses of these preparations are not lost: a failed one leaves its
+  // solver unprepared, so the feedback prepares again and checks that status.
+  if (airborne_ && !estimator_gap_ && runs(settings_.nmhe_every, tick_)) (void)nmhe_.preparation();
   const std::uint64_t t1 = nmpc::now_ns();
   if (high_ran_ && trajectory_kept(out_.h_nmpc_status)) high_.shift();
   high_ran_ = false;
-  if (!landed_ && runs(settings_.h_nmpc_every, tick_)) prepare_high(1);
+  if (!landed_ && runs(settings_.h_nmpc_every, tick_)) (void)prepare_high(1);
   const std::uint64_t t2 = nmpc::now_ns();
   if (low_ran_ && trajectory_kept(out_.l_nmpc_status)) low_.shift();
   low_ran_ = false;
-  if (!landed_ && runs(settings_.l_nmpc_every, tick_)) prepare_low();
+  if (!landed_ && runs(settings_.l_nmpc_every, tick_)) (void)prepare_low();
   const std::uint64_t t3 = nmpc::now_ns();
   out_.nmhe_us += 1e-3 * static_cast<double>(t1 - t0);
   out_.h_nmpc_us += 1e-3 * static_cast<double>(t2 - t1);

@@ -714,16 +714,21 @@ class MheSolver {
     // A failed factorisation leaves the QP to the interior-point fallback.
     qp_solver_.prepare(qp_, n_);
     prepared_ = true;
-    return SolverStatus::kSuccess;
+    status_ = SolverStatus::kSuccess;
+    return status_;
   }
 
   // Takes the pushed measurement into the window's newest node (or, without
   // one, reuses the measurement already there after preparation(Window::kKeep)),
   // solves the QP and applies the full step. kInvalidInput, nothing changed,
   // if the newest node has no measurement; kNotPrepared without preparation().
+  // A QP stopped at its iteration limit is applied (kQpMaxIterations) only if
+  // its iterate is primal feasible within the interior-point tolerance
+  // (primal_feasible(), ocp_qp.hpp), else kQpFailure and nothing applied.
+  // Every outcome, the rejections included, becomes status().
   SolverStatus feedback() {
-    if (!prepared_) return SolverStatus::kNotPrepared;
-    if (!has_pending_ && !newest_measured_) return SolverStatus::kInvalidInput;
+    if (!prepared_) return status_ = SolverStatus::kNotPrepared;
+    if (!has_pending_ && !newest_measured_) return status_ = SolverStatus::kInvalidInput;
     if (has_pending_) {
       zy_[n_] = z_pending_.template head<NYN>();
       if (n_ > 0) zu_[n_ - 1] = z_pending_.template tail<NU>();
@@ -735,7 +740,8 @@ class MheSolver {
     newest_gradients();
     const QpStatus qs = qp_solver_.solve(qp_, sol_);
     prepared_ = false;
-    if (qs == QpStatus::kNumericalError || qs == QpStatus::kInfeasible) {
+    if (qs == QpStatus::kNumericalError || qs == QpStatus::kInfeasible ||
+        (qs == QpStatus::kMaxIterations && !primal_feasible(qp_, sol_, qp_solver_.fallback_options().tol))) {
       status_ = SolverStatus::kQpFailure;
       return status_;
     }
@@ -781,6 +787,8 @@ class MheSolver {
   int window_intervals() const { return n_; }
   // Accepted measurements since reset().
   long measurements() const { return measurements_; }
+  // The outcome of the last preparation() or feedback(), rejected calls
+  // included (the setters report through their return value only).
   SolverStatus status() const { return status_; }
   int qp_iterations() const { return qp_solver_.iterations(); }
   // Infinity norm of the last applied step (for iterating to convergence).

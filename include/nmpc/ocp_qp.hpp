@@ -14,7 +14,9 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <limits>
 
 namespace nmpc {
@@ -90,9 +92,58 @@ struct OcpQpSolution {
   }
 };
 
+// Primal feasibility of a QP iterate within tolerance `tol`, the test that
+// makes an iterate returned with kMaxIterations usable (status.hpp): every value
+// finite, the dynamics residual within tol max(1, |b|, |x0|) and every bound met
+// within tol max(1, |finite bounds|), infinity norms over the horizon (the
+// scales of OcpQpIpm's convergence test):
+//   |A_k x_k + B_k u_k + b_k - x_{k+1}| and, with x0_fixed, |x_0 - x0|;
+//   lbu_k - u_k, u_k - ubu_k and lbx_k - x_k, x_k - ubx_k (x_0 excluded where
+//   fixed: its bounds are ignored).
+// Optimality is not part of it: a feasible iterate that stopped short of the
+// optimum still satisfies the model and the bounds.
+template <int NX, int NU, int N>
+bool primal_feasible(const OcpQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU, N>& sol, double tol) {
+  double eq_scale = 1.0, bnd_scale = 1.0;
+  const auto bound_scale = [&bnd_scale](const auto& v) {
+    for (int i = 0; i < v.size(); ++i) {
+      if (std::isfinite(v(i))) bnd_scale = std::max(bnd_scale, std::abs(v(i)));
+    }
+  };
+  for (int k = 0; k < N; ++k) {
+    eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
+    bound_scale(qp.lbu[k]);
+    bound_scale(qp.ubu[k]);
+  }
+  for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) {
+    bound_scale(qp.lbx[k]);
+    bound_scale(qp.ubx[k]);
+  }
+  if (qp.x0_fixed) eq_scale = std::max(eq_scale, qp.x0.cwiseAbs().maxCoeff());
+  const double eq_tol = tol * eq_scale, bnd_tol = tol * bnd_scale;
+  // Written as !(a <= b) so that NaN fails.
+  const auto within = [](const auto& lb, const auto& z, const auto& ub, double t) {
+    for (int i = 0; i < z.size(); ++i) {
+      if (!(lb(i) - z(i) <= t) || !(z(i) - ub(i) <= t) || !std::isfinite(z(i))) return false;
+    }
+    return true;
+  };
+  if (qp.x0_fixed && !((sol.x[0] - qp.x0).cwiseAbs().maxCoeff() <= eq_tol)) return false;
+  for (int k = 0; k < N; ++k) {
+    const typename OcpQp<NX, NU, N>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
+    if (!(e.cwiseAbs().maxCoeff() <= eq_tol)) return false;
+    if (!within(qp.lbu[k], sol.u[k], qp.ubu[k], bnd_tol)) return false;
+  }
+  for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) {
+    if (!within(qp.lbx[k], sol.x[k], qp.ubx[k], bnd_tol)) return false;
+  }
+  return true;
+}
+
 enum class QpStatus : int {
   kSuccess = 0,
-  kMaxIterations = 1,  // returned the last iterate; usable but not converged
+  kMaxIterations = 1,  // returned the last iterate, not converged; usable only where
+                       // primal_feasible() (the callers in rti.hpp and mhe.hpp check)
   kNumericalError = 2, // factorisation failed (not convex, NaN in data)
   kInfeasible = 3,     // a lower bound above its upper bound
 };

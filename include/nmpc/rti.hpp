@@ -37,6 +37,28 @@ struct HasPrepare : std::false_type {};
 template <class T>
 struct HasPrepare<T, std::void_t<decltype(std::declval<T&>().prepare(std::declval<const typename T::Qp&>()))>>
     : std::true_type {};
+
+// The tolerance a QP solver converges to (primal_feasible() of a kMaxIterations
+// iterate is judged by it): OcpQpIpm's options().tol, or that of the
+// interior-point fallback of OcpQpActiveSetRiccati; 1e-9 for other solvers.
+template <class T, class = void>
+struct HasTol : std::false_type {};
+template <class T>
+struct HasTol<T, std::void_t<decltype(std::declval<T&>().options().tol)>> : std::true_type {};
+template <class T, class = void>
+struct HasFallback : std::false_type {};
+template <class T>
+struct HasFallback<T, std::void_t<decltype(std::declval<T&>().fallback().options().tol)>> : std::true_type {};
+template <class QpSolver>
+double qp_tolerance(QpSolver& s) {
+  if constexpr (HasTol<QpSolver>::value) {
+    return s.options().tol;
+  } else if constexpr (HasFallback<QpSolver>::value) {
+    return s.fallback().options().tol;
+  } else {
+    return 1e-9;
+  }
+}
 }  // namespace detail
 
 // QpSolver: OcpQpActiveSetRiccati (default; fast when the active set persists)
@@ -60,6 +82,7 @@ class RtiSolver {
   using VecYN = Eigen::Matrix<double, NYN, 1>;
   using Qp = OcpQp<NX, NU, N>;
   using QpSolution = OcpQpSolution<NX, NU, N>;
+  using QpSolverType = QpSolver;
 
   RtiSolver() { reset(); }
 
@@ -214,13 +237,19 @@ class RtiSolver {
   }
 
   // Solves the QP for the measured state x0 and applies the full step.
-  // The first control is u(0) afterwards.
+  // The first control is u(0) afterwards. A QP stopped at its iteration limit
+  // is applied (kQpMaxIterations) only if its iterate is primal feasible within
+  // the QP's tolerance (primal_feasible(), ocp_qp.hpp), else kQpFailure and
+  // nothing applied. Every outcome, a rejected x0 (kInvalidInput) and a missing
+  // preparation (kNotPrepared) included, becomes status(); after either of
+  // those two the preparation still stands.
   SolverStatus feedback(const VecX& x0) {
-    if (!x0.allFinite()) return SolverStatus::kInvalidInput;
-    if (!prepared_) return SolverStatus::kNotPrepared;
+    if (!x0.allFinite()) return status_ = SolverStatus::kInvalidInput;
+    if (!prepared_) return status_ = SolverStatus::kNotPrepared;
     qp_.x0 = x0 - X_[0];
     const QpStatus qs = qp_solver_.solve(qp_, qp_sol_);
-    if (qs == QpStatus::kNumericalError || qs == QpStatus::kInfeasible) {
+    if (qs == QpStatus::kNumericalError || qs == QpStatus::kInfeasible ||
+        (qs == QpStatus::kMaxIterations && !primal_feasible(qp_, qp_sol_, detail::qp_tolerance(qp_solver_)))) {
       status_ = SolverStatus::kQpFailure;
       return status_;
     }
@@ -257,6 +286,8 @@ class RtiSolver {
   // --- Outputs (const: reading never changes the solver).
   const VecX& x(int k) const { return X_[k]; }  // k in [0, N]
   const VecU& u(int k) const { return U_[k]; }  // k in [0, N)
+  // The outcome of the last preparation() or feedback(), rejected calls
+  // included (the setters report through their return value only).
   SolverStatus status() const { return status_; }
   // The cost at the last linearisation point (computed by preparation()).
   double objective() const { return objective_; }
@@ -274,6 +305,8 @@ class RtiSolver {
   bool prepared() const { return prepared_; }
   QpSolver& qp_solver() { return qp_solver_; }
   const Qp& qp() const { return qp_; }
+  // The last QP solve's iterate (deltas around the linearisation point).
+  const QpSolution& qp_solution() const { return qp_sol_; }
 
  private:
 

@@ -8,6 +8,8 @@
 
 #include <Eigen/Core>
 
+#include <limits>
+
 #include "nmpc/rti.hpp"
 #include "nmpc/solver_c_api.hpp"
 
@@ -56,7 +58,10 @@ class RtiCApi : public SolverCApi<Solver> {
   }
   // u0 (NU values) may be null.
   int feedback(const double* x0, double* u0) {
-    if (x0 == nullptr) return invalid();
+    // A missing x0 is rejected as a non-finite one, so that status() reports it.
+    if (x0 == nullptr) {
+      return code(solver_.feedback(Solver::VecX::Constant(std::numeric_limits<double>::quiet_NaN())));
+    }
     const SolverStatus s = this->timed_feedback(
         [&] { return solver_.feedback(Eigen::Map<const typename Solver::VecX>(x0)); });
     if (u0 != nullptr && usable(s)) Eigen::Map<typename Solver::VecU>{u0} = solver_.u(0);

@@ -5,8 +5,8 @@
 
 enum nmpc_status {
   NMPC_SUCCESS = 0,            /* solved */
-  NMPC_QP_MAX_ITERATIONS = 1,  /* QP iteration limit: last iterate applied, usable */
-  NMPC_QP_FAILURE = 2,         /* QP failed: nothing applied */
+  NMPC_QP_MAX_ITERATIONS = 1,  /* QP iteration limit, iterate primal feasible: applied, usable */
+  NMPC_QP_FAILURE = 2,         /* QP failed (or infeasible at its limit): nothing applied */
   NMPC_INVALID_INPUT = 3,      /* input rejected (NaN/inf, range, bounds): nothing changed */
   NMPC_NOT_PREPARED = 4,       /* feedback without preparation */
   NMPC_NUMERICAL_ERROR = 5     /* NaN/inf in integration or linearisation: nothing applied */

@@ -9,9 +9,12 @@ namespace nmpc {
 
 enum class SolverStatus : int {
   kSuccess = 0,
-  kQpMaxIterations = 1,  // the QP did not converge in its iteration limit; its last
-                         // iterate was applied (usable, not optimal)
-  kQpFailure = 2,        // the QP failed (not convex, infeasible bounds); nothing applied
+  kQpMaxIterations = 1,  // the QP stopped at its iteration limit at an iterate that is
+                         // primal feasible within the QP's tolerance (dynamics and
+                         // bounds, primal_feasible() in ocp_qp.hpp); it was applied
+                         // (usable, not optimal)
+  kQpFailure = 2,        // the QP failed (not convex, infeasible bounds, or stopped at
+                         // its limit at an infeasible iterate); nothing applied
   kInvalidInput = 3,     // an input was rejected (NaN/inf, index out of range, a lower
                          // bound above its upper bound); the solver is unchanged
   kNotPrepared = 4,      // feedback() without preparation() since the last feedback
@@ -38,7 +41,9 @@ static_assert(static_cast<int>(SolverStatus::kNumericalError) == NMPC_NUMERICAL_
                   static_cast<int>(SolverStatus::kSuccess) == NMPC_SUCCESS,
               "status.h and SolverStatus must agree");
 
-// True for statuses after which the returned control may be applied.
+// True for statuses after which the returned control may be applied: a
+// converged QP, or one stopped at its limit at a primal feasible iterate (the
+// solvers report an infeasible one as kQpFailure).
 inline bool usable(SolverStatus s) {
   return s == SolverStatus::kSuccess || s == SolverStatus::kQpMaxIterations;
 }

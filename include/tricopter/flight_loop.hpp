@@ -202,7 +202,7 @@ class FlightLoop {
   State predicted_estimate() const;
   double prior_KF() const;
   double prior_Ktau() const;
-  void restart_estimator(const Measurement& z);
+  nmpc::SolverStatus restart_estimator(const Measurement& z);
   void forget_estimates();  // K_F, K_tau and the disturbances back to the prior
   nmpc::SolverStatus prepare_high(int ahead);
   nmpc::SolverStatus prepare_low();

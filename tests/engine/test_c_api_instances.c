@@ -125,6 +125,11 @@ static void controller_instances(void) {
   CHECK(same_run(&run_b, &ref_b));
   CHECK(same_run(&run_static, &ref_a));
   CHECK(l_nmpc_solver_get_state(a, L_NMPC_N + 1, x) == NMPC_INVALID_INPUT);
+  /* A rejected feedback (no x0) is the status, not the earlier success. */
+  CHECK(l_nmpc_solver_preparation(a) == NMPC_SUCCESS);
+  CHECK(l_nmpc_solver_feedback(a, NULL, u) == NMPC_INVALID_INPUT);
+  CHECK(l_nmpc_solver_get_status(a) == NMPC_INVALID_INPUT);
+  CHECK(l_nmpc_solver_get_status(b) == NMPC_SUCCESS);
 
   l_nmpc_destroy(a);
   l_nmpc_destroy(b);
@@ -184,6 +189,10 @@ static void estimator_instances(void) {
     CHECK(memcmp(xs, ref_a[k], sizeof xs) == 0);
   }
   CHECK(nmhe_solver_get_window_intervals(a) == nmhe_get_window_intervals());
+  /* A rejected feedback (the new node has no measurement) is the status. */
+  CHECK(nmhe_solver_preparation(a) == NMPC_SUCCESS);
+  CHECK(nmhe_solver_feedback(a, NULL) == NMPC_INVALID_INPUT);
+  CHECK(nmhe_solver_get_status(a) == NMPC_INVALID_INPUT);
   nmhe_destroy(a);
   nmhe_destroy(b);
   free(mem_a);

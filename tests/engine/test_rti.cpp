@@ -123,6 +123,95 @@ TEST(RtiSolver, RejectsBadInputAndStaysUsable) {
   EXPECT_TRUE(solver.u(0).allFinite());
 }
 
+// A rejected feedback() is the status, not the earlier success; the
+// preparation still stands, so a valid x0 then succeeds.
+TEST(RtiSolver, RejectedFeedbackIsTheStatus) {
+  static LSolver solver;
+  solver.reset();
+  LSolver::VecX x = LSolver::VecX::Zero();
+  ASSERT_EQ(solver.preparation(), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(solver.feedback(x), nmpc::SolverStatus::kSuccess);
+  EXPECT_EQ(solver.feedback(x), nmpc::SolverStatus::kNotPrepared);
+  EXPECT_EQ(solver.status(), nmpc::SolverStatus::kNotPrepared);
+  ASSERT_EQ(solver.preparation(), nmpc::SolverStatus::kSuccess);
+  EXPECT_EQ(solver.status(), nmpc::SolverStatus::kSuccess);
+  x(0) = std::nan("");
+  EXPECT_EQ(solver.feedback(x), nmpc::SolverStatus::kInvalidInput);
+  EXPECT_EQ(solver.status(), nmpc::SolverStatus::kInvalidInput);
+  x(0) = 0.0;
+  EXPECT_EQ(solver.feedback(x), nmpc::SolverStatus::kSuccess);
+  EXPECT_EQ(solver.status(), nmpc::SolverStatus::kSuccess);
+}
+
+// An infeasible QP (state bounds the dynamics cannot reach from x0 within the
+// control bounds) ends the interior-point method in kMaxIterations: that
+// iterate is not primal feasible, so it is a failure and nothing is applied
+// (it used to be applied as kQpMaxIterations).
+TEST(RtiSolver, InfeasibleQpAtTheIterationLimitIsNotUsable) {
+  static LSolver solver;
+  solver.reset();
+  LSolver::VecOd od;
+  od << kHoverShare[0], kHoverShare[1], kHoverShare[2], 0, 0;
+  ASSERT_EQ(solver.set_online_data(od), nmpc::SolverStatus::kSuccess);
+  // Roll angle in [0.5, 0.6] rad from node 1 on, from level: out of reach in one interval.
+  LSolver::VecX lbx = LSolver::VecX::Constant(-INFINITY), ubx = LSolver::VecX::Constant(INFINITY);
+  lbx(0) = 0.5;
+  ubx(0) = 0.6;
+  ASSERT_EQ(solver.set_state_bounds(lbx, ubx), nmpc::SolverStatus::kSuccess);
+  const LSolver::VecU u_before = solver.u(0);
+  ASSERT_EQ(solver.preparation(), nmpc::SolverStatus::kSuccess);
+  EXPECT_EQ(solver.feedback(LSolver::VecX::Zero()), nmpc::SolverStatus::kQpFailure);
+  EXPECT_FALSE(nmpc::usable(solver.status()));
+  EXPECT_EQ(solver.qp_solver().last_path(), LSolver::QpSolverType::Path::kInteriorPoint);
+  // The same QP on its own: kMaxIterations (the step length collapses before
+  // the limit; OcpQpIpm reports both alike), which the solver used to apply.
+  nmpc::OcpQpIpm<LModel::kNx, LModel::kNu, LModel::kN> ipm;
+  LSolver::QpSolution sol;
+  EXPECT_EQ(ipm.solve(solver.qp(), sol), nmpc::QpStatus::kMaxIterations)
+      << "not a kMaxIterations QP: the test no longer tests what it says";
+  EXPECT_FALSE(nmpc::primal_feasible(solver.qp(), solver.qp_solution(), 1e-6));
+  EXPECT_EQ(solver.u(0), u_before) << "the infeasible iterate was applied";
+}
+
+// primal_feasible(): the dynamics and the bounds within tol times their scales.
+TEST(PrimalFeasible, DynamicsAndBoundsWithinTolerance) {
+  using Qp = nmpc::OcpQp<2, 1, 3>;
+  Qp qp;
+  nmpc::OcpQpSolution<2, 1, 3> sol;
+  for (int k = 0; k < 3; ++k) {
+    qp.A[k] << 1, 0.1, 0, 1;
+    qp.B[k] << 0, 0.1;
+    qp.b[k] << 0.5, 0;
+    qp.lbu[k].setConstant(-2.0);
+    qp.ubu[k].setConstant(2.0);
+  }
+  qp.x0 << 1, 0;
+  sol.x[0] = qp.x0;
+  for (int k = 0; k < 3; ++k) {
+    sol.u[k].setConstant(1.0);
+    sol.x[k + 1] = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k];
+  }
+  const double tol = 1e-8;  // scales: dynamics max(1, |b|, |x0|) = 1, bounds max(1, 2) = 2
+  EXPECT_TRUE(nmpc::primal_feasible(qp, sol, tol));
+  auto bad = sol;
+  bad.x[2](0) += 2 * tol;  // dynamics residual of intervals 1 and 2
+  EXPECT_FALSE(nmpc::primal_feasible(qp, bad, tol));
+  bad = sol;
+  bad.x[2](0) += 0.5 * tol;
+  EXPECT_TRUE(nmpc::primal_feasible(qp, bad, tol));
+  bad = sol;
+  bad.u[1](0) = 2.0 + 3 * tol;  // the bound (scale 2) is violated by more than 2 tol
+  bad.x[2] = qp.A[1] * bad.x[1] + qp.B[1] * bad.u[1] + qp.b[1];
+  bad.x[3] = qp.A[2] * bad.x[2] + qp.B[2] * bad.u[2] + qp.b[2];
+  EXPECT_FALSE(nmpc::primal_feasible(qp, bad, tol));
+  bad = sol;
+  bad.x[0](1) = 3 * tol;  // x_0 is fixed at x0
+  EXPECT_FALSE(nmpc::primal_feasible(qp, bad, tol));
+  bad = sol;
+  bad.u[2](0) = std::nan("");
+  EXPECT_FALSE(nmpc::primal_feasible(qp, bad, tol));
+}
+
 TEST(RtiSolver, ConstructionAndStepsDoNotAllocate) {
   alignas(HSolver) static unsigned char storage[sizeof(HSolver)];
   HSolver::VecX x = HSolver::VecX::Zero();
