@@ -31,7 +31,9 @@ add_compile_options(-Wall -Wextra -Wpedantic)
 # BLASFEO's X64_AUTOMATIC target does for acados: the fixed-size kernels run
 # about twice as fast (nmpc-bench). Turn it off for host binaries that must run
 # on other machines. Cross builds (the firmware) choose their CPU in their
-# toolchain file. Directory-scope only: installed targets do not carry it.
+# toolchain file. Per target: every target but those marked NMPC_PORTABLE, the
+# installed copies of the generated libraries (cmake/NmpcGenerate.cmake), which
+# the install test checks for instructions beyond the x86-64 baseline.
 include(CheckCXXCompilerFlag)
 set(_nmpc_native_default OFF)
 if(NOT CMAKE_CROSSCOMPILING)
@@ -40,12 +42,13 @@ if(NOT CMAKE_CROSSCOMPILING)
 endif()
 option(NMPC_NATIVE_ARCH "Compile host code for the build machine's CPU (-march=native)" ${_nmpc_native_default})
 if(NMPC_NATIVE_ARCH)
-  add_compile_options(-march=native)
+  set(_nmpc_native "$<NOT:$<BOOL:$<TARGET_PROPERTY:NMPC_PORTABLE>>>")
+  add_compile_options("$<${_nmpc_native}:-march=native>")
   # GCC 12 warns inside its own AVX-512 intrinsics wherever Eigen's AVX-512
   # packets are inlined (_mm512_undefined_pd, GCC bug 105593; masked partial
   # loads read as out of bounds), fixed in GCC 13. Only these three, only there.
   if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
-    add_compile_options(-Wno-maybe-uninitialized -Wno-uninitialized -Wno-array-bounds)
+    add_compile_options("$<${_nmpc_native}:-Wno-maybe-uninitialized;-Wno-uninitialized;-Wno-array-bounds>")
   endif()
 endif()
 if(NMPC_WERROR)

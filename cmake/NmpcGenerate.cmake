@@ -68,25 +68,54 @@ function(nmpc_generate)
   add_custom_target(regenerate_${G_NAME} COMMAND ${command} DEPENDS ${NMPC_CODEGEN_DEPENDS} VERBATIM)
   add_dependencies(regenerate regenerate_${G_NAME})
 
-  add_library(${G_NAME}_model STATIC ${model_sources})
-  target_include_directories(${G_NAME}_model PUBLIC
-    $<BUILD_INTERFACE:${out}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/${G_NAME}>)
+  _nmpc_generated_libraries(${G_NAME} "" ${G_SOLVER})
+  # The installed libraries are portable: with NMPC_NATIVE_ARCH the in-tree ones
+  # (bench, simulator, tests, firmware) are compiled for this CPU, so the
+  # installed ones are a second build of the same sources without it.
+  set(installed_suffix "")
+  if(NMPC_NATIVE_ARCH)
+    set(installed_suffix _portable)
+    _nmpc_generated_libraries(${G_NAME} ${installed_suffix} ${G_SOLVER})
+  endif()
+  install(TARGETS ${G_NAME}_model${installed_suffix} EXPORT nmpc-targets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+  install(FILES ${out}/${G_NAME}_model.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/${G_NAME})
+  if(G_SOLVER)
+    install(TARGETS ${G_NAME}_solver${installed_suffix} EXPORT nmpc-targets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+    install(FILES ${out}/${G_NAME}_solver.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/${G_NAME})
+  endif()
+endfunction()
+
+# The model library <name>_model<suffix> of generated problem <name> and, with
+# `solver` true, <name>_solver<suffix>. A non-empty suffix makes the portable
+# copies for installation: no -march=native (NMPC_PORTABLE), exported and named
+# as the plain ones, their archives in portable/.
+function(_nmpc_generated_libraries name suffix solver)
+  set(out ${NMPC_GENERATED_DIR}/${name})
+  set(model ${name}_model${suffix})
+  add_library(${model} STATIC ${out}/${name}_model.hpp ${out}/${name}_model.cpp)
+  target_include_directories(${model} PUBLIC
+    $<BUILD_INTERFACE:${out}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/${name}>)
   # Generated code is straight-line arithmetic: no exceptions, no RTTI, no heap.
-  target_compile_options(${G_NAME}_model PRIVATE -fno-exceptions -fno-rtti)
-  set_target_properties(${G_NAME}_model PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_compile_options(${model} PRIVATE -fno-exceptions -fno-rtti)
+  set_target_properties(${model} PROPERTIES POSITION_INDEPENDENT_CODE ON)
   # A sanitized build's archives reference the sanitizers' runtime: the installed
   # package says so (the solvers link the model), and a consumer's link brings it
   # in (tests/install) whatever flags the consumer compiles its own code with.
-  target_link_options(${G_NAME}_model INTERFACE $<INSTALL_INTERFACE:${NMPC_SANITIZER_LINK_OPTIONS}>)
-  install(TARGETS ${G_NAME}_model EXPORT nmpc-targets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-  install(FILES ${out}/${G_NAME}_model.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/${G_NAME})
-
-  if(G_SOLVER)
-    add_library(${G_NAME}_solver STATIC ${solver_sources})
-    target_link_libraries(${G_NAME}_solver PUBLIC ${G_NAME}_model nmpc_engine)
-    target_compile_options(${G_NAME}_solver PRIVATE -fno-exceptions -fno-rtti)
-    set_target_properties(${G_NAME}_solver PROPERTIES POSITION_INDEPENDENT_CODE ON)
-    install(TARGETS ${G_NAME}_solver EXPORT nmpc-targets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-    install(FILES ${out}/${G_NAME}_solver.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/${G_NAME})
+  target_link_options(${model} INTERFACE $<INSTALL_INTERFACE:${NMPC_SANITIZER_LINK_OPTIONS}>)
+  set(targets ${model})
+  if(solver)
+    set(solver_target ${name}_solver${suffix})
+    add_library(${solver_target} STATIC ${out}/${name}_solver.h ${out}/${name}_solver.cpp)
+    target_link_libraries(${solver_target} PUBLIC ${model} nmpc_engine)
+    target_compile_options(${solver_target} PRIVATE -fno-exceptions -fno-rtti)
+    set_target_properties(${solver_target} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    list(APPEND targets ${solver_target})
+  endif()
+  if(suffix)
+    foreach(t IN LISTS targets)
+      string(REPLACE "${suffix}" "" plain ${t})
+      set_target_properties(${t} PROPERTIES NMPC_PORTABLE ON EXPORT_NAME ${plain} OUTPUT_NAME ${plain}
+        ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/portable)
+    endforeach()
   endif()
 endfunction()
