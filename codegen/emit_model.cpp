@@ -163,7 +163,11 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
     << "  static constexpr int kN = " << ocp.horizon_N << ";  // shooting intervals\n"
     << "  static constexpr double kIntervalS = " << format_double(ocp.interval_s) << ";\n"
     << "  static constexpr int kIntegratorSteps = " << ocp.integrator_steps << ";  // "
-    << ocp.integrator << " steps per interval\n\n";
+    << ocp.integrator << " steps per interval\n"
+    << "  // QP iteration budgets: interior point, active-set repair before it, polish after it.\n"
+    << "  static constexpr int kQpMaxIterations = " << ocp.qp_max_iterations << ";\n"
+    << "  static constexpr int kQpRepairIterations = " << ocp.qp_repair_iterations << ";\n"
+    << "  static constexpr int kQpPolishIterations = " << ocp.qp_polish_iterations << ";\n\n";
   h << variable_block("State", "kNx", ocp.states) << variable_block("Control", "kNu", ocp.controls)
     << variable_block("Parameter", "kNp", ocp.parameters)
     << variable_block("OnlineData", "kNod", ocp.online_data) << "\n"

@@ -187,6 +187,13 @@ class Reader {
     return n.Scalar();
   }
 
+  int non_negative_int(const YAML::Node& n, const std::string& what) const {
+    int v = 0;
+    if (!n.IsScalar() || !YAML::convert<int>::decode(n, v)) fail(n, what + " must be an integer");
+    if (v < 0) fail(n, what + " must not be negative, got " + n.Scalar());
+    return v;
+  }
+
   int positive_int(const YAML::Node& n, const std::string& what) const {
     int v = 0;
     if (!n.IsScalar() || !YAML::convert<int>::decode(n, v)) fail(n, what + " must be an integer");
@@ -351,7 +358,7 @@ OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
   const YAML::Node root = r.load(ocp_text);
   r.check_map(root, "the OCP file",
               {"name", "kind", "model", "states", "controls", "dynamics", "cost", "horizon", "integrator"},
-              {"description", "parameters", "online_data", "definitions", "estimator"});
+              {"description", "parameters", "online_data", "definitions", "estimator", "qp"});
   OcpDescription ocp;
   ocp.source_file = origin;
   ocp.name = r.string(root["name"], "name");
@@ -491,6 +498,18 @@ OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
   ocp.integrator = r.string(in["method"], "integrator method");
   if (ocp.integrator != "rk4") r.fail(in["method"], "integrator method must be 'rk4', got '" + ocp.integrator + "'");
   ocp.integrator_steps = r.positive_int(in["steps"], "integrator steps");
+
+  // The estimator's active set holds up to 6 bounded states per node: its
+  // iteration gets more room by default.
+  if (ocp.kind == ProblemKind::kEstimator) ocp.qp_repair_iterations = 20;
+  if (const YAML::Node qp = root["qp"]) {
+    r.check_map(qp, "qp", {}, {"max_iterations", "repair_iterations", "polish_iterations"});
+    if (qp["max_iterations"]) ocp.qp_max_iterations = r.positive_int(qp["max_iterations"], "qp max_iterations");
+    if (qp["repair_iterations"])
+      ocp.qp_repair_iterations = r.non_negative_int(qp["repair_iterations"], "qp repair_iterations");
+    if (qp["polish_iterations"])
+      ocp.qp_polish_iterations = r.non_negative_int(qp["polish_iterations"], "qp polish_iterations");
+  }
   return ocp;
 }
 

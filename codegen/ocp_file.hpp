@@ -89,6 +89,12 @@ struct OcpDescription {
   double interval_s = 0.0;
   std::string integrator = "rk4";
   int integrator_steps = 0;
+  // The QP's iteration budgets (the `qp` section; these defaults without it):
+  // interior-point iterations, active-set repair iterations before the
+  // interior point (an estimator's default: 20), polish iterations after it.
+  int qp_max_iterations = 30;
+  int qp_repair_iterations = 8;
+  int qp_polish_iterations = 8;
 };
 
 // Reads `ocp_path` and the model file it names (relative to it).

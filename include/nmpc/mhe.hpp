@@ -621,7 +621,13 @@ class MheSolver {
   // Gauss-Newton iteration on the same measurements).
   enum class Window { kAdvance, kKeep };
 
-  MheSolver() { reset(); }
+  // The QP solver starts with the Model's iteration budgets (the OCP file's
+  // `qp` section): active-set iterations, then the interior point's.
+  MheSolver() {
+    qp_solver_.max_active_set_iterations() = Model::kQpRepairIterations;
+    qp_solver_.fallback_options().max_iterations = Model::kQpMaxIterations;
+    reset();
+  }
 
   // Back to the state after construction: empty window, arrival prior and
   // weights, bounds and the arrival mode from the Model; estimate = prior.

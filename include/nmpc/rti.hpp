@@ -38,6 +38,29 @@ template <class T>
 struct HasPrepare<T, std::void_t<decltype(std::declval<T&>().prepare(std::declval<const typename T::Qp&>()))>>
     : std::true_type {};
 
+// The OCP file's iteration budgets (Model::kQp*) on a QP solver: OcpQpIpm's
+// max_iterations, or OcpQpActiveSetRiccati's repair and polish iterations and
+// its fallback's max_iterations.
+template <class T, class = void>
+struct HasRepairOptions : std::false_type {};
+template <class T>
+struct HasRepairOptions<T, std::void_t<decltype(std::declval<T&>().options().max_repair_iterations)>>
+    : std::true_type {};
+template <class T, class = void>
+struct HasMaxIterations : std::false_type {};
+template <class T>
+struct HasMaxIterations<T, std::void_t<decltype(std::declval<T&>().options().max_iterations)>> : std::true_type {};
+template <class Model, class QpSolver>
+void apply_qp_budgets(QpSolver& s) {
+  if constexpr (HasRepairOptions<QpSolver>::value) {
+    s.options().max_repair_iterations = Model::kQpRepairIterations;
+    s.options().polish_iterations = Model::kQpPolishIterations;
+    s.fallback().options().max_iterations = Model::kQpMaxIterations;
+  } else if constexpr (HasMaxIterations<QpSolver>::value) {
+    s.options().max_iterations = Model::kQpMaxIterations;
+  }
+}
+
 // The tolerance a QP solver converges to (primal_feasible() of a kMaxIterations
 // iterate is judged by it): OcpQpIpm's options().tol, or that of the
 // interior-point fallback of OcpQpActiveSetRiccati; 1e-9 for other solvers.
@@ -84,7 +107,12 @@ class RtiSolver {
   using QpSolution = OcpQpSolution<NX, NU, N>;
   using QpSolverType = QpSolver;
 
-  RtiSolver() { reset(); }
+  // The QP solver starts with the Model's iteration budgets (the OCP file's
+  // `qp` section) where it has such options.
+  RtiSolver() {
+    detail::apply_qp_budgets<Model>(qp_solver_);
+    reset();
+  }
 
   // Back to the state after construction: config defaults for references,
   // parameters, online data and bounds; zero state trajectory; controls at the

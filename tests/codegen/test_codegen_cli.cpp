@@ -188,6 +188,28 @@ TEST_F(CodegenCli, ValidToyProblemGenerates) {
   EXPECT_NE(hdr.find("kStageWeight = {{1.0, 1.0}}"), std::string::npos) << hdr;
 }
 
+TEST_F(CodegenCli, QpBudgetsReachTheModel) {
+  const std::string hdr_default = [&] {
+    write(dir_ / "toy.yaml", base());
+    EXPECT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string()).exit_code, 0);
+    return read(dir_ / "out" / "toy_model.hpp");
+  }();
+  EXPECT_NE(hdr_default.find("kQpMaxIterations = 30;"), std::string::npos) << hdr_default;
+  EXPECT_NE(hdr_default.find("kQpRepairIterations = 8;"), std::string::npos);
+  write(dir_ / "toy.yaml", base() + "qp: {max_iterations: 12, repair_iterations: 0, polish_iterations: 3}\n");
+  const CodegenRun r = run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string());
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const std::string hdr = read(dir_ / "out" / "toy_model.hpp");
+  EXPECT_NE(hdr.find("kQpMaxIterations = 12;"), std::string::npos) << hdr;
+  EXPECT_NE(hdr.find("kQpRepairIterations = 0;"), std::string::npos);
+  EXPECT_NE(hdr.find("kQpPolishIterations = 3;"), std::string::npos);
+}
+TEST_F(CodegenCli, QpBudgetRefused) {
+  expect_refused(base() + "qp: {max_iterations: 0}\n", "qp max_iterations must be positive", 17);
+  expect_refused(base() + "qp: {repair_iterations: -1}\n", "qp repair_iterations must not be negative", 17);
+  expect_refused(base() + "qp: {max_iteration: 5}\n", "unknown key 'max_iteration'", 17);
+}
+
 TEST_F(CodegenCli, TwoRunsGiveIdenticalBytes) {
   for (const char* problem : {"h_nmpc", "l_nmpc", "nmhe"}) {
     const std::string cfg = std::string(NMPC_CONFIG_DIR) + "/" + problem + ".yaml";

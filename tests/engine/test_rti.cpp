@@ -125,6 +125,14 @@ TEST(RtiSolver, BenchClosedLoopQpsAreExactOnEveryPath) {
               repaired, raw_ipm_error);
 }
 
+// The OCP file's qp budgets (generated Model constants) are what the solver runs with.
+TEST(RtiSolver, QpBudgetsComeFromTheOcpFile) {
+  static HSolver solver;
+  EXPECT_EQ(solver.qp_solver().options().max_repair_iterations, HModel::kQpRepairIterations);
+  EXPECT_EQ(solver.qp_solver().options().polish_iterations, HModel::kQpPolishIterations);
+  EXPECT_EQ(solver.qp_solver().fallback().options().max_iterations, HModel::kQpMaxIterations);
+}
+
 TEST(RtiSolver, LowLevelTracksAttitudeSteps) {
   static LSolver solver;
   LSolver::VecOd od;
