@@ -31,28 +31,22 @@ function(nmpc_add_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-# Tests that count heap use replace glibc's allocation functions
-# (support/glibc_allocation.hpp). A static executable (the cross build's) cannot:
-# there the link wraps the named glibc functions instead, so the replacement must
-# define __wrap_<name> for each of them.
-string(REGEX MATCH "(^| )-static( |$)" NMPC_STATIC_EXECUTABLES "${CMAKE_EXE_LINKER_FLAGS}")
-function(nmpc_replace_glibc_allocation target scope)
-  target_include_directories(${target} ${scope} ${CMAKE_CURRENT_FUNCTION_LIST_DIR}/support)
-  if(NMPC_STATIC_EXECUTABLES)
-    target_compile_definitions(${target} ${scope} NMPC_WRAP_GLIBC_ALLOCATION)
-    list(TRANSFORM ARGN PREPEND "LINKER:--wrap=")
-    target_link_options(${target} ${scope} ${ARGN})
-  endif()
-endfunction()
-
-# Replaces the global allocation functions to count heap use (allocation_counter.hpp).
+# The allocation counter (support/allocation_counter.hpp) replaces glibc's
+# allocation functions. A static executable (the cross build's) cannot: there
+# the link wraps them instead (ld --wrap, NMPC_WRAP_GLIBC_ALLOCATION), and
+# --undefined pulls the counter's definitions into every test that links it.
 add_library(nmpc_test_support STATIC support/allocation_counter.cpp)
 target_include_directories(nmpc_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
-nmpc_replace_glibc_allocation(nmpc_test_support PUBLIC malloc calloc realloc free)
+string(REGEX MATCH "(^| )-static( |$)" NMPC_STATIC_EXECUTABLES "${CMAKE_EXE_LINKER_FLAGS}")
 if(NMPC_STATIC_EXECUTABLES)
-  # The wrapped references need the counter's definitions in every test that links it.
-  target_link_options(nmpc_test_support PUBLIC LINKER:--undefined=__wrap_malloc)
+  target_compile_definitions(nmpc_test_support PRIVATE NMPC_WRAP_GLIBC_ALLOCATION)
+  set(_nmpc_wrapped malloc calloc realloc free memalign posix_memalign aligned_alloc valloc pvalloc)
+  list(TRANSFORM _nmpc_wrapped PREPEND "LINKER:--wrap=")
+  target_link_options(nmpc_test_support PUBLIC ${_nmpc_wrapped} LINKER:--undefined=__wrap_malloc)
 endif()
+# Each entry point the counter replaces is counted; other threads are not.
+nmpc_add_test(test_allocation_counter SOURCES support/test_allocation_counter.cpp
+  LIBS nmpc_test_support Eigen3::Eigen)
 
 add_subdirectory(codegen)
 add_subdirectory(engine)

@@ -4,10 +4,7 @@ nmpc_add_test(test_rk4 SOURCES test_rk4.cpp
 nmpc_add_test(test_rti SOURCES test_rti.cpp
   LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)
 nmpc_add_test(test_c_api SOURCES test_c_api.cpp LIBS h_nmpc_solver l_nmpc_solver)
-nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine)
-# Its own counting allocator (malloc family and every operator new).
-nmpc_replace_glibc_allocation(test_ocp_qp_ipm PRIVATE
-  malloc calloc realloc free memalign aligned_alloc posix_memalign)
+nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine nmpc_test_support)
 nmpc_add_test(test_ocp_qp_active_set SOURCES test_ocp_qp_active_set.cpp LIBS nmpc_engine nmpc_test_support)
 # Against the Ipopt reference and the CVODE plant: host builds.
 if(NMPC_BUILD_HOST_TOOLS)

@@ -5,113 +5,26 @@
 // conditions are also checked from the solution alone, with dense matrices that
 // do not share code with the structured solver.
 
-// Eigen's own malloc guard, on top of the counting allocator below.
+// Eigen's own malloc guard (EigenNoMallocScope) on top of the allocation
+// counter; eigen_assert reports it, so NDEBUG is off in this file.
+#undef NDEBUG
 #define EIGEN_RUNTIME_NO_MALLOC
 
+#include "allocation_counter.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
 
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
 
-#include <atomic>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <iostream>
 #include <limits>
 #include <memory>
 #include <new>
 #include <random>
 #include <vector>
-
-// ---------------------------------------------------------------------------
-// Counting allocator: every operator new and (on glibc) every malloc family
-// call bumps g_allocations, so a test can assert that a region allocates none.
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-#define NMPC_COUNT_MALLOC 1
-// Replaced in dynamic executables, wrapped by the link in static ones (the
-// aarch64 build): glibc_allocation.hpp, tests/engine/CMakeLists.txt.
-#include "glibc_allocation.hpp"
-extern "C" {
-void* NMPC_REPLACE(malloc)(std::size_t n) {
-  ++g_allocations;
-  return NMPC_GLIBC(malloc)(n);
-}
-void* NMPC_REPLACE(calloc)(std::size_t n, std::size_t s) {
-  ++g_allocations;
-  return NMPC_GLIBC(calloc)(n, s);
-}
-void* NMPC_REPLACE(realloc)(void* p, std::size_t n) {
-  ++g_allocations;
-  return NMPC_GLIBC(realloc)(p, n);
-}
-void* NMPC_REPLACE(memalign)(std::size_t a, std::size_t n) {
-  ++g_allocations;
-  return NMPC_GLIBC(memalign)(a, n);
-}
-void* NMPC_REPLACE(aligned_alloc)(std::size_t a, std::size_t n) {
-  ++g_allocations;
-  return NMPC_GLIBC(memalign)(a, n);
-}
-int NMPC_REPLACE(posix_memalign)(void** p, std::size_t a, std::size_t n) {
-  ++g_allocations;
-  *p = NMPC_GLIBC(memalign)(a, n);
-  return *p ? 0 : 12;  // ENOMEM
-}
-void NMPC_REPLACE(free)(void* p) { NMPC_GLIBC(free)(p); }
-}
-#endif
-
-namespace {
-void* countedNew(std::size_t n, std::size_t align) {
-  ++g_allocations;
-  if (n == 0) n = 1;
-#ifdef NMPC_COUNT_MALLOC
-  void* p = align <= alignof(std::max_align_t) ? NMPC_GLIBC(malloc)(n) : NMPC_GLIBC(memalign)(align, n);
-#else
-  void* p = nullptr;
-  if (align <= alignof(std::max_align_t)) p = std::malloc(n);
-  else if (posix_memalign(&p, align, n) != 0) p = nullptr;
-#endif
-  if (!p) throw std::bad_alloc();
-  return p;
-}
-// GCC knows std::free and warns about pairing it with operator new once the
-// replacement is inlined; the pairing is what a replacement is for.
-#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 11
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-#endif
-void countedDelete(void* p) noexcept {
-#ifdef NMPC_COUNT_MALLOC
-  NMPC_GLIBC(free)(p);
-#else
-  std::free(p);
-#endif
-}
-#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 11
-#pragma GCC diagnostic pop
-#endif
-}  // namespace
-
-void* operator new(std::size_t n) { return countedNew(n, 0); }
-void* operator new[](std::size_t n) { return countedNew(n, 0); }
-void* operator new(std::size_t n, std::align_val_t a) { return countedNew(n, static_cast<std::size_t>(a)); }
-void* operator new[](std::size_t n, std::align_val_t a) { return countedNew(n, static_cast<std::size_t>(a)); }
-void operator delete(void* p) noexcept { countedDelete(p); }
-void operator delete[](void* p) noexcept { countedDelete(p); }
-void operator delete(void* p, std::size_t) noexcept { countedDelete(p); }
-void operator delete[](void* p, std::size_t) noexcept { countedDelete(p); }
-void operator delete(void* p, std::align_val_t) noexcept { countedDelete(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { countedDelete(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { countedDelete(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { countedDelete(p); }
 
 namespace nmpc {
 namespace {
@@ -615,12 +528,11 @@ TEST(OcpQpIpm, WarmStartConverges) {
 // No allocation in construction or solve.
 
 template <int NX, int NU, int N>
-long allocationsOfSolve(const OcpQp<NX, NU, N>& qp, OcpQpSolution<NX, NU, N>& sol, QpStatus& status,
-                        int& iterations) {
+std::size_t allocationsOfSolve(const OcpQp<NX, NU, N>& qp, OcpQpSolution<NX, NU, N>& sol, QpStatus& status,
+                               int& iterations) {
   using Ipm = OcpQpIpm<NX, NU, N>;
   alignas(Ipm) static unsigned char storage[sizeof(Ipm)];  // static storage, as in firmware
-  Eigen::internal::set_is_malloc_allowed(false);
-  const long before = g_allocations.load();
+  nmpc::test::EigenNoMallocScope scope;
   Ipm* ipm = new (storage) Ipm();
   status = ipm->solve(qp, sol);
   status = ipm->solve(qp, sol);  // and again, reusing the object
@@ -630,30 +542,10 @@ long allocationsOfSolve(const OcpQp<NX, NU, N>& qp, OcpQpSolution<NX, NU, N>& so
     Ipm on_stack;
     on_stack.solve(qp, sol);
   }
-  const long after = g_allocations.load();
-  Eigen::internal::set_is_malloc_allowed(true);
-  return after - before;
+  return scope.count();
 }
 
 TEST(OcpQpIpm, NoAllocation) {
-#ifndef NMPC_COUNT_MALLOC
-  std::cout << "[ipm] malloc not counted on this platform; operator new only\n";
-#endif
-  {
-    // The counter works at all (the volatile sink stops the compiler from
-    // eliding the allocations).
-    static void* volatile sink = nullptr;
-    const long before = g_allocations.load();
-    sink = new int(1);
-    delete static_cast<int*>(sink);
-    sink = std::malloc(16);
-    std::free(sink);
-#ifdef NMPC_COUNT_MALLOC
-    EXPECT_EQ(g_allocations.load() - before, 2);
-#else
-    EXPECT_EQ(g_allocations.load() - before, 1);
-#endif
-  }
   {
     std::mt19937 rng(31);
     auto qp = std::make_unique<OcpQp<6, 4, 30>>();
@@ -663,7 +555,7 @@ TEST(OcpQpIpm, NoAllocation) {
     addBounds(*qp, *sol, rng, 0.5, 0);
     QpStatus st;
     int it = 0;
-    EXPECT_EQ(allocationsOfSolve(*qp, *sol, st, it), 0);
+    EXPECT_EQ(allocationsOfSolve(*qp, *sol, st, it), 0u);
     EXPECT_EQ(st, QpStatus::kSuccess);
   }
   {
@@ -675,7 +567,7 @@ TEST(OcpQpIpm, NoAllocation) {
     addBounds(*qp, *sol, rng, 0.5, 2);
     QpStatus st;
     int it = 0;
-    EXPECT_EQ(allocationsOfSolve(*qp, *sol, st, it), 0);
+    EXPECT_EQ(allocationsOfSolve(*qp, *sol, st, it), 0u);
     EXPECT_EQ(st, QpStatus::kSuccess);
   }
 }
