@@ -1,9 +1,11 @@
 # Engine tests (include/nmpc): QP, integrator, RTI.
 nmpc_add_test(test_rk4 SOURCES test_rk4.cpp
   LIBS h_nmpc_model l_nmpc_model nmhe_model nmpc_engine nmpc_test_support)
-nmpc_add_test(test_rti SOURCES test_rti.cpp
-  LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)
-nmpc_add_test(test_c_api SOURCES test_c_api.cpp LIBS h_nmpc_solver l_nmpc_solver)
+nmpc_add_test(test_rti SOURCES test_rti.cpp LIBS h_nmpc_model l_nmpc_model nmpc_engine)
+# Every solver's construction, steps and QP fallback paths, counted.
+nmpc_add_test(test_no_allocation SOURCES test_no_allocation.cpp
+  LIBS h_nmpc_model l_nmpc_model nmhe_model nmpc_engine nmpc_test_support)
+nmpc_add_test(test_c_api SOURCES test_c_api.cpp LIBS h_nmpc_solver l_nmpc_solver nmhe_solver nmpc_test_support)
 nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine nmpc_test_support)
 nmpc_add_test(test_ocp_qp_active_set SOURCES test_ocp_qp_active_set.cpp LIBS nmpc_engine nmpc_test_support)
 # Against the Ipopt reference and the CVODE plant: host builds.

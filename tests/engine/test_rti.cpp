@@ -1,6 +1,5 @@
 // RtiSolver on the shipped H-NMPC and L-NMPC: closed loop on the solver's own
-// model, input validation, no allocation.
-#include "allocation_counter.hpp"
+// model, input validation (no allocation: test_no_allocation.cpp).
 #include "nmpc/rti.hpp"
 
 #include "h_nmpc_model.hpp"
@@ -10,7 +9,6 @@
 
 #include <cmath>
 #include <memory>
-#include <new>
 
 namespace {
 
@@ -121,24 +119,6 @@ TEST(RtiSolver, RejectsBadInputAndStaysUsable) {
   x(0) = 0.1;
   EXPECT_EQ(solver.feedback(x), nmpc::SolverStatus::kSuccess);
   EXPECT_TRUE(solver.u(0).allFinite());
-}
-
-TEST(RtiSolver, ConstructionAndStepsDoNotAllocate) {
-  alignas(HSolver) static unsigned char storage[sizeof(HSolver)];
-  HSolver::VecX x = HSolver::VecX::Zero();
-  nmpc::test::AllocationScope scope;
-  HSolver* solver = new (storage) HSolver();  // placement: no heap
-  solver->set_online_data(high_online_data());
-  for (int step = 0; step < 200; ++step) {
-    solver->preparation();
-    solver->feedback(x);
-    solver->shift();
-    x(0) += 0.001;
-  }
-  EXPECT_EQ(scope.count(), 0u);
-  solver->~HSolver();
-  std::cout << "sizeof(RtiSolver<h_nmpc>) = " << sizeof(HSolver) << " bytes, sizeof(RtiSolver<l_nmpc>) = "
-            << sizeof(LSolver) << " bytes\n";
 }
 
 }  // namespace
