@@ -1,6 +1,6 @@
 // RtiSolver on the shipped H-NMPC and L-NMPC: closed loop on the solver's own
-// model, input validation, no allocation.
-#include "allocation_counter.hpp"
+// model, exact QP solutions on every path, input validation, status
+// semantics (no allocation: test_no_allocation.cpp).
 #include "dense_qp.hpp"
 #include "nmpc/rti.hpp"
 
@@ -14,7 +14,6 @@
 #include <string>
 #include <vector>
 #include <memory>
-#include <new>
 
 namespace {
 
@@ -277,24 +276,6 @@ TEST(PrimalFeasible, DynamicsAndBoundsWithinTolerance) {
   bad = sol;
   bad.u[2](0) = std::nan("");
   EXPECT_FALSE(nmpc::primal_feasible(qp, bad, tol));
-}
-
-TEST(RtiSolver, ConstructionAndStepsDoNotAllocate) {
-  alignas(HSolver) static unsigned char storage[sizeof(HSolver)];
-  HSolver::VecX x = HSolver::VecX::Zero();
-  nmpc::test::AllocationScope scope;
-  HSolver* solver = new (storage) HSolver();  // placement: no heap
-  solver->set_online_data(high_online_data());
-  for (int step = 0; step < 200; ++step) {
-    solver->preparation();
-    solver->feedback(x);
-    solver->shift();
-    x(0) += 0.001;
-  }
-  EXPECT_EQ(scope.count(), 0u);
-  solver->~HSolver();
-  std::cout << "sizeof(RtiSolver<h_nmpc>) = " << sizeof(HSolver) << " bytes, sizeof(RtiSolver<l_nmpc>) = "
-            << sizeof(LSolver) << " bytes\n";
 }
 
 }  // namespace
