@@ -127,8 +127,10 @@ class OcpQpActiveSetRiccati {
     return s;
   }
 
-  // Interior-point iterations of the last solve (0 unless it took that path).
-  int iterations() const { return iterations_; }
+  // QP iterations of the last solve: the active-set repair's plus the
+  // interior point's (0 on the predicted active set).
+  int iterations() const { return repairs_ + iterations_; }
+  int interior_point_iterations() const { return iterations_; }
   // Active-set repair iterations of the last solve (also those of the polish).
   int repair_iterations() const { return repairs_; }
   // Factorisations of a changed active set in the last solve (past MaxChanges

@@ -159,7 +159,7 @@ void expect_controller_c_api_does_not_allocate(const RtiCCase& c) {
   EXPECT_EQ(allocations, 0u);
   EXPECT_EQ(failures, 0);
   EXPECT_EQ(hover_iterations, 0);  // on the predicted active set
-  EXPECT_GT(kicked_iterations, 0);
+  EXPECT_GT(kicked_iterations, 0);  // repaired (or interior point): QP iterations either way
 }
 
 TEST(GeneratedCApi, HNmpcDoesNotAllocate) {
