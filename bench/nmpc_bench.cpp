@@ -45,8 +45,7 @@
 
 namespace {
 
-using nmpc::bench::peak_stack_bytes;
-using nmpc::bench::thread_baseline_stack;
+using nmpc::bench::body_stack_bytes;
 
 using Stats = nmpc::SampleStats;
 using nmpc::sample_stats;
@@ -115,14 +114,13 @@ PathFigures path_figures(const char* name, const LoopSamples& l, int code) {
 // peak stack of the whole run.
 PathFigures forced_path(const char* name, const std::function<LoopSamples()>& loop) {
   LoopSamples l;
-  const size_t base = thread_baseline_stack();
-  const size_t used = peak_stack_bytes([&] { l = loop(); });
+  const size_t stack = body_stack_bytes([&] { l = loop(); });
   PathFigures f;
   f.name = name;
   f.steps = static_cast<int>(l.fb.size());
   f.feedback_us = sample_stats(l.fb);
   f.qp_iterations_max = sample_stats(l.qp).max;
-  f.stack_bytes = used > base ? used - base : 0;
+  f.stack_bytes = stack;
   return f;
 }
 
@@ -241,12 +239,10 @@ class ControllerBench {
     fig.rti_objective = api_.objective();
 
     fig.object_bytes = sizeof(Solver);
-    const size_t base = thread_baseline_stack();
-    const size_t used = peak_stack_bytes([&] {
+    fig.stack_bytes = body_stack_bytes([&] {
       api_.preparation();
       api_.feedback(x.data(), u.data());
     });
-    fig.stack_bytes = used > base ? used - base : 0;
     return fig;
   }
 
@@ -353,18 +349,6 @@ SolverFigures run_nmhe(int steps, bool worst_case) {
   fig.paths.push_back(path_figures("riccati", l, static_cast<int>(Path::kRiccati)));
   fig.paths.push_back(path_figures("active_set", l, static_cast<int>(Path::kActiveSet)));
   fig.paths.push_back(path_figures("interior_point", l, static_cast<int>(Path::kInteriorPoint)));
-  if (worst_case) {
-    auto& qps = api.solver().qp_solver();
-    const nmpc::OcpQpIpmOptions saved = qps.fallback_options();
-    const int forced_steps = std::min(steps, 300);
-    qps.use_prepared() = false;
-    fig.worst_case.push_back(forced_path("cold_interior_point", [&] { return loop(forced_steps); }));
-    qps.fallback_options().tol = 0.0;  // never converges: every step to the cap
-    fig.worst_case.push_back(forced_path("iteration_cap", [&] { return loop(forced_steps); }));
-    qps.fallback_options() = saved;
-    qps.use_prepared() = true;
-    loop(steps);  // the nominal window again, for the Ipopt check below
-  }
 
   // Ipopt on the last window's NLP; RTI iterated to convergence on it.
   Solver& mhe = api.solver();
@@ -386,13 +370,24 @@ SolverFigures run_nmhe(int steps, bool worst_case) {
   fig.rti_objective = mhe.cost();
 
   fig.object_bytes = sizeof(Solver);
-  const size_t base = thread_baseline_stack();
-  const size_t used = peak_stack_bytes([&] {
+  fig.stack_bytes = body_stack_bytes([&] {
     api.preparation();
     api.push_measurement(z.data());
     api.feedback(x_hat.data());
   });
-  fig.stack_bytes = used > base ? used - base : 0;
+
+  // Last: the forced runs replace the nominal window the checks above read.
+  if (worst_case) {
+    auto& qps = api.solver().qp_solver();
+    const nmpc::OcpQpIpmOptions saved = qps.fallback_options();
+    const int forced_steps = std::min(steps, 300);
+    qps.use_prepared() = false;
+    fig.worst_case.push_back(forced_path("cold_interior_point", [&] { return loop(forced_steps); }));
+    qps.fallback_options().tol = 0.0;  // never converges: every step to the cap
+    fig.worst_case.push_back(forced_path("iteration_cap", [&] { return loop(forced_steps); }));
+    qps.fallback_options() = saved;
+    qps.use_prepared() = true;
+  }
   return fig;
 }
 

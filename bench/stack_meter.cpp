@@ -38,4 +38,10 @@ std::size_t thread_baseline_stack() {
   return peak_stack_bytes([] {});
 }
 
+std::size_t body_stack_bytes(const std::function<void()>& fn) {
+  const std::size_t base = thread_baseline_stack();
+  const std::size_t used = peak_stack_bytes(fn);
+  return used > base ? used - base : 0;
+}
+
 }  // namespace nmpc::bench

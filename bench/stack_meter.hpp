@@ -18,4 +18,8 @@ std::size_t peak_stack_bytes(const std::function<void()>& fn);
 // Peak stack of an empty thread body, to subtract from peak_stack_bytes().
 std::size_t thread_baseline_stack();
 
+// peak_stack_bytes(fn) less thread_baseline_stack(): what fn() itself used
+// (0 if the stack could not be mapped).
+std::size_t body_stack_bytes(const std::function<void()>& fn);
+
 }  // namespace nmpc::bench

@@ -103,11 +103,12 @@ class OcpQpActiveSetRiccati {
     repairs_ = 0;
     refactorisations_ = 0;
     if (prepared && rollout(qp, sol)) {
-      if (optimal(qp, sol)) {
+      const int changed = check_factorised_set(qp, sol);
+      if (changed == 0) {
         path_ = Path::kPredictedActiveSet;
         return QpStatus::kSuccess;
       }
-      if (repair(qp, sol, options_.max_repair_iterations)) {
+      if (changed > 0 && repair(qp, sol, options_.max_repair_iterations)) {
         path_ = Path::kRepairedActiveSet;
         return QpStatus::kSuccess;
       }
@@ -257,29 +258,13 @@ class OcpQpActiveSetRiccati {
     return grad;
   }
 
-  // KKT of the full QP at sol with the controls in fixed_ at their bounds;
-  // fills the bound multipliers.
-  bool optimal(const Qp& qp, Solution& sol) const {
-    if (!states_within_bounds(qp, sol)) return false;
-    const double tp = options_.primal_tolerance, td = options_.dual_tolerance;
-    for (int k = 0; k < N; ++k) {
-      sol.lam_lbu[k].setZero();
-      sol.lam_ubu[k].setZero();
-      const VecU grad = control_gradient(qp, sol, k);
-      for (int i = 0; i < NU; ++i) {
-        const double u = sol.u[k](i), lb = qp.lbu[k](i), ub = qp.ubu[k](i);
-        if (fixed_[k][i] == 0) {
-          if (u < lb - tp * scale(lb) || u > ub + tp * scale(ub)) return false;
-        } else if (fixed_[k][i] < 0) {
-          if (grad(i) < -td * scale(grad(i))) return false;  // pushing away from the lower bound
-          sol.lam_lbu[k](i) = std::max(0.0, grad(i));
-        } else {
-          if (grad(i) > td * scale(grad(i))) return false;
-          sol.lam_ubu[k](i) = std::max(0.0, -grad(i));
-        }
-      }
-    }
-    return true;
+  // KKT of the full QP at sol, the rollout of the factorised set fixed_:
+  // 0 if it holds (the multipliers filled), else the number of controls whose
+  // state the check changed in state_ (the repair's start), or -1 if a state
+  // bound is violated.
+  int check_factorised_set(const Qp& qp, Solution& sol) {
+    state_ = fixed_;
+    return update_active_set(qp, sol);
   }
 
   bool states_within_bounds(const Qp& qp, Solution& sol) const {
@@ -412,28 +397,25 @@ class OcpQpActiveSetRiccati {
     return changed;
   }
 
-  void save_base(const Solution& sol) {
+  // sol, the rollout of the factorised set, becomes the repair's base: no
+  // column is cached for it yet.
+  void rebase(const Solution& sol) {
     base_x_ = sol.x;
     base_u_ = sol.u;
     base_pi_ = sol.pi;
-  }
-
-  // Primal-dual active-set iteration from sol, the rollout of the prepared
-  // factorisation. Small changes of the prepared set are low-rank updates
-  // (a sweep per changed control); more than MaxChanges, or more new ones than
-  // a refactorisation costs, and the current set is factorised instead.
-  bool repair(const Qp& qp, Solution& sol, int max_iterations) {
-    if (max_iterations <= 0) return false;
-    state_ = fixed_;
     for (auto& row : slot_) row.fill(-1);
     nslots_ = 0;
-    save_base(sol);
-    for (int it = 0; it <= max_iterations; ++it) {
-      const int changed = update_active_set(qp, sol);
-      if (changed < 0) return false;
-      if (changed == 0) return it > 0;
-      if (it == max_iterations) return false;
-      repairs_ = it + 1;
+  }
+
+  // Primal-dual active-set iteration from sol, the rollout of the factorised
+  // set, and state_, the set its check implied (check_factorised_set()).
+  // Small changes of the factorised set are low-rank updates (a sweep per
+  // changed control); more than MaxChanges, or more new ones than a
+  // refactorisation costs, and the current set is factorised instead.
+  bool repair(const Qp& qp, Solution& sol, int max_iterations) {
+    rebase(sol);
+    for (int it = 1; it <= max_iterations; ++it) {
+      repairs_ = it;
       int nchanges = 0, nnew = 0;
       for (int k = 0; k < N; ++k)
         for (int i = 0; i < NU; ++i)
@@ -445,46 +427,53 @@ class OcpQpActiveSetRiccati {
         // Factorise the current set: a new base, nothing cached.
         for (int k = 0; k < N; ++k)
           for (int i = 0; i < NU; ++i) fix(qp, k, i, state_[k][i]);
-        for (auto& row : slot_) row.fill(-1);
-        nslots_ = 0;
         ++refactorisations_;
         if (!factorise(qp) || !rollout(qp, sol)) return false;
-        save_base(sol);
-        continue;
+        rebase(sol);
+      } else if (!low_rank_step(qp, sol)) {
+        return false;
       }
-      // Columns of the new changes: one sweep each, read at every cached one.
-      for (int k = 0; k < N; ++k) {
-        for (int i = 0; i < NU; ++i) {
-          if (state_[k][i] == fixed_[k][i] || slot_[k][i] >= 0) continue;
-          clear_perturbation();
-          add_perturbation(qp, k, i, 1.0);
-          sweep(qp);
-          const int s = nslots_++;
-          slot_[k][i] = static_cast<signed char>(s);
-          where_[s] = {k, i};
-          for (int t = 0; t <= s; ++t) {
-            const int kt = where_[t][0], it2 = where_[t][1];
-            const double v = dual_value(qp, dx_[kt], du_[kt], dpi_[kt], kt, it2);
-            M_(t, s) = v;
-            M_(s, t) = v;  // the Hessian of J* is symmetric
-          }
-          value0_[s] = dual_value(qp, base_x_[k], base_u_[k], base_pi_[k], k, i) + (fixed_[k][i] ? qp.r[k](i) : 0.0);
-        }
-      }
-      if (!solve_changes(qp)) return false;
-      // The solution for theta: the base plus one combined sweep.
-      clear_perturbation();
-      for (int s = 0; s < nslots_; ++s)
-        if (theta_[s] != 0.0) add_perturbation(qp, where_[s][0], where_[s][1], theta_[s]);
-      sweep(qp);
-      for (int k = 0; k <= N; ++k) sol.x[k] = base_x_[k] + dx_[k];
-      for (int k = 0; k < N; ++k) {
-        sol.u[k] = base_u_[k] + du_[k];
-        sol.pi[k] = base_pi_[k] + dpi_[k];
-      }
-      if (!sol.x[N].allFinite()) return false;
+      const int changed = update_active_set(qp, sol);
+      if (changed < 0) return false;
+      if (changed == 0) return true;
     }
     return false;
+  }
+
+  // One repair step by low-rank updates: the columns of the changes that have
+  // none yet, theta, and the solution for it.
+  bool low_rank_step(const Qp& qp, Solution& sol) {
+    // Columns of the new changes: one sweep each, read at every cached one.
+    for (int k = 0; k < N; ++k) {
+      for (int i = 0; i < NU; ++i) {
+        if (state_[k][i] == fixed_[k][i] || slot_[k][i] >= 0) continue;
+        clear_perturbation();
+        add_perturbation(qp, k, i, 1.0);
+        sweep(qp);
+        const int s = nslots_++;
+        slot_[k][i] = static_cast<signed char>(s);
+        where_[s] = {k, i};
+        for (int t = 0; t <= s; ++t) {
+          const int kt = where_[t][0], it2 = where_[t][1];
+          const double v = dual_value(qp, dx_[kt], du_[kt], dpi_[kt], kt, it2);
+          M_(t, s) = v;
+          M_(s, t) = v;  // the Hessian of J* is symmetric
+        }
+        value0_[s] = dual_value(qp, base_x_[k], base_u_[k], base_pi_[k], k, i) + (fixed_[k][i] ? qp.r[k](i) : 0.0);
+      }
+    }
+    if (!solve_changes(qp)) return false;
+    // The solution for theta: the base plus one combined sweep.
+    clear_perturbation();
+    for (int s = 0; s < nslots_; ++s)
+      if (theta_[s] != 0.0) add_perturbation(qp, where_[s][0], where_[s][1], theta_[s]);
+    sweep(qp);
+    for (int k = 0; k <= N; ++k) sol.x[k] = base_x_[k] + dx_[k];
+    for (int k = 0; k < N; ++k) {
+      sol.u[k] = base_u_[k] + du_[k];
+      sol.pi[k] = base_pi_[k] + dpi_[k];
+    }
+    return sol.x[N].allFinite();
   }
 
   // theta of every cached control from its equation: prepared-free and now on
@@ -558,7 +547,8 @@ class OcpQpActiveSetRiccati {
     }
     ++refactorisations_;
     if (!factorise(qp) || !rollout(qp, sol)) return false;
-    return optimal(qp, sol) || repair(qp, sol, options_.polish_iterations);
+    const int changed = check_factorised_set(qp, sol);
+    return changed == 0 || (changed > 0 && repair(qp, sol, options_.polish_iterations));
   }
 
   OcpQpActiveSetOptions options_;

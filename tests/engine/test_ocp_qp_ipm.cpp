@@ -38,6 +38,7 @@ using nmpc::test::DenseQp;
 using nmpc::test::DenseResult;
 using nmpc::test::denseSolve;
 using nmpc::test::expectKkt;
+using nmpc::test::expectMatchesDenseOnItsActiveSet;
 using nmpc::test::infNorm;
 
 // ---------------------------------------------------------------------------
@@ -153,20 +154,7 @@ int checkAgainstDense(const OcpQp<NX, NU, N>& qp, const char* name, double tol =
   const auto s = dq.stack(qp, *sol);
   expectKkt(dq, s, tol);
 
-  std::vector<bool> alb(dq.n), aub(dq.n);
-  for (int i = 0; i < dq.n; ++i) {
-    alb[i] = std::isfinite(s.lb(i)) && s.lam_lb(i) > s.w(i) - s.lb(i);
-    aub[i] = std::isfinite(s.ub(i)) && s.lam_ub(i) > s.ub(i) - s.w(i);
-  }
-  const DenseResult r = denseSolve(dq, s.lb, s.ub, alb, aub);
-  EXPECT_LE(infNorm(r.w - s.w), tol) << name << " primal";
-  EXPECT_LE(infNorm(r.pi - s.pi), tol) << name << " pi";
-  EXPECT_LE(infNorm(r.lam_lb - s.lam_lb), tol) << name << " lam_lb";
-  EXPECT_LE(infNorm(r.lam_ub - s.lam_ub), tol) << name << " lam_ub";
-  // The dense point must itself be optimal: multipliers of the active set >= 0.
-  EXPECT_GE(r.lam_lb.minCoeff(), 0.0) << name;
-  EXPECT_GE(r.lam_ub.minCoeff(), 0.0) << name;
-  return r.active;
+  return expectMatchesDenseOnItsActiveSet(dq, s, name, tol).active;
 }
 
 template <int NX, int NU, int N>

@@ -163,18 +163,11 @@ void expectKkt(const D& dq, const S& s, double tol) {
   }
 }
 
-// sol is the exact solution of qp: its KKT conditions hold from the dense
-// data (to tol / 10), and the dense KKT solve on its active set (the bounds
-// whose multiplier exceeds their slack) gives the same primal and dual values
-// to tol, with non-negative multipliers.
-template <class Qp, class Sol>
-void expectExactSolution(const Qp& qp, const Sol& sol, const std::string& name, double tol = 1e-8) {
-  const DenseQp<Qp::NX, Qp::NU, Qp::N> dq(qp);
-  const auto s = dq.stack(qp, sol);
-  {
-    SCOPED_TRACE(name);
-    expectKkt(dq, s, 0.1 * tol);
-  }
+// The dense KKT solve on the active set of s (the bounds whose multiplier
+// exceeds their slack) gives the same primal and dual values to tol, with
+// non-negative multipliers. Returns the dense result.
+template <class D, class S>
+DenseResult expectMatchesDenseOnItsActiveSet(const D& dq, const S& s, const std::string& name, double tol) {
   std::vector<bool> alb(dq.n), aub(dq.n);
   for (int i = 0; i < dq.n; ++i) {
     alb[i] = std::isfinite(s.lb(i)) && s.lam_lb(i) > s.w(i) - s.lb(i);
@@ -185,8 +178,23 @@ void expectExactSolution(const Qp& qp, const Sol& sol, const std::string& name, 
   EXPECT_LE(infNorm(r.pi - s.pi), tol) << name << " pi";
   EXPECT_LE(infNorm(r.lam_lb - s.lam_lb), tol) << name << " lam_lb";
   EXPECT_LE(infNorm(r.lam_ub - s.lam_ub), tol) << name << " lam_ub";
+  // The dense point must itself be optimal: multipliers of the active set >= 0.
   EXPECT_GE(r.lam_lb.minCoeff(), 0.0) << name;
   EXPECT_GE(r.lam_ub.minCoeff(), 0.0) << name;
+  return r;
+}
+
+// sol is the exact solution of qp: its KKT conditions hold from the dense
+// data (to tol / 10), and it matches the dense solve on its active set to tol.
+template <class Qp, class Sol>
+void expectExactSolution(const Qp& qp, const Sol& sol, const std::string& name, double tol = 1e-8) {
+  const DenseQp<Qp::NX, Qp::NU, Qp::N> dq(qp);
+  const auto s = dq.stack(qp, sol);
+  {
+    SCOPED_TRACE(name);
+    expectKkt(dq, s, 0.1 * tol);
+  }
+  expectMatchesDenseOnItsActiveSet(dq, s, name, tol);
 }
 
 }  // namespace nmpc::test
