@@ -1,4 +1,4 @@
-# nmpc_generate(NAME <name> CONFIG <ocp.yaml> [SOLVER] DEPENDS <model.yaml>...)
+# nmpc_generate(NAME <name> CONFIG <ocp.yaml> [SOLVER] [NO_INSTALL] DEPENDS <model.yaml>...)
 #
 # Runs nmpc-codegen on an OCP file into ${NMPC_GENERATED_DIR}/<name>/ whenever the
 # file, the files it depends on or the generator change, and builds
@@ -6,6 +6,7 @@
 #   <name>_solver  with SOLVER: the RTI solver (controllers) or the MHE (estimators)
 #                  and its C API
 #                  (include "<name>_solver.h")
+# NO_INSTALL: a problem of the tests only (neither installed nor built portable).
 # The target `regenerate` reruns the generator for every problem unconditionally.
 set(NMPC_GENERATED_DIR ${CMAKE_BINARY_DIR}/generated CACHE PATH "Where nmpc-codegen writes")
 if(NOT TARGET regenerate)
@@ -47,7 +48,7 @@ elseif(NOT TARGET nmpc_host_codegen)
 endif()
 
 function(nmpc_generate)
-  cmake_parse_arguments(G "SOLVER" "NAME;CONFIG" "DEPENDS" ${ARGN})
+  cmake_parse_arguments(G "SOLVER;NO_INSTALL" "NAME;CONFIG" "DEPENDS" ${ARGN})
   set(out ${NMPC_GENERATED_DIR}/${G_NAME})
   set(model_sources ${out}/${G_NAME}_model.hpp ${out}/${G_NAME}_model.cpp)
   set(outputs ${model_sources})
@@ -69,6 +70,9 @@ function(nmpc_generate)
   add_dependencies(regenerate regenerate_${G_NAME})
 
   _nmpc_generated_libraries(${G_NAME} "" ${G_SOLVER})
+  if(G_NO_INSTALL)
+    return()
+  endif()
   # The installed libraries are portable: with NMPC_NATIVE_ARCH the in-tree ones
   # (bench, simulator, tests, firmware) are compiled for this CPU, so the
   # installed ones are a second build of the same sources without it.

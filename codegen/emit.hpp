@@ -15,7 +15,8 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
 
 // The solver files: <name>_solver.h (the C API) and <name>_solver.cpp (the
 // engine's RtiSolver, or MheSolver for an estimator, instantiated for the Model
-// behind extern "C" forwards). emit_c_api.cpp.
-std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp);
+// behind extern "C" forwards); an estimator's names sp.parameter_states.
+// emit_c_api.cpp.
+std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp, const SymbolicProblem& sp);
 
 }  // namespace codegen

@@ -85,7 +85,7 @@ const std::vector<CFunction>& estimator_api() {
 
 }  // namespace
 
-std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp) {
+std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp, const SymbolicProblem& sp) {
   const std::string n = ocp.name;
   std::string N = n;
   for (char& c : N) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
@@ -117,7 +117,9 @@ std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp) {
     << "  " << N << "_NP = " << ocp.parameters.size() << ",\n"
     << "  " << N << "_NOD = " << ocp.online_data.size() << ",\n"
     << "  " << N << "_NY = " << ocp.stage_cost.outputs.size() << ",\n"
-    << "  " << N << "_NYN = " << ocp.terminal_cost.outputs.size() << ",\n"
+    << "  " << N << "_NYN = " << ocp.terminal_cost.outputs.size() << ",\n";
+  if (estimator) h << "  " << N << "_NPAR = " << sp.parameter_states << ",  /* get_parameters_si: the last NPAR states */\n";
+  h
     << "  " << N << "_N = " << ocp.horizon_N << "\n};\n\n"
     << "/* Any number of independent instances, in memory the caller provides (no heap).\n"
     << " * " << n << "_create builds one in mem at the config's defaults (as after init);\n"

@@ -6,12 +6,15 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <sstream>
 
 namespace codegen {
 namespace {
 
 using GiNaC::ex;
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
 std::string cpp_string(const std::string& s) {
   std::string out = "\"";
@@ -38,6 +41,22 @@ std::string double_array(const std::string& name, const std::string& size,
                          const std::vector<double>& values) {
   return "  static constexpr std::array<double, " + size + "> " + name + " = {{" +
          join(values, number_or_infinity) + "}};\n";
+}
+
+std::string int_array(const std::string& name, const std::string& size, const std::vector<int>& values) {
+  return "  static constexpr std::array<int, " + size + "> " + name + " = {{" +
+         join(values, [](int i) { return std::to_string(i); }) + "}};\n";
+}
+
+// The index of the variable an output expression is, verbatim (surrounding
+// blanks aside), or -1 when it is any other expression.
+int variable_index(const Expression& e, const std::vector<Variable>& vars) {
+  const size_t b = e.text.find_first_not_of(" \t"), l = e.text.find_last_not_of(" \t");
+  const std::string name = b == std::string::npos ? "" : e.text.substr(b, l - b + 1);
+  for (size_t i = 0; i < vars.size(); ++i) {
+    if (vars[i].name == name) return static_cast<int>(i);
+  }
+  return -1;
 }
 
 std::string string_array(const std::string& name, const std::string& size,
@@ -187,7 +206,32 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
   if (estimator) {
     std::vector<double> prior = ocp.estimator->arrival_prior;
     for (size_t i = 0; i < prior.size(); ++i) prior[i] /= ocp.states[i].scale;
-    h << "\n  // Estimator: arrival cost and additive process noise, in solver units.\n"
+    // The measurement z = [terminal outputs (the sensors, kNyN); the last kNu
+    // stage outputs (the measured controls)] (nmpc/mhe.hpp): where an entry is
+    // a variable itself, its plausibility range is that variable's bounds (SI).
+    const size_t nyn = ocp.terminal_cost.outputs.size(), ny = ocp.stage_cost.outputs.size();
+    std::vector<int> measured_state;
+    std::vector<double> zmin, zmax;
+    for (const Expression& e : ocp.terminal_cost.outputs) {
+      const int i = variable_index(e, ocp.states);
+      measured_state.push_back(i);
+      zmin.push_back(i < 0 ? -kInfinity : ocp.states[i].min);
+      zmax.push_back(i < 0 ? kInfinity : ocp.states[i].max);
+    }
+    for (size_t k = nyn; k < ny; ++k) {
+      const int i = variable_index(ocp.stage_cost.outputs[k], ocp.controls);
+      zmin.push_back(i < 0 ? -kInfinity : ocp.controls[i].min);
+      zmax.push_back(i < 0 ? kInfinity : ocp.controls[i].max);
+    }
+    h << "\n  // Estimator. The measurement z (kNy, SI) is [the terminal outputs' measurement\n"
+      << "  // (the sensors); the last kNu stage outputs' (the measured controls)].\n"
+      << "  // Terminal output i is state kTerminalOutputState[i] itself (-1: another expression).\n"
+      << int_array("kTerminalOutputState", "kNyN", measured_state)
+      << "  // Plausibility range of z: the bounds of the variable an entry is, else none (SI).\n"
+      << double_array("kMeasurementMin", "kNy", zmin) << double_array("kMeasurementMax", "kNy", zmax)
+      << "  // The estimated parameters: the last kNumParameterStates states (zero dynamics).\n"
+      << "  static constexpr int kNumParameterStates = " << sp.parameter_states << ";\n"
+      << "\n  // Arrival cost and additive process noise, in solver units.\n"
       << double_array("kArrivalWeight", "kNx", ocp.estimator->arrival_weights)
       << double_array("kArrivalPrior", "kNx", prior)
       << double_array("kProcessNoiseWeight", "kNx", ocp.estimator->process_noise_weights)

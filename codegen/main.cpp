@@ -27,7 +27,7 @@ int main(int argc, char** argv) {
     const codegen::OcpDescription ocp = codegen::read_ocp_file(ocp_path);
     const codegen::SymbolicProblem sp = codegen::build_symbolic(ocp);
     std::vector<codegen::GeneratedFile> files = codegen::emit_model(ocp, sp);
-    for (auto& f : codegen::emit_solver(ocp)) files.push_back(std::move(f));
+    for (auto& f : codegen::emit_solver(ocp, sp)) files.push_back(std::move(f));
     if (!check_only) codegen::write_output_set(out_dir, files);
     std::cout << "nmpc-codegen: " << ocp.name << " (nx=" << ocp.states.size()
               << ", nu=" << ocp.controls.size() << ", np=" << ocp.parameters.size()

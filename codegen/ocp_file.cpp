@@ -482,6 +482,13 @@ OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
         if (!(w[i] > 0)) r.fail(est[key][i], std::string(key) + " entry " + std::to_string(i) + " must be positive");
       }
     }
+    // The measurement layout of nmpc/mhe.hpp: the stage outputs are the sensors'
+    // (as many as the terminal outputs), then the measured controls'.
+    if (ocp.stage_cost.outputs.size() != ocp.terminal_cost.outputs.size() + ocp.controls.size())
+      r.fail(cost["stage"], "an estimator's stage outputs are its terminal outputs' sensors and then the measured "
+                            "controls: expected " + std::to_string(ocp.terminal_cost.outputs.size()) + " + " +
+                            std::to_string(ocp.controls.size()) + " stage outputs, got " +
+                            std::to_string(ocp.stage_cost.outputs.size()));
     ocp.estimator = e;
   } else if (est) {
     r.fail(est, "'estimator' is only allowed with kind estimator");

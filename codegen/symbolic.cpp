@@ -124,6 +124,9 @@ SymbolicProblem build_symbolic(const OcpDescription& ocp) {
   sp.y_x = jacobian(sp.y, sp.x.symbols);
   sp.y_u = jacobian(sp.y, sp.u.symbols);
   sp.y_terminal_x = jacobian(sp.y_terminal, sp.x.symbols);
+  while (sp.parameter_states < static_cast<int>(sp.f.size()) &&
+         sp.f[sp.f.size() - 1 - sp.parameter_states].is_zero())
+    ++sp.parameter_states;
   return sp;
 }
 

@@ -44,6 +44,9 @@ struct SymbolicProblem {
   SparseExpressionMatrix f_x, f_u, f_p;
   std::vector<GiNaC::ex> y, y_terminal;  // least-squares outputs
   SparseExpressionMatrix y_x, y_u, y_terminal_x;
+  // An estimator's estimated parameters: the trailing states whose dynamics are
+  // identically zero (their count).
+  int parameter_states = 0;
 };
 
 // Builds the expressions. Throws InputError (with the location of the

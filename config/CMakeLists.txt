@@ -4,3 +4,6 @@ set(model ${CMAKE_CURRENT_SOURCE_DIR}/tricopter.yaml)
 foreach(problem h_nmpc l_nmpc nmhe)
   nmpc_generate(NAME ${problem} CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/${problem}.yaml SOLVER DEPENDS ${model})
 endforeach()
+# The estimator with a reduced sensor set (position, attitude, rates; no
+# velocity): its model for the tests, the Ipopt check and the simulator.
+nmpc_generate(NAME nmhe_reduced_sensors CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/nmhe_reduced_sensors.yaml DEPENDS ${model})

@@ -31,10 +31,11 @@
 // constraint k: F(X_k, U_k) + W_k - X_{k+1} = 0. Result::lambda[k] is its
 // multiplier in Ipopt's convention (f + lambda'g).
 //
-// Default starting point: X_k = the measured states (zero where unmeasured,
-// xbar for the states after the kNyN measured ones), U_k = the measured
-// controls, W_k consistent with the dynamics. The stage outputs must have the
-// structure MheSolver asks for ([first kNyN states; controls]) for that guess.
+// The outputs are the Model's, any functions (MheSolver's measurement layout:
+// stage outputs [the sensors' (kNyN); the measured controls' (kNu)]).
+// Default starting point: X_k = xbar, with the measured value for a state that
+// a sensor measures itself (Model::kTerminalOutputState), U_k = the measured
+// controls, W_k consistent with the dynamics.
 #pragma once
 
 #include "sim/ipopt_driver.hpp"
@@ -178,7 +179,10 @@ class IpoptMheReference {
         U.resize(N);
         for (int k = 0; k <= N; ++k) {
           const VecYN zs = k < N ? VecYN(d_.z_[k].template head<NYN>()) : d_.zn_;
-          for (int i = 0; i < NYN; ++i) X[k](i) = zs(i) / Model::kStateScale[i];
+          for (int i = 0; i < NYN; ++i) {
+            const int s = Model::kTerminalOutputState[i];
+            if (s >= 0) X[k](s) = zs(i) / Model::kStateScale[s];
+          }
           if (k < N) U[k] = d_.z_[k].template tail<NU>();
         }
       }

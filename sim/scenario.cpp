@@ -296,7 +296,7 @@ void read_acceptance(const Reader& r, const YAML::Node& n, Scenario& s) {
 Scenario read_scenario(const YAML::Node& root, const std::string& path) {
   Reader r(path);
   r.keys(root, "the scenario",
-         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "command_delay_s", "parameter_variation",
+         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "estimator", "command_delay_s", "parameter_variation",
           "rates_hz", "noise", "plant", "plant_mismatch", "initial_position_m", "faults", "estimator_prior", "supervisor",
           "acceptance"},
          {"name", "duration_s", "sample_s", "waypoints", "parameter_variation", "noise", "plant"});
@@ -336,6 +336,13 @@ Scenario read_scenario(const YAML::Node& root, const std::string& path) {
   if (const YAML::Node rs = root["rti_scheme"]) {
     if (!rs.IsScalar() || !tricopter::parse_rti_scheme(rs.Scalar().c_str(), &s.rti_scheme))
       r.fail(rs, "rti_scheme must be prepare_then_feedback or feedback_first");
+  }
+
+  if (const YAML::Node e = root["estimator"]) {
+    const std::string name = e.IsScalar() ? e.Scalar() : "";
+    if (name == "nmhe") s.estimator = Scenario::Estimator::kNmhe;
+    else if (name == "nmhe_reduced_sensors") s.estimator = Scenario::Estimator::kNmheReducedSensors;
+    else r.fail(e, "estimator must be nmhe or nmhe_reduced_sensors");
   }
 
   if (const YAML::Node cd = root["command_delay_s"]) {

@@ -114,6 +114,11 @@ struct Scenario {
   double command_delay_s = 0.0;
   // Order of the RTI phases in the flight loop (key rti_scheme).
   tricopter::RtiScheme rti_scheme = tricopter::RtiScheme::kPrepareThenFeedback;
+  // The flight loop's estimator (key estimator: nmhe, the default, every state
+  // measured; nmhe_reduced_sensors, position, attitude and rates only:
+  // tricopter::ReducedSensorsFlightLoop).
+  enum class Estimator { kNmhe, kNmheReducedSensors };
+  Estimator estimator = Estimator::kNmhe;
 
   PlantMismatch plant_mismatch;
   // Where the vehicle rests at t = 0 (x, y [m]; key initial_position_m).

@@ -122,6 +122,10 @@ void write_summary(const std::string& path, const Scenario& s, const RunSummary&
       << ", \"z\": " << g(r.rmse_position_m[2]) << "},\n"
       << "  \"rmse_attitude_deg\": {\"phi\": " << g(r.rmse_attitude_deg[0]) << ", \"theta\": "
       << g(r.rmse_attitude_deg[1]) << ", \"psi\": " << g(r.rmse_attitude_deg[2]) << "},\n"
+      << "  \"rmse_velocity_estimate_m_s\": {\"u\": " << g(r.rmse_velocity_estimate_m_s[0]) << ", \"v\": "
+      << g(r.rmse_velocity_estimate_m_s[1]) << ", \"w\": " << g(r.rmse_velocity_estimate_m_s[2]) << "},\n"
+      << "  \"estimator\": \"" << (s.estimator == Scenario::Estimator::kNmhe ? "nmhe" : "nmhe_reduced_sensors")
+      << "\",\n"
       << "  \"param_error_after_settle\": {\"K_F\": " << g(r.KF_error_after_settle) << ", \"K_tau\": "
       << g(r.Ktau_error_after_settle) << "},\n"
       << "  \"bound_violations\": " << r.bound_violations << ",\n"
@@ -267,10 +271,15 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   if (const char* why = tricopter::validate(settings)) throw std::runtime_error(s.name + ": flight-loop settings: " + why);
   // The controller: the flight loop in-process, or the firmware over the SITL link.
   std::unique_ptr<tricopter::FlightLoop> loop;
+  std::unique_ptr<tricopter::ReducedSensorsFlightLoop> reduced_loop;  // with `estimator: nmhe_reduced_sensors`
   std::unique_ptr<SitlClient> sitl;
   if (options.sitl_address.empty()) {
-    loop = std::make_unique<tricopter::FlightLoop>(settings);  // ~1 MB of solvers: not on the stack
+    // ~1 MB of solvers: not on the stack.
+    if (s.estimator == Scenario::Estimator::kNmhe) loop = std::make_unique<tricopter::FlightLoop>(settings);
+    else reduced_loop = std::make_unique<tricopter::ReducedSensorsFlightLoop>(settings);
   } else {
+    if (s.estimator != Scenario::Estimator::kNmhe)
+      throw std::runtime_error(s.name + ": the firmware over the SITL link runs the NMHE (estimator: nmhe)");
     // The link has no "no measurement" datagram (the firmware's own timeout is its dropout).
     for (const Fault& f : s.faults) {
       if (f.kind == FaultKind::kMeasurementDropout)
@@ -316,7 +325,8 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   t_high.reserve(steps);
   t_low.reserve(steps);
   t_loop.reserve(steps);
-  std::array<double, 3> sq_pos{}, sq_att{};
+  std::array<double, 3> sq_pos{}, sq_att{}, sq_vel{};
+  int estimator_samples = 0;
   int airborne_samples = 0, samples = 0;
   long touchdowns_at_liftoff = 0;
   double recovery_run_start = -1.0;
@@ -372,7 +382,9 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     // Real time: commands are taken until shortly before the sample ends (the plant's own step needs ~1 ms).
     const std::uint64_t collect_until = start_ns + static_cast<std::uint64_t>(k + 1) * sample_ns - sample_ns / 8;
     const tricopter::Measurement* delivered = dropped ? nullptr : &m;
-    const tricopter::LoopOutput& out = sitl ? sitl->step(m, preview, t, collect_until) : loop->step(delivered, preview);
+    const tricopter::LoopOutput& out = sitl   ? sitl->step(m, preview, t, collect_until)
+                                       : loop ? loop->step(delivered, preview)
+                                              : reduced_loop->step(delivered, preview);
     if (out.measurement_missing) ++r.measurements_missing;
     ++samples;
 
@@ -404,6 +416,10 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
       } else {
         recovery_run_start = -1.0;
       }
+    }
+    if (out.estimator_running) {
+      ++estimator_samples;
+      for (int i = 0; i < 3; ++i) sq_vel[i] += std::pow(out.state_estimate[kU + i] - x[kU + i], 2);
     }
     const bool command_finite = finite(out.command.data(), 4);
     if (!command_finite || !finite(out.state_estimate.data(), 12) || !std::isfinite(out.KF_estimate) ||
@@ -541,6 +557,7 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   for (int i = 0; i < 3; ++i) {
     r.rmse_position_m[i] = samples ? std::sqrt(sq_pos[i] / r.samples) : 0.0;
     r.rmse_attitude_deg[i] = airborne_samples ? std::sqrt(sq_att[i] / airborne_samples) * 180.0 / M_PI : 0.0;
+    r.rmse_velocity_estimate_m_s[i] = estimator_samples ? std::sqrt(sq_vel[i] / estimator_samples) : 0.0;
   }
   r.nmhe_us = nmpc::sample_stats(t_nmhe);
   r.h_nmpc_us = nmpc::sample_stats(t_high);

@@ -28,6 +28,8 @@ using TimingStats = nmpc::SampleStats;  // [us]
 struct RunSummary {
   std::array<double, 3> rmse_position_m{};    // true position vs set-point, whole run
   std::array<double, 3> rmse_attitude_deg{};  // true attitude vs H-NMPC command, airborne samples
+  // The estimate's body velocity (u, v, w) vs the truth while the estimator runs.
+  std::array<double, 3> rmse_velocity_estimate_m_s{};
   double KF_error_after_settle = 0.0;         // largest relative error > 2 s after each change
   double Ktau_error_after_settle = 0.0;
   // Samples x solvers with an output outside the solver's own bounds (informative:

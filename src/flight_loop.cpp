@@ -13,7 +13,7 @@ namespace {
 
 using HModel = nmpc_generated::h_nmpc::Model;
 using LModel = nmpc_generated::l_nmpc::Model;
-using EModel = nmpc_generated::nmhe::Model;
+using NmheModel = nmpc_generated::nmhe::Model;  // the states every estimator of the loop has
 
 double elapsed_us(std::uint64_t since_ns) { return 1e-3 * static_cast<double>(nmpc::now_ns() - since_ns); }
 
@@ -32,13 +32,13 @@ constexpr int index_of(const std::array<const char*, N>& names, const char* name
   return -1;
 }
 
-constexpr int kKF = index_of(EModel::kStateNames, "KF");
-constexpr int kKtau = index_of(EModel::kStateNames, "Ktau");
-constexpr int kFdX = index_of(EModel::kStateNames, "Fd_x");
-constexpr int kMdX = index_of(EModel::kStateNames, "Md_x");
+constexpr int kKF = index_of(NmheModel::kStateNames, "KF");
+constexpr int kKtau = index_of(NmheModel::kStateNames, "Ktau");
+constexpr int kFdX = index_of(NmheModel::kStateNames, "Fd_x");
+constexpr int kMdX = index_of(NmheModel::kStateNames, "Md_x");
 static_assert(kKF == 12 && kKtau == 13, "the NMHE's states: the 12 of the vehicle, then K_F and K_tau");
-static_assert(kFdX == 14 && index_of(EModel::kStateNames, "Fd_y") == 15 && kMdX == 16 &&
-                  index_of(EModel::kStateNames, "Md_y") == 17 && EModel::kNx == 18,
+static_assert(kFdX == 14 && index_of(NmheModel::kStateNames, "Fd_y") == 15 && kMdX == 16 &&
+                  index_of(NmheModel::kStateNames, "Md_y") == 17 && NmheModel::kNx == 18,
               "the NMHE's disturbance states: Fd_x, Fd_y, Md_x, Md_y after K_tau");
 constexpr int kHighFdX = index_of(HModel::kOnlineDataNames, "Fd_x");
 static_assert(kHighFdX >= 0 && index_of(HModel::kOnlineDataNames, "Fd_y") == kHighFdX + 1 && HModel::kNod == 9,
@@ -76,10 +76,41 @@ Eigen::Matrix<double, Model::kNu, 1> offset_free_input_reference(
   return u_ref.allFinite() ? u_ref : nominal;
 }
 
+// An estimator the loop can run: the NMHE's states (names, scales, interval),
+// sensors that measure states themselves (the Measurement is the full state),
+// then the measured controls.
+template <class M>
+constexpr bool loop_estimator() {
+  if (M::kNx != NmheModel::kNx || M::kNu != NmheModel::kNu || M::kIntervalS != NmheModel::kIntervalS) return false;
+  for (int i = 0; i < M::kNx; ++i) {
+    if (!same_name(M::kStateNames[i], NmheModel::kStateNames[i]) || M::kStateScale[i] != NmheModel::kStateScale[i] ||
+        M::kStateMin[i] != NmheModel::kStateMin[i] || M::kStateMax[i] != NmheModel::kStateMax[i] ||
+        M::kArrivalPrior[i] != NmheModel::kArrivalPrior[i])
+      return false;
+  }
+  for (int i = 0; i < M::kNyN; ++i) {
+    if (M::kTerminalOutputState[i] < 0 || M::kTerminalOutputState[i] >= 12) return false;
+  }
+  return M::kNy == M::kNyN + M::kNu;
+}
+
+// A state with the entries the estimator M's sensors measure from `measured`
+// and the others from `otherwise` (for the NMHE, which senses all 12: the
+// measurement itself). A state no sensor sees is never taken from the
+// Measurement, which holds the full state only because the simulator has it.
+template <class M>
+State sensed(const State& measured, const State& otherwise) {
+  State s = otherwise;
+  for (int i = 0; i < M::kNyN; ++i) s[M::kTerminalOutputState[i]] = measured[M::kTerminalOutputState[i]];
+  return s;
+}
+
 // The NMHE's state (solver units) of a state [SI], the two coefficients and
 // the disturbances.
-FlightLoop::Estimator::VecX estimator_state(const State& x_si, double KF, double Ktau, const Disturbance& d) {
-  FlightLoop::Estimator::VecX x;
+template <class M>
+Eigen::Matrix<double, M::kNx, 1> estimator_state(const State& x_si, double KF, double Ktau, const Disturbance& d) {
+  using EModel = M;
+  Eigen::Matrix<double, M::kNx, 1> x;
   for (int i = 0; i < 12; ++i) x(i) = x_si[i] / EModel::kStateScale[i];
   x(kKF) = KF / EModel::kStateScale[kKF];
   x(kKtau) = Ktau / EModel::kStateScale[kKtau];
@@ -88,7 +119,7 @@ FlightLoop::Estimator::VecX estimator_state(const State& x_si, double KF, double
 }
 
 // One sample is one NMHE interval (validate() holds nmhe_every at 1).
-constexpr double kSampleS = EModel::kIntervalS;
+constexpr double kSampleS = NmheModel::kIntervalS;
 
 template <class V>
 bool all_finite(const V& v) {
@@ -157,6 +188,8 @@ const char* validate(const FlightLoopSettings& s) {
     return "rotor_speed_max_rad_s must be positive";
   if (!(s.tilt_max_rad > 0.0 && s.tilt_max_rad < 1.5)) return "tilt_max_rad must be in (0, 1.5)";
   if (!(s.mass_kg > 0.0) || !std::isfinite(s.mass_kg)) return "mass_kg must be positive";
+  // Every estimator of the loop has the NMHE's bounds and priors (loop_estimator()).
+  using EModel = NmheModel;
   const double kf = EModel::kArrivalPrior[kKF] * s.KF_prior_factor, kt = EModel::kArrivalPrior[kKtau] * s.Ktau_prior_factor;
   if (!(kf >= EModel::kStateMin[kKF] && kf <= EModel::kStateMax[kKF]))
     return "KF_prior_factor puts the NMHE's K_F prior outside its bounds (config/nmhe.yaml)";
@@ -165,16 +198,19 @@ const char* validate(const FlightLoopSettings& s) {
   return validate(s.supervisor);
 }
 
-FlightLoop::FlightLoop(const FlightLoopSettings& settings) : settings_(settings), settings_error_(validate(settings)) {
+template <class EModel>
+BasicFlightLoop<EModel>::BasicFlightLoop(const FlightLoopSettings& settings) : settings_(settings), settings_error_(validate(settings)) {
   reset();
 }
 
-void FlightLoop::inject(InjectedFault fault, int samples, double magnitude) {
+template <class EModel>
+void BasicFlightLoop<EModel>::inject(InjectedFault fault, int samples, double magnitude) {
   injected_[static_cast<int>(fault)] = std::max(0, samples);
   if (fault == InjectedFault::kEstimateOffset) injected_offset_m_ = magnitude;
 }
 
-void FlightLoop::reset() {
+template <class EModel>
+void BasicFlightLoop<EModel>::reset() {
   nmhe_.reset();
   high_.reset();
   low_.reset();
@@ -202,31 +238,37 @@ void FlightLoop::reset() {
   injected_offset_m_ = 0.0;
 }
 
-double FlightLoop::prior_KF() const {
+template <class EModel>
+double BasicFlightLoop<EModel>::prior_KF() const {
   return EModel::kArrivalPrior[kKF] * settings_.KF_prior_factor * EModel::kStateScale[kKF];
 }
-double FlightLoop::prior_Ktau() const {
+template <class EModel>
+double BasicFlightLoop<EModel>::prior_Ktau() const {
   return EModel::kArrivalPrior[kKtau] * settings_.Ktau_prior_factor * EModel::kStateScale[kKtau];
 }
 
 // A fresh window at measurement z, its parameters' prior (K_F, K_tau and the
 // disturbances) the latest estimates: at lift-off the prior itself, after a gap
-// what was learnt.
+// what was learnt; the states no sensor sees, the latest estimate.
 // A prior the NMHE refuses (a non-finite estimate) is replaced by the config's
-// priors; the status is that of the prior finally set (refused only for a
+// priors (and zero for the states no sensor sees); the status is that of the prior finally set (refused only for a
 // non-finite z, which the callers never pass).
-nmpc::SolverStatus FlightLoop::restart_estimator(const Measurement& z) {
+template <class EModel>
+nmpc::SolverStatus BasicFlightLoop<EModel>::restart_estimator(const Measurement& z) {
   nmhe_.reset();
   nmpc::SolverStatus st = nmhe_.set_arrival_prior(
-      estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate));
+      estimator_state<EModel>(sensed<EModel>(z.state, out_.state_estimate), out_.KF_estimate, out_.Ktau_estimate,
+                              out_.disturbance_estimate));
   if (st != nmpc::SolverStatus::kSuccess) {
     forget_estimates();
-    st = nmhe_.set_arrival_prior(estimator_state(z.state, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate));
+    st = nmhe_.set_arrival_prior(estimator_state<EModel>(sensed<EModel>(z.state, State{}), out_.KF_estimate,
+                                                         out_.Ktau_estimate, out_.disturbance_estimate));
   }
   return st;
 }
 
-void FlightLoop::forget_estimates() {
+template <class EModel>
+void BasicFlightLoop<EModel>::forget_estimates() {
   out_.KF_estimate = prior_KF();
   out_.Ktau_estimate = prior_Ktau();
   for (int i = 0; i < 4; ++i) out_.disturbance_estimate[i] = EModel::kArrivalPrior[kFdX + i] * EModel::kStateScale[kFdX + i];
@@ -234,11 +276,12 @@ void FlightLoop::forget_estimates() {
 
 // One NMHE interval of the estimate with the NMHE's own model and the command
 // the actuators were given.
-State FlightLoop::predicted_estimate() const {
-  const Estimator::VecX x =
-      estimator_state(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate);
-  Estimator::VecX next;
-  const Estimator::VecU u = Eigen::Map<const Estimator::VecU>(out_.command.data());
+template <class EModel>
+State BasicFlightLoop<EModel>::predicted_estimate() const {
+  const typename Estimator::VecX x =
+      estimator_state<EModel>(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate);
+  typename Estimator::VecX next;
+  const typename Estimator::VecU u = Eigen::Map<const typename Estimator::VecU>(out_.command.data());
   using Integrator = nmpc::Rk4Integrator<EModel>;
   Integrator::simulate(x, u, Integrator::VecP::Zero(), Integrator::VecOd::Zero(), next);
   if (!next.allFinite()) return out_.state_estimate;  // hold rather than fly on a NaN
@@ -247,9 +290,11 @@ State FlightLoop::predicted_estimate() const {
   return p;
 }
 
-void FlightLoop::predict_estimate() { out_.state_estimate = predicted_estimate(); }
+template <class EModel>
+void BasicFlightLoop<EModel>::predict_estimate() { out_.state_estimate = predicted_estimate(); }
 
-void FlightLoop::estimate(const Measurement* z) {
+template <class EModel>
+void BasicFlightLoop<EModel>::estimate(const Measurement* z) {
   bool valid = z != nullptr && finite(*z);
   out_.measurement_missing = !valid;
   out_.estimator_restarted = false;
@@ -273,7 +318,8 @@ void FlightLoop::estimate(const Measurement* z) {
   out_.estimator_running = airborne_;
   if (!airborne_) {
     // On the ground the vehicle rests: the estimate is the last valid measurement.
-    if (valid) out_.state_estimate = z->state;
+    // (A state no sensor sees: zero, at rest.)
+    if (valid) out_.state_estimate = sensed<EModel>(z->state, State{});
     out_.nmhe_status = valid ? nmpc::SolverStatus::kSuccess : nmpc::SolverStatus::kInvalidInput;
     out_.nmhe_qp_iterations = 0;
     if (!valid) out_.health |= kHealthMeasurementMissing;
@@ -289,7 +335,18 @@ void FlightLoop::estimate(const Measurement* z) {
     // Position, velocity and attitude: where a glitch shows. Not the body
     // rates: a sudden moment (a rotor failing) moves them by ~1 rad/s per
     // sample, 5 sigma, at once, and refusing them would hide the real motion.
-    const double chi2 = InnovationMonitor::chi2(z->state.data(), predicted.data(), EModel::kStageWeight.data(), 9);
+    // Of the estimator's sensors, those that measure these states (all nine
+    // for the NMHE), with their weights.
+    std::array<double, EModel::kNyN> measured{}, expected{}, weight{};
+    int gated = 0;
+    for (int i = 0; i < EModel::kNyN; ++i) {
+      const int state = EModel::kTerminalOutputState[i];
+      if (state >= 9) continue;
+      measured[gated] = z->state[state];
+      expected[gated] = predicted[state];
+      weight[gated++] = EModel::kStageWeight[i];
+    }
+    const double chi2 = InnovationMonitor::chi2(measured.data(), expected.data(), weight.data(), gated);
     if (chi2 > sv.innovation_gate) {
       valid = false;
       out_.measurement_missing = true;
@@ -299,7 +356,7 @@ void FlightLoop::estimate(const Measurement* z) {
         // the measurement and the prior; what was learnt is not trusted.
         out_.health |= kHealthEstimatorDiverged;
         forget_estimates();
-        out_.state_estimate = z->state;
+        out_.state_estimate = sensed<EModel>(z->state, predicted);
         estimator_gap_ = true;
         valid = true;
         out_.measurement_missing = false;
@@ -324,9 +381,10 @@ void FlightLoop::estimate(const Measurement* z) {
   }
   nmpc::SolverStatus st = nmpc::SolverStatus::kInvalidInput;
   if (valid) {
-    Estimator::VecY y;
-    for (int i = 0; i < 12; ++i) y(i) = z->state[i];
-    for (int i = 0; i < 4; ++i) y(12 + i) = z->applied_input[i];
+    typename Estimator::VecY y;
+    // The estimator's sensors read the states they measure; then the applied input.
+    for (int i = 0; i < EModel::kNyN; ++i) y(i) = z->state[EModel::kTerminalOutputState[i]];
+    for (int i = 0; i < EModel::kNu; ++i) y(EModel::kNyN + i) = z->applied_input[i];
     st = feedback_first() && nmhe_.prepared() ? nmpc::SolverStatus::kSuccess : nmhe_.preparation();
     if (st == nmpc::SolverStatus::kSuccess) {
       st = nmhe_.push_measurement(y);
@@ -335,7 +393,7 @@ void FlightLoop::estimate(const Measurement* z) {
     if (st == nmpc::SolverStatus::kSuccess) st = nmhe_.feedback();
     if (injected(InjectedFault::kEstimatorFailure)) st = nmpc::SolverStatus::kQpFailure;
   }
-  Estimator::VecX x = Estimator::VecX::Zero();
+  typename Estimator::VecX x = Estimator::VecX::Zero();
   if (nmpc::usable(st)) {
     x = nmhe_.state_si();
     if (!x.allFinite()) {
@@ -379,7 +437,8 @@ void FlightLoop::estimate(const Measurement* z) {
 
 // The set-points the H-NMPC tracks this sample: the user's, supervised, in
 // normal flight; the safe mode's own hold or descent otherwise.
-void FlightLoop::supervise_setpoints(SetpointOrigin origin) {
+template <class EModel>
+void BasicFlightLoop<EModel>::supervise_setpoints(SetpointOrigin origin) {
   if (origin == SetpointOrigin::kFailsafe && mode_ != FlightMode::kSafeHold && mode_ != FlightMode::kSafeDescent) {
     setpoint_supervisor_.follow(setpoints_m_[0]);
   } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
@@ -400,7 +459,8 @@ void FlightLoop::supervise_setpoints(SetpointOrigin origin) {
   out_.setpoint_m = setpoints_m_[0];
 }
 
-nmpc::SolverStatus FlightLoop::prepare_high(int ahead) {
+template <class EModel>
+nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_high(int ahead) {
   const State& x = out_.state_estimate;
   HighSolver::VecOd od;
   od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2],
@@ -435,7 +495,8 @@ nmpc::SolverStatus FlightLoop::prepare_high(int ahead) {
   return st == nmpc::SolverStatus::kSuccess ? high_.preparation() : st;
 }
 
-void FlightLoop::feedback_high() {
+template <class EModel>
+void BasicFlightLoop<EModel>::feedback_high() {
   const HighSolver::VecX x0 = Eigen::Map<const HighSolver::VecX>(out_.state_estimate.data());
   nmpc::SolverStatus st = feedback_first() && high_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_high(0);
   if (st == nmpc::SolverStatus::kSuccess) st = high_.feedback(x0);
@@ -469,7 +530,8 @@ void FlightLoop::feedback_high() {
   settle_trajectory(high_, st, x0, !feedback_first());
 }
 
-nmpc::SolverStatus FlightLoop::prepare_low() {
+template <class EModel>
+nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_low() {
   // References: the H-NMPC's attitude command on every stage (spec section 3).
   // Its planned attitude stage by stage decays over the horizon as the H-NMPC
   // expects the vehicle to respond at once; the L-NMPC then rolled to a third
@@ -505,7 +567,8 @@ nmpc::SolverStatus FlightLoop::prepare_low() {
   return st == nmpc::SolverStatus::kSuccess ? low_.preparation() : st;
 }
 
-void FlightLoop::feedback_low() {
+template <class EModel>
+void BasicFlightLoop<EModel>::feedback_low() {
   const LowSolver::VecX x0 = Eigen::Map<const LowSolver::VecX>(out_.state_estimate.data() + 6);
   nmpc::SolverStatus st = feedback_first() && low_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_low();
   if (st == nmpc::SolverStatus::kSuccess) st = low_.feedback(x0);
@@ -543,7 +606,8 @@ void FlightLoop::feedback_low() {
 // The safe mode's attitude and thrust when the H-NMPC has no plan left: near
 // level (the H-NMPC's trim roll, which balances the tilted back rotor's side
 // force), a PD hold of the set-point (hold position, or the descent) of its own.
-std::array<double, 4> FlightLoop::safe_hold_command() const {
+template <class EModel>
+std::array<double, 4> BasicFlightLoop<EModel>::safe_hold_command() const {
   constexpr double kG = 9.81, kP = 1.0, kD = 1.5, kTilt = 0.2;  // [m/s^2], [1/s^2], [1/s], [rad]
   const State& x = out_.state_estimate;
   const double cph = std::cos(x[6]), sph = std::sin(x[6]), cth = std::cos(x[7]), sth = std::sin(x[7]);
@@ -562,7 +626,8 @@ std::array<double, 4> FlightLoop::safe_hold_command() const {
 }
 
 // Solver health -> mode, after this sample's solvers ran.
-void FlightLoop::update_mode() {
+template <class EModel>
+void BasicFlightLoop<EModel>::update_mode() {
   const bool failed = !nmpc::usable(out_.nmhe_status) && !out_.measurement_missing && airborne_;
   const bool sample_failed = failed || (out_.health & (kHealthHighFallback | kHealthLowFallback)) != 0;
   failing_samples_ = sample_failed ? failing_samples_ + 1 : 0;
@@ -605,7 +670,8 @@ void FlightLoop::update_mode() {
   }
 }
 
-const LoopOutput& FlightLoop::feedback(const Measurement* z, const PositionPreview& setpoints_m, SetpointOrigin origin) {
+template <class EModel>
+const LoopOutput& BasicFlightLoop<EModel>::feedback(const Measurement* z, const PositionPreview& setpoints_m, SetpointOrigin origin) {
   const std::uint64_t t0 = nmpc::now_ns();
   out_.health = 0;
   if (settings_error_ != nullptr) {  // refusing: idle
@@ -667,7 +733,8 @@ const LoopOutput& FlightLoop::feedback(const Measurement* z, const PositionPrevi
   return out_;
 }
 
-void FlightLoop::prepare() {
+template <class EModel>
+void BasicFlightLoop<EModel>::prepare() {
   if (!feedback_first() || settings_error_ != nullptr) return;
   // tick_ is the next sample's now: prepare the solvers that run in it.
   const std::uint64_t t0 = nmpc::now_ns();
@@ -690,7 +757,8 @@ void FlightLoop::prepare() {
   out_.loop_us = out_.feedback_us + out_.prepare_us;
 }
 
-void FlightLoop::skip(int samples) {
+template <class EModel>
+void BasicFlightLoop<EModel>::skip(int samples) {
   if (samples <= 0) return;
   if (airborne_) {
     for (int i = 0; i < samples; ++i) predict_estimate();
@@ -701,10 +769,16 @@ void FlightLoop::skip(int samples) {
   tick_ += samples;
 }
 
-const LoopOutput& FlightLoop::step(const Measurement* z, const PositionPreview& setpoints_m) {
+template <class EModel>
+const LoopOutput& BasicFlightLoop<EModel>::step(const Measurement* z, const PositionPreview& setpoints_m) {
   feedback(z, setpoints_m);
   prepare();
   return out_;
 }
+
+template class BasicFlightLoop<nmpc_generated::nmhe::Model>;
+template class BasicFlightLoop<nmpc_generated::nmhe_reduced_sensors::Model>;
+static_assert(loop_estimator<nmpc_generated::nmhe::Model>() && loop_estimator<nmpc_generated::nmhe_reduced_sensors::Model>(),
+              "the flight loop's estimators: the NMHE's states, sensors of states (see flight_loop.hpp)");
 
 }  // namespace tricopter

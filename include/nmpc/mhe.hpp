@@ -12,6 +12,8 @@
 //
 // with |r|^2_V = r' V r and V = diag(Model::kStageWeight), VN, PL, W the
 // diagonal weights kTerminalWeight, kArrivalWeight, kProcessNoiseWeight. The
+// outputs y(x, u) and yN(x) are any functions of the OCP file (its `cost`
+// section, with generated Jacobians; config/README.md): the sensors' model. The
 // measured controls u_k are decision variables: their measurement is part of
 // z_k. The window grows from one node at start-up to N intervals and then moves
 // by one interval per sample; the arrival cost sits on its first node.
@@ -557,12 +559,29 @@ enum class MheArrival {
   kFilter,
 };
 
-// The estimator. Model: a class from nmpc-codegen with kind estimator whose
-// stage outputs are [terminal outputs (kNyN, functions of the state only);
-// measured controls (kNu, functions of the controls only)] and whose terminal
-// outputs are the first kNyN states; the remaining states are the appended
-// parameters (zero dynamics). No parameters or online data (kNp = kNod = 0).
-// The shipped NMHE: kNx = 18 (12 states, KF/KF0, Ktau/Ktau0, 4 disturbances), kNu = 4, kNy = 16.
+// The estimator. Model: a class from nmpc-codegen with kind estimator. Its
+// outputs are general least-squares functions (the sensor model): kNy stage
+// outputs y(x_k, u_k) = [the sensors' (kNyN); the measured controls' (kNu)] and
+// kNyN terminal outputs yN(x_n), the sensors' at the newest node, where no
+// control of the window acts (for sensors that depend on the state only, the
+// same functions as the first kNyN stage outputs). Every control must enter
+// some stage output (a measured control: the QP's control block is then
+// positive definite). The estimated parameters are the last
+// kNumParameterStates states (zero dynamics). No parameters or online data
+// (kNp = kNod = 0).
+// The shipped NMHE (config/nmhe.yaml): kNx = 18 (12 states, KF/KF0, Ktau/Ktau0,
+// 4 disturbances), kNu = 4, the 12 states and the 4 controls measured (kNy =
+// 16); config/nmhe_reduced_sensors.yaml measures position, attitude, body
+// rates and the controls only (kNy = 13), no velocity.
+//
+// Gauss-Newton. With the output Jacobians Jx, Ju at the linearisation point
+// and the residual res = y - z, each stage's QP cost is
+//   Q_k = Jx'VJx, S_k = Ju'VJx, R_k = Ju'VJu (+ the noise block), q_k = Jx'V res,
+//   r_k = Ju'V res,
+// and the newest node's QN = JNx'VN JNx, qN = JNx'VN res_N. The products run
+// over the generated sparsity patterns (kYxRows/Cols, ...), row by row: one
+// output contributes the products of its own non-zeros only (for a sensor
+// that measures one state, one diagonal entry of Q_k).
 //
 // One sample (10 ms):
 //   mhe.preparation();        // before the measurement: window moved, linearised, factorised
@@ -574,8 +593,9 @@ enum class MheArrival {
 // measurement per feedback(). More Gauss-Newton iterations on the same window:
 // preparation(Window::kKeep); feedback(); (no new measurement needed).
 //
-// A measurement z (kNy values, SI, the Model's output order) holds the state
-// outputs at the sample time t_j (the newest node's terminal output) and the
+// A measurement z (kNy values, SI, the Model's output order) holds the sensor
+// outputs at the sample time t_j (the newest node's terminal output; once the
+// window has moved on, the first kNyN outputs of that node's stage) and the
 // controls applied over [t_{j-1}, t_j] (the control part of the previous
 // node's stage output). The control part of the first measurement after
 // reset() has no interval in the window and only serves as the initial guess of
@@ -587,7 +607,16 @@ enum class MheArrival {
 // the measurement bounds) are refused: the window and the estimate stay as they
 // are, and the next valid measurement takes the pending node. A refused sample
 // therefore does not advance the window: the sample grid is that of the
-// accepted measurements.
+// accepted measurements. The default measurement bounds are
+// Model::kMeasurementMin/Max: the bounds of the state or control an entry of z
+// is (an output that is a variable itself), none for other outputs.
+//
+// Arrival cost. It is on the window's first node's state and does not depend
+// on the outputs: the fixed weights PL = diag(kArrivalWeight), or the filter
+// update, which carries the information of the first node's measurement and
+// noise (Q_0, S_0, R_0 from its outputs, whatever they are) to the second. A
+// state no sensor sees (a velocity without a velocity sensor) is then known
+// through the dynamics that link it to the measured ones.
 //
 // Units: the solver works in solver units (SI / Model::kStateScale); state(),
 // x(k), bounds and the arrival prior are in solver units, state_si() and
@@ -600,11 +629,12 @@ class MheSolver {
   static constexpr int NY = Model::kNy;
   static constexpr int NYN = Model::kNyN;
   static constexpr int N = Model::kN;
-  static constexpr int NPAR = NX - NYN;  // appended parameters: the states after the measured ones
+  static constexpr int NPAR = Model::kNumParameterStates;  // estimated parameters: the last NPAR states
 
   static_assert(Model::kIsEstimator, "MheSolver needs a model of kind estimator");
   static_assert(Model::kNp == 0 && Model::kNod == 0, "MheSolver: parameters belong in the state");
-  static_assert(NY == NYN + NU, "MheSolver: stage outputs must be [terminal outputs; controls]");
+  static_assert(NY == NYN + NU, "MheSolver: stage outputs must be [the sensors' (kNyN); the measured controls']");
+  static_assert(NPAR >= 0 && NPAR <= NX, "MheSolver: kNumParameterStates out of range");
 
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
@@ -642,13 +672,9 @@ class MheSolver {
     }
     PL_ = diagonal_arrival_weight();
     // Default measurement bounds: those of the measured variable (SI).
-    for (int i = 0; i < NYN; ++i) {
-      zmin_(i) = Model::kStateMin[i] * Model::kStateScale[i];
-      zmax_(i) = Model::kStateMax[i] * Model::kStateScale[i];
-    }
-    for (int i = 0; i < NU; ++i) {
-      zmin_(NYN + i) = Model::kControlMin[i];
-      zmax_(NYN + i) = Model::kControlMax[i];
+    for (int i = 0; i < NY; ++i) {
+      zmin_(i) = Model::kMeasurementMin[i];
+      zmax_(i) = Model::kMeasurementMax[i];
     }
     arrival_ = Model::kArrivalFilter ? MheArrival::kFilter : MheArrival::kFixedWeights;
     for (auto& x : X_) x = xbar_;
@@ -858,23 +884,35 @@ class MheSolver {
   inline static const VecP kNoP = VecP::Zero();
   inline static const VecOd kNoOd = VecOd::Zero();
 
-  // The structure the class comment asks of the outputs, from the sparsity
-  // patterns: terminal output i is state i; stage outputs < kNyN are the
-  // terminal outputs, the others depend on controls only (so S_k = 0).
-  static constexpr bool outputs_have_mhe_structure() {
-    if (Model::kYNxNnz != NYN || Model::kYxNnz != NYN || Model::kYuNnz != NU) return false;
-    for (int i = 0; i < NYN; ++i) {
-      if (Model::kYNxRows[i] != i || Model::kYNxCols[i] != i) return false;
-      if (Model::kYxRows[i] != i || Model::kYxCols[i] != i) return false;
-    }
-    for (int i = 0; i < NU; ++i) {
-      if (Model::kYuRows[i] != NYN + i || Model::kYuCols[i] != i) return false;
+  // The non-zeros of a generated Jacobian pattern (column-major rows/cols)
+  // grouped by output row: the columns of row i are col[start[i] .. start[i+1]).
+  template <int Rows, int Nnz>
+  struct RowPattern {
+    std::array<int, Rows + 1> start{};
+    std::array<int, (Nnz > 0 ? Nnz : 1)> col{};
+  };
+  template <int Rows, int Nnz, class Index>
+  static constexpr RowPattern<Rows, Nnz> row_pattern(const Index& rows, const Index& cols) {
+    RowPattern<Rows, Nnz> p{};
+    for (int e = 0; e < Nnz; ++e) ++p.start[rows[e] + 1];
+    for (int i = 0; i < Rows; ++i) p.start[i + 1] += p.start[i];
+    std::array<int, Rows + 1> next = p.start;
+    for (int e = 0; e < Nnz; ++e) p.col[next[rows[e]]++] = cols[e];  // columns ascending within a row
+    return p;
+  }
+  static constexpr auto kYx = row_pattern<NY, Model::kYxNnz>(Model::kYxRows, Model::kYxCols);
+  static constexpr auto kYu = row_pattern<NY, Model::kYuNnz>(Model::kYuRows, Model::kYuCols);
+  static constexpr auto kYNx = row_pattern<NYN, Model::kYNxNnz>(Model::kYNxRows, Model::kYNxCols);
+  // Every control enters a stage output: R_k = Ju'VJu can be positive definite.
+  static constexpr bool every_control_measured() {
+    for (int j = 0; j < NU; ++j) {
+      bool seen = false;
+      for (int e = 0; e < Model::kYuNnz; ++e) seen = seen || Model::kYuCols[e] == j;
+      if (!seen) return false;
     }
     return true;
   }
-  static_assert(outputs_have_mhe_structure(),
-                "MheSolver: terminal outputs must be the first kNyN states, stage outputs "
-                "[those states; the controls]");
+  static_assert(every_control_measured(), "MheSolver: every control must be measured (enter a stage output)");
 
   static MatXX diagonal_arrival_weight() {
     MatXX P = MatXX::Zero();
@@ -957,12 +995,7 @@ class MheSolver {
       // consistent, so b_k = 0 and its gradient W w_k sits in r_k.
       qp_.r[k].template tail<NX>() = Wp_.cwiseProduct(X_[k + 1] - x_next_);
       Model::stage_output(X_[k].data(), U_[k].data(), nullptr, nullptr, y_.data(), Jx_.data(), Ju_.data());
-      // Gauss-Newton blocks. By the output structure (outputs_have_mhe_structure)
-      // output i < kNyN depends on state i only and output kNyN + i on control i
-      // only: Q_k and R_k are diagonal, S_k = 0.
-      qp_.Q[k].setZero();
-      qp_.Q[k].diagonal().template head<NYN>() = output_weight_x(Jx_, V_);
-      qp_.R[k].template topLeftCorner<NU, NU>() = output_weight_u(Ju_).asDiagonal();
+      stage_hessian(k, Jx_, Ju_);
       if (k + 1 < n) {
         const VecY res = y_ - stage_measurement(k);
         stage_gradients(k, Jx_, Ju_, res);
@@ -975,7 +1008,7 @@ class MheSolver {
     }
     Model::terminal_output(X_[n].data(), nullptr, nullptr, yN_.data(), JNx_.data());
     qp_.Q[n].setZero();
-    qp_.Q[n].diagonal().template head<NYN>() = output_weight_x(JNx_, VN_);
+    add_gauss_newton<NYN>(kYNx, JNx_, VN_, qp_.Q[n]);
     // Arrival cost on node 0.
     qp_.Q[0] += PL_;
     arrival_q_.noalias() = PL_ * (X_[0] - xbar_);
@@ -996,28 +1029,70 @@ class MheSolver {
       if (n == 1) qp_.q[0] += arrival_q_;
     }
     qp_.q[n].setZero();
-    for (int i = 0; i < NYN; ++i) qp_.q[n](i) = JNx_(i, i) * VN_(i) * (yN_(i) - zy_[n](i));
+    add_gradient<NYN>(kYNx, JNx_, VN_, VecYN(yN_ - zy_[n]), qp_.q[n]);
     if (n == 0) qp_.q[0] += arrival_q_;
   }
 
-  // Diagonals of the Gauss-Newton blocks J'VJ (see linearise()).
-  template <class J, class W>
-  static VecYN output_weight_x(const J& jx, const W& v) {
-    VecYN d;
-    for (int i = 0; i < NYN; ++i) d(i) = jx(i, i) * jx(i, i) * v(i);
-    return d;
+  // out += J'diag(v)J over the row pattern p of J (the Gauss-Newton block of
+  // the outputs J is the Jacobian of): each row adds the products of its own
+  // non-zeros. Written as J(i,a) J(i,b) v(i) so that one non-zero per row
+  // gives exactly the product J(i,a)^2 v(i).
+  template <int Rows, class Pattern, class J, class W, class Out>
+  static void add_gauss_newton(const Pattern& p, const J& jac, const W& v, Out& out) {
+    for (int i = 0; i < Rows; ++i) {
+      for (int e = p.start[i]; e < p.start[i + 1]; ++e) {
+        const int a = p.col[e];
+        const double jv = jac(i, a);
+        for (int f = p.start[i]; f < p.start[i + 1]; ++f) out(a, p.col[f]) += jv * jac(i, p.col[f]) * v(i);
+      }
+    }
   }
-  VecU output_weight_u(const Eigen::Matrix<double, NY, NU>& ju) const {
-    VecU d;
-    for (int i = 0; i < NU; ++i) d(i) = ju(NYN + i, i) * ju(NYN + i, i) * V_(NYN + i);
-    return d;
+  // out += Jl'diag(v)Jr over the row patterns pl, pr (the cross block S = Ju'VJx).
+  template <int Rows, class PL, class PR, class JL, class JR, class W, class Out>
+  static void add_gauss_newton_cross(const PL& pl, const JL& jl, const PR& pr, const JR& jr, const W& v, Out& out) {
+    for (int i = 0; i < Rows; ++i) {
+      for (int e = pl.start[i]; e < pl.start[i + 1]; ++e) {
+        const int a = pl.col[e];
+        const double jv = jl(i, a);
+        for (int f = pr.start[i]; f < pr.start[i + 1]; ++f) out(a, pr.col[f]) += jv * jr(i, pr.col[f]) * v(i);
+      }
+    }
+  }
+  // out += J'diag(v) res over the row pattern p.
+  template <int Rows, class Pattern, class J, class W, class R, class Out>
+  static void add_gradient(const Pattern& p, const J& jac, const W& v, const R& res, Out&& out) {
+    for (int i = 0; i < Rows; ++i) {
+      for (int e = p.start[i]; e < p.start[i + 1]; ++e) out(p.col[e]) += jac(i, p.col[e]) * v(i) * res(i);
+    }
+  }
+  // Q_k = Jx'VJx, S_k = [Ju'VJx; 0], R_k's control block Ju'VJu (the noise
+  // block stays diag(W)).
+  void stage_hessian(int k, const Eigen::Matrix<double, NY, NX>& jx, const Eigen::Matrix<double, NY, NU>& ju) {
+    qp_.Q[k].setZero();
+    add_gauss_newton<NY>(kYx, jx, V_, qp_.Q[k]);
+    auto Ru = qp_.R[k].template topLeftCorner<NU, NU>();
+    Ru.setZero();
+    add_gauss_newton<NY>(kYu, ju, V_, Ru);
+    if constexpr (has_cross_terms()) {
+      auto Su = qp_.S[k].template topRows<NU>();
+      Su.setZero();
+      add_gauss_newton_cross<NY>(kYu, ju, kYx, jx, V_, Su);
+    }
+  }
+  // Whether some output depends on both states and controls (S_k != 0).
+  static constexpr bool has_cross_terms() {
+    for (int i = 0; i < NY; ++i)
+      if (kYx.start[i + 1] > kYx.start[i] && kYu.start[i + 1] > kYu.start[i]) return true;
+    return false;
   }
   // q_k = Jx'V res, ru_k = Ju'V res for the stage residual res = y - z.
   void stage_gradients(int k, const Eigen::Matrix<double, NY, NX>& jx, const Eigen::Matrix<double, NY, NU>& ju,
                        const VecY& res) {
     qp_.q[k].setZero();
-    for (int i = 0; i < NYN; ++i) qp_.q[k](i) = jx(i, i) * V_(i) * res(i);
-    for (int i = 0; i < NU; ++i) qp_.r[k](i) = ju(NYN + i, i) * V_(NYN + i) * res(NYN + i);
+    add_gradient<NY>(kYx, jx, V_, res, qp_.q[k]);
+    auto ru = qp_.r[k].template head<NU>();
+    ru.setZero();
+    add_gradient<NY>(kYu, ju, V_, res, ru);
   }
 
   // Filter update of the arrival cost for when the window next moves: the

@@ -47,6 +47,16 @@
 // last good position, then descends and idles on the ground (FlightMode). Each
 // sample's decisions are in LoopOutput::mode and ::health.
 //
+// The estimator is a template parameter (BasicFlightLoop<EstimatorModel>): a
+// generated estimator with the NMHE's states (config/nmhe.yaml, same names,
+// scales and interval) and any sensors that measure states themselves
+// (Model::kTerminalOutputState), since the Measurement is the full state; the
+// loop gives it the measured values of the states it senses and the applied
+// input. FlightLoop is the shipped NMHE's (every state measured);
+// ReducedSensorsFlightLoop the estimator of config/nmhe_reduced_sensors.yaml
+// (position, attitude, rates: the velocities only through the model). Both
+// are compiled in src/flight_loop.cpp.
+//
 // The object holds every solver in place (no heap, no exceptions); feedback(),
 // prepare() and step() do not allocate. Not thread-safe. Units SI.
 #pragma once
@@ -57,6 +67,7 @@
 #include "h_nmpc_model.hpp"
 #include "l_nmpc_model.hpp"
 #include "nmhe_model.hpp"
+#include "nmhe_reduced_sensors_model.hpp"
 #include "nmpc/mhe.hpp"
 #include "nmpc/rti.hpp"
 #include "nmpc/status.hpp"
@@ -148,17 +159,18 @@ struct LoopOutput {
   double feedback_us = 0.0, prepare_us = 0.0, loop_us = 0.0;
 };
 
-class FlightLoop {
+template <class EstimatorModel>
+class BasicFlightLoop {
  public:
   using HighSolver = nmpc::RtiSolver<nmpc_generated::h_nmpc::Model>;
   using LowSolver = nmpc::RtiSolver<nmpc_generated::l_nmpc::Model>;
-  using Estimator = nmpc::MheSolver<nmpc_generated::nmhe::Model>;
+  using Estimator = nmpc::MheSolver<EstimatorModel>;
 
   // Invalid settings (validate()) leave the loop refusing: every sample then
   // commands idle with status kInvalidInput; settings_error() says why.
-  explicit FlightLoop(const FlightLoopSettings& settings = {});
-  FlightLoop(const FlightLoop&) = delete;
-  FlightLoop& operator=(const FlightLoop&) = delete;
+  explicit BasicFlightLoop(const FlightLoopSettings& settings = {});
+  BasicFlightLoop(const BasicFlightLoop&) = delete;
+  BasicFlightLoop& operator=(const BasicFlightLoop&) = delete;
 
   // Back to the state after construction (vehicle on the ground, at rest).
   void reset();
@@ -250,5 +262,10 @@ class FlightLoop {
   std::array<int, kInjectedFaultCount> injected_{};
   double injected_offset_m_ = 0.0;
 };
+
+using FlightLoop = BasicFlightLoop<nmpc_generated::nmhe::Model>;
+using ReducedSensorsFlightLoop = BasicFlightLoop<nmpc_generated::nmhe_reduced_sensors::Model>;
+extern template class BasicFlightLoop<nmpc_generated::nmhe::Model>;
+extern template class BasicFlightLoop<nmpc_generated::nmhe_reduced_sensors::Model>;
 
 }  // namespace tricopter

@@ -404,6 +404,57 @@ TEST_F(CodegenCli, BadModelConstant) {
   EXPECT_NE(r2.out.find("'fast', which is not a model constant"), std::string::npos) << r2.out;
   (void)r;
 }
+// A two-state estimator with general outputs: a sensor a*b that depends on a
+// state and the control, the control measured, the terminal sensor a itself;
+// c is an estimated parameter (zero dynamics).
+std::string toy_estimator() {
+  return "name: toy\n"
+         "kind: estimator\n"
+         "model: model.yaml\n"
+         "states:\n"
+         "  - {name: a, unit: m, min: -1, max: 2}\n"
+         "  - {name: c, unit: 1, scale: 2}\n"
+         "controls:\n"
+         "  - {name: b, unit: N, min: -m, max: m}\n"
+         "dynamics:\n"
+         "  a: -k*c*a + b/m\n"
+         "  c: 0\n"
+         "cost:\n"
+         "  stage: {outputs: [a*b, b], weights: [1, 1]}\n"
+         "  terminal: {outputs: [a], weights: [2]}\n"
+         "estimator: {arrival_weights: [1, 1], arrival_prior: [0, 1], process_noise_weights: [1, 1]}\n"
+         "horizon: {N: 10, interval_s: 0.01}\n"
+         "integrator: {method: rk4, steps: 2}\n";
+}
+
+TEST_F(CodegenCli, EstimatorOutputsDescribeTheMeasurement) {
+  write(dir_ / "est.yaml", toy_estimator());
+  const CodegenRun r = run_codegen((dir_ / "est.yaml").string() + " -o " + (dir_ / "out").string());
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const std::string hdr = read(dir_ / "out" / "toy_model.hpp");
+  // z = [terminal sensor a; control b]: the bounds of a and b.
+  EXPECT_NE(hdr.find("kTerminalOutputState = {{0}}"), std::string::npos) << hdr;
+  EXPECT_NE(hdr.find("kMeasurementMin = {{-1.0, -3.0}}"), std::string::npos) << hdr;
+  EXPECT_NE(hdr.find("kMeasurementMax = {{2.0, 3.0}}"), std::string::npos) << hdr;
+  EXPECT_NE(hdr.find("kNumParameterStates = 1;"), std::string::npos) << hdr;
+  // The stage sensor a*b: non-zeros in both d y/d x and d y/d u (row 0).
+  EXPECT_NE(hdr.find("kYxRows = {{0}}"), std::string::npos) << hdr;
+  EXPECT_NE(hdr.find("kYuRows = {{0, 1}}"), std::string::npos) << hdr;
+  EXPECT_NE(read(dir_ / "out" / "toy_solver.h").find("TOY_NPAR = 1,"), std::string::npos);
+
+  // A terminal sensor that is an expression has no plausibility range.
+  write(dir_ / "est.yaml", replace(toy_estimator(), "outputs: [a], weights", "outputs: [a^2], weights"));
+  ASSERT_EQ(run_codegen((dir_ / "est.yaml").string() + " -o " + (dir_ / "out").string()).exit_code, 0);
+  const std::string hdr2 = read(dir_ / "out" / "toy_model.hpp");
+  EXPECT_NE(hdr2.find("kTerminalOutputState = {{-1}}"), std::string::npos) << hdr2;
+  EXPECT_NE(hdr2.find("kMeasurementMin = {{-kInf, -3.0}}"), std::string::npos) << hdr2;
+}
+
+TEST_F(CodegenCli, EstimatorOutputLayoutChecked) {
+  expect_refused(replace(toy_estimator(), "outputs: [a*b, b], weights: [1, 1]", "outputs: [a*b], weights: [1]"),
+                 "expected 1 + 1 stage outputs, got 1", 13);
+}
+
 TEST_F(CodegenCli, EstimatorSectionChecked) {
   write(dir_ / "est.yaml", replace(base(), "kind: controller", "kind: estimator") +
                                "estimator: {arrival_weights: [1], arrival_prior: [0, 1], process_noise_weights: [1]}\n");

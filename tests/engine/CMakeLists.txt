@@ -20,6 +20,10 @@ if(NMPC_BUILD_HOST_TOOLS)
   nmpc_add_test(test_steady_state SOURCES test_steady_state.cpp
     LIBS h_nmpc_model l_nmpc_model tricopter_allocation tricopter_plant nmpc_test_support)
   target_compile_definitions(test_steady_state PRIVATE NMPC_CONFIG_DIR="${PROJECT_SOURCE_DIR}/config")
+  # An estimator with nonlinear sensors that depend on the control (S_k != 0).
+  nmpc_generate(NAME pendulum_mhe CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/pendulum_mhe.yaml NO_INSTALL
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/pendulum.yaml)
   nmpc_add_test(test_mhe SOURCES test_mhe.cpp
-    LIBS nmhe_model nmpc_engine nmpc_test_support nmpc_ipopt_mhe_reference tricopter_plant)
+    LIBS nmhe_model nmhe_reduced_sensors_model pendulum_mhe_model nmpc_engine nmpc_test_support
+    nmpc_ipopt_mhe_reference tricopter_plant)
 endif()

@@ -16,6 +16,8 @@
 #include "sim/tricopter_dynamics.hpp"
 
 #include "nmhe_model.hpp"
+#include "nmhe_reduced_sensors_model.hpp"
+#include "pendulum_mhe_model.hpp"
 
 #include <Eigen/LU>
 #include <gtest/gtest.h>
@@ -337,26 +339,45 @@ bool within_state_bounds(const Mhe& mhe) {
 
 // --- One window against Ipopt --------------------------------------------------
 
+// The reduced sensor set (config/nmhe_reduced_sensors.yaml): position,
+// attitude, rates and the controls, no velocity; the same states as the NMHE's.
+using ReducedModel = nmpc_generated::nmhe_reduced_sensors::Model;
+using ReducedMhe = nmpc::MheSolver<ReducedModel>;
+static_assert(ReducedModel::kNx == NX && ReducedModel::kNu == NU && ReducedModel::kN == N &&
+              ReducedModel::kNy == 13 && ReducedModel::kNumParameterStates == Model::kNumParameterStates);
+
+// What a sensor set M reads of a full measurement [the 12 states; the 4
+// controls] (its sensors measure states themselves: kTerminalOutputState).
+template <class M>
+Eigen::Matrix<double, M::kNy, 1> sensor_reading(const Mhe::VecY& z) {
+  Eigen::Matrix<double, M::kNy, 1> r;
+  for (int i = 0; i < M::kNyN; ++i) r(i) = z(M::kTerminalOutputState[i]);
+  r.template tail<NU>() = z.tail<NU>();
+  return r;
+}
+
 // Runs `samples` RTI steps on a hover flight with K_F = 1.1 KF0, then iterates
 // on the last window to convergence and compares with Ipopt on the same NLP.
 // `arrival`: the window's arrival cost after 45 samples, the fixed weights'
 // diagonal one or the filter update's dense one (Ipopt takes either).
+// M: the estimator (its sensor set).
+template <class M = Model>
 void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool expect_active_bound,
                                nmpc::MheArrival arrival = nmpc::MheArrival::kFixedWeights) {
-  static Mhe mhe;
+  static nmpc::MheSolver<M> mhe;
   mhe.reset();
   mhe.set_arrival_update(arrival);
   ASSERT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kSuccess);
   HoverFlight flight(3, [](double) { return std::make_pair(1.1 * kKF0, kKtau0); });
   for (int j = 0; j < 45; ++j) {
     ASSERT_EQ(mhe.preparation(), SolverStatus::kSuccess);
-    ASSERT_EQ(mhe.push_measurement(flight.next().z), SolverStatus::kSuccess);
+    ASSERT_EQ(mhe.push_measurement(sensor_reading<M>(flight.next().z)), SolverStatus::kSuccess);
     ASSERT_TRUE(nmpc::usable(mhe.feedback())) << j;
   }
   ASSERT_EQ(mhe.window_intervals(), N);
   int iterations = 0;
   for (; iterations < 100 && mhe.step_norm() > 1e-12; ++iterations) {
-    ASSERT_EQ(mhe.preparation(Mhe::Window::kKeep), SolverStatus::kSuccess);
+    ASSERT_EQ(mhe.preparation(nmpc::MheSolver<M>::Window::kKeep), SolverStatus::kSuccess);
     ASSERT_EQ(mhe.feedback(), SolverStatus::kSuccess) << iterations;
   }
   EXPECT_LT(mhe.step_norm(), 1e-12) << "RTI did not converge";
@@ -369,7 +390,7 @@ void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool 
     EXPECT_EQ(mhe.qp_solver().last_path(), Riccati::Path::kRiccati);
   }
 
-  sim::IpoptMheReference<Model> ipopt;
+  sim::IpoptMheReference<M> ipopt;
   // Ipopt stops at "search direction too small" near 1e-11 on this problem;
   // 1e-10 (scaled KKT error) is what it reaches reliably.
   sim::IpoptReferenceOptions options;
@@ -389,15 +410,16 @@ void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool 
   for (int k = 0; k <= N; ++k) dx = std::max(dx, (mhe.x(k) - result.X[k]).cwiseAbs().maxCoeff());
   for (int k = 0; k < N; ++k) du = std::max(du, (mhe.u(k) - result.U[k]).cwiseAbs().maxCoeff());
   std::printf("window vs Ipopt%s: %d RTI iterations, max |dx| %.2e, max |du| %.2e, cost %.12g vs %.12g "
-              "(Ipopt %d iterations, %.0f us)\n",
+              "(Ipopt %d iterations, %.0f us), K_F %.4f KF0\n",
               expect_active_bound ? " (active bound)" : "", iterations, dx, du, mhe.cost(), result.objective,
-              result.iterations, result.solve_time_us);
+              result.iterations, result.solve_time_us, mhe.state()(12));
   EXPECT_LT(dx, 1e-6);
   EXPECT_LT(du, 1e-6);
   EXPECT_NEAR(mhe.cost(), result.objective, 1e-8 * std::max(1.0, result.objective));
   if (expect_active_bound) {
     double closest = INFINITY;
-    for (int k = 0; k <= N; ++k) closest = std::min(closest, mhe.x(k)(12) - lbx(12));
+    for (int k = 0; k <= N; ++k)
+      closest = std::min({closest, std::fabs(mhe.x(k)(12) - lbx(12)), std::fabs(mhe.x(k)(12) - ubx(12))});
     EXPECT_LT(std::fabs(closest), 1e-8) << "the bound is not active";
   }
 }
@@ -426,6 +448,118 @@ TEST(MheSolver, IteratedRtiMatchesIpoptWithActiveParameterBound) {
   Mhe::VecX lb = model_lower_bound();
   lb(12) = 1.15;
   compare_window_with_ipopt(lb, model_upper_bound(), true);
+}
+
+// The general measurement model on the reduced sensor set: the same NLP
+// check, at the same tolerances, without velocity measurements.
+TEST(MheSolver, ReducedSensorsIteratedRtiMatchesIpopt) {
+  compare_window_with_ipopt<ReducedModel>(model_lower_bound(), model_upper_bound(), false);
+}
+
+TEST(MheSolver, ReducedSensorsIteratedRtiMatchesIpoptWithFilterArrivalCost) {
+  compare_window_with_ipopt<ReducedModel>(model_lower_bound(), model_upper_bound(), false,
+                                          nmpc::MheArrival::kFilter);
+}
+
+TEST(MheSolver, ReducedSensorsIteratedRtiMatchesIpoptWithActiveParameterBound) {
+  // Without velocities K_F is known less well: this window's unconstrained
+  // estimate is 0.98 KF0 (the truth 1.1; the first test prints K_F), above
+  // which the full set's lower bound of 1.15 would be no test. An upper bound
+  // of 0.9 KF0, below both, must be active.
+  Mhe::VecX ub = model_upper_bound();
+  ub(12) = 0.9;
+  compare_window_with_ipopt<ReducedModel>(model_lower_bound(), ub, true);
+}
+
+// --- Nonlinear sensors that depend on the control -----------------------------
+
+// tests/engine/pendulum_mhe.yaml: sensors L sin(a) and L (b - c sin(a) - 0.1 w),
+// the control b measured; the stiffness c (scale 10) estimated.
+using PendulumModel = nmpc_generated::pendulum_mhe::Model;
+using PendulumMhe = nmpc::MheSolver<PendulumModel>;
+
+// 60 noisy samples of the pendulum (c = 13, driven by b = 2 sin(3t)) into the
+// estimator, then Gauss-Newton iterations on the last window to convergence.
+void run_pendulum(PendulumMhe& mhe) {
+  using Integrator = nmpc::Rk4Integrator<PendulumModel>;
+  constexpr double kCTrue = 1.3;  // solver units: c = 13 1/s^2
+  sim::GaussianNoise noise(7);
+  PendulumMhe::VecX x(0.4, 0.0, kCTrue);
+  PendulumMhe::VecU u_prev = PendulumMhe::VecU::Zero();
+  const double sigma[3] = {0.01, 0.05, 0.02};
+  for (int j = 0; j < 60; ++j) {
+    const PendulumMhe::VecU u(2.0 * std::sin(3.0 * j * PendulumModel::kIntervalS));
+    // z_j = [sensors at t_j (the accelerometer with the control from t_j on); control over the last interval].
+    PendulumMhe::VecY y;
+    Eigen::Matrix<double, 3, 3> yx = Eigen::Matrix<double, 3, 3>::Zero();
+    PendulumMhe::VecY yu = PendulumMhe::VecY::Zero();
+    PendulumModel::stage_output(x.data(), u.data(), nullptr, nullptr, y.data(), yx.data(), yu.data());
+    PendulumMhe::VecY z;
+    z << y(0) + noise.sample(sigma[0]), y(1) + noise.sample(sigma[1]), u_prev(0) + noise.sample(sigma[2]);
+    ASSERT_EQ(mhe.preparation(), SolverStatus::kSuccess);
+    ASSERT_EQ(mhe.push_measurement(z), SolverStatus::kSuccess);
+    ASSERT_TRUE(nmpc::usable(mhe.feedback())) << j;
+    PendulumMhe::VecX next;
+    Integrator::simulate(x, u, Integrator::VecP(), Integrator::VecOd(), next);
+    x = next;
+    u_prev = u;
+  }
+  for (int it = 0; it < 100 && mhe.step_norm() > 1e-12; ++it) {
+    ASSERT_EQ(mhe.preparation(PendulumMhe::Window::kKeep), SolverStatus::kSuccess);
+    ASSERT_EQ(mhe.feedback(), SolverStatus::kSuccess);
+  }
+  EXPECT_LT(mhe.step_norm(), 1e-12) << "RTI did not converge";
+}
+
+// The Gauss-Newton blocks from the sparsity patterns against the dense J'VJ of
+// the generated Jacobians (at the converged window, the linearisation point).
+TEST(MheSolver, NonlinearSensorsGaussNewtonBlocksAreDenseJtVJ) {
+  static PendulumMhe mhe;
+  run_pendulum(mhe);
+  const int n = mhe.window_intervals();
+  ASSERT_EQ(n, PendulumModel::kN);
+  Eigen::Vector3d V;
+  for (int i = 0; i < 3; ++i) V(i) = PendulumModel::kStageWeight[i];
+  double worst = 0.0, cross = 0.0;
+  for (int k = 1; k < n; ++k) {  // Q_0 also holds the arrival cost
+    PendulumMhe::VecY y;
+    Eigen::Matrix<double, 3, 3> jx = Eigen::Matrix<double, 3, 3>::Zero();
+    PendulumMhe::VecY ju = PendulumMhe::VecY::Zero();
+    PendulumModel::stage_output(mhe.x(k).data(), mhe.u(k).data(), nullptr, nullptr, y.data(), jx.data(), ju.data());
+    const Eigen::Matrix3d Q = jx.transpose() * V.asDiagonal() * jx;
+    const Eigen::RowVector3d S = ju.transpose() * V.asDiagonal() * jx;
+    const double R = ju.dot(V.cwiseProduct(ju));
+    const auto& qp = mhe.qp();
+    worst = std::max({worst, (qp.Q[k] - Q).norm() / Q.norm(), (qp.S[k].row(0) - S).norm() / S.norm(),
+                      std::fabs(qp.R[k](0, 0) - R) / R});
+    cross = std::max(cross, S.norm());
+  }
+  EXPECT_LT(worst, 1e-8);
+  EXPECT_GT(cross, 1.0) << "the accelerometer couples state and control: S_k must not vanish";
+}
+
+// The converged window against Ipopt on the same NLP, as for the NMHE.
+TEST(MheSolver, NonlinearSensorsIteratedRtiMatchesIpopt) {
+  static PendulumMhe mhe;
+  run_pendulum(mhe);
+  constexpr int PN = PendulumModel::kN;
+  sim::IpoptMheReference<PendulumModel> ipopt;
+  sim::IpoptReferenceOptions options;
+  options.tol = 1e-10;
+  ipopt.set_options(options);
+  for (int k = 0; k < PN; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
+  ipopt.set_terminal_measurement(mhe.node_measurement(PN));
+  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight());
+  const auto result = ipopt.solve();
+  ASSERT_TRUE(result.converged) << "Ipopt status " << result.status;
+  double dx = 0.0, du = 0.0;
+  for (int k = 0; k <= PN; ++k) dx = std::max(dx, (mhe.x(k) - result.X[k]).cwiseAbs().maxCoeff());
+  for (int k = 0; k < PN; ++k) du = std::max(du, (mhe.u(k) - result.U[k]).cwiseAbs().maxCoeff());
+  std::printf("pendulum window vs Ipopt: max |dx| %.2e, max |du| %.2e, cost %.12g vs %.12g, c = %.4f (true 13)\n",
+              dx, du, mhe.cost(), result.objective, 10.0 * mhe.state()(2));
+  EXPECT_LT(dx, 1e-6);
+  EXPECT_LT(du, 1e-6);
+  EXPECT_NEAR(mhe.cost(), result.objective, 1e-8 * std::max(1.0, result.objective));
 }
 
 // --- Flight with parameter steps --------------------------------------------

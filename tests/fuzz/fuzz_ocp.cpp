@@ -68,7 +68,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     check_description(ocp);
     const codegen::SymbolicProblem sp = codegen::build_symbolic(ocp);
     std::vector<codegen::GeneratedFile> files = codegen::emit_model(ocp, sp);
-    for (auto& f : codegen::emit_solver(ocp)) files.push_back(std::move(f));
+    for (auto& f : codegen::emit_solver(ocp, sp)) files.push_back(std::move(f));
     check(!files.empty(), "nothing generated");
     for (const auto& f : files) check(!f.name.empty() && !f.contents.empty(), "empty generated file " + f.name);
   } catch (const codegen::InputError& e) {
