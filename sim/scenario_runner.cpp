@@ -124,6 +124,8 @@ void write_summary(const std::string& path, const Scenario& s, const RunSummary&
       << g(r.rmse_attitude_deg[1]) << ", \"psi\": " << g(r.rmse_attitude_deg[2]) << "},\n"
       << "  \"rmse_velocity_estimate_m_s\": {\"u\": " << g(r.rmse_velocity_estimate_m_s[0]) << ", \"v\": "
       << g(r.rmse_velocity_estimate_m_s[1]) << ", \"w\": " << g(r.rmse_velocity_estimate_m_s[2]) << "},\n"
+      << "  \"rms_velocity_m_s\": {\"u\": " << g(r.rms_velocity_m_s[0]) << ", \"v\": " << g(r.rms_velocity_m_s[1])
+      << ", \"w\": " << g(r.rms_velocity_m_s[2]) << "},\n"
       << "  \"estimator\": \"" << (s.estimator == Scenario::Estimator::kNmhe ? "nmhe" : "nmhe_reduced_sensors")
       << "\",\n"
       << "  \"param_error_after_settle\": {\"K_F\": " << g(r.KF_error_after_settle) << ", \"K_tau\": "
@@ -325,7 +327,7 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   t_high.reserve(steps);
   t_low.reserve(steps);
   t_loop.reserve(steps);
-  std::array<double, 3> sq_pos{}, sq_att{}, sq_vel{};
+  std::array<double, 3> sq_pos{}, sq_att{}, sq_vel{}, sq_vel_true{};
   int estimator_samples = 0;
   int airborne_samples = 0, samples = 0;
   long touchdowns_at_liftoff = 0;
@@ -419,7 +421,10 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     }
     if (out.estimator_running) {
       ++estimator_samples;
-      for (int i = 0; i < 3; ++i) sq_vel[i] += std::pow(out.state_estimate[kU + i] - x[kU + i], 2);
+      for (int i = 0; i < 3; ++i) {
+        sq_vel[i] += std::pow(out.state_estimate[kU + i] - x[kU + i], 2);
+        sq_vel_true[i] += x[kU + i] * x[kU + i];
+      }
     }
     const bool command_finite = finite(out.command.data(), 4);
     if (!command_finite || !finite(out.state_estimate.data(), 12) || !std::isfinite(out.KF_estimate) ||
@@ -558,6 +563,7 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     r.rmse_position_m[i] = samples ? std::sqrt(sq_pos[i] / r.samples) : 0.0;
     r.rmse_attitude_deg[i] = airborne_samples ? std::sqrt(sq_att[i] / airborne_samples) * 180.0 / M_PI : 0.0;
     r.rmse_velocity_estimate_m_s[i] = estimator_samples ? std::sqrt(sq_vel[i] / estimator_samples) : 0.0;
+    r.rms_velocity_m_s[i] = estimator_samples ? std::sqrt(sq_vel_true[i] / estimator_samples) : 0.0;
   }
   r.nmhe_us = nmpc::sample_stats(t_nmhe);
   r.h_nmpc_us = nmpc::sample_stats(t_high);

@@ -28,8 +28,11 @@ using TimingStats = nmpc::SampleStats;  // [us]
 struct RunSummary {
   std::array<double, 3> rmse_position_m{};    // true position vs set-point, whole run
   std::array<double, 3> rmse_attitude_deg{};  // true attitude vs H-NMPC command, airborne samples
-  // The estimate's body velocity (u, v, w) vs the truth while the estimator runs.
+  // The estimate's body velocity (u, v, w) vs the truth while the estimator
+  // runs, and the true velocity's RMS over the same samples (what an estimate
+  // that said "at rest" would be off by).
   std::array<double, 3> rmse_velocity_estimate_m_s{};
+  std::array<double, 3> rms_velocity_m_s{};
   double KF_error_after_settle = 0.0;         // largest relative error > 2 s after each change
   double Ktau_error_after_settle = 0.0;
   // Samples x solvers with an output outside the solver's own bounds (informative:

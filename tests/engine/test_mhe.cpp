@@ -842,7 +842,7 @@ TEST(MheCApi, GivesTheSameEstimatesAsTheClass) {
   ASSERT_EQ(api.init(), NMPC_SUCCESS);
   direct.reset();
   HoverFlight flight(8, nominal);
-  double x_si[Model::kNx], p_si[Model::kNx - Model::kNyN], x[Model::kNx];  // parameters: the unmeasured states
+  double x_si[Model::kNx], p_si[Model::kNumParameterStates], x[Model::kNx];
   for (int j = 0; j < 40; ++j) {
     const Sample s = flight.next();
     ASSERT_EQ(api.preparation(), NMPC_SUCCESS);
@@ -855,7 +855,7 @@ TEST(MheCApi, GivesTheSameEstimatesAsTheClass) {
   }
   EXPECT_EQ(api.window_intervals(), N);
   ASSERT_EQ(api.get_parameters_si(p_si), NMPC_SUCCESS);
-  for (int i = 0; i < Model::kNx - Model::kNyN; ++i) EXPECT_EQ(p_si[i], direct.parameters_si()(i)) << i;
+  for (int i = 0; i < Model::kNumParameterStates; ++i) EXPECT_EQ(p_si[i], direct.parameters_si()(i)) << i;
   ASSERT_EQ(api.get_state(N, x), NMPC_SUCCESS);
   EXPECT_EQ(x[12], direct.state()(12));
   EXPECT_EQ(api.get_state(N + 1, x), NMPC_INVALID_INPUT);

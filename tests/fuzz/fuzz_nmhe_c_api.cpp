@@ -23,7 +23,7 @@ using nmpc::fuzz::draw_doubles;
 using nmpc::fuzz::known;
 using nmpc::fuzz::usable;
 constexpr int NX = NMHE_NX, NY = NMHE_NY, N = NMHE_N;
-constexpr int NPAR = NMHE_NX - NMHE_NYN;  // the estimated parameters: the states after the measured ones
+constexpr int NPAR = NMHE_NPAR;  // the estimated parameters: the last NPAR states
 static_assert(NX == Model::kNx && NY == Model::kNy && N == Model::kN, "nmhe_solver.h and nmhe_model.hpp agree");
 
 // A hover measurement (the model's output order: position, velocity, attitude,

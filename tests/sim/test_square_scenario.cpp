@@ -82,4 +82,41 @@ TEST(SquareScenario, CascadeMeetsTheAcceptanceFigures) {
   fs::remove_all(dir);
 }
 
+// Issue #11 section 4: the square with the reduced-sensor estimator
+// (config/square_reduced_sensors.yaml: position, attitude, rates and the
+// applied input measured, no velocity). Bounds, none from this run:
+//  - position RMSE within the paper's own figures (0.3494 / 0.3071 / 0.2848 m,
+//    flown with every state measured);
+//  - K_F and K_tau within issue #5's 5 % > 2 s after each change, the plant's
+//    envelope and no failures, as the full-sensor square;
+//  - velocities estimated: each axis's estimate error (RMS) below the true
+//    velocity's RMS, i.e. better than the estimate "at rest" that an estimator
+//    without velocity information would give.
+TEST(SquareScenario, ReducedSensorsFliesAndEstimatesVelocities) {
+  const nmpc::sim::Scenario s =
+      nmpc::sim::load_scenario(std::string(NMPC_CONFIG_DIR) + "/square_reduced_sensors.yaml");
+  ASSERT_EQ(s.estimator, nmpc::sim::Scenario::Estimator::kNmheReducedSensors);
+  const nmpc::sim::RunSummary r = nmpc::sim::run_scenario(s, nmpc::sim::RunOptions{});
+  std::cout << "reduced sensors: position RMSE [m] " << r.rmse_position_m[0] << " " << r.rmse_position_m[1] << " "
+            << r.rmse_position_m[2] << "\nvelocity estimate RMSE [m/s] " << r.rmse_velocity_estimate_m_s[0] << " "
+            << r.rmse_velocity_estimate_m_s[1] << " " << r.rmse_velocity_estimate_m_s[2] << " (true RMS "
+            << r.rms_velocity_m_s[0] << " " << r.rms_velocity_m_s[1] << " " << r.rms_velocity_m_s[2]
+            << ")\nK_F, K_tau error after settle " << r.KF_error_after_settle << " " << r.Ktau_error_after_settle
+            << "\nbound violations " << r.bound_violations << ", solver failures " << r.solver_failures << "\n";
+  EXPECT_LE(r.rmse_position_m[0], 0.3494);
+  EXPECT_LE(r.rmse_position_m[1], 0.3071);
+  EXPECT_LE(r.rmse_position_m[2], 0.2848);
+  EXPECT_LE(r.KF_error_after_settle, 0.05);
+  EXPECT_LE(r.Ktau_error_after_settle, 0.05);
+  EXPECT_GE(r.min_altitude_after_liftoff_m, 0.2);
+  EXPECT_EQ(r.ground_contacts_after_liftoff, 0);
+  EXPECT_LE(r.max_tilt_rad, 0.6);
+  EXPECT_EQ(r.nonfinite_samples, 0);
+  EXPECT_EQ(r.solver_failures, 0);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_GT(r.rms_velocity_m_s[i], 0.1) << i;  // the square moves the vehicle on every axis
+    EXPECT_LT(r.rmse_velocity_estimate_m_s[i], r.rms_velocity_m_s[i]) << i;
+  }
+}
+
 }  // namespace
