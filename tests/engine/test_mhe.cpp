@@ -356,6 +356,34 @@ Eigen::Matrix<double, M::kNy, 1> sensor_reading(const Mhe::VecY& z) {
   return r;
 }
 
+// The converged window of `mhe` against Ipopt on the same NLP (its
+// measurements, arrival cost and state bounds): states and controls within
+// 1e-6, the cost within 1e-8 (relative). `what` names the case in the output.
+template <class M>
+void expect_window_matches_ipopt(const nmpc::MheSolver<M>& mhe, const char* what) {
+  constexpr int WN = M::kN;
+  sim::IpoptMheReference<M> ipopt;
+  // Ipopt stops at "search direction too small" near 1e-11 on the NMHE's
+  // windows; 1e-10 (scaled KKT error) is what it reaches reliably.
+  sim::IpoptReferenceOptions options;
+  options.tol = 1e-10;
+  ipopt.set_options(options);
+  for (int k = 0; k < WN; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
+  ipopt.set_terminal_measurement(mhe.node_measurement(WN));
+  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight());
+  ipopt.set_state_bounds(mhe.state_lower_bound(), mhe.state_upper_bound());
+  const auto result = ipopt.solve();
+  ASSERT_TRUE(result.converged) << "Ipopt status " << result.status << ", KKT error " << result.kkt_error;
+  double dx = 0.0, du = 0.0;
+  for (int k = 0; k <= WN; ++k) dx = std::max(dx, (mhe.x(k) - result.X[k]).cwiseAbs().maxCoeff());
+  for (int k = 0; k < WN; ++k) du = std::max(du, (mhe.u(k) - result.U[k]).cwiseAbs().maxCoeff());
+  std::printf("%s vs Ipopt: max |dx| %.2e, max |du| %.2e, cost %.12g vs %.12g (Ipopt %d iterations, %.0f us)\n",
+              what, dx, du, mhe.cost(), result.objective, result.iterations, result.solve_time_us);
+  EXPECT_LT(dx, 1e-6);
+  EXPECT_LT(du, 1e-6);
+  EXPECT_NEAR(mhe.cost(), result.objective, 1e-8 * std::max(1.0, result.objective));
+}
+
 // Runs `samples` RTI steps on a hover flight with K_F = 1.1 KF0, then iterates
 // on the last window to convergence and compares with Ipopt on the same NLP.
 // `arrival`: the window's arrival cost after 45 samples, the fixed weights'
@@ -390,32 +418,13 @@ void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool 
     EXPECT_EQ(mhe.qp_solver().last_path(), Riccati::Path::kRiccati);
   }
 
-  sim::IpoptMheReference<M> ipopt;
-  // Ipopt stops at "search direction too small" near 1e-11 on this problem;
-  // 1e-10 (scaled KKT error) is what it reaches reliably.
-  sim::IpoptReferenceOptions options;
-  options.tol = 1e-10;
-  ipopt.set_options(options);
-  for (int k = 0; k < N; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
-  ipopt.set_terminal_measurement(mhe.node_measurement(N));
   if (arrival == nmpc::MheArrival::kFilter) {  // the dense weight is what this case checks
     const Mhe::MatXX& PL = mhe.arrival_weight();
     EXPECT_GT((PL - Mhe::MatXX(PL.diagonal().asDiagonal())).norm(), 1e-3 * PL.norm());
   }
-  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight());
-  ipopt.set_state_bounds(lbx, ubx);
-  const auto result = ipopt.solve();
-  ASSERT_TRUE(result.converged) << "Ipopt status " << result.status << ", KKT error " << result.kkt_error;
-  double dx = 0.0, du = 0.0;
-  for (int k = 0; k <= N; ++k) dx = std::max(dx, (mhe.x(k) - result.X[k]).cwiseAbs().maxCoeff());
-  for (int k = 0; k < N; ++k) du = std::max(du, (mhe.u(k) - result.U[k]).cwiseAbs().maxCoeff());
-  std::printf("window vs Ipopt%s: %d RTI iterations, max |dx| %.2e, max |du| %.2e, cost %.12g vs %.12g "
-              "(Ipopt %d iterations, %.0f us), K_F %.4f KF0\n",
-              expect_active_bound ? " (active bound)" : "", iterations, dx, du, mhe.cost(), result.objective,
-              result.iterations, result.solve_time_us, mhe.state()(12));
-  EXPECT_LT(dx, 1e-6);
-  EXPECT_LT(du, 1e-6);
-  EXPECT_NEAR(mhe.cost(), result.objective, 1e-8 * std::max(1.0, result.objective));
+  std::printf("%d RTI iterations, K_F %.4f KF0%s\n", iterations, mhe.state()(12),
+              expect_active_bound ? " (active bound)" : "");
+  expect_window_matches_ipopt(mhe, "window");
   if (expect_active_bound) {
     double closest = INFINITY;
     for (int k = 0; k <= N; ++k)
@@ -542,24 +551,8 @@ TEST(MheSolver, NonlinearSensorsGaussNewtonBlocksAreDenseJtVJ) {
 TEST(MheSolver, NonlinearSensorsIteratedRtiMatchesIpopt) {
   static PendulumMhe mhe;
   run_pendulum(mhe);
-  constexpr int PN = PendulumModel::kN;
-  sim::IpoptMheReference<PendulumModel> ipopt;
-  sim::IpoptReferenceOptions options;
-  options.tol = 1e-10;
-  ipopt.set_options(options);
-  for (int k = 0; k < PN; ++k) ipopt.set_stage_measurement(k, mhe.stage_measurement(k));
-  ipopt.set_terminal_measurement(mhe.node_measurement(PN));
-  ipopt.set_arrival(mhe.arrival_prior(), mhe.arrival_weight());
-  const auto result = ipopt.solve();
-  ASSERT_TRUE(result.converged) << "Ipopt status " << result.status;
-  double dx = 0.0, du = 0.0;
-  for (int k = 0; k <= PN; ++k) dx = std::max(dx, (mhe.x(k) - result.X[k]).cwiseAbs().maxCoeff());
-  for (int k = 0; k < PN; ++k) du = std::max(du, (mhe.u(k) - result.U[k]).cwiseAbs().maxCoeff());
-  std::printf("pendulum window vs Ipopt: max |dx| %.2e, max |du| %.2e, cost %.12g vs %.12g, c = %.4f (true 13)\n",
-              dx, du, mhe.cost(), result.objective, 10.0 * mhe.state()(2));
-  EXPECT_LT(dx, 1e-6);
-  EXPECT_LT(du, 1e-6);
-  EXPECT_NEAR(mhe.cost(), result.objective, 1e-8 * std::max(1.0, result.objective));
+  std::printf("pendulum: c = %.4f (true 13)\n", 10.0 * mhe.state()(2));
+  expect_window_matches_ipopt(mhe, "pendulum window");
 }
 
 // --- Flight with parameter steps --------------------------------------------

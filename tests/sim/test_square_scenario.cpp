@@ -38,6 +38,19 @@ std::string deterministic_columns(const fs::path& csv) {
   return out;
 }
 
+// Issue #5's acceptance beyond the RMSE: K_F and K_tau within 5 % > 2 s after
+// each change, the plant's envelope (the solvers' own bounds cannot be
+// violated: they clamp), no non-finite sample, no solver failure.
+void expect_sound_flight(const nmpc::sim::RunSummary& r) {
+  EXPECT_LE(r.KF_error_after_settle, 0.05);
+  EXPECT_LE(r.Ktau_error_after_settle, 0.05);
+  EXPECT_GE(r.min_altitude_after_liftoff_m, 0.2);
+  EXPECT_EQ(r.ground_contacts_after_liftoff, 0);
+  EXPECT_LE(r.max_tilt_rad, 0.6);
+  EXPECT_EQ(r.nonfinite_samples, 0);
+  EXPECT_EQ(r.solver_failures, 0);
+}
+
 // The whole acceptance list of issue #5 on one 60 s run (about 5 s), and a
 // second run for determinism.
 TEST(SquareScenario, CascadeMeetsTheAcceptanceFigures) {
@@ -61,15 +74,8 @@ TEST(SquareScenario, CascadeMeetsTheAcceptanceFigures) {
   EXPECT_LE(r.rmse_attitude_deg[0], 3.92);
   EXPECT_LE(r.rmse_attitude_deg[1], 5.74);
   EXPECT_LE(r.rmse_attitude_deg[2], 2.32);
-  // The plant's envelope (the solvers' own bounds cannot be violated: they clamp).
-  EXPECT_GE(r.min_altitude_after_liftoff_m, 0.2);
-  EXPECT_EQ(r.ground_contacts_after_liftoff, 0);
-  EXPECT_LE(r.max_tilt_rad, 0.6);
-  EXPECT_EQ(r.nonfinite_samples, 0);
-  EXPECT_EQ(r.solver_failures, 0);
+  expect_sound_flight(r);
   EXPECT_TRUE(r.passed);
-  EXPECT_LE(r.KF_error_after_settle, 0.05);
-  EXPECT_LE(r.Ktau_error_after_settle, 0.05);
   EXPECT_TRUE(fs::exists(dir / "one" / "summary.json"));
 
   // Same seed, same log (all but the measured times).
@@ -106,13 +112,7 @@ TEST(SquareScenario, ReducedSensorsFliesAndEstimatesVelocities) {
   EXPECT_LE(r.rmse_position_m[0], 0.3494);
   EXPECT_LE(r.rmse_position_m[1], 0.3071);
   EXPECT_LE(r.rmse_position_m[2], 0.2848);
-  EXPECT_LE(r.KF_error_after_settle, 0.05);
-  EXPECT_LE(r.Ktau_error_after_settle, 0.05);
-  EXPECT_GE(r.min_altitude_after_liftoff_m, 0.2);
-  EXPECT_EQ(r.ground_contacts_after_liftoff, 0);
-  EXPECT_LE(r.max_tilt_rad, 0.6);
-  EXPECT_EQ(r.nonfinite_samples, 0);
-  EXPECT_EQ(r.solver_failures, 0);
+  expect_sound_flight(r);
   for (int i = 0; i < 3; ++i) {
     EXPECT_GT(r.rms_velocity_m_s[i], 0.1) << i;  // the square moves the vehicle on every axis
     EXPECT_LT(r.rmse_velocity_estimate_m_s[i], r.rms_velocity_m_s[i]) << i;
