@@ -55,7 +55,8 @@
 // input. FlightLoop is the shipped NMHE's (every state measured);
 // ReducedSensorsFlightLoop the estimator of config/nmhe_reduced_sensors.yaml
 // (position, attitude, rates: the velocities only through the model). Both
-// are compiled in src/flight_loop.cpp.
+// are compiled in src/ (flight_loop.cpp, flight_loop_reduced_sensors.cpp:
+// a program that uses FlightLoop only links no second loop).
 //
 // The object holds every solver in place (no heap, no exceptions); feedback(),
 // prepare() and step() do not allocate. Not thread-safe. Units SI.

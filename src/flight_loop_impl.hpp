@@ -1,0 +1,764 @@
+// The flight loop's member definitions (tricopter/flight_loop.hpp), a
+// template on the estimator: included by flight_loop.cpp, which instantiates
+// the NMHE's loop (the firmware's), and flight_loop_reduced_sensors.cpp, the
+// reduced-sensor estimator's (simulator only; a separate object, so that a
+// program that never uses it does not link it). Private to src/.
+#pragma once
+
+#include "tricopter/flight_loop.hpp"
+
+#include "nmpc/clock.hpp"
+#include "nmpc/rk4.hpp"
+#include "nmpc/steady_state.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <initializer_list>
+
+namespace tricopter {
+namespace {
+
+using HModel = nmpc_generated::h_nmpc::Model;
+using LModel = nmpc_generated::l_nmpc::Model;
+using NmheModel = nmpc_generated::nmhe::Model;  // the states every estimator of the loop has
+
+double elapsed_us(std::uint64_t since_ns) { return 1e-3 * static_cast<double>(nmpc::now_ns() - since_ns); }
+
+constexpr bool same_name(const char* a, const char* b) {
+  while (*a != '\0' && *a == *b) ++a, ++b;
+  return *a == *b;
+}
+
+// Index of a named entry of a generated problem's name table (compile time: a
+// renamed or removed entry in config/ fails the build here, not in flight).
+template <std::size_t N>
+constexpr int index_of(const std::array<const char*, N>& names, const char* name) {
+  for (std::size_t i = 0; i < N; ++i) {
+    if (same_name(names[i], name)) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+constexpr int kKF = index_of(NmheModel::kStateNames, "KF");
+constexpr int kKtau = index_of(NmheModel::kStateNames, "Ktau");
+constexpr int kFdX = index_of(NmheModel::kStateNames, "Fd_x");
+constexpr int kMdX = index_of(NmheModel::kStateNames, "Md_x");
+static_assert(kKF == 12 && kKtau == 13, "the NMHE's states: the 12 of the vehicle, then K_F and K_tau");
+static_assert(kFdX == 14 && index_of(NmheModel::kStateNames, "Fd_y") == 15 && kMdX == 16 &&
+                  index_of(NmheModel::kStateNames, "Md_y") == 17 && NmheModel::kNx == 18,
+              "the NMHE's disturbance states: Fd_x, Fd_y, Md_x, Md_y after K_tau");
+constexpr int kHighFdX = index_of(HModel::kOnlineDataNames, "Fd_x");
+static_assert(kHighFdX >= 0 && index_of(HModel::kOnlineDataNames, "Fd_y") == kHighFdX + 1 && HModel::kNod == 9,
+              "the H-NMPC's online data: p, q, r, mu, Omega+ (3), Fd_x, Fd_y");
+static_assert(index_of(LModel::kOnlineDataNames, "Md_x") == 3 && index_of(LModel::kOnlineDataNames, "Md_y") == 4 &&
+                  LModel::kNod == 5,
+              "the L-NMPC's online data: Omega* (3), Md_x, Md_y");
+
+static_assert(HModel::kNy == HModel::kNx + HModel::kNu && LModel::kNy == LModel::kNx + LModel::kNu,
+              "the controllers' stage outputs are their states, then their controls");
+
+// The stage cost's input reference, offset-free (nmpc/steady_state.hpp): the
+// nominal one (config/) moved by what the disturbance changes in the input that
+// holds `x_rest` at rest, u_ref + u_ss(od) - u_ss(od_undisturbed). The rows that
+// must vanish are the velocity (H-NMPC) or rate (L-NMPC) derivatives, states 3-5
+// of both. Without it the H-NMPC flew a steady 1 N wind 0.18 m downwind and the
+// L-NMPC held a weak rotor's roll 0.07 rad short of its command.
+template <class Model>
+Eigen::Matrix<double, Model::kNu, 1> offset_free_input_reference(
+    const Eigen::Matrix<double, Model::kNx, 1>& x_rest, const Eigen::Matrix<double, Model::kNp, 1>& p,
+    const Eigen::Matrix<double, Model::kNod, 1>& od, const Eigen::Matrix<double, Model::kNod, 1>& od_undisturbed,
+    const std::array<bool, Model::kNu>& free) {
+  using Target = nmpc::SteadyStateTarget<Model, 3>;
+  typename Target::VecU nominal, weight;
+  for (int i = 0; i < Model::kNu; ++i) {
+    nominal(i) = Model::kStageReference[Model::kNx + i];
+    weight(i) = Model::kStageWeight[Model::kNx + i];
+  }
+  const Target target({3, 4, 5}, free, weight);
+  typename Target::VecU with, without;
+  target.solve(x_rest, nominal, p, od, with);
+  target.solve(x_rest, nominal, p, od_undisturbed, without);
+  const typename Target::VecU u_ref = nominal + (with - without);
+  // An iterate that left the finite numbers: the nominal reference.
+  return u_ref.allFinite() ? u_ref : nominal;
+}
+
+// An estimator the loop can run: the NMHE's states (names, scales, interval),
+// sensors that measure states themselves (the Measurement is the full state),
+// then the measured controls.
+template <class M>
+constexpr bool loop_estimator() {
+  if (M::kNx != NmheModel::kNx || M::kNu != NmheModel::kNu || M::kIntervalS != NmheModel::kIntervalS) return false;
+  for (int i = 0; i < M::kNx; ++i) {
+    if (!same_name(M::kStateNames[i], NmheModel::kStateNames[i]) || M::kStateScale[i] != NmheModel::kStateScale[i] ||
+        M::kStateMin[i] != NmheModel::kStateMin[i] || M::kStateMax[i] != NmheModel::kStateMax[i] ||
+        M::kArrivalPrior[i] != NmheModel::kArrivalPrior[i])
+      return false;
+  }
+  for (int i = 0; i < M::kNyN; ++i) {
+    if (M::kTerminalOutputState[i] < 0 || M::kTerminalOutputState[i] >= 12) return false;
+  }
+  return M::kNy == M::kNyN + M::kNu;
+}
+
+// A state with the entries the estimator M's sensors measure from `measured`
+// and the others from `otherwise` (for the NMHE, which senses all 12: the
+// measurement itself). A state no sensor sees is never taken from the
+// Measurement, which holds the full state only because the simulator has it.
+template <class M>
+State sensed(const State& measured, const State& otherwise) {
+  State s = otherwise;
+  for (int i = 0; i < M::kNyN; ++i) s[M::kTerminalOutputState[i]] = measured[M::kTerminalOutputState[i]];
+  return s;
+}
+
+// The NMHE's state (solver units) of a state [SI], the two coefficients and
+// the disturbances.
+template <class M>
+Eigen::Matrix<double, M::kNx, 1> estimator_state(const State& x_si, double KF, double Ktau, const Disturbance& d) {
+  using EModel = M;
+  Eigen::Matrix<double, M::kNx, 1> x;
+  for (int i = 0; i < 12; ++i) x(i) = x_si[i] / EModel::kStateScale[i];
+  x(kKF) = KF / EModel::kStateScale[kKF];
+  x(kKtau) = Ktau / EModel::kStateScale[kKtau];
+  for (int i = 0; i < 4; ++i) x(kFdX + i) = d[i] / EModel::kStateScale[kFdX + i];
+  return x;
+}
+
+// One sample is one NMHE interval (validate() holds nmhe_every at 1).
+constexpr double kSampleS = NmheModel::kIntervalS;
+
+template <class V>
+bool all_finite(const V& v) {
+  for (double x : v) {
+    if (!std::isfinite(x)) return false;
+  }
+  return true;
+}
+
+// The first failure of a chain of calls (setters, then the solver).
+nmpc::SolverStatus first_failure(std::initializer_list<nmpc::SolverStatus> statuses) {
+  for (nmpc::SolverStatus st : statuses) {
+    if (st != nmpc::SolverStatus::kSuccess) return st;
+  }
+  return nmpc::SolverStatus::kSuccess;
+}
+
+// A failure after which the solver's trajectory is still a sensible guess
+// (the previous plan, or a feasible iterate): shift it; otherwise start over.
+bool trajectory_kept(nmpc::SolverStatus st) {
+  return st == nmpc::SolverStatus::kSuccess || st == nmpc::SolverStatus::kQpMaxIterations ||
+         st == nmpc::SolverStatus::kQpFailure;
+}
+
+// dz/dt in F_E of a state (ZYX Euler angles, body velocities).
+double vertical_speed(const State& x) {
+  return -std::sin(x[7]) * x[3] + std::sin(x[6]) * std::cos(x[7]) * x[4] + std::cos(x[6]) * std::cos(x[7]) * x[5];
+}
+
+// After a feedback: a trajectory that is still a guess is shifted to the next
+// sample (here, or in prepare() when feeding back first); one that is not
+// starts over from the state x0.
+// An x0 the solver refuses as a guess (not finite) leaves the failed
+// trajectory in place: then it starts over from the config's defaults (the
+// references and data are set again before every preparation).
+template <class Solver>
+void settle_trajectory(Solver& solver, nmpc::SolverStatus st, const typename Solver::VecX& x0, bool shift_now) {
+  if (!trajectory_kept(st)) {
+    if (solver.initialize_state(x0) != nmpc::SolverStatus::kSuccess) solver.reset();
+  } else if (shift_now) {
+    solver.shift();
+  }
+}
+
+bool finite(const Measurement& z) {
+  for (double v : z.state) {
+    if (!std::isfinite(v)) return false;
+  }
+  for (double v : z.applied_input) {
+    if (!std::isfinite(v)) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+template <class EModel>
+BasicFlightLoop<EModel>::BasicFlightLoop(const FlightLoopSettings& settings) : settings_(settings), settings_error_(validate(settings)) {
+  reset();
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::inject(InjectedFault fault, int samples, double magnitude) {
+  injected_[static_cast<int>(fault)] = std::max(0, samples);
+  if (fault == InjectedFault::kEstimateOffset) injected_offset_m_ = magnitude;
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::reset() {
+  nmhe_.reset();
+  high_.reset();
+  low_.reset();
+  out_ = LoopOutput{};
+  out_.KF_estimate = prior_KF();
+  out_.Ktau_estimate = prior_Ktau();
+  setpoints_m_ = {};
+  tick_ = 0;
+  airborne_ = false;
+  estimator_gap_ = false;
+  high_ran_ = low_ran_ = false;
+  samples_above_ = 0;
+  setpoint_supervisor_ = SetpointSupervisor{};
+  innovation_.reset();
+  high_plan_ = low_plan_ = StoredPlan{};
+  have_measurement_ = gate_ready_ = false;
+  consecutive_outliers_ = at_bound_samples_ = 0;
+  failing_samples_ = healthy_samples_ = 0;
+  mode_ = FlightMode::kOnGround;
+  landed_ = false;
+  safe_elapsed_s_ = 0.0;
+  last_good_position_m_ = safe_hold_m_ = {};
+  safe_psi_rad_ = safe_thrust_N_ = 0.0;
+  injected_ = {};
+  injected_offset_m_ = 0.0;
+}
+
+template <class EModel>
+double BasicFlightLoop<EModel>::prior_KF() const {
+  return EModel::kArrivalPrior[kKF] * settings_.KF_prior_factor * EModel::kStateScale[kKF];
+}
+template <class EModel>
+double BasicFlightLoop<EModel>::prior_Ktau() const {
+  return EModel::kArrivalPrior[kKtau] * settings_.Ktau_prior_factor * EModel::kStateScale[kKtau];
+}
+
+// A fresh window at measurement z, its parameters' prior (K_F, K_tau and the
+// disturbances) the latest estimates: at lift-off the prior itself, after a gap
+// what was learnt; the states no sensor sees, the latest estimate.
+// A prior the NMHE refuses (a non-finite estimate) is replaced by the config's
+// priors (and zero for the states no sensor sees); the status is that of the prior finally set (refused only for a
+// non-finite z, which the callers never pass).
+template <class EModel>
+nmpc::SolverStatus BasicFlightLoop<EModel>::restart_estimator(const Measurement& z) {
+  nmhe_.reset();
+  nmpc::SolverStatus st = nmhe_.set_arrival_prior(
+      estimator_state<EModel>(sensed<EModel>(z.state, out_.state_estimate), out_.KF_estimate, out_.Ktau_estimate,
+                              out_.disturbance_estimate));
+  if (st != nmpc::SolverStatus::kSuccess) {
+    forget_estimates();
+    st = nmhe_.set_arrival_prior(estimator_state<EModel>(sensed<EModel>(z.state, State{}), out_.KF_estimate,
+                                                         out_.Ktau_estimate, out_.disturbance_estimate));
+  }
+  return st;
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::forget_estimates() {
+  out_.KF_estimate = prior_KF();
+  out_.Ktau_estimate = prior_Ktau();
+  for (int i = 0; i < 4; ++i) out_.disturbance_estimate[i] = EModel::kArrivalPrior[kFdX + i] * EModel::kStateScale[kFdX + i];
+}
+
+// One NMHE interval of the estimate with the NMHE's own model and the command
+// the actuators were given.
+template <class EModel>
+State BasicFlightLoop<EModel>::predicted_estimate() const {
+  const typename Estimator::VecX x =
+      estimator_state<EModel>(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate);
+  typename Estimator::VecX next;
+  const typename Estimator::VecU u = Eigen::Map<const typename Estimator::VecU>(out_.command.data());
+  using Integrator = nmpc::Rk4Integrator<EModel>;
+  Integrator::simulate(x, u, Integrator::VecP::Zero(), Integrator::VecOd::Zero(), next);
+  if (!next.allFinite()) return out_.state_estimate;  // hold rather than fly on a NaN
+  State p;
+  for (int i = 0; i < 12; ++i) p[i] = next(i) * EModel::kStateScale[i];
+  return p;
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::predict_estimate() { out_.state_estimate = predicted_estimate(); }
+
+template <class EModel>
+void BasicFlightLoop<EModel>::estimate(const Measurement* z) {
+  bool valid = z != nullptr && finite(*z);
+  out_.measurement_missing = !valid;
+  out_.estimator_restarted = false;
+  if (valid) {
+    if (!have_measurement_) {
+      // The shaping starts where the vehicle is, not at the origin.
+      setpoint_supervisor_.restart_at({z->state[0], z->state[1], z->state[2]});
+      have_measurement_ = true;
+    }
+    samples_above_ = z->state[2] > settings_.liftoff_altitude_m ? samples_above_ + 1 : 0;
+    if (!airborne_ && !landed_ && samples_above_ >= settings_.liftoff_samples) {
+      // Lift-off: start the window at the current measurement and the prior parameters.
+      forget_estimates();
+      airborne_ = true;
+      // Refused: treated as a gap, so the next valid sample restarts it again.
+      estimator_gap_ = restart_estimator(*z) != nmpc::SolverStatus::kSuccess;
+      gate_ready_ = false;
+      innovation_.reset();
+    }
+  }
+  out_.estimator_running = airborne_;
+  if (!airborne_) {
+    // On the ground the vehicle rests: the estimate is the last valid measurement.
+    // (A state no sensor sees: zero, at rest.)
+    if (valid) out_.state_estimate = sensed<EModel>(z->state, State{});
+    out_.nmhe_status = valid ? nmpc::SolverStatus::kSuccess : nmpc::SolverStatus::kInvalidInput;
+    out_.nmhe_qp_iterations = 0;
+    if (!valid) out_.health |= kHealthMeasurementMissing;
+    return;
+  }
+  if (!runs(settings_.nmhe_every, tick_)) return;
+  const SupervisorSettings& sv = settings_.supervisor;
+  // The innovation gate: the measurement against the one-sample prediction of
+  // the last estimate (only after an accepted sample: after a gap the window
+  // restarts from the measurement anyway).
+  if (valid && gate_ready_) {
+    const State predicted = predicted_estimate();
+    // Position, velocity and attitude: where a glitch shows. Not the body
+    // rates: a sudden moment (a rotor failing) moves them by ~1 rad/s per
+    // sample, 5 sigma, at once, and refusing them would hide the real motion.
+    // Of the estimator's sensors, those that measure these states (all nine
+    // for the NMHE), with their weights.
+    std::array<double, EModel::kNyN> measured{}, expected{}, weight{};
+    int gated = 0;
+    for (int i = 0; i < EModel::kNyN; ++i) {
+      const int state = EModel::kTerminalOutputState[i];
+      if (state >= 9) continue;
+      measured[gated] = z->state[state];
+      expected[gated] = predicted[state];
+      weight[gated++] = EModel::kStageWeight[i];
+    }
+    const double chi2 = InnovationMonitor::chi2(measured.data(), expected.data(), weight.data(), gated);
+    if (chi2 > sv.innovation_gate) {
+      valid = false;
+      out_.measurement_missing = true;
+      out_.health |= kHealthMeasurementOutlier;
+      if (++consecutive_outliers_ >= sv.diverged_after_outliers) {
+        // Not a glitch: the estimate left the measurements. Start over from
+        // the measurement and the prior; what was learnt is not trusted.
+        out_.health |= kHealthEstimatorDiverged;
+        forget_estimates();
+        out_.state_estimate = sensed<EModel>(z->state, predicted);
+        estimator_gap_ = true;
+        valid = true;
+        out_.measurement_missing = false;
+        out_.health &= ~kHealthMeasurementOutlier;
+        consecutive_outliers_ = 0;
+        innovation_.reset();
+      }
+    } else {
+      consecutive_outliers_ = 0;
+      out_.innovation = innovation_.add(chi2, sv.innovation_window);
+      if (out_.innovation > sv.innovation_limit) out_.health |= kHealthInnovationHigh;
+    }
+  }
+  if (valid && estimator_gap_) {
+    if (restart_estimator(*z) == nmpc::SolverStatus::kSuccess) {
+      estimator_gap_ = false;
+      out_.estimator_restarted = true;
+      out_.health |= kHealthEstimatorRestarted;
+    } else {
+      valid = false;  // no window to run: an estimator failure this sample (kInvalidInput)
+    }
+  }
+  nmpc::SolverStatus st = nmpc::SolverStatus::kInvalidInput;
+  if (valid) {
+    typename Estimator::VecY y;
+    // The estimator's sensors read the states they measure; then the applied input.
+    for (int i = 0; i < EModel::kNyN; ++i) y(i) = z->state[EModel::kTerminalOutputState[i]];
+    for (int i = 0; i < EModel::kNu; ++i) y(EModel::kNyN + i) = z->applied_input[i];
+    st = feedback_first() && nmhe_.prepared() ? nmpc::SolverStatus::kSuccess : nmhe_.preparation();
+    if (st == nmpc::SolverStatus::kSuccess) {
+      st = nmhe_.push_measurement(y);
+      if (st == nmpc::SolverStatus::kInvalidInput) out_.measurement_missing = true;  // implausible
+    }
+    if (st == nmpc::SolverStatus::kSuccess) st = nmhe_.feedback();
+    if (injected(InjectedFault::kEstimatorFailure)) st = nmpc::SolverStatus::kQpFailure;
+  }
+  typename Estimator::VecX x = Estimator::VecX::Zero();
+  if (nmpc::usable(st)) {
+    x = nmhe_.state_si();
+    if (!x.allFinite()) {
+      out_.health |= kHealthNonFiniteOutput;
+      st = nmpc::SolverStatus::kNumericalError;
+    }
+  }
+  out_.nmhe_status = st;
+  out_.nmhe_qp_iterations = nmhe_.qp_iterations();
+  if (out_.measurement_missing) {
+    out_.health |= kHealthMeasurementMissing;
+    predict_estimate();
+    estimator_gap_ = true;
+    // A refused outlier keeps the gate on (a run of them is a divergence); a
+    // sample that did not come, or came broken, turns it off until the window
+    // has restarted (the prediction over a dropout drifts).
+    if (!(out_.health & kHealthMeasurementOutlier)) gate_ready_ = false;
+  } else if (nmpc::usable(st)) {
+    for (int i = 0; i < 12; ++i) out_.state_estimate[i] = x(i);
+    out_.KF_estimate = x(kKF);
+    out_.Ktau_estimate = x(kKtau);
+    for (int i = 0; i < 4; ++i) out_.disturbance_estimate[i] = x(kFdX + i);
+    if (injected(InjectedFault::kEstimateOffset)) out_.state_estimate[0] += injected_offset_m_;
+    gate_ready_ = true;
+  } else {
+    // The NMHE failed on a valid measurement: bridge by prediction, restart the window.
+    out_.health |= kHealthNmheFailed;
+    predict_estimate();
+    estimator_gap_ = true;
+    gate_ready_ = false;
+  }
+  // A coefficient pinned at an NMHE bound: the plant is outside what the
+  // estimator may believe (flagged, flown on).
+  const double kf = out_.KF_estimate / EModel::kStateScale[kKF], kt = out_.Ktau_estimate / EModel::kStateScale[kKtau];
+  const double margin = 1e-3;
+  const bool at_bound = kf <= EModel::kStateMin[kKF] + margin || kf >= EModel::kStateMax[kKF] - margin ||
+                        kt <= EModel::kStateMin[kKtau] + margin || kt >= EModel::kStateMax[kKtau] - margin;
+  at_bound_samples_ = at_bound ? at_bound_samples_ + 1 : 0;
+  if (at_bound_samples_ * kSampleS > sv.parameter_at_bound_s) out_.health |= kHealthParameterAtBound;
+}
+
+// The set-points the H-NMPC tracks this sample: the user's, supervised, in
+// normal flight; the safe mode's own hold or descent otherwise.
+template <class EModel>
+void BasicFlightLoop<EModel>::supervise_setpoints(SetpointOrigin origin) {
+  if (origin == SetpointOrigin::kFailsafe && mode_ != FlightMode::kSafeHold && mode_ != FlightMode::kSafeDescent) {
+    setpoint_supervisor_.follow(setpoints_m_[0]);
+  } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
+    for (int k = 0; k <= HModel::kN; ++k) {
+      const double t = safe_elapsed_s_ + k * HModel::kIntervalS;
+      const double descent = std::max(0.0, t - settings_.supervisor.safe_hold_s) * settings_.supervisor.safe_descent_m_s;
+      // Down to below the ground, so that the vehicle settles on it.
+      setpoints_m_[k] = {safe_hold_m_[0], safe_hold_m_[1], std::max(safe_hold_m_[2] - descent, -0.5)};
+    }
+    setpoint_supervisor_.follow(setpoints_m_[0]);
+  } else {
+    if (!setpoint_supervisor_.started()) {
+      setpoint_supervisor_.restart_at({out_.state_estimate[0], out_.state_estimate[1], out_.state_estimate[2]});
+    }
+    out_.health |= setpoint_supervisor_.supervise(settings_.supervisor, setpoints_m_.data(), HModel::kN + 1, kSampleS,
+                                                  HModel::kIntervalS);
+  }
+  out_.setpoint_m = setpoints_m_[0];
+}
+
+template <class EModel>
+nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_high(int ahead) {
+  const State& x = out_.state_estimate;
+  HighSolver::VecOd od;
+  od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2],
+      out_.disturbance_estimate[0], out_.disturbance_estimate[1];
+  nmpc::SolverStatus st =
+      first_failure({high_.set_parameters(HighSolver::VecP(out_.KF_estimate)), high_.set_online_data(od)});
+  // Stage k tracks the set-point due k intervals ahead (the mission is known in
+  // advance, so the controller sees a step coming over its horizon).
+  HighSolver::VecY y;
+  for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
+  {
+    HighSolver::VecOd od_rest = od, od_undisturbed;
+    od_rest.head<3>().setZero();  // at rest: no body rates
+    od_undisturbed = od_rest;
+    od_undisturbed.segment<2>(kHighFdX).setZero();
+    HighSolver::VecX x_rest = HighSolver::VecX::Zero();
+    // The attitude is commanded (phi, theta, Fz move; yaw is the user's).
+    const auto u_ref = offset_free_input_reference<HModel>(x_rest, HighSolver::VecP(out_.KF_estimate), od_rest,
+                                                           od_undisturbed, {true, true, false, true});
+    y.tail<HModel::kNu>() = u_ref;
+  }
+  // Prepared for a sample `ahead` samples from the set-points' (the next one in
+  // prepare()): node k is then set-point k + ahead (sample = interval), the last held.
+  for (int k = 0; k < HModel::kN; ++k) {
+    for (int i = 0; i < 3; ++i) y(i) = setpoints_m_[std::min(k + ahead, HModel::kN)][i];
+    st = first_failure({st, high_.set_reference(k, y)});
+  }
+  HighSolver::VecYN yN;
+  for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
+  for (int i = 0; i < 3; ++i) yN(i) = setpoints_m_[HModel::kN][i];
+  st = first_failure({st, high_.set_terminal_reference(yN)});
+  return st == nmpc::SolverStatus::kSuccess ? high_.preparation() : st;
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::feedback_high() {
+  const HighSolver::VecX x0 = Eigen::Map<const HighSolver::VecX>(out_.state_estimate.data());
+  nmpc::SolverStatus st = feedback_first() && high_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_high(0);
+  if (st == nmpc::SolverStatus::kSuccess) st = high_.feedback(x0);
+  if (injected(InjectedFault::kHighFailure)) st = nmpc::SolverStatus::kQpFailure;
+  std::array<double, 4> u0{};
+  for (int i = 0; i < 4; ++i) u0[i] = high_.u(0)(i);
+  if (nmpc::usable(st) && injected(InjectedFault::kHighNonFinite)) u0[0] = std::nan("");
+  if (nmpc::usable(st) && !all_finite(u0)) {
+    out_.health |= kHealthNonFiniteOutput;
+    st = nmpc::SolverStatus::kNumericalError;
+  }
+  out_.h_nmpc_status = st;
+  out_.h_nmpc_qp_iterations = high_.qp_iterations();
+  if (st == nmpc::SolverStatus::kSuccess) {
+    out_.high_command = u0;
+    for (int k = 0; k < HModel::kN; ++k) {
+      for (int i = 0; i < 4; ++i) high_plan_.u[k][i] = high_.u(k)(i);
+    }
+    high_plan_.age = 0;
+    high_plan_.valid = true;
+  } else {
+    // Not converged or failed: the previous plan, shifted to now.
+    out_.health |= kHealthHighFallback;
+    ++high_plan_.age;
+    if (high_plan_.valid && high_plan_.age < HModel::kN) {
+      out_.high_command = high_plan_.u[high_plan_.age];
+    } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
+      out_.high_command = safe_hold_command();
+    }  // else: hold the last command
+  }
+  settle_trajectory(high_, st, x0, !feedback_first());
+}
+
+template <class EModel>
+nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_low() {
+  // References: the H-NMPC's attitude command on every stage (spec section 3).
+  // Its planned attitude stage by stage decays over the horizon as the H-NMPC
+  // expects the vehicle to respond at once; the L-NMPC then rolled to a third
+  // of the command and the position steps took 40 % longer (y RMSE 0.250 vs
+  // 0.186 m on the square scenario). Roll and pitch are held inside the
+  // attitude envelope, away from the Euler singularity.
+  std::array<double, 3> attitude{out_.high_command[0], out_.high_command[1], out_.high_command[2]};
+  const double lim = settings_.supervisor.max_attitude_rad;
+  for (int i = 0; i < 2; ++i) {
+    const double c = std::clamp(attitude[i], -lim, lim);
+    if (c != attitude[i]) out_.health |= kHealthAttitudeLimited;
+    attitude[i] = c;
+  }
+  const LowSolver::VecP p(out_.KF_estimate, out_.Ktau_estimate);
+  LowSolver::VecOd od;
+  od << out_.high_share[0], out_.high_share[1], out_.high_share[2], out_.disturbance_estimate[2],
+      out_.disturbance_estimate[3];
+  LowSolver::VecY y;
+  for (int i = 0; i < LModel::kNy; ++i) y(i) = LModel::kStageReference[i];
+  for (int i = 0; i < 3; ++i) y(i) = attitude[i];
+  {
+    LowSolver::VecOd od_undisturbed = od;
+    od_undisturbed.tail<2>().setZero();
+    LowSolver::VecX x_rest = LowSolver::VecX::Zero();
+    for (int i = 0; i < 3; ++i) x_rest(i) = attitude[i];
+    y.tail<LModel::kNu>() =
+        offset_free_input_reference<LModel>(x_rest, p, od, od_undisturbed, {true, true, true, true});
+  }
+  LowSolver::VecYN yN = LowSolver::VecYN::Zero();
+  for (int i = 0; i < 3; ++i) yN(i) = attitude[i];
+  const nmpc::SolverStatus st = first_failure(
+      {low_.set_parameters(p), low_.set_online_data(od), low_.set_reference(y), low_.set_terminal_reference(yN)});
+  return st == nmpc::SolverStatus::kSuccess ? low_.preparation() : st;
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::feedback_low() {
+  const LowSolver::VecX x0 = Eigen::Map<const LowSolver::VecX>(out_.state_estimate.data() + 6);
+  nmpc::SolverStatus st = feedback_first() && low_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_low();
+  if (st == nmpc::SolverStatus::kSuccess) st = low_.feedback(x0);
+  if (injected(InjectedFault::kLowFailure)) st = nmpc::SolverStatus::kQpFailure;
+  std::array<double, 4> u0{};
+  for (int i = 0; i < 4; ++i) u0[i] = low_.u(0)(i);
+  if (nmpc::usable(st) && injected(InjectedFault::kLowNonFinite)) u0[1] = std::nan("");
+  if (nmpc::usable(st) && !all_finite(u0)) {
+    out_.health |= kHealthNonFiniteOutput;
+    st = nmpc::SolverStatus::kNumericalError;
+  }
+  out_.l_nmpc_status = st;
+  out_.l_nmpc_qp_iterations = low_.qp_iterations();
+  if (st == nmpc::SolverStatus::kSuccess) {
+    for (int k = 0; k < LModel::kN; ++k) {
+      for (int i = 0; i < 4; ++i) low_plan_.u[k][i] = low_.u(k)(i);
+    }
+    low_plan_.age = 0;
+    low_plan_.valid = true;
+  } else {
+    out_.health |= kHealthLowFallback;
+    ++low_plan_.age;
+    if (low_plan_.valid && low_plan_.age < LModel::kN) {
+      u0 = low_plan_.u[low_plan_.age];
+    } else {
+      // No plan left: the high level's share alone, no differential thrust.
+      u0 = {0.0, 0.0, 0.0, 0.0};
+    }
+  }
+  for (int i = 0; i < 3; ++i) out_.low_share[i] = u0[i];
+  out_.low_tilt_rad = u0[3];
+  settle_trajectory(low_, st, x0, !feedback_first());
+}
+
+// The safe mode's attitude and thrust when the H-NMPC has no plan left: near
+// level (the H-NMPC's trim roll, which balances the tilted back rotor's side
+// force), a PD hold of the set-point (hold position, or the descent) of its own.
+template <class EModel>
+std::array<double, 4> BasicFlightLoop<EModel>::safe_hold_command() const {
+  constexpr double kG = 9.81, kP = 1.0, kD = 1.5, kTilt = 0.2;  // [m/s^2], [1/s^2], [1/s], [rad]
+  const State& x = out_.state_estimate;
+  const double cph = std::cos(x[6]), sph = std::sin(x[6]), cth = std::cos(x[7]), sth = std::sin(x[7]);
+  const double cps = std::cos(x[8]), sps = std::sin(x[8]);
+  // Earth-frame horizontal velocity (ZYX Euler angles).
+  const double vx = cth * cps * x[3] + (sph * sth * cps - cph * sps) * x[4] + (cph * sth * cps + sph * sps) * x[5];
+  const double vy = cth * sps * x[3] + (sph * sth * sps + cph * cps) * x[4] + (cph * sth * sps - sph * cps) * x[5];
+  const double ax = kP * (setpoints_m_[0][0] - x[0]) - kD * vx, ay = kP * (setpoints_m_[0][1] - x[1]) - kD * vy;
+  // In the heading frame: pitch accelerates forward, roll to the left negatively.
+  const double forward = cps * ax + sps * ay, left = -sps * ax + cps * ay;
+  const double theta = std::clamp(forward / kG, -kTilt, kTilt);
+  const double phi = HModel::kStageReference[6] + std::clamp(-left / kG, -kTilt, kTilt);
+  const double dz = setpoints_m_[0][2] - x[2];
+  const double thrust = safe_thrust_N_ + settings_.mass_kg * (2.0 * dz - 2.5 * vertical_speed(x));
+  return {phi, theta, safe_psi_rad_, std::clamp(thrust, HModel::kControlMin[3], HModel::kControlMax[3])};
+}
+
+// Solver health -> mode, after this sample's solvers ran.
+template <class EModel>
+void BasicFlightLoop<EModel>::update_mode() {
+  const bool failed = !nmpc::usable(out_.nmhe_status) && !out_.measurement_missing && airborne_;
+  const bool sample_failed = failed || (out_.health & (kHealthHighFallback | kHealthLowFallback)) != 0;
+  failing_samples_ = sample_failed ? failing_samples_ + 1 : 0;
+  // Healthy: every solver usable on a measured (not predicted) sample.
+  healthy_samples_ = sample_failed || out_.measurement_missing ? 0 : healthy_samples_ + 1;
+  if (!sample_failed && airborne_) {
+    last_good_position_m_ = {out_.state_estimate[0], out_.state_estimate[1], out_.state_estimate[2]};
+  }
+  const SupervisorSettings& sv = settings_.supervisor;
+  switch (mode_) {
+    case FlightMode::kOnGround:
+      if (airborne_) mode_ = FlightMode::kNormal;
+      break;
+    case FlightMode::kNormal:
+      if (failing_samples_ >= sv.safe_mode_after_failures) {
+        mode_ = FlightMode::kSafeHold;
+        safe_elapsed_s_ = 0.0;
+        safe_hold_m_ = last_good_position_m_;
+        safe_psi_rad_ = out_.state_estimate[8];
+        safe_thrust_N_ = high_plan_.valid ? high_plan_.u[0][3] : HModel::kStageReference[9];
+        healthy_samples_ = 0;
+      }
+      break;
+    case FlightMode::kSafeHold:
+    case FlightMode::kSafeDescent:
+      safe_elapsed_s_ += kSampleS;
+      if (healthy_samples_ >= sv.recovery_samples) {
+        mode_ = FlightMode::kNormal;
+      } else if (safe_elapsed_s_ >= sv.safe_hold_s) {
+        mode_ = FlightMode::kSafeDescent;
+        // On the ground: the measured altitude is down and the vehicle is slow.
+        if (out_.state_estimate[2] < settings_.liftoff_altitude_m && std::fabs(vertical_speed(out_.state_estimate)) < 0.1 &&
+            !out_.measurement_missing) {
+          mode_ = FlightMode::kOnGround;
+          landed_ = true;
+          airborne_ = false;
+        }
+      }
+      break;
+  }
+}
+
+template <class EModel>
+const LoopOutput& BasicFlightLoop<EModel>::feedback(const Measurement* z, const PositionPreview& setpoints_m, SetpointOrigin origin) {
+  const std::uint64_t t0 = nmpc::now_ns();
+  out_.health = 0;
+  if (settings_error_ != nullptr) {  // refusing: idle
+    out_.command = {};
+    out_.nmhe_status = out_.h_nmpc_status = out_.l_nmpc_status = nmpc::SolverStatus::kInvalidInput;
+    ++tick_;
+    return out_;
+  }
+  setpoints_m_ = setpoints_m;
+  estimate(z);
+  supervise_setpoints(origin);
+  const std::uint64_t t1 = nmpc::now_ns();
+  out_.nmhe_us = 1e-3 * static_cast<double>(t1 - t0);
+  if (landed_) {
+    // Landed by the safe mode: idle until reset().
+    out_.command = {};
+    out_.high_share = out_.low_share = {};
+    out_.low_tilt_rad = 0.0;
+    out_.mode = mode_;
+    out_.h_nmpc_us = out_.allocation_us = out_.l_nmpc_us = 0.0;
+    out_.feedback_us = out_.loop_us = elapsed_us(t0);
+    out_.prepare_us = 0.0;
+    high_ran_ = low_ran_ = false;
+    for (int& n : injected_) n = std::max(0, n - 1);
+    ++tick_;
+    return out_;
+  }
+  high_ran_ = runs(settings_.h_nmpc_every, tick_);
+  if (high_ran_) feedback_high();
+  const std::uint64_t t2 = nmpc::now_ns();
+  out_.h_nmpc_us = 1e-3 * static_cast<double>(t2 - t1);
+  // Allocation with the estimated K_F and the current tilt (the last command's).
+  out_.high_share = allocate_thrust(out_.high_command[3], out_.KF_estimate, out_.command[3]);
+  const std::uint64_t t3 = nmpc::now_ns();
+  out_.allocation_us = 1e-3 * static_cast<double>(t3 - t2);
+  low_ran_ = runs(settings_.l_nmpc_every, tick_);
+  if (low_ran_) feedback_low();
+  out_.l_nmpc_us = elapsed_us(t3);
+  const RotorSpeeds omega = combine_shares(out_.high_share, out_.low_share, settings_.rotor_speed_max_rad_s);
+  for (int i = 0; i < 3; ++i) {
+    const double wanted = std::sqrt(out_.high_share[i] * out_.high_share[i] + out_.low_share[i] * out_.low_share[i]);
+    if (omega[i] < wanted * (1.0 - 1e-12)) out_.health |= kHealthCommandSaturated;
+  }
+  Input command{omega[0], omega[1], omega[2], std::clamp(out_.low_tilt_rad, -settings_.tilt_max_rad, settings_.tilt_max_rad)};
+  if (command[3] != out_.low_tilt_rad) out_.health |= kHealthCommandSaturated;
+  if (all_finite(command)) {
+    out_.command = command;
+  } else {
+    out_.health |= kHealthNonFiniteOutput;  // the last command is held
+  }
+  update_mode();
+  if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) out_.health |= kHealthSafeMode;
+  out_.mode = mode_;
+  out_.feedback_us = elapsed_us(t0);
+  out_.prepare_us = 0.0;
+  out_.loop_us = out_.feedback_us;
+  for (int& n : injected_) n = std::max(0, n - 1);
+  ++tick_;
+  return out_;
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::prepare() {
+  if (!feedback_first() || settings_error_ != nullptr) return;
+  // tick_ is the next sample's now: prepare the solvers that run in it.
+  const std::uint64_t t0 = nmpc::now_ns();
+  // The statuses of these preparations are not lost: a failed one leaves its
+  // solver unprepared, so the feedback prepares again and checks that status.
+  if (airborne_ && !estimator_gap_ && runs(settings_.nmhe_every, tick_)) (void)nmhe_.preparation();
+  const std::uint64_t t1 = nmpc::now_ns();
+  if (high_ran_ && trajectory_kept(out_.h_nmpc_status)) high_.shift();
+  high_ran_ = false;
+  if (!landed_ && runs(settings_.h_nmpc_every, tick_)) (void)prepare_high(1);
+  const std::uint64_t t2 = nmpc::now_ns();
+  if (low_ran_ && trajectory_kept(out_.l_nmpc_status)) low_.shift();
+  low_ran_ = false;
+  if (!landed_ && runs(settings_.l_nmpc_every, tick_)) (void)prepare_low();
+  const std::uint64_t t3 = nmpc::now_ns();
+  out_.nmhe_us += 1e-3 * static_cast<double>(t1 - t0);
+  out_.h_nmpc_us += 1e-3 * static_cast<double>(t2 - t1);
+  out_.l_nmpc_us += 1e-3 * static_cast<double>(t3 - t2);
+  out_.prepare_us = 1e-3 * static_cast<double>(t3 - t0);
+  out_.loop_us = out_.feedback_us + out_.prepare_us;
+}
+
+template <class EModel>
+void BasicFlightLoop<EModel>::skip(int samples) {
+  if (samples <= 0) return;
+  if (airborne_) {
+    for (int i = 0; i < samples; ++i) predict_estimate();
+    estimator_gap_ = true;
+    gate_ready_ = false;
+  }
+  if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) safe_elapsed_s_ += samples * kSampleS;
+  tick_ += samples;
+}
+
+template <class EModel>
+const LoopOutput& BasicFlightLoop<EModel>::step(const Measurement* z, const PositionPreview& setpoints_m) {
+  feedback(z, setpoints_m);
+  prepare();
+  return out_;
+}
+
+}  // namespace tricopter
