@@ -581,7 +581,9 @@ enum class MheArrival {
 // and the newest node's QN = JNx'VN JNx, qN = JNx'VN res_N. The products run
 // over the generated sparsity patterns (kYxRows/Cols, ...), row by row: one
 // output contributes the products of its own non-zeros only (for a sensor
-// that measures one state, one diagonal entry of Q_k).
+// that measures one state, one diagonal entry of Q_k). Not the controllers'
+// dense J'WJ (rti.hpp): at 18 states and 16 outputs that is ~6000 multiply-adds
+// per stage, ~180 000 per window, where the shipped NMHE's patterns need 16.
 //
 // One sample (10 ms):
 //   mhe.preparation();        // before the measurement: window moved, linearised, factorised
