@@ -14,6 +14,8 @@ set_target_properties(test_c_api_instances PROPERTIES C_STANDARD 11 C_STANDARD_R
 add_test(NAME CApiInstances COMMAND test_c_api_instances)
 nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine nmpc_test_support)
 nmpc_add_test(test_ocp_qp_active_set SOURCES test_ocp_qp_active_set.cpp LIBS nmpc_engine nmpc_test_support)
+nmpc_add_test(test_ocp_qp_forward_riccati SOURCES test_ocp_qp_forward_riccati.cpp
+  LIBS nmpc_engine nmpc_test_support)
 # Against the Ipopt reference and the CVODE plant: host builds.
 if(NMPC_BUILD_HOST_TOOLS)
   # Checked against the hand-written plant.

@@ -1,6 +1,5 @@
-// MheSolver (include/nmpc/mhe.hpp) on the shipped NMHE, and its QP solver:
-//  * MheQpRiccati against OcpQpIpm on random MHE-structured QPs (full and
-//    growing windows, gradient-only updates after prepare(), active bounds);
+// MheSolver (include/nmpc/mhe.hpp) on the shipped NMHE (its QP solver's tests:
+// test_ocp_qp_forward_riccati.cpp):
 //  * one window, RTI iterated to convergence, against an Ipopt solve of the same
 //    NLP (sim/ipopt_mhe_reference.hpp), with and without an active bound;
 //  * a hover flight of the CVODE plant (sim/plant.hpp, the hand-written truth
@@ -10,7 +9,6 @@
 #include "allocation_counter.hpp"
 #include "nmpc/mhe.hpp"
 #include "nmpc/mhe_c_api.hpp"
-#include "nmpc/ocp_qp_ipm.hpp"
 #include "sim/ipopt_mhe_reference.hpp"
 #include "sim/plant.hpp"
 #include "sim/tricopter_dynamics.hpp"
@@ -49,176 +47,10 @@ constexpr double kTrimOmega[3] = {839.7951, 853.4021, 769.9278};
 constexpr double kTrimMu = 0.141417;
 constexpr double kTrimPhi = -0.041330;
 
-// --- MheQpRiccati against the interior-point method ------------------------
-
-using Riccati = nmpc::MheQpRiccati<Model::kNx, Model::kNu, Model::kN>;
-using Qp = Riccati::Qp;
-using QpSolution = Riccati::Solution;
-constexpr int NX = Model::kNx, NU = Model::kNu, N = Model::kN;
-
-// A random QP with the structure MheQpRiccati asks for on its first n stages
-// and neutral stages beyond (as MheSolver builds it).
-void random_mhe_qp(Qp& qp, std::uint64_t seed, int n) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> uni(-1.0, 1.0);
-  const auto rnd = [&](auto& m) {
-    for (int j = 0; j < m.cols(); ++j)
-      for (int i = 0; i < m.rows(); ++i) m(i, j) = uni(rng);
-  };
-  qp.clear();
-  qp.x0_fixed = false;
-  for (int k = 0; k < N; ++k) {
-    qp.B[k].rightCols<NX>().setIdentity();
-    for (int i = 0; i < NX; ++i) qp.R[k](NU + i, NU + i) = 1.0 + 4.0 * (1.0 + uni(rng));
-    if (k >= n) {  // neutral: x_{k+1} = x_k + w_k at no cost
-      qp.A[k].setIdentity();
-      qp.R[k].topLeftCorner<NU, NU>().setIdentity();
-      continue;
-    }
-    Eigen::Matrix<double, NX, NX> a;
-    rnd(a);
-    qp.A[k] = Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a;
-    Eigen::Matrix<double, NX, NU> bu;
-    rnd(bu);
-    qp.B[k].leftCols<NU>() = bu;
-    // Stage Hessian [Q Su'; Su Ru] = J'J + diag, positive definite in u.
-    Eigen::Matrix<double, 8, NX + NU> J;
-    rnd(J);
-    const Eigen::Matrix<double, NX + NU, NX + NU> H = J.transpose() * J;
-    qp.Q[k] = H.topLeftCorner<NX, NX>();
-    qp.S[k].topRows<NU>() = H.bottomLeftCorner<NU, NX>();
-    qp.R[k].topLeftCorner<NU, NU>() = H.bottomRightCorner<NU, NU>() + Eigen::Matrix<double, NU, NU>::Identity();
-    rnd(qp.q[k]);
-    rnd(qp.r[k]);
-    rnd(qp.b[k]);
-  }
-  Eigen::Matrix<double, 6, NX> JN;
-  rnd(JN);
-  qp.Q[n] = JN.transpose() * JN;
-  rnd(qp.q[n]);
-  qp.Q[0].diagonal().array() += 10.0;  // the arrival cost
-}
-
-double max_difference(const QpSolution& a, const QpSolution& b, int n) {
-  double d = 0.0;
-  for (int k = 0; k <= n; ++k) d = std::max(d, (a.x[k] - b.x[k]).cwiseAbs().maxCoeff());
-  for (int k = 0; k < n; ++k) {
-    d = std::max(d, (a.u[k] - b.u[k]).cwiseAbs().maxCoeff());
-    d = std::max(d, (a.pi[k] - b.pi[k]).cwiseAbs().maxCoeff());
-  }
-  return d;
-}
-
-TEST(MheQpRiccati, MatchesInteriorPointOnFullAndGrowingWindows) {
-  static Qp qp;
-  static QpSolution sol, ref;
-  static Riccati riccati;
-  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
-  for (int n : {0, 1, 2, 7, N}) {
-    for (std::uint64_t seed = 1; seed <= 3; ++seed) {
-      random_mhe_qp(qp, 100 * n + seed, n);
-      ASSERT_TRUE(riccati.prepare(qp, n));
-      ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
-      EXPECT_EQ(riccati.last_path(), Riccati::Path::kRiccati);
-      ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess) << "n " << n;
-      EXPECT_LT(max_difference(sol, ref, n), 1e-8) << "n " << n << " seed " << seed;
-    }
-  }
-}
-
-TEST(MheQpRiccati, NewestGradientsMayChangeAfterPrepare) {
-  static Qp qp;
-  static QpSolution sol, ref;
-  static Riccati riccati;
-  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
-  std::mt19937_64 rng(7);
-  std::normal_distribution<double> normal;
-  for (int n : {1, 2, N}) {
-    random_mhe_qp(qp, 900 + n, n);
-    ASSERT_TRUE(riccati.prepare(qp, n));
-    // What the newest measurement changes: the last stage's gradients and
-    // offset, the newest node's gradient.
-    for (int i = 0; i < NX; ++i) {
-      qp.q[n - 1](i) += 3.0 * normal(rng);
-      qp.q[n](i) += 3.0 * normal(rng);
-      qp.b[n - 1](i) += normal(rng);
-    }
-    for (int i = 0; i < NU + NX; ++i) qp.r[n - 1](i) += 3.0 * normal(rng);
-    ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
-    ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess);
-    EXPECT_LT(max_difference(sol, ref, n), 1e-8) << "n " << n;
-  }
-}
-
-// A bound on the last state component of every node, just inside the
-// unconstrained solution's range, so that some nodes must move to it.
-void bound_last_component(Qp& qp, QpSolution& unconstrained, double fraction, bool lower) {
-  double lo = INFINITY, hi = -INFINITY;
-  for (int k = 0; k <= N; ++k) {
-    lo = std::min(lo, unconstrained.x[k](NX - 1));
-    hi = std::max(hi, unconstrained.x[k](NX - 1));
-  }
-  for (int k = 0; k <= N; ++k) {
-    if (lower) qp.lbx[k](NX - 1) = lo + fraction * (hi - lo);
-    else qp.ubx[k](NX - 1) = hi - fraction * (hi - lo);
-  }
-}
-
-TEST(MheQpRiccati, ViolatedBoundsAreSolvedOnTheActiveSet) {
-  static Qp qp;
-  static QpSolution sol, ref;
-  static Riccati riccati;
-  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
-  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
-    random_mhe_qp(qp, 4240 + seed, N);
-    ASSERT_TRUE(riccati.prepare(qp, N));
-    ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
-    ASSERT_EQ(riccati.last_path(), Riccati::Path::kRiccati);
-    bound_last_component(qp, sol, 0.3, true);
-    if (seed % 2 == 0) bound_last_component(qp, sol, 0.2, false);  // both sides
-    ASSERT_TRUE(riccati.prepare(qp, N));
-    ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
-    EXPECT_EQ(riccati.last_path(), Riccati::Path::kActiveSet);
-    EXPECT_GT(riccati.iterations(), 0);
-    int active = 0;
-    for (int k = 0; k <= N; ++k) {
-      EXPECT_GE(sol.x[k](NX - 1), qp.lbx[k](NX - 1) - 1e-9) << k;
-      EXPECT_LE(sol.x[k](NX - 1), qp.ubx[k](NX - 1) + 1e-9) << k;
-      active += sol.lam_lbx[k](NX - 1) > 0 || sol.lam_ubx[k](NX - 1) > 0;
-    }
-    EXPECT_GT(active, 0);
-    ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess);
-    EXPECT_LT(max_difference(sol, ref, N), 1e-7) << "seed " << seed << ", " << riccati.iterations()
-                                                 << " active-set iterations, " << active << " active bounds";
-    for (int k = 0; k <= N; ++k) {
-      EXPECT_NEAR(sol.lam_lbx[k](NX - 1), ref.lam_lbx[k](NX - 1), 1e-6) << k;
-      EXPECT_NEAR(sol.lam_ubx[k](NX - 1), ref.lam_ubx[k](NX - 1), 1e-6) << k;
-    }
-  }
-}
-
-TEST(MheQpRiccati, FallsBackToInteriorPointWhenTheActiveSetDoesNotSettle) {
-  static Qp qp;
-  static QpSolution sol, ref;
-  static Riccati riccati;
-  static nmpc::OcpQpIpm<NX, NU + NX, N> ipm;
-  random_mhe_qp(qp, 4242, N);
-  ASSERT_TRUE(riccati.prepare(qp, N));
-  ASSERT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
-  bound_last_component(qp, sol, 0.3, true);
-  riccati.max_active_set_iterations() = 0;
-  ASSERT_TRUE(riccati.prepare(qp, N));
-  const nmpc::QpStatus s = riccati.solve(qp, sol);
-  riccati.max_active_set_iterations() = 20;
-  EXPECT_EQ(riccati.last_path(), Riccati::Path::kInteriorPoint);
-  EXPECT_GT(riccati.iterations(), 0);
-  ASSERT_EQ(s, nmpc::QpStatus::kSuccess) << "IPM iterations " << riccati.iterations();
-  ASSERT_EQ(ipm.solve(qp, ref), nmpc::QpStatus::kSuccess);
-  EXPECT_LT(max_difference(sol, ref, N), 1e-8);
-  // Without a prepare() since the last solve, too.
-  EXPECT_EQ(riccati.solve(qp, sol), nmpc::QpStatus::kSuccess);
-  EXPECT_EQ(riccati.last_path(), Riccati::Path::kInteriorPoint);
-}
+// The estimator's QP solver (its own tests: test_ocp_qp_forward_riccati.cpp).
+using QpSolver = Mhe::QpSolver;
+using Qp = QpSolver::Qp;
+constexpr int NX = Model::kNx, N = Model::kN;
 
 // --- A hover flight of the plant ---------------------------------------------
 
@@ -364,9 +196,9 @@ void compare_window_with_ipopt(const Mhe::VecX& lbx, const Mhe::VecX& ubx, bool 
   // where it gives up, the interior-point fallback (with the disturbance states
   // this window's active-set iteration gives up; issue #11 bounds that path).
   if (expect_active_bound) {
-    EXPECT_NE(mhe.qp_solver().last_path(), Riccati::Path::kRiccati);
+    EXPECT_NE(mhe.qp_solver().last_path(), QpSolver::Path::kRiccati);
   } else {
-    EXPECT_EQ(mhe.qp_solver().last_path(), Riccati::Path::kRiccati);
+    EXPECT_EQ(mhe.qp_solver().last_path(), QpSolver::Path::kRiccati);
   }
 
   sim::IpoptMheReference<Model> ipopt;
@@ -491,8 +323,8 @@ FlightFigures fly_parameter_steps(nmpc::MheArrival arrival, double noise_scale) 
       const std::uint64_t t2 = nmpc::now_ns();
       x_si = mhe->state_si();
       fig.bounds_ok = fig.bounds_ok && within_state_bounds(*mhe);
-      active_set += mhe->qp_solver().last_path() == Riccati::Path::kActiveSet;
-      interior_point += mhe->qp_solver().last_path() == Riccati::Path::kInteriorPoint;
+      active_set += mhe->qp_solver().last_path() == QpSolver::Path::kActiveSet;
+      interior_point += mhe->qp_solver().last_path() == QpSolver::Path::kInteriorPoint;
       fig.allocations += scope.count();
       feedback_us.push_back(1e-3 * double(t2 - t1));
       total_us.push_back(1e-3 * double(t2 - t0));
@@ -732,8 +564,8 @@ TEST(MheCApi, GivesTheSameEstimatesAsTheClass) {
   EXPECT_EQ(api.qp_iterations(), 0);
   EXPECT_GT(api.preparation_us(), 0.0);
   EXPECT_GT(api.feedback_us(), 0.0);
-  std::printf("sizeof(MheSolver<nmhe>) = %zu bytes (QP %zu, QP solver %zu of which interior-point fallback %zu)\n",
-              sizeof(Mhe), sizeof(Qp), sizeof(Riccati), sizeof(nmpc::OcpQpIpm<NX, NU + NX, N>));
+  std::printf("sizeof(MheSolver<nmhe>) = %zu bytes (QP %zu, QP solver %zu)\n", sizeof(Mhe), sizeof(Qp),
+              sizeof(QpSolver));
 }
 
 }  // namespace

@@ -1,0 +1,901 @@
+// Forward (information-form) Riccati solver for the stage-structured QP of
+// moving horizon estimation: an OcpQp (ocp_qp.hpp) whose first node is free
+// with an arrival cost and whose stage "controls" are [u_k; w_k], w_k the
+// additive process noise of the dynamics. The window is factorised forward,
+// from the arrival cost to the newest node, as an information-form Kalman
+// filter would, so that the newest measurement enters last. State bounds are
+// handled by an active-set iteration on that factorisation or, as the last
+// resort, by a primal-dual interior point whose Newton systems are the same
+// forward recursion with the barrier on the diagonal of Q_k.
+//
+// Embedded use: fixed-size members only (no heap, no exceptions, no RTTI); the
+// object may live in static storage. Not thread-safe.
+#pragma once
+
+#include <Eigen/Core>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+
+#include "nmpc/ocp_qp.hpp"
+#include "nmpc/ocp_qp_ipm.hpp"  // OcpQpIpmOptions: the interior point's parameters
+#include "nmpc/small_cholesky.hpp"
+
+namespace nmpc {
+
+// Solver of an OcpQp<NX, NU + NX, N> with this structure on its first n
+// stages (n <= N, set by prepare()):
+//
+//   B_k = [Bu_k, I]          (stage "controls" [du_k; dw_k], dw_k the process noise)
+//   R_k = [Ru_k 0; 0 diag(rw_k)],  rw_k > 0     S_k = [Su_k; 0]
+//   x0_fixed = false, Q_0 includes the arrival cost
+//
+// Q_k, S_k, Ru_k, q_k, r_k, b_k and the state bounds are otherwise arbitrary
+// (the QP must be strictly convex: the arrival cost and Ru_k > 0 see to that).
+// Control bounds are not supported (every path ignores them). Only the first
+// n stages are read; the solution beyond them is x_k = x_n, u_k = 0, pi_k = 0,
+// which is the solution of the whole OcpQp when the stages k >= n are neutral
+// (MheSolver gives them A = I, B = [0, I], no cost, no bounds).
+//
+// Method. Eliminating dw_k = dx_{k+1} - A_k dx_k - Bu_k du_k - b_k turns the
+// QP into a least-squares problem in (dx, du) that is solved by dynamic
+// programming forward in k: with V_k(x) = 1/2 x'P_k x + p_k'x the cost of the
+// nodes before x_k given x_k (arrival, measurements, noise; P_0 = Q_0),
+//
+//   V_{k+1}(x') = min_{xi = [x; u]} 1/2 xi'H_k xi + g_k'xi + 1/2 |x' - C_k xi - e_k|^2_{W_k}
+//                 + 1/2 x''Q_{k+1}x' + q_{k+1}'x',
+//   H_k = [P_k Su'; Su Ru],  g_k = [p_k; ru_k],  C_k = [A_k Bu_k],
+//   W_k = diag(rw_k),  e_k = b_k - W_k^{-1} rw-part of r_k.
+//
+// With M_k = H_k + C'WC = L L', Y_k = L^{-1} C'W and G_k = L^{-T} Y_k:
+//   P_{k+1} = W - Y_k'Y_k + Q_{k+1},   p_{k+1} = G_k'g_k - (W - Y_k'Y_k) e_k + q_{k+1};
+//   then dx_n = -P_n^{-1} p_n and, backwards,
+//   [dx_k; du_k] = G_k (dx_{k+1} - e_k) - M_k^{-1} g_k.
+// The matrices depend on A, B, Q, R, S only. prepare() computes them (L^{-1}
+// explicitly, so that solves are matrix-vector products) and every
+// linear term that does not involve the last stage's q_{n-1}, r_{n-1}, b_{n-1}
+// or the newest node's q_n; solve() takes those as they are then (the newest
+// measurement), which costs O(n (NX + NU)^2). Its result is the exact QP
+// solution whenever it satisfies the state bounds.
+//
+// State bounds, active set. When it does not (an estimated parameter at its
+// bound), a primal-dual active-set iteration (Hintermueller, Ito & Kunisch,
+// SIAM J. Optim. 13(3), 2003) on the same factorisation adds the violated
+// bounds as equalities and drops those whose multiplier has the wrong sign:
+// with a bound multiplier nu_j on component j the solution is
+// x_unc + sum_j r_j nu_j, where the response r_j (the solution for the
+// gradient -e_j alone) costs one more forward and backward sweep, independent
+// of the measurement. prepare() computes the responses of the bounds the
+// linearisation point sits on (where the last step ended on a bound) and
+// starts the iteration from them, so that solve() computes only those of
+// bounds that become active anew. It needs at most MaxBounded bounded state
+// components in the window and max_active_set_iterations iterations.
+//
+// State bounds, interior point. Otherwise, or if a factorisation failed, or
+// without a prepare() since the last solve(), Mehrotra's predictor-corrector
+// interior point solves the QP from a cold start (z = 0 pushed inside the
+// bounds; the parameters and the convergence test of OcpQpIpm, see
+// OcpQpIpmOptions: max_iterations, tol, mu0, init_slack, step_fraction; the
+// others do not apply). Its Newton system is the QP above with Q_k + Sigma_k
+// (Sigma_k = lam/slack of node k's bounds, diagonal) and a shifted gradient,
+// so each iteration costs one forward factorisation and two sweeps
+// (predictor, corrector), and reuses the active set's and the factorisation's
+// storage. Intervals narrower than 0.2 tol scale are widened about their
+// middle, as OcpQpIpm does. Every path returns the exact QP solution (the
+// interior point to its tolerance).
+//
+// Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
+// and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
+// beyond.
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1)>
+class OcpQpForwardRiccati {
+ public:
+  static constexpr int NX = NX_;   // states (incl. appended parameters)
+  static constexpr int NU = NU_;   // measured controls
+  static constexpr int N = N_;     // intervals of a full window
+  static constexpr int NV = NU + NX;  // QP stage controls [u; w]
+  static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
+  using Qp = OcpQp<NX, NV, N>;
+  using Solution = OcpQpSolution<NX, NV, N>;
+
+  enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
+
+  OcpQpForwardRiccati() {
+    // The padding rows of the stage workspace stay zero.
+    C_.setZero();
+    wd_.setZero();
+  }
+
+  // Factorises the first n stages of qp (0 <= n <= N). Call when all data but
+  // q[n-1], r[n-1], b[n-1], q[n] is final (the bounds included). Returns false
+  // (and solve() uses the interior point) if a factorisation fails, i.e. the
+  // QP is not strictly convex or the data are not finite.
+  bool prepare(const Qp& qp, int n) {
+    prepared_ = false;
+    barrier_ = false;
+    if (n < 0 || n > N) return false;
+    n_ = n;
+    if (!factorise(qp, qp)) return false;
+    pbase_ = linear_sweep(qp);
+    predict_active_set(qp);
+    prepared_ = true;
+    return true;
+  }
+
+  // Solves qp (see prepare() for which data may have changed since): the
+  // Riccati solution if it meets the state bounds, else the active-set
+  // iteration's; the interior point without a successful prepare() since the
+  // last solve() or when the active-set iteration gives up.
+  QpStatus solve(const Qp& qp, Solution& sol) {
+    const bool prepared = prepared_ && use_prepared_;
+    prepared_ = false;
+    if (prepared && riccati(qp, qp, sol)) {
+      if (within_bounds(qp, sol)) {
+        path_ = Path::kRiccati;
+        iterations_ = 0;
+        return QpStatus::kSuccess;
+      }
+      if (active_set(qp, sol)) {
+        path_ = Path::kActiveSet;
+        return QpStatus::kSuccess;
+      }
+    }
+    path_ = Path::kInteriorPoint;
+    // The filter's prediction (first_prediction_*) is that of the QP itself,
+    // not of a barrier problem.
+    const MatXX Pt0 = Pt0_;
+    const VecX pt0 = pt0_;
+    const QpStatus s = interior_point(qp, sol);
+    Pt0_ = Pt0;
+    pt0_ = pt0;
+    barrier_ = false;
+    return s;
+  }
+
+  // Window length of the last prepare().
+  int intervals() const { return n_; }
+  // Iterations of the last solve: 0 on the Riccati path, active-set
+  // iterations (one per change of the active set) or interior-point iterations.
+  int iterations() const { return iterations_; }
+  int& max_active_set_iterations() { return max_active_set_iterations_; }
+  // false: every solve() by the interior point, cold (a worst-case
+  // measurement).
+  bool& use_prepared() { return use_prepared_; }
+  Path last_path() const { return path_; }
+  // The cost of the first node and stage given x_1, 1/2 dx_1'Pt dx_1 + pt'dx_1
+  // (without node 1's own cost), from the last prepare() and solve() with n >= 1:
+  // the information-form prediction a filter would carry to node 1.
+  const Eigen::Matrix<double, NX, NX>& first_prediction_hessian() const { return Pt0_; }
+  const Eigen::Matrix<double, NX, 1>& first_prediction_gradient() const { return pt0_; }
+  // The interior point's parameters (see the class comment for those used).
+  OcpQpIpmOptions& fallback_options() { return ipm_options_; }
+  // Bound violation accepted on the Riccati path, relative to max(1, |bound|).
+  double& bound_tolerance() { return bound_tolerance_; }
+
+ private:
+  using VecX = Eigen::Matrix<double, NX, 1>;
+  using VecXi = Eigen::Matrix<double, NXI, 1>;
+  using VecV = Eigen::Matrix<double, NV, 1>;
+  using MatXX = Eigen::Matrix<double, NX, NX>;
+  using MatZZ = Eigen::Matrix<double, NXI, NXI>;
+  using MatZX = Eigen::Matrix<double, NXI, NX>;
+  using MatXZ = Eigen::Matrix<double, NX, NXI>;
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+
+  static double scale(double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; }
+
+  // Li = L^{-1} for L from cholesky_in_place (lower triangle), row by row so
+  // that the inner loops run along contiguous columns of Li.
+  static void lower_triangular_inverse(const MatZZ& L, MatZZ& Li) {
+    Li.setIdentity();
+    for (int k = 0; k < NXI; ++k) {
+      const double inv = 1.0 / L(k, k);
+      for (int j = 0; j <= k; ++j) Li(k, j) *= inv;
+      for (int i = k + 1; i < NXI; ++i) {
+        const double l = L(i, k);
+        for (int j = 0; j <= k; ++j) Li(i, j) -= l * Li(k, j);
+      }
+    }
+  }
+
+  // The linear data (q, r, b) of the QP come from `lin`: the QP itself, or
+  // the interior point's residuals (StepData); the matrices always from qp.
+
+  // e_k = b_k - W^{-1} rw_k: the residual of x_{k+1} = C xi + e that the
+  // noise cost pulls towards.
+  template <class Lin>
+  static VecX noise_offset(const Qp& qp, const Lin& lin, int k) {
+    return lin.b[k] - lin.r[k].template tail<NX>().cwiseQuotient(qp.R[k].diagonal().template tail<NX>());
+  }
+
+  // The matrices of the recursion over the first n_ stages (with the barrier
+  // diagonal dQ_ added to Q_k when barrier_), the offsets e_k and
+  // pte_k = (W - Y'Y) e_k of the stages before the last, Pt_last_ of the last.
+  template <class Lin>
+  bool factorise(const Qp& qp, const Lin& lin) {
+    const int n = n_;
+    MatXX P = qp.Q[0];
+    if (barrier_) P.diagonal() += dQ_[0];
+    for (int k = 0; k < n; ++k) {
+      const VecX wd = qp.R[k].diagonal().template tail<NX>();
+      if (!(wd.minCoeff() > 0.0)) return false;
+      // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
+      // left operand and is formed column by column as combinations of its
+      // columns, which vectorises (a transposed left operand would make each
+      // entry a strided dot product); the NX-row operands are padded to NXP
+      // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
+      C_.template topLeftCorner<NX, NX>() = qp.A[k];
+      C_.template block<NX, NU>(0, NX) = qp.B[k].template leftCols<NU>();
+      wd_.template head<NX>() = wd;
+      WC_ = wd_.asDiagonal() * C_;
+      Ct_ = C_.transpose();
+      MM_.noalias() = Ct_.lazyProduct(WC_);
+      MatZZ& L = M_;
+      L = MM_.template topLeftCorner<NXI, NXI>();
+      L.template topLeftCorner<NX, NX>() += P;
+      L.template bottomRightCorner<NU, NU>() += qp.R[k].template topLeftCorner<NU, NU>();
+      L.template bottomLeftCorner<NU, NX>() += qp.S[k].template topRows<NU>();
+      if (!cholesky_in_place(L)) return false;
+      MatZZ& Li = Linv_[k];
+      lower_triangular_inverse(L, Li);
+      // Y' = W C L^{-T}: column j combines the columns r <= j of WC (L^{-1} is
+      // lower triangular).
+      for (int j = 0; j < NXI; ++j) {
+        Yt_.col(j) = Li(j, 0) * WC_.col(0);
+        for (int r = 1; r <= j; ++r) Yt_.col(j) += Li(j, r) * WC_.col(r);
+      }
+      YY_.noalias() = Yt_.lazyProduct(Yt_.transpose());
+      Pt_ = -YY_.template topLeftCorner<NX, NX>();
+      Pt_.diagonal() += wd;
+      // G' = Y' L^{-1}: column j combines the columns r >= j of Y'.
+      for (int j = 0; j < NXI; ++j) {
+        GtP_.col(j) = Li(NXI - 1, j) * Yt_.col(NXI - 1);
+        for (int r = j; r < NXI - 1; ++r) GtP_.col(j) += Li(r, j) * Yt_.col(r);
+      }
+      Gt_[k] = GtP_.template topRows<NX>();
+      if (k + 1 < n) {
+        e_[k] = noise_offset(qp, lin, k);
+        pte_[k].noalias() = Pt_ * e_[k];
+      } else {
+        Pt_last_ = Pt_;
+      }
+      if (k == 0) Pt0_ = Pt_;
+      P = Pt_ + qp.Q[k + 1];
+      if (barrier_) P.diagonal() += dQ_[k + 1];
+    }
+    Pn_ = P;
+    return cholesky_in_place(Pn_);
+  }
+
+  // The gradient of stage k's eliminated variables, g_k = [p_k; ru_k] with
+  // p_k = pt_prev + q_k (+ the barrier's dq_k).
+  template <class Lin>
+  VecXi stage_gradient(const Lin& lin, int k, const VecX& pt_prev) const {
+    VecXi g;
+    g.template head<NX>() = pt_prev + lin.q[k];
+    if (barrier_) g.template head<NX>() += dq_[k];
+    g.template tail<NU>() = lin.r[k].template head<NU>();
+    return g;
+  }
+
+  // For P_k's linear term p_k = pt_prev + q_k: h_k = M_k^{-1} g_k and
+  // p~_k = G'g - (W - Y'Y) e; returns p~_k. Needs e_[k] and pte_[k].
+  template <class Lin>
+  VecX pt_next(const Lin& lin, int k, const VecX& pt_prev) {
+    const VecXi g = stage_gradient(lin, k, pt_prev);
+    const VecXi v = Linv_[k] * g;
+    h_[k].noalias() = Linv_[k].transpose() * v;
+    VecX pt;
+    pt.noalias() = Gt_[k] * g;
+    pt -= pte_[k];
+    return pt;
+  }
+
+  // The linear terms of the stages before the last (prepare()'s part of the
+  // forward sweep); returns p~_{n-2}, the part of p_{n-1} without q_{n-1}.
+  template <class Lin>
+  VecX linear_sweep(const Lin& lin) {
+    VecX pt = VecX::Zero();
+    for (int k = 0; k + 1 < n_; ++k) {
+      pt = pt_next(lin, k, pt);
+      if (k == 0) pt0_ = pt;
+    }
+    return pt;
+  }
+
+  // The last stage's linear terms and the backward sweep: the solution of the
+  // QP (with the barrier terms when barrier_) into sol.
+  template <class Lin>
+  bool riccati(const Qp& qp, const Lin& lin, Solution& sol) {
+    const int n = n_;
+    VecX pn = lin.q[n];
+    if (barrier_) pn += dq_[n];
+    if (n > 0) {
+      const int k = n - 1;
+      e_[k] = noise_offset(qp, lin, k);
+      pte_[k].noalias() = Pt_last_ * e_[k];
+      const VecX pt = pt_next(lin, k, pbase_);
+      if (k == 0) pt0_ = pt;
+      pn += pt;
+    }
+    sol.x[n] = -pn;
+    cholesky_solve_in_place(Pn_, sol.x[n]);
+    for (int k = n - 1; k >= 0; --k) {
+      VecXi xi = -h_[k];
+      xi.noalias() += Gt_[k].transpose() * (sol.x[k + 1] - e_[k]);
+      sol.x[k] = xi.template head<NX>();
+      auto du = sol.u[k].template head<NU>();
+      auto dw = sol.u[k].template tail<NX>();
+      du = xi.template tail<NU>();
+      dw = sol.x[k + 1] - lin.b[k];
+      dw.noalias() -= qp.A[k] * sol.x[k];
+      dw.noalias() -= qp.B[k].template leftCols<NU>() * du;
+      // Stationarity in w: rw + W dw + pi = 0.
+      sol.pi[k] = -(lin.r[k].template tail<NX>() + qp.R[k].diagonal().template tail<NX>().cwiseProduct(dw));
+    }
+    for (int k = n + 1; k <= N; ++k) sol.x[k] = sol.x[n];
+    for (int k = n; k < N; ++k) {
+      sol.u[k].setZero();
+      sol.pi[k].setZero();
+    }
+    bool finite = true;
+    for (int k = 0; k <= n; ++k) finite = finite && sol.x[k].allFinite();
+    return finite;
+  }
+
+  // The change of the solution when gx_k (k >= k0) is added to q_k, all other
+  // data zero: the forward sweep from k0 and the backward one, with the
+  // prepared factors. Into dx_, dxi_ (nodes and stages 0..n).
+  void response(const std::array<VecX, N + 1>& gx, int k0) {
+    const int n = n_;
+    VecX p = VecX::Zero();
+    for (int k = k0; k < n; ++k) {  // g_k = [p_k; 0]
+      p += gx[k];
+      const VecXi v = Linv_[k].template leftCols<NX>() * p;
+      dh_[k].noalias() = Linv_[k].transpose() * v;
+      p = Gt_[k].template leftCols<NX>() * p;
+    }
+    dx_[n] = -(p + gx[n]);
+    cholesky_solve_in_place(Pn_, dx_[n]);
+    for (int k = n - 1; k >= 0; --k) {
+      VecXi& xi = dxi_[k];
+      xi.noalias() = Gt_[k].transpose() * dx_[k + 1];
+      if (k >= k0) xi -= dh_[k];
+      dx_[k] = xi.template head<NX>();
+    }
+  }
+
+  // The bounded components of the window and the bounds predicted active:
+  // those the linearisation point sits on (delta bound ~ 0, as after a step
+  // that ended on them). Their responses need no measurement: computed here.
+  void predict_active_set(const Qp& qp) {
+    m_ = 0;
+    columns_ = 0;
+    bounded_fit_ = true;
+    for (int k = 0; k <= n_; ++k) {
+      for (int i = 0; i < NX; ++i) {
+        const double lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+        if (!std::isfinite(lb) && !std::isfinite(ub)) continue;
+        if (m_ == MaxBounded) {
+          bounded_fit_ = false;
+          return;
+        }
+        node_[m_] = k;
+        comp_[m_] = i;
+        column_[m_] = -1;
+        side_[m_] = 0;
+        if (std::fabs(lb) <= active_tolerance_ * scale(lb)) side_[m_] = -1;
+        else if (std::fabs(ub) <= active_tolerance_ * scale(ub)) side_[m_] = 1;
+        ++m_;
+      }
+    }
+    for (int c = 0; c < m_; ++c)
+      if (side_[c] != 0) add_column(c);
+  }
+
+  // The response to bound c's multiplier, at every bounded component: column
+  // column_[c] of R_.
+  void add_column(int c) {
+    for (auto& g : gx_) g.setZero();
+    gx_[node_[c]](comp_[c]) = -1.0;
+    response(gx_, node_[c]);
+    for (int r = 0; r < m_; ++r) R_(r, columns_) = dx_[node_[r]](comp_[r]);
+    column_[c] = columns_++;
+  }
+
+  // The primal-dual active-set iteration of the class comment, from the
+  // Riccati solution in sol. False if it does not apply or converge.
+  bool active_set(const Qp& qp, Solution& sol) {
+    if (!bounded_fit_) return false;
+    const int m = m_;
+    const double tol = bound_tolerance_;
+    for (int c = 0; c < m; ++c) {
+      xu_[c] = sol.x[node_[c]](comp_[c]);
+      nu_[c] = 0.0;
+    }
+    const auto bound = [&](int c) { return side_[c] < 0 ? qp.lbx[node_[c]](comp_[c]) : qp.ubx[node_[c]](comp_[c]); };
+    for (int it = 0; it < max_active_set_iterations_; ++it) {
+      // The active set implied by the current values and multipliers: add the
+      // violated bounds, drop those with a wrong-signed multiplier (lower:
+      // nu = lam_lb >= 0, upper: nu = -lam_ub <= 0), all at once. The first
+      // pass keeps the predicted set.
+      for (int c = 0; c < m; ++c) {
+        z_[c] = xu_[c];
+        for (int a = 0; a < m; ++a)
+          if (side_[a] != 0) z_[c] += R_(c, column_[a]) * nu_[a];
+      }
+      bool changed = false;
+      for (int c = 0; c < m; ++c) {
+        const double lb = qp.lbx[node_[c]](comp_[c]), ub = qp.ubx[node_[c]](comp_[c]);
+        if (side_[c] == 0) {
+          if (z_[c] < lb - tol * scale(lb)) side_[c] = -1, changed = true;
+          else if (z_[c] > ub + tol * scale(ub)) side_[c] = 1, changed = true;
+        } else if (nu_[c] * side_[c] > tol * std::max(1.0, std::fabs(nu_[c]))) {
+          side_[c] = 0, changed = true;
+        }
+      }
+      if (!changed && it > 0) {
+        iterations_ = it;
+        return finish(qp, sol, m);
+      }
+      // Responses of the newly active components, then the multipliers.
+      int na = 0;
+      for (int c = 0; c < m; ++c) {
+        if (side_[c] == 0) continue;
+        if (column_[c] < 0) add_column(c);
+        active_[na++] = c;
+      }
+      for (int c = 0; c < m; ++c) nu_[c] = 0.0;
+      if (na == 0) continue;  // all dropped: the violated ones come back next
+      auto& G = Gram_;
+      auto& rhs = rhs_;
+      for (int a = 0; a < na; ++a) {
+        for (int b = 0; b < na; ++b) G(a, b) = R_(active_[a], column_[active_[b]]);
+        rhs[a] = bound(active_[a]) - xu_[active_[a]];
+      }
+      if (!cholesky_in_place_dynamic(G, na)) return false;
+      for (int a = 0; a < na; ++a) {  // G nu = rhs by the factor
+        double v = rhs[a];
+        for (int b = 0; b < a; ++b) v -= G(a, b) * rhs[b];
+        rhs[a] = v / G(a, a);
+      }
+      for (int a = na - 1; a >= 0; --a) {
+        double v = rhs[a];
+        for (int b = a + 1; b < na; ++b) v -= G(b, a) * rhs[b];
+        rhs[a] = v / G(a, a);
+      }
+      for (int a = 0; a < na; ++a) nu_[active_[a]] = rhs[a];
+    }
+    return false;
+  }
+
+  // Adds the response to the multipliers nu_ to the Riccati solution in sol.
+  bool finish(const Qp& qp, Solution& sol, int m) {
+    for (auto& g : gx_) g.setZero();
+    int k0 = n_ + 1;
+    for (int c = 0; c < m; ++c) {
+      if (side_[c] == 0) continue;
+      gx_[node_[c]](comp_[c]) = -nu_[c];
+      k0 = std::min(k0, node_[c]);
+    }
+    if (k0 > n_) return false;
+    response(gx_, k0);
+    for (int k = 0; k <= n_; ++k) sol.x[k] += dx_[k];
+    for (int k = 0; k < n_; ++k) {
+      const auto du = dxi_[k].template tail<NU>();
+      VecX dw = dx_[k + 1];
+      dw.noalias() -= qp.A[k] * dx_[k];
+      dw.noalias() -= qp.B[k].template leftCols<NU>() * du;
+      sol.u[k].template head<NU>() += du;
+      sol.u[k].template tail<NX>() += dw;
+      sol.pi[k] -= qp.R[k].diagonal().template tail<NX>().cwiseProduct(dw);
+    }
+    for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
+    if (!within_bounds(qp, sol)) return false;
+    for (int c = 0; c < m; ++c) {
+      if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c]) = std::max(0.0, nu_[c]);
+      if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c]) = std::max(0.0, -nu_[c]);
+    }
+    return true;
+  }
+
+  // Cholesky of the leading na x na block of a bounded dynamic matrix.
+  template <class M>
+  static bool cholesky_in_place_dynamic(M& A, int na) {
+    for (int j = 0; j < na; ++j) {
+      double d = A(j, j);
+      for (int k = 0; k < j; ++k) d -= A(j, k) * A(j, k);
+      if (!(d > 0.0)) return false;
+      const double l = std::sqrt(d);
+      A(j, j) = l;
+      for (int i = j + 1; i < na; ++i) {
+        double v = A(i, j);
+        for (int k = 0; k < j; ++k) v -= A(i, k) * A(j, k);
+        A(i, j) = v / l;
+      }
+    }
+    return true;
+  }
+
+  // Zeroes all bound multipliers; true if the state bounds hold (Riccati path).
+  bool within_bounds(const Qp& qp, Solution& sol) const {
+    const double tol = bound_tolerance_;
+    for (int k = 0; k <= N; ++k) {
+      sol.lam_lbx[k].setZero();
+      sol.lam_ubx[k].setZero();
+      if (k > n_) continue;
+      for (int i = 0; i < NX; ++i) {
+        const double x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+        if (x < lb - tol * scale(lb) || x > ub + tol * scale(ub)) return false;
+      }
+    }
+    for (int k = 0; k < N; ++k) {
+      sol.lam_lbu[k].setZero();
+      sol.lam_ubu[k].setZero();
+    }
+    return true;
+  }
+
+  // --- Interior point. Per bounded side (s = +1 lower, -1 upper) a slack t
+  // with s (x - bound) = t at the solution, and a multiplier lam >= 0; the
+  // primal residual rp = s (x - bound) - t. For a step dx of x:
+  //   dt = s dx + rp,  dlam = -(rc + lam dt) / t,  rc = lam t + c dt_aff dlam_aff - sigma_mu,
+  // which eliminated from the Newton system adds lam / t to Q's diagonal and
+  // s (rc + lam rp) / t to the gradient: the barrier terms dQ_, dq_. The
+  // Newton step (dz, dpi) is then the solution of the QP with those and the
+  // residuals of the iterate as its linear data (step_: the gradient of the
+  // Lagrangian and the dynamics residual), by factorise() and riccati(). In
+  // this form the data scale with the residuals, so the rounding of the
+  // barrier's large lam / t near the solution stays small against the step.
+
+  // The bounds of component i of node k as the interior point uses them
+  // (narrow intervals widened about their middle by delta_).
+  void ipm_bounds(const Qp& qp, int k, int i, double& lb, double& ub) const {
+    lb = qp.lbx[k](i);
+    ub = qp.ubx[k](i);
+    if (ub - lb < 2.0 * delta_) {
+      const double mid = 0.5 * (lb + ub);
+      lb = mid - delta_;
+      ub = mid + delta_;
+    }
+  }
+
+  // Calls f(k, i, s, bound, t, lam) for every present side of every bounded
+  // component of nodes 0..n (t, lam the slack and multiplier, by reference).
+  template <class F>
+  void for_each_side(const Qp& qp, F&& f) {
+    for (int k = 0; k <= n_; ++k) {
+      for (int i = 0; i < NX; ++i) {
+        double lb, ub;
+        ipm_bounds(qp, k, i, lb, ub);
+        if (lb > -kInf) f(k, i, 1.0, lb, tl_[k](i), ll_[k](i));
+        if (ub < kInf) f(k, i, -1.0, ub, tu_[k](i), lu_[k](i));
+      }
+    }
+  }
+
+  // rc of one side: lam t for the predictor, plus Mehrotra's second-order
+  // term and the centring for the corrector (the affine step of x in dx_).
+  double complementarity_rhs(int k, int i, double s, double rp, double t, double lam, bool corrector) const {
+    double rc = lam * t;
+    if (corrector) {
+      const double dta = s * dx_[k](i) + rp, dla = -lam * (t + dta) / t;
+      rc += corr_scale_ * dta * dla - sigma_mu_;
+    }
+    return rc;
+  }
+
+  // Barrier terms of the Newton system at the iterate (xc_, t, lam).
+  void barrier_terms(const Qp& qp, bool corrector) {
+    for (int k = 0; k <= n_; ++k) {
+      dQ_[k].setZero();
+      dq_[k].setZero();
+    }
+    for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
+      const double x = xc_[k](i), rp = s * (x - bnd) - t;
+      const double rc = complementarity_rhs(k, i, s, rp, t, lam, corrector);
+      dQ_[k](i) += lam / t;
+      dq_[k](i) += s * (rc + lam * rp) / t;
+    });
+  }
+
+  // The largest step in (0, 1] along the Newton step in sol that keeps t and
+  // lam non-negative.
+  double max_step(const Qp& qp, const Solution& sol, bool corrector) {
+    double alpha = 1.0;
+    for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
+      const double x = xc_[k](i), rp = s * (x - bnd) - t, dx = sol.x[k](i);
+      const double rc = complementarity_rhs(k, i, s, rp, t, lam, corrector);
+      const double dt = s * dx + rp, dlam = -(rc + lam * dt) / t;
+      if (dt < 0.0) alpha = std::min(alpha, -t / dt);
+      if (dlam < 0.0) alpha = std::min(alpha, -lam / dlam);
+    });
+    return alpha;
+  }
+
+  // Mean complementarity after the affine step alpha (direction in dx_).
+  double affine_complementarity(const Qp& qp, double alpha) {
+    double comp = 0.0;
+    for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
+      const double x = xc_[k](i), rp = s * (x - bnd) - t;
+      const double dt = s * dx_[k](i) + rp, dlam = -lam * (t + dt) / t;
+      comp += (t + alpha * dt) * (lam + alpha * dlam);
+    });
+    return comp / num_sides_;
+  }
+
+  // The iterate moves by alpha along the corrector's Newton step in sol.
+  void take_step(const Qp& qp, const Solution& sol, double alpha) {
+    for_each_side(qp, [&](int k, int i, double s, double bnd, double& t, double& lam) {
+      const double x = xc_[k](i), rp = s * (x - bnd) - t, dx = sol.x[k](i);
+      const double rc = complementarity_rhs(k, i, s, rp, t, lam, true);
+      const double dt = s * dx + rp, dlam = -(rc + lam * dt) / t;
+      t += alpha * dt;
+      lam += alpha * dlam;
+    });
+    for (int k = 0; k <= n_; ++k) xc_[k] += alpha * sol.x[k];
+    for (int k = 0; k < n_; ++k) {
+      uc_[k] += alpha * sol.u[k];
+      pic_[k] += alpha * sol.pi[k];
+    }
+  }
+
+  // Residuals of the iterate into step_ and their norms (OcpQpIpm's
+  // convergence test); false if one is not finite. Sets mu_ (mean
+  // complementarity) and the maxima.
+  bool residuals(const Qp& qp) {
+    const int n = n_;
+    double rs = 0.0, re = 0.0, rb = 0.0, rcm = 0.0, sum = 0.0;
+    for (int k = 0; k <= n; ++k) {
+      VecX& gx = step_.q[k];
+      gx = qp.q[k] - ll_[k] + lu_[k];
+      gx.noalias() += qp.Q[k] * xc_[k];
+      if (k < n) {
+        gx.noalias() += qp.S[k].transpose() * uc_[k];
+        gx.noalias() += qp.A[k].transpose() * pic_[k];
+        VecV& gu = step_.r[k];
+        gu = qp.r[k];
+        gu.noalias() += qp.R[k] * uc_[k];
+        gu.noalias() += qp.S[k] * xc_[k];
+        gu.noalias() += qp.B[k].transpose() * pic_[k];
+        rs = std::max(rs, gu.cwiseAbs().maxCoeff());
+        VecX& e = step_.b[k];
+        e = qp.b[k] - xc_[k + 1];
+        e.noalias() += qp.A[k] * xc_[k];
+        e.noalias() += qp.B[k] * uc_[k];
+        re = std::max(re, e.cwiseAbs().maxCoeff());
+      }
+      if (k > 0) gx -= pic_[k - 1];
+      rs = std::max(rs, gx.cwiseAbs().maxCoeff());
+    }
+    for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
+      rb = std::max(rb, std::fabs(s * (xc_[k](i) - bnd) - t));
+      rcm = std::max(rcm, lam * t);
+      sum += lam * t;
+    });
+    stationarity_ = rs;
+    dynamics_ = re;
+    bounds_ = rb;
+    complementarity_ = rcm;
+    mu_ = num_sides_ > 0 ? sum / num_sides_ : 0.0;
+    return std::isfinite(rs + re + rb + rcm);
+  }
+
+  // Cold start: z = 0 pushed init_slack inside the bounds, multipliers at
+  // mu0 sqrt(G) / t (OcpQpIpm's rule, G the cost gradient at the start).
+  void ipm_start(const Qp& qp) {
+    const double s0 = ipm_options_.init_slack;
+    for (int k = 0; k <= n_; ++k) {
+      xc_[k].setZero();
+      tl_[k].setOnes();
+      tu_[k].setOnes();
+      ll_[k].setZero();
+      lu_[k].setZero();
+      for (int i = 0; i < NX; ++i) {
+        double lb, ub;
+        ipm_bounds(qp, k, i, lb, ub);
+        const bool hl = lb > -kInf, hu = ub < kInf;
+        double& x = xc_[k](i);
+        if (hl && hu && ub - lb <= 2.0 * s0) {
+          x = 0.5 * (lb + ub);
+          tl_[k](i) = tu_[k](i) = std::max(0.5 * (ub - lb), 1e-2 * s0);
+          continue;
+        }
+        if (hl) x = std::max(x, lb + s0);
+        if (hu) x = std::min(x, ub - s0);
+        if (hl) tl_[k](i) = x - lb;
+        if (hu) tu_[k](i) = ub - x;
+      }
+    }
+    for (int k = 0; k < n_; ++k) {
+      uc_[k].setZero();
+      pic_[k].setZero();
+    }
+    double g = 1.0;
+    for (int k = 0; k <= n_; ++k) {
+      VecX gx = qp.q[k];
+      gx.noalias() += qp.Q[k] * xc_[k];
+      g = std::max(g, gx.cwiseAbs().maxCoeff());
+      if (k < n_) {
+        VecV gu = qp.r[k];
+        gu.noalias() += qp.S[k] * xc_[k];
+        g = std::max(g, gu.cwiseAbs().maxCoeff());
+      }
+    }
+    if (!(g < kInf)) g = 1.0;  // NaN data: caught by the first residual
+    const double mu0 = ipm_options_.mu0 * std::sqrt(g);
+    for_each_side(qp, [&](int, int, double, double, double t, double& lam) { lam = mu0 / t; });
+  }
+
+  // The interior point of the class comment, into sol.
+  QpStatus interior_point(const Qp& qp, Solution& sol) {
+    iterations_ = 0;
+    const int n = n_;
+    if (n < 0 || n > N) return QpStatus::kNumericalError;
+    // Scales of the convergence test, the bound count, empty intervals.
+    scale_stat_ = scale_eq_ = scale_bnd_ = 1.0;
+    for (int k = 0; k <= n; ++k) {
+      scale_stat_ = std::max(scale_stat_, qp.q[k].cwiseAbs().maxCoeff());
+      if (k < n) {
+        scale_stat_ = std::max(scale_stat_, qp.r[k].cwiseAbs().maxCoeff());
+        scale_eq_ = std::max(scale_eq_, qp.b[k].cwiseAbs().maxCoeff());
+      }
+      for (int i = 0; i < NX; ++i) {
+        const double lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+        if (!(lb <= ub) || lb == kInf || ub == -kInf) return QpStatus::kInfeasible;
+        if (std::isfinite(lb)) scale_bnd_ = std::max(scale_bnd_, std::fabs(lb));
+        if (std::isfinite(ub)) scale_bnd_ = std::max(scale_bnd_, std::fabs(ub));
+      }
+    }
+    if (!std::isfinite(scale_stat_ + scale_eq_ + scale_bnd_)) return QpStatus::kNumericalError;
+    const double tol = ipm_options_.tol;
+    delta_ = 0.1 * tol * scale_bnd_;
+    num_sides_ = 0;
+    for_each_side(qp, [&](int, int, double, double, double, double) { ++num_sides_; });
+    ipm_start(qp);
+    barrier_ = true;
+    for (int it = 0;; ++it) {
+      iterations_ = it;
+      if (!residuals(qp)) return QpStatus::kNumericalError;
+      const double mu = mu_;
+      const bool converged = stationarity_ <= tol * scale_stat_ && dynamics_ <= tol * scale_eq_ &&
+                             bounds_ <= tol * scale_bnd_ && complementarity_ <= tol * scale_stat_;
+      if (converged || it >= ipm_options_.max_iterations) {
+        ipm_solution(qp, sol);
+        return converged ? QpStatus::kSuccess : QpStatus::kMaxIterations;
+      }
+      // Predictor: the affine-scaling direction, into dx_ (x only).
+      barrier_terms(qp, false);
+      if (!factorise(qp, step_)) return QpStatus::kNumericalError;
+      pbase_ = linear_sweep(step_);
+      if (!riccati(qp, step_, sol)) return QpStatus::kNumericalError;
+      if (num_sides_ == 0) {  // an equality-constrained QP: one Newton step is exact
+        take_step(qp, sol, 1.0);
+        continue;
+      }
+      for (int k = 0; k <= n; ++k) dx_[k] = sol.x[k];
+      const double alpha_aff = max_step(qp, sol, false);
+      const double mu_aff = affine_complementarity(qp, alpha_aff);
+      const double ratio = std::min(1.0, mu_aff / mu);
+      // The centring target never goes below 1e-3 tol (OcpQpIpm: 0.1 tol): in
+      // the step form the barrier's rounding stays small, and the last
+      // iterates then leave an error below 1e-8 in weakly determined
+      // multipliers (the tests' dense KKT check). The absolute floor keeps
+      // slacks away from zero at tol = 0. As OcpQpIpm, the second-order term
+      // is damped after a short affine step.
+      sigma_mu_ = std::max(ratio * ratio * ratio * mu, std::max(1e-3 * tol, 1e-20) * scale_stat_);
+      corr_scale_ = std::min(1.0, 4.0 * alpha_aff);
+      // Corrector: the same factors, new barrier gradients.
+      barrier_terms(qp, true);
+      pbase_ = linear_sweep(step_);
+      if (!riccati(qp, step_, sol)) return QpStatus::kNumericalError;
+      // The fraction to the boundary tends to 1 as mu -> 0 (superlinear tail),
+      // but never reaches it: a zero slack would divide by zero.
+      const double tau = std::min(std::max(ipm_options_.step_fraction, 1.0 - mu), 1.0 - 1e-10);
+      const double alpha = std::min(1.0, tau * max_step(qp, sol, true));
+      if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
+      take_step(qp, sol, alpha);
+      if (alpha < 1e-12) {
+        iterations_ = it + 1;
+        residuals(qp);
+        ipm_solution(qp, sol);
+        return QpStatus::kMaxIterations;
+      }
+    }
+  }
+
+  // The iterate into sol, with the solution conventions of the class comment;
+  // on a widened interval only the net multiplier is reported.
+  void ipm_solution(const Qp& qp, Solution& sol) {
+    const int n = n_;
+    for (int k = 0; k <= N; ++k) {
+      sol.x[k] = xc_[std::min(k, n)];
+      sol.lam_lbx[k].setZero();
+      sol.lam_ubx[k].setZero();
+    }
+    for (int k = 0; k < N; ++k) {
+      if (k < n) {
+        sol.u[k] = uc_[k];
+        sol.pi[k] = pic_[k];
+      } else {
+        sol.u[k].setZero();
+        sol.pi[k].setZero();
+      }
+      sol.lam_lbu[k].setZero();
+      sol.lam_ubu[k].setZero();
+    }
+    for_each_side(qp, [&](int k, int i, double s, double, double, double lam) {
+      (s > 0 ? sol.lam_lbx[k] : sol.lam_ubx[k])(i) = lam;
+    });
+    for (int k = 0; k <= n; ++k) {
+      for (int i = 0; i < NX; ++i) {
+        if (!(qp.ubx[k](i) - qp.lbx[k](i) < 2.0 * delta_)) continue;
+        const double net = sol.lam_lbx[k](i) - sol.lam_ubx[k](i);
+        sol.lam_lbx[k](i) = std::max(net, 0.0);
+        sol.lam_ubx[k](i) = std::max(-net, 0.0);
+      }
+    }
+  }
+
+  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular), Gt_[k] = G_k'; h_[k],
+  // e_[k], pte_[k] its linear terms; Pn_ the Cholesky factor of P_n.
+  std::array<MatZZ, N> Linv_;
+  std::array<MatXZ, N> Gt_;
+  std::array<VecXi, N> h_;
+  std::array<VecX, N> e_, pte_;
+  MatZZ M_;
+  // Stage workspace, NX rows padded to NXP (zero rows).
+  static constexpr int NXP = (NX + 7) / 8 * 8;
+  static constexpr int NXIP = (NXI + 7) / 8 * 8;
+  using MatPZ = Eigen::Matrix<double, NXP, NXI>;
+  Eigen::Matrix<double, NXP, NXIP> C_, WC_;  // [A B], W [A B], also padded to NXIP columns
+  MatPZ Yt_, GtP_;  // Y_k', G_k'
+  Eigen::Matrix<double, NXIP, NXP> Ct_;
+  Eigen::Matrix<double, NXIP, NXIP> MM_;  // M_k, padded
+  Eigen::Matrix<double, NXP, NXP> YY_;
+  Eigen::Matrix<double, NXP, 1> wd_;
+  MatXX Pn_ = MatXX::Identity();
+  MatXX Pt_, Pt_last_;
+  MatXX Pt0_ = MatXX::Zero();
+  VecX pt0_ = VecX::Zero();
+  VecX pbase_ = VecX::Zero();
+  // Active-set workspace: bounded components (node, component), their
+  // unconstrained values, side (-1 lower, +1 upper, 0 inactive), multiplier and
+  // column of their response in R_ (values at every bounded component).
+  std::array<int, MaxBounded> node_{}, comp_{}, side_{}, column_{}, active_{};
+  std::array<double, MaxBounded> xu_{}, nu_{}, z_{}, rhs_{};
+  Eigen::Matrix<double, MaxBounded, MaxBounded> R_, Gram_;
+  std::array<VecX, N + 1> gx_, dx_;  // dx_: also the interior point's affine step
+  std::array<VecXi, N> dh_, dxi_;
+  int m_ = 0, columns_ = 0;
+  bool bounded_fit_ = true;
+  int max_active_set_iterations_ = 20;
+  bool use_prepared_ = true;
+  double active_tolerance_ = 1e-7;
+  double bound_tolerance_ = 1e-9;
+  // Interior-point workspace: the barrier terms on Q_k's diagonal and q_k (read
+  // by factorise() and riccati() when barrier_), the iterate (x, u, pi) and
+  // slacks t and multipliers lam of the lower and upper state bounds.
+  OcpQpIpmOptions ipm_options_;
+  bool barrier_ = false;
+  std::array<VecX, N + 1> dQ_, dq_, xc_, tl_, tu_, ll_, lu_;
+  std::array<VecV, N> uc_;
+  std::array<VecX, N> pic_;
+  struct StepData {  // the Newton system's linear data, as OcpQp's q, r, b
+    std::array<VecX, N + 1> q;
+    std::array<VecV, N> r;
+    std::array<VecX, N> b;
+  } step_;
+  double sigma_mu_ = 0.0, corr_scale_ = 0.0, mu_ = 0.0, delta_ = 0.0;
+  double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
+  double stationarity_ = 0.0, dynamics_ = 0.0, bounds_ = 0.0, complementarity_ = 0.0;
+  int num_sides_ = 0;
+  int n_ = 0;
+  bool prepared_ = false;
+  Path path_ = Path::kNone;
+  int iterations_ = 0;
+};
+
+}  // namespace nmpc

@@ -1,0 +1,294 @@
+// OcpQpForwardRiccati (include/nmpc/ocp_qp_forward_riccati.hpp) on random
+// MHE-structured QPs (x0 free with an arrival cost, stage "controls" [u; w]):
+// every path (Riccati, active set, interior point, cold and after a failed
+// active set) gives the exact QP solution, checked against a dense KKT solve
+// (tests/support/dense_qp.hpp) at 1e-8; growing windows, gradient-only
+// updates after prepare(), state bounds active on both sides and on x_0, the
+// iteration cap and empty bound intervals.
+#include "dense_qp.hpp"
+#include "nmpc/ocp_qp_forward_riccati.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <string>
+
+namespace {
+
+// The NMHE's sizes and a small one (fast dense solves).
+constexpr int kNx = 18, kNu = 4, kN = 30;
+constexpr int kSx = 5, kSu = 2, kSn = 8;
+
+template <int NX, int NU, int N, int MB = 2 * (N + 1)>
+using Solver = nmpc::OcpQpForwardRiccati<NX, NU, N, MB>;
+template <int NX, int NU, int N>
+using Qp = typename Solver<NX, NU, N>::Qp;
+template <int NX, int NU, int N>
+using Solution = typename Solver<NX, NU, N>::Solution;
+
+// A random QP with the structure OcpQpForwardRiccati asks for on its first n
+// stages and neutral stages beyond (as MheSolver builds it).
+template <int NX, int NU, int N>
+void random_mhe_qp(Qp<NX, NU, N>& qp, std::uint64_t seed, int n) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uni(-1.0, 1.0);
+  const auto rnd = [&](auto& m) {
+    for (int j = 0; j < m.cols(); ++j)
+      for (int i = 0; i < m.rows(); ++i) m(i, j) = uni(rng);
+  };
+  qp.clear();
+  qp.x0_fixed = false;
+  for (int k = 0; k < N; ++k) {
+    qp.B[k].template rightCols<NX>().setIdentity();
+    for (int i = 0; i < NX; ++i) qp.R[k](NU + i, NU + i) = 1.0 + 4.0 * (1.0 + uni(rng));
+    if (k >= n) {  // neutral: x_{k+1} = x_k + w_k at no cost
+      qp.A[k].setIdentity();
+      qp.R[k].template topLeftCorner<NU, NU>().setIdentity();
+      continue;
+    }
+    Eigen::Matrix<double, NX, NX> a;
+    rnd(a);
+    qp.A[k] = Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a;
+    Eigen::Matrix<double, NX, NU> bu;
+    rnd(bu);
+    qp.B[k].template leftCols<NU>() = bu;
+    // Stage Hessian [Q Su'; Su Ru] = J'J + diag, positive definite in u.
+    Eigen::Matrix<double, 8, NX + NU> J;
+    rnd(J);
+    const Eigen::Matrix<double, NX + NU, NX + NU> H = J.transpose() * J;
+    qp.Q[k] = H.template topLeftCorner<NX, NX>();
+    qp.S[k].template topRows<NU>() = H.template bottomLeftCorner<NU, NX>();
+    qp.R[k].template topLeftCorner<NU, NU>() =
+        H.template bottomRightCorner<NU, NU>() + Eigen::Matrix<double, NU, NU>::Identity();
+    rnd(qp.q[k]);
+    rnd(qp.r[k]);
+    rnd(qp.b[k]);
+  }
+  Eigen::Matrix<double, 6, NX> JN;
+  rnd(JN);
+  qp.Q[n] = JN.transpose() * JN;
+  rnd(qp.q[n]);
+  qp.Q[0].diagonal().array() += 10.0;  // the arrival cost
+}
+
+// Bounds on the last `count` state components of every node 0..n, a fraction
+// inside the range of the unconstrained solution, so that some nodes must move
+// to them: lower ones, or both sides.
+template <int NX, int NU, int N>
+void bound_components(Qp<NX, NU, N>& qp, const Solution<NX, NU, N>& unconstrained, int n, int count,
+                      double fraction, bool both) {
+  for (int i = NX - count; i < NX; ++i) {
+    double lo = INFINITY, hi = -INFINITY;
+    for (int k = 0; k <= n; ++k) {
+      lo = std::min(lo, unconstrained.x[k](i));
+      hi = std::max(hi, unconstrained.x[k](i));
+    }
+    for (int k = 0; k <= n; ++k) {
+      qp.lbx[k](i) = lo + fraction * (hi - lo);
+      if (both) qp.ubx[k](i) = hi - 0.5 * fraction * (hi - lo);
+    }
+  }
+}
+
+template <int NX, int NU, int N, int MB>
+int active_bounds(const Solver<NX, NU, N, MB>&, const Solution<NX, NU, N>& sol) {
+  int active = 0;
+  for (int k = 0; k <= N; ++k)
+    for (int i = 0; i < NX; ++i) active += sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0;
+  return active;
+}
+
+std::string name(const char* what, int n, std::uint64_t seed) {
+  return std::string(what) + " n " + std::to_string(n) + " seed " + std::to_string(seed);
+}
+
+template <int NX, int NU, int N>
+void riccati_is_exact(int n, std::uint64_t seed) {
+  static Qp<NX, NU, N> qp;
+  static Solution<NX, NU, N> sol;
+  static Solver<NX, NU, N> solver;
+  random_mhe_qp<NX, NU, N>(qp, seed, n);
+  ASSERT_TRUE(solver.prepare(qp, n));
+  ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+  EXPECT_EQ(solver.last_path(), (Solver<NX, NU, N>::Path::kRiccati));
+  nmpc::test::expectExactSolution(qp, sol, name("riccati", n, seed));
+}
+
+TEST(OcpQpForwardRiccati, RiccatiIsExactOnFullAndGrowingWindows) {
+  for (int n : {0, 1, 2, kSn - 1, kSn})
+    for (std::uint64_t seed = 1; seed <= 3; ++seed) riccati_is_exact<kSx, kSu, kSn>(n, 100 * n + seed);
+  for (int n : {1, kN}) riccati_is_exact<kNx, kNu, kN>(n, 7 + n);
+}
+
+TEST(OcpQpForwardRiccati, NewestGradientsMayChangeAfterPrepare) {
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> normal;
+  for (int n : {1, 2, kSn}) {
+    random_mhe_qp<kSx, kSu, kSn>(qp, 900 + n, n);
+    ASSERT_TRUE(solver.prepare(qp, n));
+    // What the newest measurement changes: the last stage's gradients and
+    // offset, the newest node's gradient.
+    for (int i = 0; i < kSx; ++i) {
+      qp.q[n - 1](i) += 3.0 * normal(rng);
+      qp.q[n](i) += 3.0 * normal(rng);
+      qp.b[n - 1](i) += normal(rng);
+    }
+    for (int i = 0; i < kSu + kSx; ++i) qp.r[n - 1](i) += 3.0 * normal(rng);
+    ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(solver.last_path(), (Solver<kSx, kSu, kSn>::Path::kRiccati));
+    nmpc::test::expectExactSolution(qp, sol, name("newest gradients", n, 900 + n));
+  }
+}
+
+// The bounded instance of a seed: the unconstrained solution, then `count`
+// components bounded so that some bounds are active (x_0's among them).
+template <int NX, int NU, int N, int MB>
+void bounded_instance(Qp<NX, NU, N>& qp, Solution<NX, NU, N>& sol, Solver<NX, NU, N, MB>& solver,
+                      std::uint64_t seed, int n, int count, bool both) {
+  random_mhe_qp<NX, NU, N>(qp, seed, n);
+  ASSERT_TRUE(solver.prepare(qp, n));
+  ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+  bound_components<NX, NU, N>(qp, sol, n, count, 0.3, both);
+}
+
+TEST(OcpQpForwardRiccati, ViolatedBoundsAreSolvedExactlyOnTheActiveSet) {
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  for (std::uint64_t seed = 1; seed <= 6; ++seed) {
+    const int n = seed % 3 == 0 ? kSn - 2 : kSn;
+    bounded_instance(qp, sol, solver, 4240 + seed, n, 1 + seed % 2, seed % 2 == 0);
+    ASSERT_TRUE(solver.prepare(qp, n));
+    ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(solver.last_path(), (Solver<kSx, kSu, kSn>::Path::kActiveSet));
+    EXPECT_GT(solver.iterations(), 0);
+    EXPECT_GT(active_bounds(solver, sol), 0);
+    nmpc::test::expectExactSolution(qp, sol, name("active set", n, seed));
+  }
+}
+
+// The interior point, forced three ways: no prepare (cold), an active set
+// that may not iterate, more bounded components than the active set holds.
+template <int NX, int NU, int N>
+void interior_point_is_exact(std::uint64_t seed, int n, int count, bool both) {
+  static Qp<NX, NU, N> qp;
+  static Solution<NX, NU, N> sol;
+  static Solver<NX, NU, N> solver;
+  static Solver<NX, NU, N, 2> small;  // holds 2 bounded components
+  bounded_instance(qp, sol, solver, seed, n, count, both);
+  {
+    solver.use_prepared() = false;
+    ASSERT_TRUE(solver.prepare(qp, n));
+    ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    solver.use_prepared() = true;
+    EXPECT_EQ(solver.last_path(), (Solver<NX, NU, N>::Path::kInteriorPoint));
+    EXPECT_GT(solver.iterations(), 0);
+    EXPECT_GT(active_bounds(solver, sol), 0);
+    nmpc::test::expectExactSolution(qp, sol, name("cold interior point", n, seed));
+  }
+  {
+    solver.max_active_set_iterations() = 0;
+    ASSERT_TRUE(solver.prepare(qp, n));
+    ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    solver.max_active_set_iterations() = 20;
+    EXPECT_EQ(solver.last_path(), (Solver<NX, NU, N>::Path::kInteriorPoint));
+    nmpc::test::expectExactSolution(qp, sol, name("interior point after the active set", n, seed));
+  }
+  {
+    ASSERT_TRUE(small.prepare(qp, n));
+    ASSERT_EQ(small.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(small.last_path(), (Solver<NX, NU, N, 2>::Path::kInteriorPoint));
+    nmpc::test::expectExactSolution(qp, sol, name("interior point, bounds beyond MaxBounded", n, seed));
+  }
+}
+
+TEST(OcpQpForwardRiccati, InteriorPointIsExact) {
+  for (std::uint64_t seed = 1; seed <= 6; ++seed) {
+    const int n = seed % 3 == 0 ? kSn - 3 : kSn;
+    interior_point_is_exact<kSx, kSu, kSn>(5000 + seed, n, 1 + seed % 3, seed % 2 == 0);
+  }
+  // The NMHE's size, 6 bounded components per node as the NMHE has.
+  interior_point_is_exact<kNx, kNu, kN>(77, kN, 6, true);
+  interior_point_is_exact<kNx, kNu, kN>(78, 12, 6, false);
+}
+
+TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  random_mhe_qp<kSx, kSu, kSn>(qp, 31, kSn);
+  solver.use_prepared() = false;
+  ASSERT_TRUE(solver.prepare(qp, kSn));
+  ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+  EXPECT_EQ(solver.iterations(), 1);
+  nmpc::test::expectExactSolution(qp, sol, "interior point, no bounds");
+}
+
+TEST(OcpQpForwardRiccati, EmptyIntervalsAreHeldAtTheirValue) {
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  random_mhe_qp<kSx, kSu, kSn>(qp, 41, kSn);
+  for (int k = 0; k <= kSn; ++k) qp.lbx[k](0) = qp.ubx[k](0) = 0.25;
+  solver.use_prepared() = false;
+  ASSERT_TRUE(solver.prepare(qp, kSn));
+  ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+  solver.use_prepared() = true;
+  for (int k = 0; k <= kSn; ++k) EXPECT_NEAR(sol.x[k](0), 0.25, 1e-10) << k;
+  // x_k(0) fixed: the dense solve with those as equalities.
+  nmpc::test::expectExactSolution(qp, sol, "lb == ub");
+}
+
+TEST(OcpQpForwardRiccati, IterationCapReturnsTheFeasibleIterate) {
+  static Qp<kNx, kNu, kN> qp;
+  static Solution<kNx, kNu, kN> sol;
+  static Solver<kNx, kNu, kN> solver;
+  bounded_instance(qp, sol, solver, 90, kN, 6, true);
+  solver.use_prepared() = false;
+  // tol 0 never converges: the cap ends every solve (nmpc-bench --worst-case).
+  solver.fallback_options().tol = 0.0;
+  for (int cap : {3, 30}) {
+    solver.fallback_options().max_iterations = cap;
+    ASSERT_TRUE(solver.prepare(qp, kN));
+    EXPECT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kMaxIterations) << cap;
+    EXPECT_EQ(solver.iterations(), cap);
+    for (int k = 0; k <= kN; ++k) ASSERT_TRUE(sol.x[k].allFinite()) << cap;
+  }
+  // At the cap of 30 the iterate is the solution in all but the last digits.
+  EXPECT_TRUE(nmpc::primal_feasible(qp, sol, 1e-9));
+  nmpc::test::expectExactSolution(qp, sol, "iteration cap, tol 0");
+  solver.fallback_options() = nmpc::OcpQpIpmOptions{};
+  solver.use_prepared() = true;
+}
+
+TEST(OcpQpForwardRiccati, EmptyBoundPairIsInfeasible) {
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  random_mhe_qp<kSx, kSu, kSn>(qp, 51, kSn);
+  qp.lbx[3](1) = 1.0;
+  qp.ubx[3](1) = 0.5;
+  solver.use_prepared() = false;
+  ASSERT_TRUE(solver.prepare(qp, kSn));
+  EXPECT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kInfeasible);
+  solver.use_prepared() = true;
+}
+
+TEST(OcpQpForwardRiccati, NotConvexIsANumericalError) {
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  random_mhe_qp<kSx, kSu, kSn>(qp, 61, kSn);
+  qp.R[2].topLeftCorner<kSu, kSu>() = -1e4 * Eigen::Matrix<double, kSu, kSu>::Identity();
+  EXPECT_FALSE(solver.prepare(qp, kSn));
+  EXPECT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kNumericalError);
+  EXPECT_EQ(solver.last_path(), (Solver<kSx, kSu, kSn>::Path::kInteriorPoint));
+}
+
+}  // namespace
