@@ -129,3 +129,12 @@ estimator:
 
 horizon: {N: 30, interval_s: 0.01}
 integrator: {method: rk4, steps: 2}
+# QP budget (decision, measured with nmpc-bench --worst-case and the tests):
+# the interior point (OcpQpForwardRiccati's last resort) costs one forward
+# factorisation of the window per iteration, ~0.13 ms on the bench machine in
+# its slow state. From its cold start it needed 6 iterations on the bench
+# loop's windows and 9-10 on tests/engine/test_mhe's windows with K_F on its
+# bound; 12 leaves a margin and bounds its worst case at ~1.6 ms (the default
+# 30 allowed ~6 ms of the 10 ms period). A window stopped by the cap is applied
+# if its iterate is primal feasible (kQpMaxIterations).
+qp: {max_iterations: 12}

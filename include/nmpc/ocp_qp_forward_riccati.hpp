@@ -175,12 +175,11 @@ class OcpQpForwardRiccati {
   double& bound_tolerance() { return bound_tolerance_; }
 
  private:
-  using VecX = Eigen::Matrix<double, NX, 1>;
+  using VecX = typename Qp::VecX;
+  using VecV = typename Qp::VecU;
+  using MatXX = typename Qp::MatXX;
   using VecXi = Eigen::Matrix<double, NXI, 1>;
-  using VecV = Eigen::Matrix<double, NV, 1>;
-  using MatXX = Eigen::Matrix<double, NX, NX>;
   using MatZZ = Eigen::Matrix<double, NXI, NXI>;
-  using MatZX = Eigen::Matrix<double, NXI, NX>;
   using MatXZ = Eigen::Matrix<double, NX, NXI>;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -231,7 +230,8 @@ class OcpQpForwardRiccati {
       wd_.template head<NX>() = wd;
       WC_ = wd_.asDiagonal() * C_;
       Ct_ = C_.transpose();
-      MM_.noalias() = Ct_.lazyProduct(WC_);
+      // The padding rows of C are zero: the inner dimension is NX.
+      MM_.noalias() = Ct_.template leftCols<NX>().lazyProduct(WC_.template topRows<NX>());
       MatZZ& L = M_;
       L = MM_.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
@@ -246,8 +246,9 @@ class OcpQpForwardRiccati {
         Yt_.col(j) = Li(j, 0) * WC_.col(0);
         for (int r = 1; r <= j; ++r) Yt_.col(j) += Li(j, r) * WC_.col(r);
       }
-      YY_.noalias() = Yt_.lazyProduct(Yt_.transpose());
-      Pt_ = -YY_.template topLeftCorner<NX, NX>();
+      // Only the NX x NX block of Y'Y enters P (its padded rows vectorise).
+      YY_.noalias() = Yt_.lazyProduct(Yt_.template topRows<NX>().transpose());
+      Pt_ = -YY_.template topRows<NX>();
       Pt_.diagonal() += wd;
       // G' = Y' L^{-1}: column j combines the columns r >= j of Y'.
       for (int j = 0; j < NXI; ++j) {
@@ -782,10 +783,11 @@ class OcpQpForwardRiccati {
       // The centring target never goes below 1e-3 tol (OcpQpIpm: 0.1 tol): in
       // the step form the barrier's rounding stays small, and the last
       // iterates then leave an error below 1e-8 in weakly determined
-      // multipliers (the tests' dense KKT check). The absolute floor keeps
-      // slacks away from zero at tol = 0. As OcpQpIpm, the second-order term
-      // is damped after a short affine step.
-      sigma_mu_ = std::max(ratio * ratio * ratio * mu, std::max(1e-3 * tol, 1e-20) * scale_stat_);
+      // multipliers (the tests' dense KKT check). The floor holds at tol < 1e-12
+      // too (tol = 0: the forced iteration cap), which keeps slacks and
+      // multipliers far from zero and subnormal arithmetic. As OcpQpIpm, the
+      // second-order term is damped after a short affine step.
+      sigma_mu_ = std::max(ratio * ratio * ratio * mu, 1e-3 * std::max(tol, 1e-12) * scale_stat_);
       corr_scale_ = std::min(1.0, 4.0 * alpha_aff);
       // Corrector: the same factors, new barrier gradients.
       barrier_terms(qp, true);
@@ -854,7 +856,7 @@ class OcpQpForwardRiccati {
   MatPZ Yt_, GtP_;  // Y_k', G_k'
   Eigen::Matrix<double, NXIP, NXP> Ct_;
   Eigen::Matrix<double, NXIP, NXIP> MM_;  // M_k, padded
-  Eigen::Matrix<double, NXP, NXP> YY_;
+  Eigen::Matrix<double, NXP, NX> YY_;
   Eigen::Matrix<double, NXP, 1> wd_;
   MatXX Pn_ = MatXX::Identity();
   MatXX Pt_, Pt_last_;
