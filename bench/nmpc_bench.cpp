@@ -17,6 +17,7 @@
 #include "l_nmpc_model.hpp"
 #include "nmhe_model.hpp"
 #include "nmpc/clock.hpp"
+#include "nmpc/memory_layout.hpp"
 #include "nmpc/mhe_c_api.hpp"
 #include "nmpc/rti.hpp"
 #include "nmpc/rti_c_api.hpp"
@@ -60,8 +61,32 @@ struct PathFigures {
   size_t stack_bytes = 0;  // peak of a whole forced run (preparation + feedback), 0 if not measured
 };
 
+// One data member of a solver object (memory_layout.hpp): its name, bytes
+// and depth (0 the object itself, 1 its members, ...).
+struct LayoutRow {
+  std::string name;
+  size_t bytes = 0;
+  int depth = 0;
+};
+
+// The visitor of memory_layout.hpp that records the rows in order.
+struct LayoutRecorder {
+  std::vector<LayoutRow> rows;
+  int depth = 0;
+  void begin(const char* name, size_t bytes) { rows.push_back({name, bytes, depth++}); }
+  void end() { --depth; }
+};
+
+template <class T>
+std::vector<LayoutRow> layout_of(const char* name) {
+  LayoutRecorder r;
+  nmpc::layout_member<T>(r, name);
+  return r.rows;
+}
+
 struct SolverFigures {
   std::string name;
+  std::vector<LayoutRow> layout;  // the solver object's members, recursively
   std::vector<PathFigures> paths;       // closed loop, by the path each step took
   std::vector<PathFigures> worst_case;  // each path forced
   int steps = 0;
@@ -131,7 +156,7 @@ template <class Model>
 class ControllerBench {
  public:
   using Solver = nmpc::RtiSolver<Model>;
-  using QpSolver = nmpc::OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN>;
+  using QpSolver = typename Solver::QpSolverType;
   using Path = typename QpSolver::Path;
   using Reference = std::function<void(int, std::vector<double>&, std::vector<double>&)>;
 
@@ -190,7 +215,7 @@ class ControllerBench {
     fig.paths.push_back(path_figures("interior_point", l, static_cast<int>(Path::kInteriorPoint)));
     if (worst_case) {
       const nmpc::OcpQpActiveSetOptions saved = qp_solver().options();
-      const nmpc::OcpQpIpmOptions saved_ipm = qp_solver().fallback().options();
+      const nmpc::OcpQpIpmOptions saved_ipm = qp_solver().fallback_options();
       const int forced_steps = std::min(steps, 1000);
       // Nothing predicted: every step repairs the whole active set.
       qp_solver().options().active_tolerance = -1.0;
@@ -199,10 +224,10 @@ class ControllerBench {
       qp_solver().options().use_prepared = false;
       fig.worst_case.push_back(forced_path("cold_interior_point", [&] { return loop(forced_steps); }));
       // tol 0 never converges: every step runs to the iteration cap, then polishes.
-      qp_solver().fallback().options().tol = 0.0;
+      qp_solver().fallback_options().tol = 0.0;
       fig.worst_case.push_back(forced_path("iteration_cap", [&] { return loop(forced_steps); }));
       qp_solver().options() = saved;
-      qp_solver().fallback().options() = saved_ipm;
+      qp_solver().fallback_options() = saved_ipm;
     }
 
     // One Ipopt solve of the NLP of the first step after a reference change
@@ -239,6 +264,7 @@ class ControllerBench {
     fig.rti_objective = api_.objective();
 
     fig.object_bytes = sizeof(Solver);
+    fig.layout = layout_of<Solver>("RtiSolver");
     fig.stack_bytes = body_stack_bytes([&] {
       api_.preparation();
       api_.feedback(x.data(), u.data());
@@ -370,6 +396,7 @@ SolverFigures run_nmhe(int steps, bool worst_case) {
   fig.rti_objective = mhe.cost();
 
   fig.object_bytes = sizeof(Solver);
+  fig.layout = layout_of<Solver>("MheSolver");
   fig.stack_bytes = body_stack_bytes([&] {
     api.preparation();
     api.push_measurement(z.data());
@@ -437,6 +464,48 @@ void print_table(const std::vector<SolverFigures>& figs) {
   }
 }
 
+// Bytes not in the listed members of rows[i] (padding, small members), or
+// -1 where it has none listed or they overlap (a union's alternatives).
+long unlisted_bytes(const std::vector<LayoutRow>& rows, size_t i) {
+  size_t sum = 0;
+  bool any = false;
+  for (size_t j = i + 1; j < rows.size() && rows[j].depth > rows[i].depth; ++j) {
+    if (rows[j].depth == rows[i].depth + 1) {
+      sum += rows[j].bytes;
+      any = true;
+    }
+  }
+  return any && sum <= rows[i].bytes ? static_cast<long>(rows[i].bytes - sum) : -1;
+}
+
+void print_layouts(const std::vector<SolverFigures>& figs) {
+  for (const auto& f : figs) {
+    std::printf("\n%s object layout [bytes]\n", f.name.c_str());
+    for (size_t i = 0; i < f.layout.size(); ++i) {
+      const LayoutRow& r = f.layout[i];
+      const long rest = unlisted_bytes(f.layout, i);
+      std::printf("  %*s%-*s %9zu", 2 * r.depth, "", 44 - 2 * r.depth, r.name.c_str(), r.bytes);
+      if (rest > 0) std::printf("   (%ld in padding and small members)", rest);
+      std::printf("\n");
+    }
+  }
+}
+
+// {"name": ..., "bytes": ..., "members": [...]} of rows[i], recursively.
+std::string json_layout(const std::vector<LayoutRow>& rows, size_t i) {
+  std::ostringstream o;
+  o << "{\"name\": \"" << rows[i].name << "\", \"bytes\": " << rows[i].bytes;
+  bool first = true;
+  for (size_t j = i + 1; j < rows.size() && rows[j].depth > rows[i].depth; ++j) {
+    if (rows[j].depth != rows[i].depth + 1) continue;
+    o << (first ? ", \"members\": [" : ", ") << json_layout(rows, j);
+    first = false;
+  }
+  if (!first) o << "]";
+  o << "}";
+  return o.str();
+}
+
 std::string json_stats(const Stats& s) {
   std::ostringstream o;
   o << "{\"median\": " << s.median << ", \"p99\": " << s.p99 << ", \"max\": " << s.max << "}";
@@ -473,6 +542,7 @@ void write_json(const std::string& path, const std::vector<SolverFigures>& figs)
         << "    \"ipopt_iterations\": " << f.ipopt_iterations << ",\n"
         << "    \"failures\": " << f.failures << ",\n"
         << "    \"memory_bytes\": {\"object\": " << f.object_bytes << ", \"stack\": " << f.stack_bytes << "},\n"
+        << "    \"layout\": " << (f.layout.empty() ? std::string("{}") : json_layout(f.layout, 0)) << ",\n"
         << "    \"paths\": " << json_paths(f.paths) << ",\n"
         << "    \"worst_case\": " << json_paths(f.worst_case) << "\n"
         << "  }" << (i + 1 < figs.size() ? "," : "") << "\n";
@@ -532,6 +602,7 @@ int main(int argc, char** argv) {
 
   std::printf("nmpc-bench on %s\n\n", machine().c_str());
   print_table(figs);
+  print_layouts(figs);
   if (!json.empty()) write_json(json, figs);
   return 0;
 }

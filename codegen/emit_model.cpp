@@ -4,6 +4,7 @@
 #include "emit.hpp"
 #include "printer.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <sstream>
@@ -58,6 +59,11 @@ std::string sparsity(const std::string& prefix, const SparseExpressionMatrix& m)
          "  static constexpr std::array<std::uint16_t, " + nnz + "> k" + prefix + "Rows = {{" +
          join(rows, to_s) + "}};\n" + "  static constexpr std::array<std::uint16_t, " + nnz +
          "> k" + prefix + "Cols = {{" + join(cols, to_s) + "}};\n";
+}
+
+// Whether every structural non-zero of m is a number (no symbol in it).
+bool constant_entries(const SparseExpressionMatrix& m) {
+  return std::all_of(m.values.begin(), m.values.end(), [](const GiNaC::ex& e) { return GiNaC::is_a<GiNaC::numeric>(e); });
 }
 
 void add_matrix(std::vector<Assignment>& out, const std::string& target,
@@ -198,6 +204,11 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
   h << "\n  // Sparsity of the Jacobians (row, column), in the order they are written.\n"
     << sparsity("Fx", sp.f_x) << sparsity("Fu", sp.f_u) << sparsity("Fp", sp.f_p)
     << sparsity("Yx", sp.y_x) << sparsity("Yu", sp.y_u) << sparsity("YNx", sp.y_terminal_x)
+    << "  // Every output Jacobian entry a number (outputs linear in x and u): the\n"
+    << "  // Gauss-Newton Hessian is the same at every stage (RtiSolver stores it once).\n"
+    << "  static constexpr bool kConstantOutputJacobians = "
+    << (constant_entries(sp.y_x) && constant_entries(sp.y_u) && constant_entries(sp.y_terminal_x) ? "true" : "false")
+    << ";\n"
     << "\n"
     << "  // xdot = f(x, u, p, od)\n"
     << "  static void dynamics(const double* in_x, const double* in_u, const double* in_p,\n"

@@ -40,6 +40,7 @@
 #include <cmath>
 #include <limits>
 
+#include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
 #include "nmpc/rk4.hpp"
@@ -839,6 +840,27 @@ class MheSolver {
   bool prepared() const { return prepared_; }
   QpSolver& qp_solver() { return qp_solver_; }
   const Qp& qp() const { return qp_; }
+
+  // Bytes per data member (memory_layout.hpp; the QP and its solver with
+  // their own members where they describe them).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(X_)>(v, "X_");
+    layout_member<decltype(U_)>(v, "U_");
+    layout_member<decltype(zy_)>(v, "zy_");
+    layout_member<decltype(zu_)>(v, "zu_");
+    v.begin("window and arrival vectors, weights, bounds",
+            sizeof(u_last_) + 2 * sizeof(xbar_) + 2 * sizeof(PL_) + sizeof(V_) + sizeof(VN_) + sizeof(Wp_) +
+                2 * sizeof(lbx_) + 3 * sizeof(zmin_));
+    v.end();
+    layout_member<decltype(integrator_)>(v, "integrator_");
+    v.begin("linearisation workspace", 2 * sizeof(x_next_) + sizeof(Bu_) + 2 * sizeof(y_) + sizeof(yN_) +
+                                           2 * sizeof(Jx_) + 2 * sizeof(Ju_) + sizeof(JNx_));
+    v.end();
+    layout_member<decltype(qp_)>(v, "qp_");
+    layout_member<decltype(sol_)>(v, "sol_");
+    layout_member<decltype(qp_solver_)>(v, "qp_solver_");
+  }
 
   static VecX to_si(const VecX& x) {
     VecX s;

@@ -7,6 +7,11 @@
 //        x_0 = x0                                     (only if x0_fixed)
 //
 // Sized at compile time; an object holds all of its data and never allocates.
+// With SharedHessian the stage Hessian blocks Q_k, S_k, R_k (k < N) are one
+// block for every stage (stored once: Q[k], S[k], R[k] all name it; Q[N] is
+// its own), for problems whose Gauss-Newton Hessian is stage-invariant
+// (constant output Jacobians and weights: RtiSolver declares it from the
+// generated Model, never from the data).
 // Bounds that are absent are +-infinity (std::numeric_limits<double>::infinity()).
 // With x0_fixed the bounds on x_0 are ignored; without it the cost on x_0 must make
 // the problem strictly convex in x_0 (for the MHE: the arrival cost).
@@ -17,15 +22,33 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstddef>
 #include <limits>
+
+#include "nmpc/memory_layout.hpp"
 
 namespace nmpc {
 
-template <int NX_, int NU_, int N_>
+// The blocks of stages 0..N-1 (and, with Terminal, N) indexed by stage: one
+// per stage, or with Shared one for all stages < N (and one for N).
+template <class T, int N, bool Shared, bool Terminal>
+class StageBlocks {
+ public:
+  static constexpr int kStored = Shared ? 1 + int(Terminal) : N + int(Terminal);
+  T& operator[](int k) { return b_[static_cast<std::size_t>(index(k))]; }
+  const T& operator[](int k) const { return b_[static_cast<std::size_t>(index(k))]; }
+
+ private:
+  static constexpr int index(int k) { return Shared ? (Terminal && k == N ? 1 : 0) : k; }
+  std::array<T, kStored> b_;
+};
+
+template <int NX_, int NU_, int N_, bool SharedHessian_ = false>
 struct OcpQp {
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
+  static constexpr bool kSharedHessian = SharedHessian_;
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
@@ -36,9 +59,9 @@ struct OcpQp {
   std::array<MatXX, N> A;
   std::array<MatXU, N> B;
   std::array<VecX, N> b;
-  std::array<MatXX, N + 1> Q;  // Q[N] is the terminal weight
-  std::array<MatUX, N> S;
-  std::array<MatUU, N> R;
+  StageBlocks<MatXX, N, kSharedHessian, true> Q;  // Q[N] is the terminal weight
+  StageBlocks<MatUX, N, kSharedHessian, false> S;
+  StageBlocks<MatUU, N, kSharedHessian, false> R;
   std::array<VecX, N + 1> q;
   std::array<VecU, N> r;
   std::array<VecX, N + 1> lbx, ubx;
@@ -61,6 +84,24 @@ struct OcpQp {
       lbx[k].setConstant(-inf); ubx[k].setConstant(inf);
     }
     x0.setZero();
+  }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(A)>(v, "A");
+    layout_member<decltype(B)>(v, "B");
+    layout_member<decltype(b)>(v, "b");
+    layout_member<decltype(Q)>(v, kSharedHessian ? "Q (shared by the stages)" : "Q");
+    layout_member<decltype(S)>(v, kSharedHessian ? "S (shared by the stages)" : "S");
+    layout_member<decltype(R)>(v, kSharedHessian ? "R (shared by the stages)" : "R");
+    layout_member<decltype(q)>(v, "q");
+    layout_member<decltype(r)>(v, "r");
+    v.begin("lbx, ubx", 2 * sizeof(lbx));
+    v.end();
+    v.begin("lbu, ubu", 2 * sizeof(lbu));
+    v.end();
+    layout_member<decltype(x0)>(v, "x0");
   }
 };
 
@@ -90,6 +131,18 @@ struct OcpQpSolution {
     for (auto& v : lam_lbu) v.setZero();
     for (auto& v : lam_ubu) v.setZero();
   }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(x)>(v, "x");
+    layout_member<decltype(u)>(v, "u");
+    layout_member<decltype(pi)>(v, "pi");
+    v.begin("lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
+    v.end();
+    v.begin("lam_lbu, lam_ubu", 2 * sizeof(lam_lbu));
+    v.end();
+  }
 };
 
 // Primal feasibility of a QP iterate within tolerance `tol`, the test that
@@ -102,8 +155,8 @@ struct OcpQpSolution {
 //   fixed: its bounds are ignored).
 // Optimality is not part of it: a feasible iterate that stopped short of the
 // optimum still satisfies the model and the bounds.
-template <int NX, int NU, int N>
-bool primal_feasible(const OcpQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU, N>& sol, double tol) {
+template <int NX, int NU, int N, bool SH>
+bool primal_feasible(const OcpQp<NX, NU, N, SH>& qp, const OcpQpSolution<NX, NU, N>& sol, double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   const auto bound_scale = [&bnd_scale](const auto& v) {
     for (int i = 0; i < v.size(); ++i) {
@@ -130,7 +183,7 @@ bool primal_feasible(const OcpQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU, N>&
   };
   if (qp.x0_fixed && !((sol.x[0] - qp.x0).cwiseAbs().maxCoeff() <= eq_tol)) return false;
   for (int k = 0; k < N; ++k) {
-    const typename OcpQp<NX, NU, N>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
+    const typename OcpQp<NX, NU, N, SH>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
     if (!(e.cwiseAbs().maxCoeff() <= eq_tol)) return false;
     if (!within(qp.lbu[k], sol.u[k], qp.ubu[k], bnd_tol)) return false;
   }

@@ -46,7 +46,10 @@
 
 #include <array>
 #include <cmath>
+#include <new>
+#include <type_traits>
 
+#include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
 #include "nmpc/small_cholesky.hpp"
@@ -72,15 +75,16 @@ struct OcpQpActiveSetOptions {
   bool use_prepared = true;
 };
 
-template <int NX_, int NU_, int N_, int MaxChanges_ = 16>
+// SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once).
+template <int NX_, int NU_, int N_, int MaxChanges_ = 16, bool SharedHessian_ = false>
 class OcpQpActiveSetRiccati {
  public:
   static constexpr int NX = NX_, NU = NU_, N = N_;
   static constexpr int MaxChanges = MaxChanges_;
   static_assert(MaxChanges > 0, "OcpQpActiveSetRiccati needs room for one change");
-  using Qp = OcpQp<NX, NU, N>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian_>;
   using Solution = OcpQpSolution<NX, NU, N>;
-  using Fallback = OcpQpIpm<NX, NU, N>;
+  using Fallback = OcpQpIpm<NX, NU, N, SharedHessian_>;
 
   // Which path the last solve() took.
   enum class Path { kNone, kPredictedActiveSet, kRepairedActiveSet, kInteriorPoint };
@@ -90,6 +94,7 @@ class OcpQpActiveSetRiccati {
   // Predicts the active set from the data and factorises the LQ problem with
   // those controls fixed. Call after the data (all but x0) is final.
   void prepare(const Qp& qp) {
+    use_factorisation();
     predict_active_set(qp);
     prepared_ = factorise(qp);
   }
@@ -114,8 +119,9 @@ class OcpQpActiveSetRiccati {
       }
     }
     path_ = Path::kInteriorPoint;
-    const QpStatus s = ipm_.solve(qp, sol);
-    iterations_ = ipm_.iterations();
+    Fallback& ipm = use_fallback();
+    const QpStatus s = ipm.solve(qp, sol);
+    iterations_ = ipm.iterations();
     if ((s == QpStatus::kSuccess || s == QpStatus::kMaxIterations) && options_.polish_iterations > 0) {
       if (polish(qp, sol)) {
         polished_ = true;
@@ -123,7 +129,7 @@ class OcpQpActiveSetRiccati {
       }
       // The polish works in sol: give back the interior point's solution (a
       // second solve, on a path that has failed twice, keeps no copy in memory).
-      return ipm_.solve(qp, sol);
+      return use_fallback().solve(qp, sol);
     }
     return s;
   }
@@ -141,7 +147,17 @@ class OcpQpActiveSetRiccati {
   // Whether the last interior-point solution was replaced by the exact one.
   bool polished_last() const { return polished_; }
   OcpQpActiveSetOptions& options() { return options_; }
-  Fallback& fallback() { return ipm_; }
+  // The interior-point fallback's options (it is constructed with them for
+  // each fallback solve: see Workspace).
+  OcpQpIpmOptions& fallback_options() { return ipm_options_; }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(options_)>(v, "options_");
+    layout_member<decltype(ipm_options_)>(v, "ipm_options_");
+    layout_member<Workspace>(v, "ws_ (union)");
+  }
 
  private:
   using VecX = typename Qp::VecX;
@@ -172,16 +188,16 @@ class OcpQpActiveSetRiccati {
   }
 
   void fix(const Qp& qp, int k, int i, signed char side) {
-    fixed_[k][i] = side;
-    c_[k](i) = side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
+    ws_.as.fixed_[k][i] = side;
+    ws_.as.c_[k](i) = side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
   }
 
-  // Backward Riccati recursion of the LQ problem with the controls in fixed_
-  // held at c_: u_i = c_i enters as data (B c moves into b, the cross terms
+  // Backward Riccati recursion of the LQ problem with the controls in ws_.as.fixed_
+  // held at ws_.as.c_: u_i = c_i enters as data (B c moves into b, the cross terms
   // into the gradients), and row i of the stage becomes u_i = c_i.
   bool factorise(const Qp& qp) {
-    P_[N] = qp.Q[N];
-    p_[N] = qp.q[N];
+    ws_.as.P_[N] = qp.Q[N];
+    ws_.as.p_[N] = qp.q[N];
     for (int k = N - 1; k >= 0; --k) {
       MatXU B = qp.B[k];
       MatUX S = qp.S[k];
@@ -190,8 +206,8 @@ class OcpQpActiveSetRiccati {
       VecX b = qp.b[k];
       VecX q = qp.q[k];
       for (int i = 0; i < NU; ++i) {
-        if (!fixed_[k][i]) continue;
-        const double c = c_[k](i);
+        if (!ws_.as.fixed_[k][i]) continue;
+        const double c = ws_.as.c_[k](i);
         b += B.col(i) * c;
         q += S.row(i).transpose() * c;
         r += R.col(i) * c;
@@ -204,47 +220,47 @@ class OcpQpActiveSetRiccati {
       }
       // lazyProduct throughout: Eigen would send these small fixed sizes through
       // its general (GEMM) kernel.
-      PB_ = P_[k + 1].lazyProduct(B);
-      MatUU& G = Lg_[k];
-      G = R + B.transpose().lazyProduct(PB_);
-      H_ = S + PB_.transpose().lazyProduct(qp.A[k]);
-      w_ = P_[k + 1] * b + p_[k + 1];
-      g_ = r;
-      g_.noalias() += B.transpose() * w_;
+      ws_.as.PB_ = ws_.as.P_[k + 1].lazyProduct(B);
+      MatUU& G = ws_.as.Lg_[k];
+      G = R + B.transpose().lazyProduct(ws_.as.PB_);
+      ws_.as.H_ = S + ws_.as.PB_.transpose().lazyProduct(qp.A[k]);
+      ws_.as.w_ = ws_.as.P_[k + 1] * b + ws_.as.p_[k + 1];
+      ws_.as.g_ = r;
+      ws_.as.g_.noalias() += B.transpose() * ws_.as.w_;
       if (!cholesky_in_place(G)) return false;
-      K_[k] = -H_;
-      cholesky_solve_in_place(G, K_[k]);
-      kff_[k] = -g_;
-      cholesky_solve_in_place(G, kff_[k]);
-      PA_ = P_[k + 1].lazyProduct(qp.A[k]);
-      P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA_) + H_.transpose().lazyProduct(K_[k]);
-      P_[k] = 0.5 * (P_[k] + P_[k].transpose()).eval();
-      p_[k] = q;
-      p_[k].noalias() += qp.A[k].transpose() * w_;
-      p_[k].noalias() += H_.transpose() * kff_[k];
+      ws_.as.K_[k] = -ws_.as.H_;
+      cholesky_solve_in_place(G, ws_.as.K_[k]);
+      ws_.as.kff_[k] = -ws_.as.g_;
+      cholesky_solve_in_place(G, ws_.as.kff_[k]);
+      ws_.as.PA_ = ws_.as.P_[k + 1].lazyProduct(qp.A[k]);
+      ws_.as.P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(ws_.as.PA_) + ws_.as.H_.transpose().lazyProduct(ws_.as.K_[k]);
+      ws_.as.P_[k] = 0.5 * (ws_.as.P_[k] + ws_.as.P_[k].transpose()).eval();
+      ws_.as.p_[k] = q;
+      ws_.as.p_[k].noalias() += qp.A[k].transpose() * ws_.as.w_;
+      ws_.as.p_[k].noalias() += ws_.as.H_.transpose() * ws_.as.kff_[k];
     }
     if (!qp.x0_fixed) {
-      LP0_ = P_[0];
-      if (!cholesky_in_place(LP0_)) return false;
+      ws_.as.LP0_ = ws_.as.P_[0];
+      if (!cholesky_in_place(ws_.as.LP0_)) return false;
     }
-    return P_[0].allFinite() && p_[0].allFinite();
+    return ws_.as.P_[0].allFinite() && ws_.as.p_[0].allFinite();
   }
 
   bool rollout(const Qp& qp, Solution& sol) {
     if (qp.x0_fixed) {
       sol.x[0] = qp.x0;
     } else {
-      sol.x[0] = -p_[0];
-      cholesky_solve_in_place(LP0_, sol.x[0]);
+      sol.x[0] = -ws_.as.p_[0];
+      cholesky_solve_in_place(ws_.as.LP0_, sol.x[0]);
     }
     for (int k = 0; k < N; ++k) {
-      sol.u[k].noalias() = K_[k] * sol.x[k];
-      sol.u[k] += kff_[k];
+      sol.u[k].noalias() = ws_.as.K_[k] * sol.x[k];
+      sol.u[k] += ws_.as.kff_[k];
       sol.x[k + 1] = qp.b[k];
       sol.x[k + 1].noalias() += qp.A[k] * sol.x[k];
       sol.x[k + 1].noalias() += qp.B[k] * sol.u[k];
-      sol.pi[k] = p_[k + 1];
-      sol.pi[k].noalias() += P_[k + 1] * sol.x[k + 1];
+      sol.pi[k] = ws_.as.p_[k + 1];
+      sol.pi[k].noalias() += ws_.as.P_[k + 1] * sol.x[k + 1];
     }
     return sol.x[N].allFinite();
   }
@@ -258,12 +274,12 @@ class OcpQpActiveSetRiccati {
     return grad;
   }
 
-  // KKT of the full QP at sol, the rollout of the factorised set fixed_:
+  // KKT of the full QP at sol, the rollout of the factorised set ws_.as.fixed_:
   // 0 if it holds (the multipliers filled), else the number of controls whose
-  // state the check changed in state_ (the repair's start), or -1 if a state
+  // state the check changed in ws_.as.state_ (the repair's start), or -1 if a state
   // bound is violated.
   int check_factorised_set(const Qp& qp, Solution& sol) {
-    state_ = fixed_;
+    ws_.as.state_ = ws_.as.fixed_;
     return update_active_set(qp, sol);
   }
 
@@ -282,73 +298,73 @@ class OcpQpActiveSetRiccati {
   }
 
   // --- Repair.
-  // Adds to the perturbation db_, dq_, dr_ a theta of control (k, i): a
+  // Adds to the perturbation ws_.as.db_, ws_.as.dq_, ws_.as.dr_ a theta of control (k, i): a
   // gradient offset if it is free in the prepared set, a shift of its value if
   // it is fixed there.
   void add_perturbation(const Qp& qp, int k, int i, double theta) {
-    if (fixed_[k][i] == 0) {
-      dr_[k](i) += theta;
+    if (ws_.as.fixed_[k][i] == 0) {
+      ws_.as.dr_[k](i) += theta;
     } else {
-      db_[k] += qp.B[k].col(i) * theta;
-      dq_[k] += qp.S[k].row(i).transpose() * theta;
+      ws_.as.db_[k] += qp.B[k].col(i) * theta;
+      ws_.as.dq_[k] += qp.S[k].row(i).transpose() * theta;
       for (int l = 0; l < NU; ++l)
-        if (fixed_[k][l] == 0) dr_[k](l) += qp.R[k](l, i) * theta;
-      dr_[k](i) -= theta;
+        if (ws_.as.fixed_[k][l] == 0) ws_.as.dr_[k](l) += qp.R[k](l, i) * theta;
+      ws_.as.dr_[k](i) -= theta;
     }
-    kmax_ = std::max(kmax_, k);
+    ws_.as.kmax_ = std::max(ws_.as.kmax_, k);
   }
 
   void clear_perturbation() {
-    for (int k = 0; k <= kmax_; ++k) {
-      db_[k].setZero();
-      dq_[k].setZero();
-      dr_[k].setZero();
+    for (int k = 0; k <= ws_.as.kmax_; ++k) {
+      ws_.as.db_[k].setZero();
+      ws_.as.dq_[k].setZero();
+      ws_.as.dr_[k].setZero();
     }
-    kmax_ = -1;
+    ws_.as.kmax_ = -1;
   }
 
-  // The response (dx_, du_, dpi_) of the prepared problem to the perturbation
-  // on stages <= kmax_: backward through the affine terms, then forward from
+  // The response (ws_.as.dx_, ws_.as.du_, ws_.as.dpi_) of the prepared problem to the perturbation
+  // on stages <= ws_.as.kmax_: backward through the affine terms, then forward from
   // dx_0 (0 with x0 fixed).
   void sweep(const Qp& qp) {
-    for (int k = N - 1; k > kmax_; --k) {
-      dkff_[k].setZero();
-      dp_[k + 1].setZero();
+    for (int k = N - 1; k > ws_.as.kmax_; --k) {
+      ws_.as.dkff_[k].setZero();
+      ws_.as.dp_[k + 1].setZero();
     }
-    VecX dp = VecX::Zero();  // dp_{k+1}
-    for (int k = kmax_; k >= 0; --k) {
-      dp_[k + 1] = dp;
+    VecX dp = VecX::Zero();  // ws_.as.dp_{k+1}
+    for (int k = ws_.as.kmax_; k >= 0; --k) {
+      ws_.as.dp_[k + 1] = dp;
       VecX w = dp;
-      w.noalias() += P_[k + 1] * db_[k];
+      w.noalias() += ws_.as.P_[k + 1] * ws_.as.db_[k];
       VecU g;
       g.noalias() = qp.B[k].transpose() * w;
       for (int i = 0; i < NU; ++i)
-        if (fixed_[k][i]) g(i) = 0.0;
-      g += dr_[k];
-      dkff_[k] = -g;
-      cholesky_solve_in_place(Lg_[k], dkff_[k]);
-      dp = dq_[k];
+        if (ws_.as.fixed_[k][i]) g(i) = 0.0;
+      g += ws_.as.dr_[k];
+      ws_.as.dkff_[k] = -g;
+      cholesky_solve_in_place(ws_.as.Lg_[k], ws_.as.dkff_[k]);
+      dp = ws_.as.dq_[k];
       dp.noalias() += qp.A[k].transpose() * w;
-      dp.noalias() += K_[k].transpose() * g;  // H' dkff = K' g
+      dp.noalias() += ws_.as.K_[k].transpose() * g;  // H' dkff = K' g
     }
-    dp_[0] = dp;
+    ws_.as.dp_[0] = dp;
     if (qp.x0_fixed) {
-      dx_[0].setZero();
+      ws_.as.dx_[0].setZero();
     } else {
-      dx_[0] = -dp;
-      cholesky_solve_in_place(LP0_, dx_[0]);
+      ws_.as.dx_[0] = -dp;
+      cholesky_solve_in_place(ws_.as.LP0_, ws_.as.dx_[0]);
     }
     for (int k = 0; k < N; ++k) {
-      du_[k].noalias() = K_[k] * dx_[k];
-      du_[k] += dkff_[k];
-      VecU free_du = du_[k];  // the fixed controls act through db_
+      ws_.as.du_[k].noalias() = ws_.as.K_[k] * ws_.as.dx_[k];
+      ws_.as.du_[k] += ws_.as.dkff_[k];
+      VecU free_du = ws_.as.du_[k];  // the fixed controls act through ws_.as.db_
       for (int i = 0; i < NU; ++i)
-        if (fixed_[k][i]) free_du(i) = 0.0;
-      dx_[k + 1] = db_[k];
-      dx_[k + 1].noalias() += qp.A[k] * dx_[k];
-      dx_[k + 1].noalias() += qp.B[k] * free_du;
-      dpi_[k] = dp_[k + 1];
-      dpi_[k].noalias() += P_[k + 1] * dx_[k + 1];
+        if (ws_.as.fixed_[k][i]) free_du(i) = 0.0;
+      ws_.as.dx_[k + 1] = ws_.as.db_[k];
+      ws_.as.dx_[k + 1].noalias() += qp.A[k] * ws_.as.dx_[k];
+      ws_.as.dx_[k + 1].noalias() += qp.B[k] * free_du;
+      ws_.as.dpi_[k] = ws_.as.dp_[k + 1];
+      ws_.as.dpi_[k].noalias() += ws_.as.P_[k + 1] * ws_.as.dx_[k + 1];
     }
   }
 
@@ -356,11 +372,11 @@ class OcpQpActiveSetRiccati {
   // u for a prepared-free control; for a prepared-fixed one its Lagrangian
   // gradient (the multiplier of its fixing) less r (a response has none).
   double dual_value(const Qp& qp, const VecX& x, const VecU& u, const VecX& pi, int k, int i) const {
-    if (fixed_[k][i] == 0) return u(i);
+    if (ws_.as.fixed_[k][i] == 0) return u(i);
     return qp.R[k].row(i).dot(u) + qp.S[k].row(i).dot(x) + qp.B[k].col(i).dot(pi);
   }
 
-  // The next active set from sol (state_ is the current one): free controls
+  // The next active set from sol (ws_.as.state_ is the current one): free controls
   // outside their bounds join the bound, bound ones with a wrong-signed
   // multiplier are released; fills the multipliers. Returns the number of
   // controls that changed state, or -1 if a state bound is violated.
@@ -373,7 +389,7 @@ class OcpQpActiveSetRiccati {
       sol.lam_ubu[k].setZero();
       const VecU grad = control_gradient(qp, sol, k);
       for (int i = 0; i < NU; ++i) {
-        const signed char side = state_[k][i];
+        const signed char side = ws_.as.state_[k][i];
         const double u = sol.u[k](i), lb = qp.lbu[k](i), ub = qp.ubu[k](i);
         signed char next = side;
         if (side == 0) {
@@ -382,14 +398,14 @@ class OcpQpActiveSetRiccati {
         } else {
           // The bound's multiplier: from theta (nu = lam_ub - lam_lb, a gradient
           // offset) for a prepared-free control, else from the gradient.
-          const double g = fixed_[k][i] == 0 ? -theta_[slot_[k][i]] : grad(i);
+          const double g = ws_.as.fixed_[k][i] == 0 ? -ws_.as.theta_[ws_.as.slot_[k][i]] : grad(i);
           const double lam = side < 0 ? g : -g;
           if (lam < -td * scale(lam)) next = 0;
           else if (side < 0) sol.lam_lbu[k](i) = std::max(0.0, lam);
           else sol.lam_ubu[k](i) = std::max(0.0, lam);
         }
         if (next != side) {
-          state_[k][i] = next;
+          ws_.as.state_[k][i] = next;
           ++changed;
         }
       }
@@ -400,15 +416,15 @@ class OcpQpActiveSetRiccati {
   // sol, the rollout of the factorised set, becomes the repair's base: no
   // column is cached for it yet.
   void rebase(const Solution& sol) {
-    base_x_ = sol.x;
-    base_u_ = sol.u;
-    base_pi_ = sol.pi;
-    for (auto& row : slot_) row.fill(-1);
-    nslots_ = 0;
+    ws_.as.base_x_ = sol.x;
+    ws_.as.base_u_ = sol.u;
+    ws_.as.base_pi_ = sol.pi;
+    for (auto& row : ws_.as.slot_) row.fill(-1);
+    ws_.as.nslots_ = 0;
   }
 
   // Primal-dual active-set iteration from sol, the rollout of the factorised
-  // set, and state_, the set its check implied (check_factorised_set()).
+  // set, and ws_.as.state_, the set its check implied (check_factorised_set()).
   // Small changes of the factorised set are low-rank updates (a sweep per
   // changed control); more than MaxChanges, or more new ones than a
   // refactorisation costs, and the current set is factorised instead.
@@ -419,14 +435,14 @@ class OcpQpActiveSetRiccati {
       int nchanges = 0, nnew = 0;
       for (int k = 0; k < N; ++k)
         for (int i = 0; i < NU; ++i)
-          if (state_[k][i] != fixed_[k][i]) {
+          if (ws_.as.state_[k][i] != ws_.as.fixed_[k][i]) {
             ++nchanges;
-            nnew += slot_[k][i] < 0;
+            nnew += ws_.as.slot_[k][i] < 0;
           }
       if (nchanges > MaxChanges || nnew > kRefactorisationSweeps) {
         // Factorise the current set: a new base, nothing cached.
         for (int k = 0; k < N; ++k)
-          for (int i = 0; i < NU; ++i) fix(qp, k, i, state_[k][i]);
+          for (int i = 0; i < NU; ++i) fix(qp, k, i, ws_.as.state_[k][i]);
         ++refactorisations_;
         if (!factorise(qp) || !rollout(qp, sol)) return false;
         rebase(sol);
@@ -446,32 +462,32 @@ class OcpQpActiveSetRiccati {
     // Columns of the new changes: one sweep each, read at every cached one.
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
-        if (state_[k][i] == fixed_[k][i] || slot_[k][i] >= 0) continue;
+        if (ws_.as.state_[k][i] == ws_.as.fixed_[k][i] || ws_.as.slot_[k][i] >= 0) continue;
         clear_perturbation();
         add_perturbation(qp, k, i, 1.0);
         sweep(qp);
-        const int s = nslots_++;
-        slot_[k][i] = static_cast<signed char>(s);
-        where_[s] = {k, i};
+        const int s = ws_.as.nslots_++;
+        ws_.as.slot_[k][i] = static_cast<signed char>(s);
+        ws_.as.where_[s] = {k, i};
         for (int t = 0; t <= s; ++t) {
-          const int kt = where_[t][0], it2 = where_[t][1];
-          const double v = dual_value(qp, dx_[kt], du_[kt], dpi_[kt], kt, it2);
-          M_(t, s) = v;
-          M_(s, t) = v;  // the Hessian of J* is symmetric
+          const int kt = ws_.as.where_[t][0], it2 = ws_.as.where_[t][1];
+          const double v = dual_value(qp, ws_.as.dx_[kt], ws_.as.du_[kt], ws_.as.dpi_[kt], kt, it2);
+          ws_.as.M_(t, s) = v;
+          ws_.as.M_(s, t) = v;  // the Hessian of J* is symmetric
         }
-        value0_[s] = dual_value(qp, base_x_[k], base_u_[k], base_pi_[k], k, i) + (fixed_[k][i] ? qp.r[k](i) : 0.0);
+        ws_.as.value0_[s] = dual_value(qp, ws_.as.base_x_[k], ws_.as.base_u_[k], ws_.as.base_pi_[k], k, i) + (ws_.as.fixed_[k][i] ? qp.r[k](i) : 0.0);
       }
     }
     if (!solve_changes(qp)) return false;
     // The solution for theta: the base plus one combined sweep.
     clear_perturbation();
-    for (int s = 0; s < nslots_; ++s)
-      if (theta_[s] != 0.0) add_perturbation(qp, where_[s][0], where_[s][1], theta_[s]);
+    for (int s = 0; s < ws_.as.nslots_; ++s)
+      if (ws_.as.theta_[s] != 0.0) add_perturbation(qp, ws_.as.where_[s][0], ws_.as.where_[s][1], ws_.as.theta_[s]);
     sweep(qp);
-    for (int k = 0; k <= N; ++k) sol.x[k] = base_x_[k] + dx_[k];
+    for (int k = 0; k <= N; ++k) sol.x[k] = ws_.as.base_x_[k] + ws_.as.dx_[k];
     for (int k = 0; k < N; ++k) {
-      sol.u[k] = base_u_[k] + du_[k];
-      sol.pi[k] = base_pi_[k] + dpi_[k];
+      sol.u[k] = ws_.as.base_u_[k] + ws_.as.du_[k];
+      sol.pi[k] = ws_.as.base_pi_[k] + ws_.as.dpi_[k];
     }
     return sol.x[N].allFinite();
   }
@@ -483,51 +499,52 @@ class OcpQpActiveSetRiccati {
   // symmetric but indefinite).
   bool solve_changes(const Qp& qp) {
     int nu = 0;
-    for (int s = 0; s < nslots_; ++s) {
-      const int k = where_[s][0], i = where_[s][1];
-      const signed char f = fixed_[k][i], side = state_[k][i];
-      theta_[s] = 0.0;
+    for (int s = 0; s < ws_.as.nslots_; ++s) {
+      const int k = ws_.as.where_[s][0], i = ws_.as.where_[s][1];
+      const signed char f = ws_.as.fixed_[k][i], side = ws_.as.state_[k][i];
+      ws_.as.theta_[s] = 0.0;
       if (side == f) continue;
-      if (f != 0 && side != 0) theta_[s] = (side < 0 ? qp.lbu[k](i) : qp.ubu[k](i)) - c_[k](i);
-      else unknown_[nu++] = s;
+      if (f != 0 && side != 0) ws_.as.theta_[s] = (side < 0 ? qp.lbu[k](i) : qp.ubu[k](i)) - ws_.as.c_[k](i);
+      else ws_.as.unknown_[nu++] = s;
     }
     if (nu == 0) return true;
     for (int a = 0; a < nu; ++a) {
-      const int s = unknown_[a], k = where_[s][0], i = where_[s][1];
+      const int s = ws_.as.unknown_[a], k = ws_.as.where_[s][0], i = ws_.as.where_[s][1];
       double target = 0.0;  // released: multiplier 0
-      if (fixed_[k][i] == 0) target = state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
-      double rhs = target - value0_[s];
-      for (int t = 0; t < nslots_; ++t) rhs -= M_(s, t) * theta_[t];
-      rhs_[a] = rhs;
-      for (int b = 0; b < nu; ++b) lu_(a, b) = M_(s, unknown_[b]);
+      if (ws_.as.fixed_[k][i] == 0) target = ws_.as.state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
+      double rhs = target - ws_.as.value0_[s];
+      for (int t = 0; t < ws_.as.nslots_; ++t) rhs -= ws_.as.M_(s, t) * ws_.as.theta_[t];
+      ws_.as.rhs_[a] = rhs;
+      for (int b = 0; b < nu; ++b) ws_.as.lu_(a, b) = ws_.as.M_(s, ws_.as.unknown_[b]);
     }
     for (int j = 0; j < nu; ++j) {
       int piv = j;
       for (int i = j + 1; i < nu; ++i)
-        if (std::fabs(lu_(i, j)) > std::fabs(lu_(piv, j))) piv = i;
-      if (!(std::fabs(lu_(piv, j)) > 0.0)) return false;
+        if (std::fabs(ws_.as.lu_(i, j)) > std::fabs(ws_.as.lu_(piv, j))) piv = i;
+      if (!(std::fabs(ws_.as.lu_(piv, j)) > 0.0)) return false;
       if (piv != j) {
-        lu_.row(piv).swap(lu_.row(j));
-        std::swap(rhs_[piv], rhs_[j]);
+        ws_.as.lu_.row(piv).swap(ws_.as.lu_.row(j));
+        std::swap(ws_.as.rhs_[piv], ws_.as.rhs_[j]);
       }
       for (int i = j + 1; i < nu; ++i) {
-        const double l = lu_(i, j) / lu_(j, j);
-        for (int b = j + 1; b < nu; ++b) lu_(i, b) -= l * lu_(j, b);
-        rhs_[i] -= l * rhs_[j];
+        const double l = ws_.as.lu_(i, j) / ws_.as.lu_(j, j);
+        for (int b = j + 1; b < nu; ++b) ws_.as.lu_(i, b) -= l * ws_.as.lu_(j, b);
+        ws_.as.rhs_[i] -= l * ws_.as.rhs_[j];
       }
     }
     for (int a = nu - 1; a >= 0; --a) {
-      double v = rhs_[a];
-      for (int b = a + 1; b < nu; ++b) v -= lu_(a, b) * rhs_[b];
-      rhs_[a] = v / lu_(a, a);
-      if (!std::isfinite(rhs_[a])) return false;
+      double v = ws_.as.rhs_[a];
+      for (int b = a + 1; b < nu; ++b) v -= ws_.as.lu_(a, b) * ws_.as.rhs_[b];
+      ws_.as.rhs_[a] = v / ws_.as.lu_(a, a);
+      if (!std::isfinite(ws_.as.rhs_[a])) return false;
     }
-    for (int a = 0; a < nu; ++a) theta_[unknown_[a]] = rhs_[a];
+    for (int a = 0; a < nu; ++a) ws_.as.theta_[ws_.as.unknown_[a]] = ws_.as.rhs_[a];
     return true;
   }
 
   // The interior-point solution's active set, factorised, checked, repaired.
   bool polish(const Qp& qp, Solution& sol) {
+    use_factorisation();
     for (int k = 0; k <= N; ++k) {
       if (k == 0 && qp.x0_fixed) continue;
       for (int i = 0; i < NX; ++i)
@@ -551,42 +568,111 @@ class OcpQpActiveSetRiccati {
     return changed == 0 || (changed > 0 && repair(qp, sol, options_.polish_iterations));
   }
 
+  // The prepared factorisation and the repair's workspace.
+  struct Factorisation {
+    // u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1}; Lg_ the Cholesky
+    // factors of the reduced Hessians R + B'PB, LP0_ that of P_0 (only without
+    // a fixed x0).
+    std::array<MatXX, N + 1> P_;
+    std::array<VecX, N + 1> p_;
+    std::array<MatUX, N> K_;
+    std::array<VecU, N> kff_;
+    std::array<MatUU, N> Lg_;
+    MatXX LP0_;
+    std::array<std::array<signed char, NU>, N> fixed_{};  // -1 lower, +1 upper, 0 free
+    std::array<VecU, N> c_;
+    // Workspace of the recursion.
+    MatXU PB_;
+    MatXX PA_;
+    MatUX H_;
+    VecX w_;
+    VecU g_;
+    // Workspace of the repair: the perturbation, its response, the base
+    // solution, the changes and the symmetric matrix M_ of their responses.
+    std::array<VecX, N> db_, dq_;
+    std::array<VecU, N> dr_, dkff_, du_;
+    std::array<VecX, N + 1> dp_, dx_;
+    std::array<VecX, N> dpi_;
+    int kmax_ = -1;
+    std::array<VecX, N + 1> base_x_;  // the base solution of the repair
+    std::array<VecU, N> base_u_;
+    std::array<VecX, N> base_pi_;
+    std::array<std::array<signed char, NU>, N> state_{};  // the repair's current set
+    std::array<std::array<signed char, NU>, N> slot_{};   // column of M_, -1 none
+    std::array<std::array<int, 2>, MaxChanges> where_{};  // (k, i) of each column
+    std::array<int, MaxChanges> unknown_{};
+    std::array<double, MaxChanges> theta_{}, value0_{}, rhs_{};
+    Eigen::Matrix<double, MaxChanges, MaxChanges> M_, lu_;
+    int nslots_ = 0;
+
+    template <class V>
+    static void layout(V& v) {
+      layout_member<decltype(P_)>(v, "P_");
+      layout_member<decltype(p_)>(v, "p_");
+      layout_member<decltype(K_)>(v, "K_");
+      layout_member<decltype(kff_)>(v, "kff_");
+      layout_member<decltype(Lg_)>(v, "Lg_");
+      layout_member<decltype(LP0_)>(v, "LP0_");
+      layout_member<decltype(fixed_)>(v, "fixed_");
+      layout_member<decltype(c_)>(v, "c_");
+      v.begin("PB_, PA_, H_, w_, g_", sizeof(PB_) + sizeof(PA_) + sizeof(H_) + sizeof(w_) + sizeof(g_));
+      v.end();
+      v.begin("db_, dq_", 2 * sizeof(db_));
+      v.end();
+      v.begin("dr_, dkff_, du_", 3 * sizeof(dr_));
+      v.end();
+      v.begin("dp_, dx_", 2 * sizeof(dp_));
+      v.end();
+      layout_member<decltype(dpi_)>(v, "dpi_");
+      v.begin("base_x_, base_u_, base_pi_", sizeof(base_x_) + sizeof(base_u_) + sizeof(base_pi_));
+      v.end();
+      v.begin("state_, slot_", 2 * sizeof(state_));
+      v.end();
+      v.begin("where_, unknown_, theta_, value0_, rhs_",
+              sizeof(where_) + sizeof(unknown_) + 3 * sizeof(theta_));
+      v.end();
+      v.begin("M_, lu_", 2 * sizeof(M_));
+      v.end();
+    }
+  };
+  // The interior-point fallback and the factorisation are never needed at
+  // the same time (the fallback starts afresh, from qp alone; the polish
+  // factorises anew from its solution), so they share one block of memory:
+  // the one in use is constructed in place (use_factorisation(),
+  // use_fallback()); both are trivially destructible.
+  union Workspace {
+    Factorisation as;
+    Fallback ipm;
+    Workspace() : as() {}
+    template <class V>
+    static void layout(V& v) {
+      layout_member<Factorisation>(v, "as (factorisation | ipm)");
+      layout_member<Fallback>(v, "ipm (factorisation | ipm)");
+    }
+  };
+  static_assert(std::is_trivially_destructible<Factorisation>::value &&
+                    std::is_trivially_destructible<Fallback>::value,
+                "the shared workspace ends its members' lifetimes without destructors");
+
+  void use_factorisation() {
+    if (!ipm_live_) return;
+    ::new (static_cast<void*>(&ws_.as)) Factorisation;
+    ipm_live_ = false;
+  }
+  Fallback& use_fallback() {
+    if (!ipm_live_) {
+      ::new (static_cast<void*>(&ws_.ipm)) Fallback(ipm_options_);
+      ipm_live_ = true;
+    } else {
+      ws_.ipm.options() = ipm_options_;
+    }
+    return ws_.ipm;
+  }
+
   OcpQpActiveSetOptions options_;
-  Fallback ipm_;
-  // The prepared factorisation: u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1};
-  // Lg_ the Cholesky factors of the reduced Hessians R + B'PB, LP0_ that of P_0
-  // (only without a fixed x0).
-  std::array<MatXX, N + 1> P_;
-  std::array<VecX, N + 1> p_;
-  std::array<MatUX, N> K_;
-  std::array<VecU, N> kff_;
-  std::array<MatUU, N> Lg_;
-  MatXX LP0_;
-  std::array<std::array<signed char, NU>, N> fixed_{};  // -1 lower, +1 upper, 0 free
-  std::array<VecU, N> c_;
-  // Workspace of the recursion.
-  MatXU PB_;
-  MatXX PA_;
-  MatUX H_;
-  VecX w_;
-  VecU g_;
-  // Workspace of the repair: the perturbation, its response, the base solution,
-  // the changes and the symmetric matrix M_ of their responses.
-  std::array<VecX, N> db_, dq_;
-  std::array<VecU, N> dr_, dkff_, du_;
-  std::array<VecX, N + 1> dp_, dx_;
-  std::array<VecX, N> dpi_;
-  int kmax_ = -1;
-  std::array<VecX, N + 1> base_x_;  // the base solution of the repair
-  std::array<VecU, N> base_u_;
-  std::array<VecX, N> base_pi_;
-  std::array<std::array<signed char, NU>, N> state_{};  // the repair's current set
-  std::array<std::array<signed char, NU>, N> slot_{};   // column of M_, -1 none
-  std::array<std::array<int, 2>, MaxChanges> where_{};  // (k, i) of each column
-  std::array<int, MaxChanges> unknown_{};
-  std::array<double, MaxChanges> theta_{}, value0_{}, rhs_{};
-  Eigen::Matrix<double, MaxChanges, MaxChanges> M_, lu_;
-  int nslots_ = 0;
+  OcpQpIpmOptions ipm_options_;
+  Workspace ws_;
+  bool ipm_live_ = false;  // which member of ws_ is alive
   bool prepared_ = false;
   bool polished_ = false;
   Path path_ = Path::kNone;

@@ -63,6 +63,7 @@
 #include <cmath>
 #include <limits>
 
+#include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 
 namespace nmpc {
@@ -99,7 +100,8 @@ struct OcpQpIpmStats {
   double complementarity = 0.0;  // max of lam .* slack over the present bounds
 };
 
-template <int NX_, int NU_, int N_>
+// SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once).
+template <int NX_, int NU_, int N_, bool SharedHessian_ = false>
 class OcpQpIpm {
  public:
   static constexpr int NX = NX_;
@@ -107,7 +109,7 @@ class OcpQpIpm {
   static constexpr int N = N_;
   static_assert(NX > 0 && NU > 0 && N > 0, "OcpQpIpm needs NX, NU, N > 0");
 
-  using Qp = OcpQp<NX, NU, N>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian_>;
   using Solution = OcpQpSolution<NX, NU, N>;
 
   OcpQpIpm() = default;
@@ -125,6 +127,26 @@ class OcpQpIpm {
   const OcpQpIpmStats& stats() const { return stats_; }
   const OcpQpIpmOptions& options() const { return options_; }
   OcpQpIpmOptions& options() { return options_; }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(P_)>(v, "P_");
+    layout_member<decltype(L_)>(v, "L_");
+    layout_member<decltype(Yt_)>(v, "Yt_");
+    v.begin("rgx_, rgu_, rb_", sizeof(rgx_) + sizeof(rgu_) + sizeof(rb_));
+    v.end();
+    v.begin("dx_, dx_aff_", 2 * sizeof(dx_));
+    v.end();
+    v.begin("du_, du_aff_", 2 * sizeof(du_));
+    v.end();
+    layout_member<decltype(dpi_)>(v, "dpi_");
+    layout_member<decltype(ddpi_)>(v, "ddpi_");
+    v.begin("t_lbx_, t_ubx_", 2 * sizeof(t_lbx_));
+    v.end();
+    v.begin("t_lbu_, t_ubu_", 2 * sizeof(t_lbu_));
+    v.end();
+  }
 
  private:
   using VecX = typename Qp::VecX;
@@ -367,12 +389,12 @@ class OcpQpIpm {
 
 // Same solver, named by its QP type.
 template <class QpT>
-using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N>;
+using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N, QpT::kSharedHessian>;
 
 // ---------------------------------------------------------------------------
 
-template <int NX_, int NU_, int N_>
-QpStatus OcpQpIpm<NX_, NU_, N_>::checkData(const Qp& qp) {
+template <int NX_, int NU_, int N_, bool SH_>
+QpStatus OcpQpIpm<NX_, NU_, N_, SH_>::checkData(const Qp& qp) {
   num_bounds_ = 0;
   bool nan = false, empty = false;
   double bnd = 1.0;
@@ -412,8 +434,8 @@ QpStatus OcpQpIpm<NX_, NU_, N_>::checkData(const Qp& qp) {
   return QpStatus::kSuccess;
 }
 
-template <int NX_, int NU_, int N_>
-void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_>
+void OcpQpIpm<NX_, NU_, N_, SH_>::initialize(const Qp& qp, Solution& sol) {
   bool warm = options_.warm_start;
   if (warm) {  // an iterate left by a kNumericalError may hold NaN
     double sum = 0.0;
@@ -489,8 +511,8 @@ void OcpQpIpm<NX_, NU_, N_>::initialize(const Qp& qp, Solution& sol) {
   });
 }
 
-template <int NX_, int NU_, int N_>
-bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_>
+bool OcpQpIpm<NX_, NU_, N_, SH_>::computeResiduals(const Qp& qp, Solution& sol) {
   double rs = 0.0, re = 0.0;
   for (int k = 0; k < N; ++k) {
     VecU& gu = rgu_[k];
@@ -543,8 +565,8 @@ bool OcpQpIpm<NX_, NU_, N_>::computeResiduals(const Qp& qp, Solution& sol) {
   return std::isfinite(sum);
 }
 
-template <int NX_, int NU_, int N_>
-bool OcpQpIpm<NX_, NU_, N_>::factorize(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_>
+bool OcpQpIpm<NX_, NU_, N_, SH_>::factorize(const Qp& qp, Solution& sol) {
   // Only state bounds put lam/t into P (input bounds meet it in R_k + B_k'
   // P_{k+1} B_k, whose Schur complement stays moderate), so only they decide
   // whether the step needs refinement.
@@ -591,9 +613,9 @@ bool OcpQpIpm<NX_, NU_, N_>::factorize(const Qp& qp, Solution& sol) {
   return true;
 }
 
-template <int NX_, int NU_, int N_>
+template <int NX_, int NU_, int N_, bool SH_>
 template <int M>
-void OcpQpIpm<NX_, NU_, N_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
+void OcpQpIpm<NX_, NU_, N_, SH_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
                                               Rhs rhs, Eigen::Matrix<double, M, 1>& g) const {
   // Eliminating dt = sgn dz + rd and dlam = -(r_m + lam dt)/t from the Newton
   // system adds lam/t to the Hessian and sgn (r_m + lam rd)/t to the gradient.
@@ -604,8 +626,8 @@ void OcpQpIpm<NX_, NU_, N_>::addBoundGradient(const Block<M>& b, const Eigen::Ma
   });
 }
 
-template <int NX_, int NU_, int N_>
-void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
+template <int NX_, int NU_, int N_, bool SH_>
+void OcpQpIpm<NX_, NU_, N_, SH_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                                      std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi) {
   // Backward sweep: cost-to-go gradient p_k, and v_k = L_k^{-1} (gu_k + B_k' w)
   // stored in du[k], with w = P_{k+1} rb_k + p_{k+1}.
@@ -649,8 +671,8 @@ void OcpQpIpm<NX_, NU_, N_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::
   }
 }
 
-template <int NX_, int NU_, int N_>
-double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_>
+double OcpQpIpm<NX_, NU_, N_, SH_>::newtonResidual(const Qp& qp, Solution& sol) {
   // Residual of the condensed Newton system at the step (dx_, du_, dpi_),
   // accumulated in place into rgx_, rgu_, rb_, which hold the residuals of
   // the iterate on entry (the corrector's bound terms are added here).
@@ -694,8 +716,8 @@ double OcpQpIpm<NX_, NU_, N_>::newtonResidual(const Qp& qp, Solution& sol) {
   return e;
 }
 
-template <int NX_, int NU_, int N_>
-void OcpQpIpm<NX_, NU_, N_>::refine(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_>
+void OcpQpIpm<NX_, NU_, N_, SH_>::refine(const Qp& qp, Solution& sol) {
   // Iterative refinement of the corrector step with the same factors. The
   // barrier lam/t of active state bounds reaches 1e10 and more near the
   // solution; the Riccati sweeps then lose about eps * lam/t * |dz| in dpi,
@@ -724,9 +746,9 @@ void OcpQpIpm<NX_, NU_, N_>::refine(const Qp& qp, Solution& sol) {
   }
 }
 
-template <int NX_, int NU_, int N_>
+template <int NX_, int NU_, int N_, bool SH_>
 template <int M, class F>
-void OcpQpIpm<NX_, NU_, N_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
+void OcpQpIpm<NX_, NU_, N_, SH_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
                                                   const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const {
   for (int i = 0; i < M; ++i) {
     const bool hl = b.lb(i) > -kInf, hu = b.ub(i) < kInf;
@@ -748,8 +770,8 @@ void OcpQpIpm<NX_, NU_, N_>::forEachComponentStep(const Block<M>& b, const Eigen
   }
 }
 
-template <int NX_, int NU_, int N_>
-double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
+template <int NX_, int NU_, int N_, bool SH_>
+double OcpQpIpm<NX_, NU_, N_, SH_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
   double alpha = 1.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
     if (rhs == Rhs::kAffine) {
@@ -770,8 +792,8 @@ double OcpQpIpm<NX_, NU_, N_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
   return alpha;
 }
 
-template <int NX_, int NU_, int N_>
-double OcpQpIpm<NX_, NU_, N_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
+template <int NX_, int NU_, int N_, bool SH_>
+double OcpQpIpm<NX_, NU_, N_, SH_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
   double comp = 0.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza) {
     forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
@@ -783,8 +805,8 @@ double OcpQpIpm<NX_, NU_, N_>::affineComplementarity(const Qp& qp, Solution& sol
   return comp / num_bounds_;
 }
 
-template <int NX_, int NU_, int N_>
-void OcpQpIpm<NX_, NU_, N_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
+template <int NX_, int NU_, int N_, bool SH_>
+void OcpQpIpm<NX_, NU_, N_, SH_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
   // Slacks and multipliers first: their step depends on the old z. Absent
   // sides get a zero step, so they stay at t = 1, lam = 0.
   forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
@@ -803,8 +825,8 @@ void OcpQpIpm<NX_, NU_, N_>::takeStep(const Qp& qp, Solution& sol, double alpha)
   sol.x[N] += alpha * dx_[N];
 }
 
-template <int NX_, int NU_, int N_>
-void OcpQpIpm<NX_, NU_, N_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_>
+void OcpQpIpm<NX_, NU_, N_, SH_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
   // On a (widened) interval narrower than 2 delta, lb == ub in particular,
   // only lam_lb - lam_ub is determined; report the net value on one side.
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
@@ -817,8 +839,8 @@ void OcpQpIpm<NX_, NU_, N_>::netEqualityMultipliers(const Qp& qp, Solution& sol)
   });
 }
 
-template <int NX_, int NU_, int N_>
-QpStatus OcpQpIpm<NX_, NU_, N_>::solve(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_>
+QpStatus OcpQpIpm<NX_, NU_, N_, SH_>::solve(const Qp& qp, Solution& sol) {
   stats_ = OcpQpIpmStats{};
   const QpStatus data = checkData(qp);
   if (data != QpStatus::kSuccess) return data;

@@ -17,6 +17,8 @@
 #include <cstdint>
 #include <utility>
 
+#include "nmpc/memory_layout.hpp"
+
 namespace nmpc {
 
 // Structural sparsity of the sensitivities S = d x(t) / d v of the model's
@@ -114,6 +116,22 @@ class Rk4Integrator {
   void integrate(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next,
                  MatXX& A, MatXU& B, MatXP& P) {
     run<true>(x, u, p, od, x_next, A, B, &P);
+  }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(c_)>(v, "c_ (interval constants)");
+    v.begin("fx_, fu_, fp_", sizeof(fx_) + sizeof(fu_) + sizeof(fp_));
+    v.end();
+    v.begin("k1_, k2_, xt_", 3 * sizeof(k1_));
+    v.end();
+    v.begin("Sx_, Kx1_, Kx2_, Sxt_", 4 * sizeof(Sx_));
+    v.end();
+    v.begin("Su_, Ku1_, Ku2_, Sut_", 4 * sizeof(Su_));
+    v.end();
+    v.begin("Sp_, Kp1_, Kp2_, Spt_", 4 * sizeof(Sp_));
+    v.end();
   }
 
  private:

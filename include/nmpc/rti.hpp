@@ -22,6 +22,7 @@
 #include <type_traits>
 #include <utility>
 
+#include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_active_set.hpp"
 #include "nmpc/rk4.hpp"
@@ -55,7 +56,7 @@ void apply_qp_budgets(QpSolver& s) {
   if constexpr (HasRepairOptions<QpSolver>::value) {
     s.options().max_repair_iterations = Model::kQpRepairIterations;
     s.options().polish_iterations = Model::kQpPolishIterations;
-    s.fallback().options().max_iterations = Model::kQpMaxIterations;
+    s.fallback_options().max_iterations = Model::kQpMaxIterations;
   } else if constexpr (HasMaxIterations<QpSolver>::value) {
     s.options().max_iterations = Model::kQpMaxIterations;
   }
@@ -71,22 +72,33 @@ struct HasTol<T, std::void_t<decltype(std::declval<T&>().options().tol)>> : std:
 template <class T, class = void>
 struct HasFallback : std::false_type {};
 template <class T>
-struct HasFallback<T, std::void_t<decltype(std::declval<T&>().fallback().options().tol)>> : std::true_type {};
+struct HasFallback<T, std::void_t<decltype(std::declval<T&>().fallback_options().tol)>> : std::true_type {};
 template <class QpSolver>
 double qp_tolerance(QpSolver& s) {
   if constexpr (HasTol<QpSolver>::value) {
     return s.options().tol;
   } else if constexpr (HasFallback<QpSolver>::value) {
-    return s.fallback().options().tol;
+    return s.fallback_options().tol;
   } else {
     return 1e-9;
   }
 }
+
+// Model::kConstantOutputJacobians (nmpc-codegen), false for a Model without
+// it: whether the Gauss-Newton Hessian blocks are the same at every stage.
+template <class Model, class = void>
+struct ConstantOutputJacobians : std::false_type {};
+template <class Model>
+struct ConstantOutputJacobians<Model, std::void_t<decltype(Model::kConstantOutputJacobians)>>
+    : std::bool_constant<Model::kConstantOutputJacobians> {};
 }  // namespace detail
 
 // QpSolver: OcpQpActiveSetRiccati (default; fast when the active set persists)
-// or OcpQpIpm, or any class with the same solve()/iterations() interface.
-template <class Model, class QpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN>>
+// or OcpQpIpm, or any class with the same solve()/iterations() interface. Its
+// Qp type is the QP the solver builds; by default the stage Hessian is stored
+// once where the Model's output Jacobians are constant (OcpQp's SharedHessian).
+template <class Model, class QpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN, 16,
+                                                               detail::ConstantOutputJacobians<Model>::value>>
 class RtiSolver {
  public:
   static constexpr int NX = Model::kNx;
@@ -103,9 +115,11 @@ class RtiSolver {
   using VecOd = Eigen::Matrix<double, NOD, 1>;
   using VecY = Eigen::Matrix<double, NY, 1>;
   using VecYN = Eigen::Matrix<double, NYN, 1>;
-  using Qp = OcpQp<NX, NU, N>;
+  using Qp = typename QpSolver::Qp;
   using QpSolution = OcpQpSolution<NX, NU, N>;
   using QpSolverType = QpSolver;
+  static_assert(!Qp::kSharedHessian || detail::ConstantOutputJacobians<Model>::value,
+                "a QP with one stage Hessian needs a Model with constant output Jacobians");
 
   // The QP solver starts with the Model's iteration budgets (the OCP file's
   // `qp` section) where it has such options.
@@ -139,9 +153,6 @@ class RtiSolver {
     }
     for (auto& x : X_) x.setZero();
     for (auto& u : U_) u = lbu_.cwiseMax(VecU::Zero()).cwiseMin(ubu_);
-    Jx_.setZero();
-    Ju_.setZero();
-    JNx_.setZero();
     qp_.clear();
     qp_.x0_fixed = true;
     qp_sol_.setZero();
@@ -225,33 +236,41 @@ class RtiSolver {
   SolverStatus preparation() {
     prepared_ = false;
     objective_ = 0.0;
+    // The generated output Jacobians write their structural non-zeros only.
+    Eigen::Matrix<double, NY, NX> Jx = Eigen::Matrix<double, NY, NX>::Zero();
+    Eigen::Matrix<double, NY, NU> Ju = Eigen::Matrix<double, NY, NU>::Zero();
     for (int k = 0; k < N; ++k) {
       integrator_.integrate(X_[k], U_[k], p_, od_[k], x_next_, qp_.A[k], qp_.B[k]);
       qp_.b[k] = x_next_ - X_[k + 1];
-      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y_.data(),
-                          Jx_.data(), Ju_.data());
+      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y_.data(), Jx.data(), Ju.data());
       residual_ = y_ - yref_[k];
-      objective_ += 0.5 * residual_.dot(W_.cwiseProduct(residual_));
-      WJx_ = W_.asDiagonal() * Jx_;
-      WJu_ = W_.asDiagonal() * Ju_;
-      // Gauss-Newton blocks. lazyProduct: Eigen would route these small fixed
-      // sizes through its general (GEMM) kernel.
-      qp_.Q[k] = Jx_.transpose().lazyProduct(WJx_);
-      qp_.S[k] = Ju_.transpose().lazyProduct(WJx_);
-      qp_.R[k] = Ju_.transpose().lazyProduct(WJu_);
-      qp_.q[k].noalias() = WJx_.transpose() * residual_;
-      qp_.r[k].noalias() = WJu_.transpose() * residual_;
+      const VecY Wr = W_.cwiseProduct(residual_);
+      objective_ += 0.5 * residual_.dot(Wr);
+      // Gauss-Newton blocks, once where the QP stores one for all stages.
+      // lazyProduct: Eigen would route these small fixed sizes through its
+      // general (GEMM) kernel.
+      if (!Qp::kSharedHessian || k == 0) {
+        const Eigen::Matrix<double, NY, NX> WJx = W_.asDiagonal() * Jx;
+        const Eigen::Matrix<double, NY, NU> WJu = W_.asDiagonal() * Ju;
+        qp_.Q[k] = Jx.transpose().lazyProduct(WJx);
+        qp_.S[k] = Ju.transpose().lazyProduct(WJx);
+        qp_.R[k] = Ju.transpose().lazyProduct(WJu);
+      }
+      qp_.q[k].noalias() = Jx.transpose() * Wr;
+      qp_.r[k].noalias() = Ju.transpose() * Wr;
       qp_.lbu[k] = lbu_ - U_[k];
       qp_.ubu[k] = ubu_ - U_[k];
       qp_.lbx[k] = lbx_ - X_[k];
       qp_.ubx[k] = ubx_ - X_[k];
     }
-    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN_.data(), JNx_.data());
+    Eigen::Matrix<double, NYN, NX> JNx = Eigen::Matrix<double, NYN, NX>::Zero();
+    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN_.data(), JNx.data());
     residualN_ = yN_ - yrefN_;
-    objective_ += 0.5 * residualN_.dot(WN_.cwiseProduct(residualN_));
-    WJNx_ = WN_.asDiagonal() * JNx_;
-    qp_.Q[N] = JNx_.transpose().lazyProduct(WJNx_);
-    qp_.q[N].noalias() = WJNx_.transpose() * residualN_;
+    const VecYN WrN = WN_.cwiseProduct(residualN_);
+    objective_ += 0.5 * residualN_.dot(WrN);
+    const Eigen::Matrix<double, NYN, NX> WJNx = WN_.asDiagonal() * JNx;
+    qp_.Q[N] = JNx.transpose().lazyProduct(WJNx);
+    qp_.q[N].noalias() = JNx.transpose() * WrN;
     qp_.lbx[N] = lbx_ - X_[N];
     qp_.ubx[N] = ubx_ - X_[N];
     if (!std::isfinite(objective_) || !linearisation_finite()) {
@@ -336,6 +355,28 @@ class RtiSolver {
   const Qp& qp() const { return qp_; }
   const QpSolution& qp_solution() const { return qp_sol_; }
 
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(X_)>(v, "X_");
+    layout_member<decltype(U_)>(v, "U_");
+    layout_member<decltype(yref_)>(v, "yref_");
+    layout_member<decltype(yrefN_)>(v, "yrefN_");
+    layout_member<decltype(od_)>(v, "od_");
+    layout_member<decltype(p_)>(v, "p_");
+    v.begin("lbu_, ubu_, lbx_, ubx_", 2 * sizeof(lbu_) + 2 * sizeof(lbx_));
+    v.end();
+    v.begin("W_, WN_", sizeof(W_) + sizeof(WN_));
+    v.end();
+    layout_member<decltype(integrator_)>(v, "integrator_");
+    v.begin("x_next_, y_, residual_, yN_, residualN_",
+            sizeof(x_next_) + 2 * sizeof(y_) + 2 * sizeof(yN_));
+    v.end();
+    layout_member<decltype(qp_)>(v, "qp_");
+    layout_member<decltype(qp_sol_)>(v, "qp_sol_");
+    layout_member<decltype(qp_solver_)>(v, "qp_solver_");
+  }
+
  private:
 
   bool linearisation_finite() const {
@@ -365,9 +406,6 @@ class RtiSolver {
   VecX x_next_;
   VecY y_, residual_;
   VecYN yN_, residualN_;
-  Eigen::Matrix<double, NY, NX> Jx_, WJx_;
-  Eigen::Matrix<double, NY, NU> Ju_, WJu_;
-  Eigen::Matrix<double, NYN, NX> JNx_, WJNx_;
   Qp qp_;
   QpSolution qp_sol_;
   QpSolver qp_solver_;

@@ -87,7 +87,7 @@ TEST(RtiSolver, BenchClosedLoopQpsAreExactOnEveryPath) {
   for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
   for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
   static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
-  static nmpc::OcpQpActiveSetRiccati<HModel::kNx, HModel::kNu, HModel::kN> ipm_then_polish, raw_ipm;
+  static HSolver::QpSolverType ipm_then_polish, raw_ipm;
   ipm_then_polish.options().max_repair_iterations = 0;
   raw_ipm.options().max_repair_iterations = 0;
   raw_ipm.options().polish_iterations = 0;
@@ -129,7 +129,7 @@ TEST(RtiSolver, QpBudgetsComeFromTheOcpFile) {
   static HSolver solver;
   EXPECT_EQ(solver.qp_solver().options().max_repair_iterations, HModel::kQpRepairIterations);
   EXPECT_EQ(solver.qp_solver().options().polish_iterations, HModel::kQpPolishIterations);
-  EXPECT_EQ(solver.qp_solver().fallback().options().max_iterations, HModel::kQpMaxIterations);
+  EXPECT_EQ(solver.qp_solver().fallback_options().max_iterations, HModel::kQpMaxIterations);
 }
 
 TEST(RtiSolver, LowLevelTracksAttitudeSteps) {
@@ -231,7 +231,7 @@ TEST(RtiSolver, InfeasibleQpAtTheIterationLimitIsNotUsable) {
   EXPECT_EQ(solver.qp_solver().last_path(), LSolver::QpSolverType::Path::kInteriorPoint);
   // The same QP on its own: kMaxIterations (the step length collapses before
   // the limit; OcpQpIpm reports both alike), which the solver used to apply.
-  nmpc::OcpQpIpm<LModel::kNx, LModel::kNu, LModel::kN> ipm;
+  nmpc::OcpQpIpmFor<LSolver::Qp> ipm;
   LSolver::QpSolution sol;
   EXPECT_EQ(ipm.solve(solver.qp(), sol), nmpc::QpStatus::kMaxIterations)
       << "not a kMaxIterations QP: the test no longer tests what it says";
