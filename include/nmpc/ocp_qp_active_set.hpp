@@ -570,6 +570,16 @@ class OcpQpActiveSetRiccati {
 
   // The prepared factorisation and the repair's workspace.
   struct Factorisation {
+    // The perturbation is zero past kmax_ (clear_perturbation() keeps it so):
+    // it starts zero, not from what the fallback left in this memory.
+    Factorisation() {
+      for (int k = 0; k < N; ++k) {
+        db_[k].setZero();
+        dq_[k].setZero();
+        dr_[k].setZero();
+      }
+    }
+
     // u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1}; Lg_ the Cholesky
     // factors of the reduced Hessians R + B'PB, LP0_ that of P_0 (only without
     // a fixed x0).

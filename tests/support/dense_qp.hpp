@@ -23,9 +23,9 @@ using Eigen::VectorXd;
 
 inline double infNorm(const VectorXd& v) { return v.size() ? v.lpNorm<Eigen::Infinity>() : 0.0; }
 
-template <int NX, int NU, int N>
+template <int NX, int NU, int N, bool SharedHessian = false>
 struct DenseQp {
-  using Qp = OcpQp<NX, NU, N>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian>;
   using Sol = OcpQpSolution<NX, NU, N>;
   int n = 0;
   std::vector<int> xo, uo;  // offsets, xo[0] = -1 with x0_fixed
@@ -188,7 +188,7 @@ DenseResult expectMatchesDenseOnItsActiveSet(const D& dq, const S& s, const std:
 // data (to tol / 10), and it matches the dense solve on its active set to tol.
 template <class Qp, class Sol>
 void expectExactSolution(const Qp& qp, const Sol& sol, const std::string& name, double tol = 1e-8) {
-  const DenseQp<Qp::NX, Qp::NU, Qp::N> dq(qp);
+  const DenseQp<Qp::NX, Qp::NU, Qp::N, Qp::kSharedHessian> dq(qp);
   const auto s = dq.stack(qp, sol);
   {
     SCOPED_TRACE(name);
