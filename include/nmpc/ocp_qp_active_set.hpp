@@ -192,8 +192,8 @@ class OcpQpActiveSetRiccati {
     ws_.as.c_[k](i) = side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
   }
 
-  // Backward Riccati recursion of the LQ problem with the controls in ws_.as.fixed_
-  // held at ws_.as.c_: u_i = c_i enters as data (B c moves into b, the cross terms
+  // Backward Riccati recursion of the LQ problem with the controls in fixed_
+  // held at c_: u_i = c_i enters as data (B c moves into b, the cross terms
   // into the gradients), and row i of the stage becomes u_i = c_i.
   bool factorise(const Qp& qp) {
     ws_.as.P_[N] = qp.Q[N];
@@ -220,24 +220,24 @@ class OcpQpActiveSetRiccati {
       }
       // lazyProduct throughout: Eigen would send these small fixed sizes through
       // its general (GEMM) kernel.
-      ws_.as.PB_ = ws_.as.P_[k + 1].lazyProduct(B);
+      const MatXU PB = ws_.as.P_[k + 1].lazyProduct(B);
       MatUU& G = ws_.as.Lg_[k];
-      G = R + B.transpose().lazyProduct(ws_.as.PB_);
-      ws_.as.H_ = S + ws_.as.PB_.transpose().lazyProduct(qp.A[k]);
-      ws_.as.w_ = ws_.as.P_[k + 1] * b + ws_.as.p_[k + 1];
-      ws_.as.g_ = r;
-      ws_.as.g_.noalias() += B.transpose() * ws_.as.w_;
+      G = R + B.transpose().lazyProduct(PB);
+      const MatUX H = S + PB.transpose().lazyProduct(qp.A[k]);
+      const VecX w = ws_.as.P_[k + 1] * b + ws_.as.p_[k + 1];
+      VecU g = r;
+      g.noalias() += B.transpose() * w;
       if (!cholesky_in_place(G)) return false;
-      ws_.as.K_[k] = -ws_.as.H_;
+      ws_.as.K_[k] = -H;
       cholesky_solve_in_place(G, ws_.as.K_[k]);
-      ws_.as.kff_[k] = -ws_.as.g_;
+      ws_.as.kff_[k] = -g;
       cholesky_solve_in_place(G, ws_.as.kff_[k]);
-      ws_.as.PA_ = ws_.as.P_[k + 1].lazyProduct(qp.A[k]);
-      ws_.as.P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(ws_.as.PA_) + ws_.as.H_.transpose().lazyProduct(ws_.as.K_[k]);
+      const MatXX PA = ws_.as.P_[k + 1].lazyProduct(qp.A[k]);
+      ws_.as.P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA) + H.transpose().lazyProduct(ws_.as.K_[k]);
       ws_.as.P_[k] = 0.5 * (ws_.as.P_[k] + ws_.as.P_[k].transpose()).eval();
       ws_.as.p_[k] = q;
-      ws_.as.p_[k].noalias() += qp.A[k].transpose() * ws_.as.w_;
-      ws_.as.p_[k].noalias() += ws_.as.H_.transpose() * ws_.as.kff_[k];
+      ws_.as.p_[k].noalias() += qp.A[k].transpose() * w;
+      ws_.as.p_[k].noalias() += H.transpose() * ws_.as.kff_[k];
     }
     if (!qp.x0_fixed) {
       ws_.as.LP0_ = ws_.as.P_[0];
@@ -274,9 +274,9 @@ class OcpQpActiveSetRiccati {
     return grad;
   }
 
-  // KKT of the full QP at sol, the rollout of the factorised set ws_.as.fixed_:
+  // KKT of the full QP at sol, the rollout of the factorised set fixed_:
   // 0 if it holds (the multipliers filled), else the number of controls whose
-  // state the check changed in ws_.as.state_ (the repair's start), or -1 if a state
+  // state the check changed in state_ (the repair's start), or -1 if a state
   // bound is violated.
   int check_factorised_set(const Qp& qp, Solution& sol) {
     ws_.as.state_ = ws_.as.fixed_;
@@ -298,7 +298,7 @@ class OcpQpActiveSetRiccati {
   }
 
   // --- Repair.
-  // Adds to the perturbation ws_.as.db_, ws_.as.dq_, ws_.as.dr_ a theta of control (k, i): a
+  // Adds to the perturbation db_, dq_, dr_ a theta of control (k, i): a
   // gradient offset if it is free in the prepared set, a shift of its value if
   // it is fixed there.
   void add_perturbation(const Qp& qp, int k, int i, double theta) {
@@ -323,15 +323,15 @@ class OcpQpActiveSetRiccati {
     ws_.as.kmax_ = -1;
   }
 
-  // The response (ws_.as.dx_, ws_.as.du_, ws_.as.dpi_) of the prepared problem to the perturbation
-  // on stages <= ws_.as.kmax_: backward through the affine terms, then forward from
-  // dx_0 (0 with x0 fixed).
+  // The response of the prepared problem to the perturbation on stages <=
+  // kmax_: backward through the affine terms (dkff_, dp_), then forward from
+  // dx_0 (0 with x0 fixed) to dx_; its u and pi are response_u(), response_pi().
   void sweep(const Qp& qp) {
     for (int k = N - 1; k > ws_.as.kmax_; --k) {
       ws_.as.dkff_[k].setZero();
       ws_.as.dp_[k + 1].setZero();
     }
-    VecX dp = VecX::Zero();  // ws_.as.dp_{k+1}
+    VecX dp = VecX::Zero();  // dp_{k+1}
     for (int k = ws_.as.kmax_; k >= 0; --k) {
       ws_.as.dp_[k + 1] = dp;
       VecX w = dp;
@@ -355,17 +355,31 @@ class OcpQpActiveSetRiccati {
       cholesky_solve_in_place(ws_.as.LP0_, ws_.as.dx_[0]);
     }
     for (int k = 0; k < N; ++k) {
-      ws_.as.du_[k].noalias() = ws_.as.K_[k] * ws_.as.dx_[k];
-      ws_.as.du_[k] += ws_.as.dkff_[k];
-      VecU free_du = ws_.as.du_[k];  // the fixed controls act through ws_.as.db_
+      VecU free_du = response_u(k);  // the fixed controls act through db_
       for (int i = 0; i < NU; ++i)
         if (ws_.as.fixed_[k][i]) free_du(i) = 0.0;
       ws_.as.dx_[k + 1] = ws_.as.db_[k];
       ws_.as.dx_[k + 1].noalias() += qp.A[k] * ws_.as.dx_[k];
       ws_.as.dx_[k + 1].noalias() += qp.B[k] * free_du;
-      ws_.as.dpi_[k] = ws_.as.dp_[k + 1];
-      ws_.as.dpi_[k].noalias() += ws_.as.P_[k + 1] * ws_.as.dx_[k + 1];
     }
+  }
+  // u_k and pi_k of the last sweep's response, from its dx_ and affine terms
+  // (computed where needed rather than stored: a few columns are read).
+  VecU response_u(int k) const {
+    VecU du = ws_.as.dkff_[k];
+    du.noalias() += ws_.as.K_[k] * ws_.as.dx_[k];
+    return du;
+  }
+  VecX response_pi(int k) const {
+    VecX dpi = ws_.as.dp_[k + 1];
+    dpi.noalias() += ws_.as.P_[k + 1] * ws_.as.dx_[k + 1];
+    return dpi;
+  }
+  // dual_value() of the last sweep's response at control (k, i).
+  double response_dual(const Qp& qp, int k, int i) const {
+    const VecU du = response_u(k);
+    if (ws_.as.fixed_[k][i] == 0) return du(i);
+    return dual_value(qp, ws_.as.dx_[k], du, response_pi(k), k, i);
   }
 
   // The part of dJ*/dtheta of control (k, i) that is linear in the solution:
@@ -376,7 +390,7 @@ class OcpQpActiveSetRiccati {
     return qp.R[k].row(i).dot(u) + qp.S[k].row(i).dot(x) + qp.B[k].col(i).dot(pi);
   }
 
-  // The next active set from sol (ws_.as.state_ is the current one): free controls
+  // The next active set from sol (state_ is the current one): free controls
   // outside their bounds join the bound, bound ones with a wrong-signed
   // multiplier are released; fills the multipliers. Returns the number of
   // controls that changed state, or -1 if a state bound is violated.
@@ -413,23 +427,22 @@ class OcpQpActiveSetRiccati {
     return changed;
   }
 
-  // sol, the rollout of the factorised set, becomes the repair's base: no
-  // column is cached for it yet.
-  void rebase(const Solution& sol) {
-    ws_.as.base_x_ = sol.x;
-    ws_.as.base_u_ = sol.u;
-    ws_.as.base_pi_ = sol.pi;
+  // The solution in hand, the rollout of the factorised set, becomes the
+  // repair's base: no column is cached for it yet. The base itself is not
+  // kept: the iterate is always the base plus sum_s theta_s column_s, and a
+  // step adds the response to the change of theta (low_rank_step()).
+  void rebase() {
     for (auto& row : ws_.as.slot_) row.fill(-1);
     ws_.as.nslots_ = 0;
   }
 
   // Primal-dual active-set iteration from sol, the rollout of the factorised
-  // set, and ws_.as.state_, the set its check implied (check_factorised_set()).
+  // set, and state_, the set its check implied (check_factorised_set()).
   // Small changes of the factorised set are low-rank updates (a sweep per
   // changed control); more than MaxChanges, or more new ones than a
   // refactorisation costs, and the current set is factorised instead.
   bool repair(const Qp& qp, Solution& sol, int max_iterations) {
-    rebase(sol);
+    rebase();
     for (int it = 1; it <= max_iterations; ++it) {
       repairs_ = it;
       int nchanges = 0, nnew = 0;
@@ -445,7 +458,7 @@ class OcpQpActiveSetRiccati {
           for (int i = 0; i < NU; ++i) fix(qp, k, i, ws_.as.state_[k][i]);
         ++refactorisations_;
         if (!factorise(qp) || !rollout(qp, sol)) return false;
-        rebase(sol);
+        rebase();
       } else if (!low_rank_step(qp, sol)) {
         return false;
       }
@@ -460,6 +473,9 @@ class OcpQpActiveSetRiccati {
   // none yet, theta, and the solution for it.
   bool low_rank_step(const Qp& qp, Solution& sol) {
     // Columns of the new changes: one sweep each, read at every cached one.
+    // sol is the base plus sum_t theta_t column_t over the old columns, so a
+    // new one's value at the base is its value at sol less that sum.
+    const int old = ws_.as.nslots_;
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
         if (ws_.as.state_[k][i] == ws_.as.fixed_[k][i] || ws_.as.slot_[k][i] >= 0) continue;
@@ -471,23 +487,29 @@ class OcpQpActiveSetRiccati {
         ws_.as.where_[s] = {k, i};
         for (int t = 0; t <= s; ++t) {
           const int kt = ws_.as.where_[t][0], it2 = ws_.as.where_[t][1];
-          const double v = dual_value(qp, ws_.as.dx_[kt], ws_.as.du_[kt], ws_.as.dpi_[kt], kt, it2);
+          const double v = response_dual(qp, kt, it2);
           ws_.as.M_(t, s) = v;
           ws_.as.M_(s, t) = v;  // the Hessian of J* is symmetric
         }
-        ws_.as.value0_[s] = dual_value(qp, ws_.as.base_x_[k], ws_.as.base_u_[k], ws_.as.base_pi_[k], k, i) + (ws_.as.fixed_[k][i] ? qp.r[k](i) : 0.0);
+        double v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.as.fixed_[k][i] ? qp.r[k](i) : 0.0);
+        for (int t = 0; t < old; ++t) v0 -= ws_.as.M_(s, t) * ws_.as.theta_[t];
+        ws_.as.value0_[s] = v0;
       }
     }
+    for (int s = 0; s < ws_.as.nslots_; ++s) ws_.as.theta_old_[s] = s < old ? ws_.as.theta_[s] : 0.0;
     if (!solve_changes(qp)) return false;
-    // The solution for theta: the base plus one combined sweep.
+    // The solution for theta: sol plus one sweep for the change of theta.
     clear_perturbation();
-    for (int s = 0; s < ws_.as.nslots_; ++s)
-      if (ws_.as.theta_[s] != 0.0) add_perturbation(qp, ws_.as.where_[s][0], ws_.as.where_[s][1], ws_.as.theta_[s]);
+    for (int s = 0; s < ws_.as.nslots_; ++s) {
+      const double d = ws_.as.theta_[s] - ws_.as.theta_old_[s];
+      if (d != 0.0) add_perturbation(qp, ws_.as.where_[s][0], ws_.as.where_[s][1], d);
+    }
+    if (ws_.as.kmax_ < 0) return true;  // theta unchanged
     sweep(qp);
-    for (int k = 0; k <= N; ++k) sol.x[k] = ws_.as.base_x_[k] + ws_.as.dx_[k];
+    for (int k = 0; k <= N; ++k) sol.x[k] += ws_.as.dx_[k];
     for (int k = 0; k < N; ++k) {
-      sol.u[k] = ws_.as.base_u_[k] + ws_.as.du_[k];
-      sol.pi[k] = ws_.as.base_pi_[k] + ws_.as.dpi_[k];
+      sol.u[k] += response_u(k);
+      sol.pi[k] += response_pi(k);
     }
     return sol.x[N].allFinite();
   }
@@ -591,27 +613,17 @@ class OcpQpActiveSetRiccati {
     MatXX LP0_;
     std::array<std::array<signed char, NU>, N> fixed_{};  // -1 lower, +1 upper, 0 free
     std::array<VecU, N> c_;
-    // Workspace of the recursion.
-    MatXU PB_;
-    MatXX PA_;
-    MatUX H_;
-    VecX w_;
-    VecU g_;
-    // Workspace of the repair: the perturbation, its response, the base
-    // solution, the changes and the symmetric matrix M_ of their responses.
+    // Workspace of the repair: the perturbation, its response, the changes
+    // and the symmetric matrix M_ of their responses.
     std::array<VecX, N> db_, dq_;
-    std::array<VecU, N> dr_, dkff_, du_;
+    std::array<VecU, N> dr_, dkff_;
     std::array<VecX, N + 1> dp_, dx_;
-    std::array<VecX, N> dpi_;
     int kmax_ = -1;
-    std::array<VecX, N + 1> base_x_;  // the base solution of the repair
-    std::array<VecU, N> base_u_;
-    std::array<VecX, N> base_pi_;
     std::array<std::array<signed char, NU>, N> state_{};  // the repair's current set
     std::array<std::array<signed char, NU>, N> slot_{};   // column of M_, -1 none
     std::array<std::array<int, 2>, MaxChanges> where_{};  // (k, i) of each column
     std::array<int, MaxChanges> unknown_{};
-    std::array<double, MaxChanges> theta_{}, value0_{}, rhs_{};
+    std::array<double, MaxChanges> theta_{}, theta_old_{}, value0_{}, rhs_{};
     Eigen::Matrix<double, MaxChanges, MaxChanges> M_, lu_;
     int nslots_ = 0;
 
@@ -625,21 +637,16 @@ class OcpQpActiveSetRiccati {
       layout_member<decltype(LP0_)>(v, "LP0_");
       layout_member<decltype(fixed_)>(v, "fixed_");
       layout_member<decltype(c_)>(v, "c_");
-      v.begin("PB_, PA_, H_, w_, g_", sizeof(PB_) + sizeof(PA_) + sizeof(H_) + sizeof(w_) + sizeof(g_));
-      v.end();
       v.begin("db_, dq_", 2 * sizeof(db_));
       v.end();
-      v.begin("dr_, dkff_, du_", 3 * sizeof(dr_));
+      v.begin("dr_, dkff_", 2 * sizeof(dr_));
       v.end();
       v.begin("dp_, dx_", 2 * sizeof(dp_));
       v.end();
-      layout_member<decltype(dpi_)>(v, "dpi_");
-      v.begin("base_x_, base_u_, base_pi_", sizeof(base_x_) + sizeof(base_u_) + sizeof(base_pi_));
-      v.end();
       v.begin("state_, slot_", 2 * sizeof(state_));
       v.end();
-      v.begin("where_, unknown_, theta_, value0_, rhs_",
-              sizeof(where_) + sizeof(unknown_) + 3 * sizeof(theta_));
+      v.begin("where_, unknown_, theta_, theta_old_, value0_, rhs_",
+              sizeof(where_) + sizeof(unknown_) + 4 * sizeof(theta_));
       v.end();
       v.begin("M_, lu_", 2 * sizeof(M_));
       v.end();
