@@ -239,13 +239,15 @@ class RtiSolver {
     // The generated output Jacobians write their structural non-zeros only.
     Eigen::Matrix<double, NY, NX> Jx = Eigen::Matrix<double, NY, NX>::Zero();
     Eigen::Matrix<double, NY, NU> Ju = Eigen::Matrix<double, NY, NU>::Zero();
+    VecX x_next;
+    VecY y;
     for (int k = 0; k < N; ++k) {
-      integrator_.integrate(X_[k], U_[k], p_, od_[k], x_next_, qp_.A[k], qp_.B[k]);
-      qp_.b[k] = x_next_ - X_[k + 1];
-      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y_.data(), Jx.data(), Ju.data());
-      residual_ = y_ - yref_[k];
-      const VecY Wr = W_.cwiseProduct(residual_);
-      objective_ += 0.5 * residual_.dot(Wr);
+      integrator_.integrate(X_[k], U_[k], p_, od_[k], x_next, qp_.A[k], qp_.B[k]);
+      qp_.b[k] = x_next - X_[k + 1];
+      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y.data(), Jx.data(), Ju.data());
+      const VecY residual = y - yref_[k];
+      const VecY Wr = W_.cwiseProduct(residual);
+      objective_ += 0.5 * residual.dot(Wr);
       // Gauss-Newton blocks, once where the QP stores one for all stages.
       // lazyProduct: Eigen would route these small fixed sizes through its
       // general (GEMM) kernel.
@@ -264,10 +266,11 @@ class RtiSolver {
       qp_.ubx[k] = ubx_ - X_[k];
     }
     Eigen::Matrix<double, NYN, NX> JNx = Eigen::Matrix<double, NYN, NX>::Zero();
-    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN_.data(), JNx.data());
-    residualN_ = yN_ - yrefN_;
-    const VecYN WrN = WN_.cwiseProduct(residualN_);
-    objective_ += 0.5 * residualN_.dot(WrN);
+    VecYN yN;
+    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN.data(), JNx.data());
+    const VecYN residualN = yN - yrefN_;
+    const VecYN WrN = WN_.cwiseProduct(residualN);
+    objective_ += 0.5 * residualN.dot(WrN);
     const Eigen::Matrix<double, NYN, NX> WJNx = WN_.asDiagonal() * JNx;
     qp_.Q[N] = JNx.transpose().lazyProduct(WJNx);
     qp_.q[N].noalias() = JNx.transpose() * WrN;
@@ -325,8 +328,9 @@ class RtiSolver {
   void shift() {
     for (int k = 0; k < N; ++k) X_[k] = X_[k + 1];
     for (int k = 0; k + 1 < N; ++k) U_[k] = U_[k + 1];
-    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next_);
-    X_[N] = x_next_.allFinite() ? x_next_ : X_[N - 1];
+    VecX x_next;
+    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next);
+    X_[N] = x_next.allFinite() ? x_next : X_[N - 1];
     prepared_ = false;
   }
 
@@ -369,9 +373,6 @@ class RtiSolver {
     v.begin("W_, WN_", sizeof(W_) + sizeof(WN_));
     v.end();
     layout_member<decltype(integrator_)>(v, "integrator_");
-    v.begin("x_next_, y_, residual_, yN_, residualN_",
-            sizeof(x_next_) + 2 * sizeof(y_) + 2 * sizeof(yN_));
-    v.end();
     layout_member<decltype(qp_)>(v, "qp_");
     layout_member<decltype(qp_sol_)>(v, "qp_sol_");
     layout_member<decltype(qp_solver_)>(v, "qp_solver_");
@@ -403,9 +404,6 @@ class RtiSolver {
 
   // Workspace.
   Rk4Integrator<Model> integrator_;
-  VecX x_next_;
-  VecY y_, residual_;
-  VecYN yN_, residualN_;
   Qp qp_;
   QpSolution qp_sol_;
   QpSolver qp_solver_;
