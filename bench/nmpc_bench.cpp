@@ -11,7 +11,9 @@
 // --worst-case each path is forced on every step of a further run (nothing
 // predicted, so every step repairs its whole active set; the interior point
 // from a cold start; the interior point run to its iteration cap), which gives
-// each path's worst case and the peak stack of a run on it.
+// each path's worst case and the peak stack of a run on it. Last, each solver
+// object's layout: the bytes of each data member, recursively through the QP,
+// the QP solver and the integrator (memory_layout.hpp; "layout" in the JSON).
 //   nmpc-bench [--steps N] [--json FILE] [--worst-case]
 #include "h_nmpc_model.hpp"
 #include "l_nmpc_model.hpp"

@@ -37,4 +37,12 @@ void layout_member(V& v, const char* name) {
   v.end();
 }
 
+// Reports members that are listed together (of one type, or small ones) as
+// one entry: `names` and their total bytes.
+template <class V>
+void layout_group(V& v, const char* names, std::size_t bytes) {
+  v.begin(names, bytes);
+  v.end();
+}
+
 }  // namespace nmpc

@@ -849,14 +849,13 @@ class MheSolver {
     layout_member<decltype(U_)>(v, "U_");
     layout_member<decltype(zy_)>(v, "zy_");
     layout_member<decltype(zu_)>(v, "zu_");
-    v.begin("window and arrival vectors, weights, bounds",
-            sizeof(u_last_) + 2 * sizeof(xbar_) + 2 * sizeof(PL_) + sizeof(V_) + sizeof(VN_) + sizeof(Wp_) +
-                2 * sizeof(lbx_) + 3 * sizeof(zmin_));
-    v.end();
+    layout_group(v, "window and arrival vectors, weights, bounds",
+                 sizeof(u_last_) + 2 * sizeof(xbar_) + 2 * sizeof(PL_) + sizeof(V_) + sizeof(VN_) + sizeof(Wp_) +
+                     2 * sizeof(lbx_) + 3 * sizeof(zmin_));
     layout_member<decltype(integrator_)>(v, "integrator_");
-    v.begin("linearisation workspace", 2 * sizeof(x_next_) + sizeof(Bu_) + 2 * sizeof(y_) + sizeof(yN_) +
-                                           2 * sizeof(Jx_) + 2 * sizeof(Ju_) + sizeof(JNx_));
-    v.end();
+    layout_group(v, "linearisation workspace",
+                 2 * sizeof(x_next_) + sizeof(Bu_) + 2 * sizeof(y_) + sizeof(yN_) + 2 * sizeof(Jx_) + 2 * sizeof(Ju_) +
+                     sizeof(JNx_));
     layout_member<decltype(qp_)>(v, "qp_");
     layout_member<decltype(sol_)>(v, "sol_");
     layout_member<decltype(qp_solver_)>(v, "qp_solver_");

@@ -97,10 +97,8 @@ struct OcpQp {
     layout_member<decltype(R)>(v, kSharedHessian ? "R (shared by the stages)" : "R");
     layout_member<decltype(q)>(v, "q");
     layout_member<decltype(r)>(v, "r");
-    v.begin("lbx, ubx", 2 * sizeof(lbx));
-    v.end();
-    v.begin("lbu, ubu", 2 * sizeof(lbu));
-    v.end();
+    layout_group(v, "lbx, ubx", 2 * sizeof(lbx));
+    layout_group(v, "lbu, ubu", 2 * sizeof(lbu));
     layout_member<decltype(x0)>(v, "x0");
   }
 };
@@ -138,10 +136,8 @@ struct OcpQpSolution {
     layout_member<decltype(x)>(v, "x");
     layout_member<decltype(u)>(v, "u");
     layout_member<decltype(pi)>(v, "pi");
-    v.begin("lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
-    v.end();
-    v.begin("lam_lbu, lam_ubu", 2 * sizeof(lam_lbu));
-    v.end();
+    layout_group(v, "lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
+    layout_group(v, "lam_lbu, lam_ubu", 2 * sizeof(lam_lbu));
   }
 };
 

@@ -36,6 +36,11 @@
 // approximation to within its tolerance (polished_last() says whether that
 // worked; with an active state bound it is not tried).
 //
+// Memory. The factorisation with the repair's workspace and the interior-point
+// fallback are never needed at once (the fallback starts from the QP alone,
+// the polish factorises its result anew), so they share one union: sizeof is
+// about the larger of the two, not their sum (layout() lists both).
+//
 // Sizes are fixed at compile time; no allocation, no exceptions. The data
 // conventions, multiplier signs and preconditions are those of OcpQpIpm
 // (ocp_qp_ipm.hpp). State bounds are checked, never repaired: a violated one
@@ -637,19 +642,13 @@ class OcpQpActiveSetRiccati {
       layout_member<decltype(LP0_)>(v, "LP0_");
       layout_member<decltype(fixed_)>(v, "fixed_");
       layout_member<decltype(c_)>(v, "c_");
-      v.begin("db_, dq_", 2 * sizeof(db_));
-      v.end();
-      v.begin("dr_, dkff_", 2 * sizeof(dr_));
-      v.end();
-      v.begin("dp_, dx_", 2 * sizeof(dp_));
-      v.end();
-      v.begin("state_, slot_", 2 * sizeof(state_));
-      v.end();
-      v.begin("where_, unknown_, theta_, theta_old_, value0_, rhs_",
-              sizeof(where_) + sizeof(unknown_) + 4 * sizeof(theta_));
-      v.end();
-      v.begin("M_, lu_", 2 * sizeof(M_));
-      v.end();
+      layout_group(v, "db_, dq_", 2 * sizeof(db_));
+      layout_group(v, "dr_, dkff_", 2 * sizeof(dr_));
+      layout_group(v, "dp_, dx_", 2 * sizeof(dp_));
+      layout_group(v, "state_, slot_", 2 * sizeof(state_));
+      layout_group(v, "where_, unknown_, theta_, theta_old_, value0_, rhs_",
+                   sizeof(where_) + sizeof(unknown_) + 4 * sizeof(theta_));
+      layout_group(v, "M_, lu_", 2 * sizeof(M_));
     }
   };
   // The interior-point fallback and the factorisation are never needed at
@@ -663,8 +662,8 @@ class OcpQpActiveSetRiccati {
     Workspace() : as() {}
     template <class V>
     static void layout(V& v) {
-      layout_member<Factorisation>(v, "as (factorisation | ipm)");
-      layout_member<Fallback>(v, "ipm (factorisation | ipm)");
+      layout_member<Factorisation>(v, "as: factorisation and repair (one of two)");
+      layout_member<Fallback>(v, "ipm: interior-point fallback (one of two)");
     }
   };
   static_assert(std::is_trivially_destructible<Factorisation>::value &&

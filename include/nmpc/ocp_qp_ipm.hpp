@@ -134,18 +134,13 @@ class OcpQpIpm {
     layout_member<decltype(P_)>(v, "P_");
     layout_member<decltype(L_)>(v, "L_");
     layout_member<decltype(Yt_)>(v, "Yt_");
-    v.begin("rgx_, rgu_, rb_", sizeof(rgx_) + sizeof(rgu_) + sizeof(rb_));
-    v.end();
-    v.begin("dx_, dx_aff_", 2 * sizeof(dx_));
-    v.end();
-    v.begin("du_, du_aff_", 2 * sizeof(du_));
-    v.end();
+    layout_group(v, "rgx_, rgu_, rb_", sizeof(rgx_) + sizeof(rgu_) + sizeof(rb_));
+    layout_group(v, "dx_, dx_aff_", 2 * sizeof(dx_));
+    layout_group(v, "du_, du_aff_", 2 * sizeof(du_));
     layout_member<decltype(dpi_)>(v, "dpi_");
     layout_member<decltype(ddpi_)>(v, "ddpi_");
-    v.begin("t_lbx_, t_ubx_", 2 * sizeof(t_lbx_));
-    v.end();
-    v.begin("t_lbu_, t_ubu_", 2 * sizeof(t_lbu_));
-    v.end();
+    layout_group(v, "t_lbx_, t_ubx_", 2 * sizeof(t_lbx_));
+    layout_group(v, "t_lbu_, t_ubu_", 2 * sizeof(t_lbu_));
   }
 
  private:

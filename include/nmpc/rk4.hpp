@@ -122,16 +122,11 @@ class Rk4Integrator {
   template <class V>
   static void layout(V& v) {
     layout_member<decltype(c_)>(v, "c_ (interval constants)");
-    v.begin("fx_, fu_, fp_", sizeof(fx_) + sizeof(fu_) + sizeof(fp_));
-    v.end();
-    v.begin("k1_, k2_, xt_", 3 * sizeof(k1_));
-    v.end();
-    v.begin("Sx_, Kx1_, Kx2_, Sxt_", 4 * sizeof(Sx_));
-    v.end();
-    v.begin("Su_, Ku1_, Ku2_, Sut_", 4 * sizeof(Su_));
-    v.end();
-    v.begin("Sp_, Kp1_, Kp2_, Spt_", 4 * sizeof(Sp_));
-    v.end();
+    layout_group(v, "fx_, fu_, fp_", sizeof(fx_) + sizeof(fu_) + sizeof(fp_));
+    layout_group(v, "k1_, k2_, xt_", 3 * sizeof(k1_));
+    layout_group(v, "Sx_, Kx1_, Kx2_, Sxt_", 4 * sizeof(Sx_));
+    layout_group(v, "Su_, Ku1_, Ku2_, Sut_", 4 * sizeof(Su_));
+    layout_group(v, "Sp_, Kp1_, Kp2_, Spt_", 4 * sizeof(Sp_));
   }
 
  private:

@@ -368,10 +368,8 @@ class RtiSolver {
     layout_member<decltype(yrefN_)>(v, "yrefN_");
     layout_member<decltype(od_)>(v, "od_");
     layout_member<decltype(p_)>(v, "p_");
-    v.begin("lbu_, ubu_, lbx_, ubx_", 2 * sizeof(lbu_) + 2 * sizeof(lbx_));
-    v.end();
-    v.begin("W_, WN_", sizeof(W_) + sizeof(WN_));
-    v.end();
+    layout_group(v, "lbu_, ubu_, lbx_, ubx_", 2 * sizeof(lbu_) + 2 * sizeof(lbx_));
+    layout_group(v, "W_, WN_", sizeof(W_) + sizeof(WN_));
     layout_member<decltype(integrator_)>(v, "integrator_");
     layout_member<decltype(qp_)>(v, "qp_");
     layout_member<decltype(qp_sol_)>(v, "qp_sol_");
