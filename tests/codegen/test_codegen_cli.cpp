@@ -204,6 +204,25 @@ TEST_F(CodegenCli, QpBudgetsReachTheModel) {
   EXPECT_NE(hdr.find("kQpRepairIterations = 0;"), std::string::npos);
   EXPECT_NE(hdr.find("kQpPolishIterations = 3;"), std::string::npos);
 }
+// kConstantOutputJacobians (RtiSolver then stores one stage Hessian): true
+// for outputs linear in x and u (constant factors included), false as soon as
+// one stage or terminal output Jacobian entry depends on a variable.
+TEST_F(CodegenCli, ConstantOutputJacobiansFollowTheOutputs) {
+  const auto header_of = [&](const std::string& ocp) {
+    write(dir_ / "toy.yaml", ocp);
+    const CodegenRun r = run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string());
+    EXPECT_EQ(r.exit_code, 0) << r.out;
+    return read(dir_ / "out" / "toy_model.hpp");
+  };
+  const std::string yes = "kConstantOutputJacobians = true;", no = "kConstantOutputJacobians = false;";
+  EXPECT_NE(header_of(base()).find(yes), std::string::npos);
+  EXPECT_NE(header_of(replace(base(), "outputs: [a, b]", "outputs: [2*a - b, b]")).find(yes), std::string::npos);
+  EXPECT_NE(header_of(replace(base(), "outputs: [a, b]", "outputs: [a, b*b]")).find(no), std::string::npos);
+  EXPECT_NE(header_of(replace(base(), "outputs: [a, b]", "outputs: [a*b, b]")).find(no), std::string::npos);
+  EXPECT_NE(header_of(replace(base(), "terminal: {outputs: [a]", "terminal: {outputs: [sin(a)]")).find(no),
+            std::string::npos);
+}
+
 TEST_F(CodegenCli, QpBudgetRefused) {
   expect_refused(base() + "qp: {max_iterations: 0}\n", "qp max_iterations must be positive", 17);
   expect_refused(base() + "qp: {repair_iterations: -1}\n", "qp repair_iterations must not be negative", 17);

@@ -124,6 +124,48 @@ TEST(RtiSolver, BenchClosedLoopQpsAreExactOnEveryPath) {
               repaired, raw_ipm_error);
 }
 
+// The stage Hessian stored once (the default for the generated controllers,
+// whose output Jacobians are constant) is the Gauss-Newton Hessian of every
+// stage: the same QPs and steps as a solver that builds one per stage.
+TEST(RtiSolver, SharedStageHessianIsEveryStagesHessian) {
+  static_assert(HSolver::Qp::kSharedHessian && LSolver::Qp::kSharedHessian, "the controllers share it");
+  using PerStage = nmpc::RtiSolver<HModel, nmpc::OcpQpActiveSetRiccati<HModel::kNx, HModel::kNu, HModel::kN>>;
+  static_assert(!PerStage::Qp::kSharedHessian, "the reference builds one per stage");
+  static HSolver shared;
+  static PerStage per_stage;
+  shared.reset();
+  per_stage.reset();
+  const HSolver::VecOd od = high_online_data();
+  const HSolver::VecP p = HSolver::VecP::Constant(6.85e-6);
+  HSolver::VecY y;
+  for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
+  y.head<3>() << 1.5, -1.0, 0.5;
+  ASSERT_EQ(shared.set_online_data(od), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(per_stage.set_online_data(od), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(shared.set_parameters(p), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(per_stage.set_parameters(p), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(shared.set_reference(y), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(per_stage.set_reference(y), nmpc::SolverStatus::kSuccess);
+  HSolver::VecX x = HSolver::VecX::Zero();
+  for (int step = 0; step < 40; ++step) {
+    ASSERT_EQ(shared.preparation(), nmpc::SolverStatus::kSuccess);
+    ASSERT_EQ(per_stage.preparation(), nmpc::SolverStatus::kSuccess);
+    for (int k = 0; k <= HModel::kN; ++k) {
+      ASSERT_EQ(shared.qp().Q[k], per_stage.qp().Q[k]) << "step " << step << " stage " << k;
+      if (k == HModel::kN) break;
+      ASSERT_EQ(shared.qp().S[k], per_stage.qp().S[k]) << "step " << step << " stage " << k;
+      ASSERT_EQ(shared.qp().R[k], per_stage.qp().R[k]) << "step " << step << " stage " << k;
+      ASSERT_EQ(shared.qp().q[k], per_stage.qp().q[k]) << "step " << step << " stage " << k;
+    }
+    ASSERT_EQ(shared.feedback(x), nmpc::SolverStatus::kSuccess);
+    ASSERT_EQ(per_stage.feedback(x), nmpc::SolverStatus::kSuccess);
+    ASSERT_EQ(shared.u(0), per_stage.u(0)) << "step " << step;
+    nmpc::Rk4Integrator<HModel>::simulate(x, shared.u(0), p, od, x);
+    shared.shift();
+    per_stage.shift();
+  }
+}
+
 // The OCP file's qp budgets (generated Model constants) are what the solver runs with.
 TEST(RtiSolver, QpBudgetsComeFromTheOcpFile) {
   static HSolver solver;
