@@ -153,6 +153,10 @@ class RtiSolver {
     }
     for (auto& x : X_) x.setZero();
     for (auto& u : U_) u = lbu_.cwiseMax(VecU::Zero()).cwiseMin(ubu_);
+    // The generated output Jacobians write their structural non-zeros only.
+    Jx_.setZero();
+    Ju_.setZero();
+    JNx_.setZero();
     qp_.clear();
     qp_.x0_fixed = true;
     qp_sol_.setZero();
@@ -236,44 +240,40 @@ class RtiSolver {
   SolverStatus preparation() {
     prepared_ = false;
     objective_ = 0.0;
-    // The generated output Jacobians write their structural non-zeros only.
-    Eigen::Matrix<double, NY, NX> Jx = Eigen::Matrix<double, NY, NX>::Zero();
-    Eigen::Matrix<double, NY, NU> Ju = Eigen::Matrix<double, NY, NU>::Zero();
-    VecX x_next;
-    VecY y;
+    // The workspace is in the object, not on the stack: this frame and the
+    // integrator's would otherwise set the peak stack of an RTI step.
     for (int k = 0; k < N; ++k) {
-      integrator_.integrate(X_[k], U_[k], p_, od_[k], x_next, qp_.A[k], qp_.B[k]);
-      qp_.b[k] = x_next - X_[k + 1];
-      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y.data(), Jx.data(), Ju.data());
-      const VecY residual = y - yref_[k];
-      const VecY Wr = W_.cwiseProduct(residual);
-      objective_ += 0.5 * residual.dot(Wr);
+      integrator_.integrate(X_[k], U_[k], p_, od_[k], x_next_, qp_.A[k], qp_.B[k]);
+      qp_.b[k] = x_next_ - X_[k + 1];
+      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y_.data(), Jx_.data(),
+                          Ju_.data());
+      residual_ = y_ - yref_[k];
+      Wr_ = W_.cwiseProduct(residual_);
+      objective_ += 0.5 * residual_.dot(Wr_);
       // Gauss-Newton blocks, once where the QP stores one for all stages.
       // lazyProduct: Eigen would route these small fixed sizes through its
       // general (GEMM) kernel.
       if (!Qp::kSharedHessian || k == 0) {
-        const Eigen::Matrix<double, NY, NX> WJx = W_.asDiagonal() * Jx;
-        const Eigen::Matrix<double, NY, NU> WJu = W_.asDiagonal() * Ju;
-        qp_.Q[k] = Jx.transpose().lazyProduct(WJx);
-        qp_.S[k] = Ju.transpose().lazyProduct(WJx);
-        qp_.R[k] = Ju.transpose().lazyProduct(WJu);
+        WJx_ = W_.asDiagonal() * Jx_;
+        WJu_ = W_.asDiagonal() * Ju_;
+        qp_.Q[k] = Jx_.transpose().lazyProduct(WJx_);
+        qp_.S[k] = Ju_.transpose().lazyProduct(WJx_);
+        qp_.R[k] = Ju_.transpose().lazyProduct(WJu_);
       }
-      qp_.q[k].noalias() = Jx.transpose() * Wr;
-      qp_.r[k].noalias() = Ju.transpose() * Wr;
+      qp_.q[k].noalias() = Jx_.transpose() * Wr_;
+      qp_.r[k].noalias() = Ju_.transpose() * Wr_;
       qp_.lbu[k] = lbu_ - U_[k];
       qp_.ubu[k] = ubu_ - U_[k];
       qp_.lbx[k] = lbx_ - X_[k];
       qp_.ubx[k] = ubx_ - X_[k];
     }
-    Eigen::Matrix<double, NYN, NX> JNx = Eigen::Matrix<double, NYN, NX>::Zero();
-    VecYN yN;
-    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN.data(), JNx.data());
-    const VecYN residualN = yN - yrefN_;
-    const VecYN WrN = WN_.cwiseProduct(residualN);
-    objective_ += 0.5 * residualN.dot(WrN);
-    const Eigen::Matrix<double, NYN, NX> WJNx = WN_.asDiagonal() * JNx;
-    qp_.Q[N] = JNx.transpose().lazyProduct(WJNx);
-    qp_.q[N].noalias() = JNx.transpose() * WrN;
+    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN_.data(), JNx_.data());
+    residualN_ = yN_ - yrefN_;
+    WrN_ = WN_.cwiseProduct(residualN_);
+    objective_ += 0.5 * residualN_.dot(WrN_);
+    WJNx_ = WN_.asDiagonal() * JNx_;
+    qp_.Q[N] = JNx_.transpose().lazyProduct(WJNx_);
+    qp_.q[N].noalias() = JNx_.transpose() * WrN_;
     qp_.lbx[N] = lbx_ - X_[N];
     qp_.ubx[N] = ubx_ - X_[N];
     if (!std::isfinite(objective_) || !linearisation_finite()) {
@@ -328,9 +328,8 @@ class RtiSolver {
   void shift() {
     for (int k = 0; k < N; ++k) X_[k] = X_[k + 1];
     for (int k = 0; k + 1 < N; ++k) U_[k] = U_[k + 1];
-    VecX x_next;
-    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next);
-    X_[N] = x_next.allFinite() ? x_next : X_[N - 1];
+    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next_);
+    X_[N] = x_next_.allFinite() ? x_next_ : X_[N - 1];
     prepared_ = false;
   }
 
@@ -371,6 +370,8 @@ class RtiSolver {
     layout_group(v, "lbu_, ubu_, lbx_, ubx_", 2 * sizeof(lbu_) + 2 * sizeof(lbx_));
     layout_group(v, "W_, WN_", sizeof(W_) + sizeof(WN_));
     layout_member<decltype(integrator_)>(v, "integrator_");
+    layout_group(v, "x_next_, y_, residual_, Wr_, yN_, residualN_, WrN_", sizeof(x_next_) + 3 * sizeof(y_) + 3 * sizeof(yN_));
+    layout_group(v, "Jx_, WJx_, Ju_, WJu_, JNx_, WJNx_", 2 * (sizeof(Jx_) + sizeof(Ju_) + sizeof(JNx_)));
     layout_member<decltype(qp_)>(v, "qp_");
     layout_member<decltype(qp_sol_)>(v, "qp_sol_");
     layout_member<decltype(qp_solver_)>(v, "qp_solver_");
@@ -402,6 +403,12 @@ class RtiSolver {
 
   // Workspace.
   Rk4Integrator<Model> integrator_;
+  VecX x_next_;
+  VecY y_, residual_, Wr_;
+  VecYN yN_, residualN_, WrN_;
+  Eigen::Matrix<double, NY, NX> Jx_, WJx_;
+  Eigen::Matrix<double, NY, NU> Ju_, WJu_;
+  Eigen::Matrix<double, NYN, NX> JNx_, WJNx_;
   Qp qp_;
   QpSolution qp_sol_;
   QpSolver qp_solver_;
