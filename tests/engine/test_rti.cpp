@@ -87,7 +87,7 @@ TEST(RtiSolver, BenchClosedLoopQpsAreExactOnEveryPath) {
   for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
   for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
   static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
-  static nmpc::OcpQpActiveSetRiccati<HModel::kNx, HModel::kNu, HModel::kN> ipm_then_polish, raw_ipm;
+  static HSolver::QpSolverType ipm_then_polish, raw_ipm;
   ipm_then_polish.options().max_repair_iterations = 0;
   raw_ipm.options().max_repair_iterations = 0;
   raw_ipm.options().polish_iterations = 0;
@@ -124,12 +124,54 @@ TEST(RtiSolver, BenchClosedLoopQpsAreExactOnEveryPath) {
               repaired, raw_ipm_error);
 }
 
+// The stage Hessian stored once (the default for the generated controllers,
+// whose output Jacobians are constant) is the Gauss-Newton Hessian of every
+// stage: the same QPs and steps as a solver that builds one per stage.
+TEST(RtiSolver, SharedStageHessianIsEveryStagesHessian) {
+  static_assert(HSolver::Qp::kSharedHessian && LSolver::Qp::kSharedHessian, "the controllers share it");
+  using PerStage = nmpc::RtiSolver<HModel, nmpc::OcpQpActiveSetRiccati<HModel::kNx, HModel::kNu, HModel::kN>>;
+  static_assert(!PerStage::Qp::kSharedHessian, "the reference builds one per stage");
+  static HSolver shared;
+  static PerStage per_stage;
+  shared.reset();
+  per_stage.reset();
+  const HSolver::VecOd od = high_online_data();
+  const HSolver::VecP p = HSolver::VecP::Constant(6.85e-6);
+  HSolver::VecY y;
+  for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
+  y.head<3>() << 1.5, -1.0, 0.5;
+  ASSERT_EQ(shared.set_online_data(od), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(per_stage.set_online_data(od), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(shared.set_parameters(p), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(per_stage.set_parameters(p), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(shared.set_reference(y), nmpc::SolverStatus::kSuccess);
+  ASSERT_EQ(per_stage.set_reference(y), nmpc::SolverStatus::kSuccess);
+  HSolver::VecX x = HSolver::VecX::Zero();
+  for (int step = 0; step < 40; ++step) {
+    ASSERT_EQ(shared.preparation(), nmpc::SolverStatus::kSuccess);
+    ASSERT_EQ(per_stage.preparation(), nmpc::SolverStatus::kSuccess);
+    for (int k = 0; k <= HModel::kN; ++k) {
+      ASSERT_EQ(shared.qp().Q[k], per_stage.qp().Q[k]) << "step " << step << " stage " << k;
+      if (k == HModel::kN) break;
+      ASSERT_EQ(shared.qp().S[k], per_stage.qp().S[k]) << "step " << step << " stage " << k;
+      ASSERT_EQ(shared.qp().R[k], per_stage.qp().R[k]) << "step " << step << " stage " << k;
+      ASSERT_EQ(shared.qp().q[k], per_stage.qp().q[k]) << "step " << step << " stage " << k;
+    }
+    ASSERT_EQ(shared.feedback(x), nmpc::SolverStatus::kSuccess);
+    ASSERT_EQ(per_stage.feedback(x), nmpc::SolverStatus::kSuccess);
+    ASSERT_EQ(shared.u(0), per_stage.u(0)) << "step " << step;
+    nmpc::Rk4Integrator<HModel>::simulate(x, shared.u(0), p, od, x);
+    shared.shift();
+    per_stage.shift();
+  }
+}
+
 // The OCP file's qp budgets (generated Model constants) are what the solver runs with.
 TEST(RtiSolver, QpBudgetsComeFromTheOcpFile) {
   static HSolver solver;
   EXPECT_EQ(solver.qp_solver().options().max_repair_iterations, HModel::kQpRepairIterations);
   EXPECT_EQ(solver.qp_solver().options().polish_iterations, HModel::kQpPolishIterations);
-  EXPECT_EQ(solver.qp_solver().fallback().options().max_iterations, HModel::kQpMaxIterations);
+  EXPECT_EQ(solver.qp_solver().fallback_options().max_iterations, HModel::kQpMaxIterations);
 }
 
 TEST(RtiSolver, LowLevelTracksAttitudeSteps) {
@@ -231,7 +273,7 @@ TEST(RtiSolver, InfeasibleQpAtTheIterationLimitIsNotUsable) {
   EXPECT_EQ(solver.qp_solver().last_path(), LSolver::QpSolverType::Path::kInteriorPoint);
   // The same QP on its own: kMaxIterations (the step length collapses before
   // the limit; OcpQpIpm reports both alike), which the solver used to apply.
-  nmpc::OcpQpIpm<LModel::kNx, LModel::kNu, LModel::kN> ipm;
+  nmpc::OcpQpIpmFor<LSolver::Qp> ipm;
   LSolver::QpSolution sol;
   EXPECT_EQ(ipm.solve(solver.qp(), sol), nmpc::QpStatus::kMaxIterations)
       << "not a kMaxIterations QP: the test no longer tests what it says";
