@@ -18,6 +18,11 @@ if(NMPC_BUILD_HOST_TOOLS)
   target_link_libraries(nmpc-bench PRIVATE h_nmpc_solver l_nmpc_solver nmpc_ipopt_reference
     nmpc_stack_meter CLI11::CLI11 Threads::Threads)
   target_link_libraries(nmpc-bench PRIVATE nmhe_model nmpc_ipopt_mhe_reference)
+  # A sanitized build times nothing: the bench (the largest translation unit)
+  # is left to `cmake --build --target nmpc-bench` there.
+  if(NMPC_SANITIZE)
+    set_target_properties(nmpc-bench PROPERTIES EXCLUDE_FROM_ALL TRUE)
+  endif()
 endif()
 
 if(CMAKE_CROSSCOMPILING)

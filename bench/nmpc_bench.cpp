@@ -529,6 +529,12 @@ std::string json_paths(const std::vector<PathFigures>& paths) {
 }
 
 void write_json(const std::string& path, const std::vector<SolverFigures>& figs) {
+  // The objectives at full precision: a check compares them to ~1e-9.
+  const auto exact = [](double v) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%.17g", v);
+    return std::string(text);
+  };
   std::ofstream out(path);
   out << "{\n  \"machine\": \"" << machine() << "\",\n";
   for (size_t i = 0; i < figs.size(); ++i) {
@@ -542,6 +548,8 @@ void write_json(const std::string& path, const std::vector<SolverFigures>& figs)
         << "    \"predicted_active_set_fraction\": " << f.fast_path_fraction << ",\n"
         << "    \"ipopt_us\": " << f.ipopt_us << ",\n"
         << "    \"ipopt_iterations\": " << f.ipopt_iterations << ",\n"
+        << "    \"objective\": {\"rti\": " << exact(f.rti_objective) << ", \"ipopt\": " << exact(f.ipopt_objective)
+        << "},\n"
         << "    \"failures\": " << f.failures << ",\n"
         << "    \"memory_bytes\": {\"object\": " << f.object_bytes << ", \"stack\": " << f.stack_bytes << "},\n"
         << "    \"layout\": " << (f.layout.empty() ? std::string("{}") : json_layout(f.layout, 0)) << ",\n"

@@ -52,7 +52,7 @@ constexpr double kTrimPhi = -0.041330;
 // The estimator's QP solver (its own tests: test_ocp_qp_forward_riccati.cpp).
 using QpSolver = Mhe::QpSolver;
 using Qp = QpSolver::Qp;
-constexpr int NX = Model::kNx, N = Model::kN;
+constexpr int NX = Model::kNx, NU = Model::kNu, N = Model::kN;
 
 // --- A hover flight of the plant ---------------------------------------------
 
