@@ -21,9 +21,11 @@ def check_stats(where, s):
 
 
 def check_layout(where, node):
-    """Each node's members fit in it; the root is the object itself."""
+    """Each node's members fit in it (a union's alternatives, named "(union)" by
+    nmpc-bench, each on its own); returns the bytes its members list."""
     kids = node.get("members", [])
-    total = sum(k["bytes"] for k in kids)
+    union = "(union)" in node["name"]
+    total = max((k["bytes"] for k in kids), default=0) if union else sum(k["bytes"] for k in kids)
     if kids and total > node["bytes"]:
         fail(f"{where}/{node['name']}: members {total} B > {node['bytes']} B")
     for k in kids:
