@@ -35,6 +35,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <initializer_list>
 #include <cstring>
 #include <fstream>
 #include <functional>
@@ -61,6 +62,8 @@ struct PathFigures {
   Stats feedback_us;
   double qp_iterations_max = 0;
   size_t stack_bytes = 0;  // peak of a whole forced run (preparation + feedback), 0 if not measured
+  int failures = 0;        // steps of a forced run whose result was not usable
+  int inexact = 0;         // its usable steps at the QP's iteration limit (not the exact QP solution)
 };
 
 // One data member of a solver object (memory_layout.hpp): its name, bytes
@@ -106,7 +109,19 @@ struct SolverFigures {
 struct LoopSamples {
   std::vector<double> prep, fb, total, qp;
   std::vector<int> path;
-  int fast = 0, failures = 0;
+  int fast = 0;
+  int failures = 0;  // steps whose result was not usable (status.h)
+  int inexact = 0;   // usable steps at the QP's iteration limit (NMPC_QP_MAX_ITERATIONS)
+  // Counts one step's statuses.
+  void count(std::initializer_list<int> statuses) {
+    bool capped = false, failed = false;
+    for (int s : statuses) {
+      capped = capped || s == NMPC_QP_MAX_ITERATIONS;
+      failed = failed || (s != NMPC_SUCCESS && s != NMPC_QP_MAX_ITERATIONS);
+    }
+    failures += failed;
+    inexact += capped && !failed;
+  }
 };
 
 // The closed-loop figures from the per-step samples (times in us, QP
@@ -148,6 +163,8 @@ PathFigures forced_path(const char* name, const std::function<LoopSamples()>& lo
   f.feedback_us = sample_stats(l.fb);
   f.qp_iterations_max = sample_stats(l.qp).max;
   f.stack_bytes = stack;
+  f.failures = l.failures;
+  f.inexact = l.inexact;
   return f;
 }
 
@@ -190,7 +207,7 @@ class ControllerBench {
       const std::uint64_t t1 = nmpc::now_ns();
       const int fs = api_.feedback(x.data(), u.data());
       const std::uint64_t t2 = nmpc::now_ns();
-      if (ps != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++l.failures;
+      l.count({ps, fs});
       l.prep.push_back(1e-3 * double(t1 - t0));
       l.fb.push_back(1e-3 * double(t2 - t1));
       l.total.push_back(1e-3 * double(t2 - t0));
@@ -355,7 +372,7 @@ SolverFigures run_nmhe(int steps, bool worst_case) {
       const int ms = api.push_measurement(z.data());
       const int fs = api.feedback(x_hat.data());
       const std::uint64_t t2 = nmpc::now_ns();
-      if (ps != NMPC_SUCCESS || ms != NMPC_SUCCESS || fs != NMPC_SUCCESS) ++l.failures;
+      l.count({ps, ms, fs});
       l.prep.push_back(1e-3 * double(t1 - t0));
       l.fb.push_back(1e-3 * double(t2 - t1));
       l.total.push_back(1e-3 * double(t2 - t0));
@@ -451,14 +468,14 @@ void print_table(const std::vector<SolverFigures>& figs) {
                 std::fabs(f.rti_objective - f.ipopt_objective) / std::max(1e-12, std::fabs(f.ipopt_objective)),
                 f.object_bytes, f.stack_bytes);
   }
-  std::printf("\n%-8s %-20s %6s %9s %9s %9s %6s %9s\n", "solver", "feedback by path", "steps", "median", "p99",
-              "max [us]", "qp_it", "stack_B");
+  std::printf("\n%-8s %-20s %6s %9s %9s %9s %6s %9s %6s %6s\n", "solver", "feedback by path", "steps", "median", "p99",
+              "max [us]", "qp_it", "stack_B", "failed", "capped");
   for (const auto& f : figs) {
     bool first = true;
     const auto row = [&](const PathFigures& p, const char* tag) {
-      std::printf("%-8s %-20s %6d %9.2f %9.2f %9.2f %6.0f %9s\n", first ? f.name.c_str() : "",
+      std::printf("%-8s %-20s %6d %9.2f %9.2f %9.2f %6.0f %9s %6d %6d\n", first ? f.name.c_str() : "",
                   (p.name + tag).c_str(), p.steps, p.feedback_us.median, p.feedback_us.p99, p.feedback_us.max,
-                  p.qp_iterations_max, p.stack_bytes ? std::to_string(p.stack_bytes).c_str() : "-");
+                  p.qp_iterations_max, p.stack_bytes ? std::to_string(p.stack_bytes).c_str() : "-", p.failures, p.inexact);
       first = false;
     };
     for (const auto& p : f.paths) row(p, "");
@@ -522,7 +539,8 @@ std::string json_paths(const std::vector<PathFigures>& paths) {
     const auto& p = paths[i];
     o << (i ? ", " : "") << "\"" << p.name << "\": {\"steps\": " << p.steps
       << ", \"feedback_us\": " << json_stats(p.feedback_us) << ", \"worst_case_us\": " << p.feedback_us.max
-      << ", \"qp_iterations_max\": " << p.qp_iterations_max << ", \"stack_bytes\": " << p.stack_bytes << "}";
+      << ", \"qp_iterations_max\": " << p.qp_iterations_max << ", \"stack_bytes\": " << p.stack_bytes
+      << ", \"failures\": " << p.failures << ", \"inexact\": " << p.inexact << "}";
   }
   o << "}";
   return o.str();

@@ -871,7 +871,10 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_>::solve(const Qp& qp, Solution& sol) {
     // Never aim below a tenth of the tolerance: overshooting slacks only
     // inflate lam/t (it reaches 1e16 otherwise), and with it the rounding of
     // the Riccati recursion, without making the result any more accurate.
-    sigma_mu_ = std::max(ratio * ratio * ratio * mu, 0.1 * tol * scale_stat_);
+    // The floor holds at tol < 1e-16 too (tol = 0: nmpc-bench's forced
+    // iteration cap): without it mu runs into denormals and the factorisation
+    // fails before the cap.
+    sigma_mu_ = std::max(ratio * ratio * ratio * mu, 0.1 * std::max(tol, 1e-16) * scale_stat_);
     // Mehrotra's second-order term is that of the full affine step; when only
     // a short affine step is possible it overshoots and the iteration can
     // cycle, so damp it then.
