@@ -120,6 +120,10 @@ struct OcpQpSolution {
   std::array<Eigen::Matrix<double, NU, 1>, N> lam_lbu, lam_ubu;
 
   OcpQpSolution() { setZero(); }
+  // Uninitialised (no zero fill), for storage that a QP solve overwrites
+  // before it is read (RtiSolver's workspace).
+  struct Uninitialized {};
+  explicit OcpQpSolution(Uninitialized) {}
   void setZero() {
     for (auto& v : x) v.setZero();
     for (auto& v : u) v.setZero();
