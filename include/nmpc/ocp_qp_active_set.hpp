@@ -80,16 +80,18 @@ struct OcpQpActiveSetOptions {
   bool use_prepared = true;
 };
 
-// SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once).
-template <int NX_, int NU_, int N_, int MaxChanges_ = 16, bool SharedHessian_ = false>
+// SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once);
+// StateBounds_ false: OcpQp<NX, NU, N, SH, false> (no state bounds stored).
+template <int NX_, int NU_, int N_, int MaxChanges_ = 16, bool SharedHessian_ = false, bool StateBounds_ = true>
 class OcpQpActiveSetRiccati {
  public:
   static constexpr int NX = NX_, NU = NU_, N = N_;
   static constexpr int MaxChanges = MaxChanges_;
+  static constexpr bool kStateBounds = StateBounds_;
   static_assert(MaxChanges > 0, "OcpQpActiveSetRiccati needs room for one change");
-  using Qp = OcpQp<NX, NU, N, SharedHessian_>;
-  using Solution = OcpQpSolution<NX, NU, N>;
-  using Fallback = OcpQpIpm<NX, NU, N, SharedHessian_>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian_, StateBounds_>;
+  using Solution = OcpQpSolution<NX, NU, N, StateBounds_>;
+  using Fallback = OcpQpIpm<NX, NU, N, SharedHessian_, StateBounds_>;
 
   // Which path the last solve() took.
   enum class Path { kNone, kPredictedActiveSet, kRepairedActiveSet, kInteriorPoint };
@@ -290,7 +292,7 @@ class OcpQpActiveSetRiccati {
 
   bool states_within_bounds(const Qp& qp, Solution& sol) const {
     const double tp = options_.primal_tolerance;
-    for (int k = 0; k <= N; ++k) {
+    for (int k = 0; k < int(Qp::kStateBoundNodes); ++k) {  // none without StateBounds
       sol.lam_lbx[k].setZero();
       sol.lam_ubx[k].setZero();
       if (k == 0 && qp.x0_fixed) continue;
@@ -572,7 +574,7 @@ class OcpQpActiveSetRiccati {
   // The interior-point solution's active set, factorised, checked, repaired.
   bool polish(const Qp& qp, Solution& sol) {
     use_factorisation();
-    for (int k = 0; k <= N; ++k) {
+    for (int k = 0; k < int(Qp::kStateBoundNodes); ++k) {
       if (k == 0 && qp.x0_fixed) continue;
       for (int i = 0; i < NX; ++i)
         if (sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0) {

@@ -23,6 +23,7 @@
 
 #include <array>
 #include <cmath>
+#include <limits>
 #include <new>
 #include <type_traits>
 #include <utility>
@@ -89,6 +90,19 @@ double qp_tolerance(QpSolver& s) {
   }
 }
 
+// Whether the Model bounds a state (a finite kStateMin or kStateMax, from the
+// OCP file's state min/max): without, the QP stores no state bounds.
+template <class Model>
+constexpr bool has_state_bounds() {
+  for (int i = 0; i < Model::kNx; ++i) {
+    if (Model::kStateMin[i] > -std::numeric_limits<double>::infinity() ||
+        Model::kStateMax[i] < std::numeric_limits<double>::infinity()) {
+      return true;
+    }
+  }
+  return false;
+}
+
 // Model::kConstantOutputJacobians (nmpc-codegen), false for a Model without
 // it: whether the Gauss-Newton Hessian blocks are the same at every stage.
 template <class Model, class = void>
@@ -101,9 +115,12 @@ struct ConstantOutputJacobians<Model, std::void_t<decltype(Model::kConstantOutpu
 // QpSolver: OcpQpActiveSetRiccati (default; fast when the active set persists)
 // or OcpQpIpm, or any class with the same solve()/iterations() interface. Its
 // Qp type is the QP the solver builds; by default the stage Hessian is stored
-// once where the Model's output Jacobians are constant (OcpQp's SharedHessian).
+// once where the Model's output Jacobians are constant (OcpQp's SharedHessian),
+// and state bounds are stored only where the Model has one (OcpQp's
+// StateBounds; a QpSolver with StateBounds may be named for run-time ones).
 template <class Model, class QpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN, 16,
-                                                               detail::ConstantOutputJacobians<Model>::value>>
+                                                               detail::ConstantOutputJacobians<Model>::value,
+                                                               detail::has_state_bounds<Model>()>>
 class RtiSolver {
  public:
   static constexpr int NX = Model::kNx;
@@ -121,7 +138,9 @@ class RtiSolver {
   using VecY = Eigen::Matrix<double, NY, 1>;
   using VecYN = Eigen::Matrix<double, NYN, 1>;
   using Qp = typename QpSolver::Qp;
-  using QpSolution = OcpQpSolution<NX, NU, N>;
+  using QpSolution = OcpQpSolution<NX, NU, N, Qp::kStateBounds>;
+  // Whether set_state_bounds() may bound a state.
+  static constexpr bool kStateBounds = Qp::kStateBounds;
   using QpSolverType = QpSolver;
   static_assert(!Qp::kSharedHessian || detail::ConstantOutputJacobians<Model>::value,
                 "a QP with one stage Hessian needs a Model with constant output Jacobians");
@@ -209,7 +228,13 @@ class RtiSolver {
     return assign_bounds(lb, ub, lbu_, ubu_);
   }
   // Bounds on every x_k, k >= 1; +-infinity for none. Requires lb <= ub.
+  // Without kStateBounds (a Model with no state min/max and the default
+  // QpSolver) only +-infinity is accepted, anything else is kInvalidInput.
   SolverStatus set_state_bounds(const VecX& lb, const VecX& ub) {
+    if constexpr (!kStateBounds) {
+      constexpr double inf = std::numeric_limits<double>::infinity();
+      if (!(lb.array() == -inf).all() || !(ub.array() == inf).all()) return SolverStatus::kInvalidInput;
+    }
     return assign_bounds(lb, ub, lbx_, ubx_);
   }
   // Initial guess of node k (state in [0, N], control in [0, N)).
@@ -266,8 +291,10 @@ class RtiSolver {
       qp_.r[k].noalias() = w.Ju.transpose() * w.Wr;
       qp_.lbu[k] = lbu_ - U_[k];
       qp_.ubu[k] = ubu_ - U_[k];
-      qp_.lbx[k] = lbx_ - X_[k];
-      qp_.ubx[k] = ubx_ - X_[k];
+      if constexpr (kStateBounds) {
+        qp_.lbx[k] = lbx_ - X_[k];
+        qp_.ubx[k] = ubx_ - X_[k];
+      }
     }
     Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), w.yN.data(), w.JNx.data());
     w.residualN = w.yN - yrefN_;
@@ -276,8 +303,10 @@ class RtiSolver {
     w.WJNx = WN_.asDiagonal() * w.JNx;
     qp_.Q[N] = w.JNx.transpose().lazyProduct(w.WJNx);
     qp_.q[N].noalias() = w.JNx.transpose() * w.WrN;
-    qp_.lbx[N] = lbx_ - X_[N];
-    qp_.ubx[N] = ubx_ - X_[N];
+    if constexpr (kStateBounds) {
+      qp_.lbx[N] = lbx_ - X_[N];
+      qp_.ubx[N] = ubx_ - X_[N];
+    }
     if (!std::isfinite(objective_) || !linearisation_finite()) {
       status_ = SolverStatus::kNumericalError;
       return status_;
