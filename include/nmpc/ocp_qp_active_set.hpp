@@ -305,29 +305,25 @@ class OcpQpActiveSetRiccati {
   }
 
   // --- Repair.
-  // Adds to the perturbation db_, dq_, dr_ a theta of control (k, i): a
-  // gradient offset if it is free in the prepared set, a shift of its value if
-  // it is fixed there.
-  void add_perturbation(const Qp& qp, int k, int i, double theta) {
-    if (ws_.as.fixed_[k][i] == 0) {
-      ws_.as.dr_[k](i) += theta;
-    } else {
-      ws_.as.db_[k] += qp.B[k].col(i) * theta;
-      ws_.as.dq_[k] += qp.S[k].row(i).transpose() * theta;
-      for (int l = 0; l < NU; ++l)
-        if (ws_.as.fixed_[k][l] == 0) ws_.as.dr_[k](l) += qp.R[k](l, i) * theta;
-      ws_.as.dr_[k](i) -= theta;
-    }
+  // Adds to the perturbation dtheta_ a theta of control (k, i): a gradient
+  // offset if it is free in the prepared set, a shift of its value if it is
+  // fixed there (sweep() turns it into the LQ problem's data).
+  void add_perturbation(int k, int i, double theta) {
+    ws_.as.dtheta_[k](i) += theta;
     ws_.as.kmax_ = std::max(ws_.as.kmax_, k);
   }
 
   void clear_perturbation() {
-    for (int k = 0; k <= ws_.as.kmax_; ++k) {
-      ws_.as.db_[k].setZero();
-      ws_.as.dq_[k].setZero();
-      ws_.as.dr_[k].setZero();
-    }
+    for (int k = 0; k <= ws_.as.kmax_; ++k) ws_.as.dtheta_[k].setZero();
     ws_.as.kmax_ = -1;
+  }
+
+  // The fixed controls' part of stage k's perturbation (the free ones' zero).
+  VecU fixed_part(int k) const {
+    VecU f = ws_.as.dtheta_[k];
+    for (int i = 0; i < NU; ++i)
+      if (ws_.as.fixed_[k][i] == 0) f(i) = 0.0;
+    return f;
   }
 
   // The response of the prepared problem to the perturbation on stages <=
@@ -341,16 +337,22 @@ class OcpQpActiveSetRiccati {
     VecX dp = VecX::Zero();  // dp_{k+1}
     for (int k = ws_.as.kmax_; k >= 0; --k) {
       ws_.as.dp_[k + 1] = dp;
+      // A shift c of the fixed controls moves B c into b, S' c into q and
+      // R c into the free controls' gradient; row i of a fixed control reads
+      // u_i = c_i (factorise()), so its gradient offset is -c_i. A free
+      // control's theta is its gradient offset.
+      const VecU c = fixed_part(k);
+      const VecX db = qp.B[k] * c;
+      const VecU Rc = qp.R[k] * c;
       VecX w = dp;
-      w.noalias() += ws_.as.P_[k + 1] * ws_.as.db_[k];
+      w.noalias() += ws_.as.P_[k + 1] * db;
       VecU g;
       g.noalias() = qp.B[k].transpose() * w;
       for (int i = 0; i < NU; ++i)
-        if (ws_.as.fixed_[k][i]) g(i) = 0.0;
-      g += ws_.as.dr_[k];
+        g(i) = ws_.as.fixed_[k][i] ? -c(i) : g(i) + ws_.as.dtheta_[k](i) + Rc(i);
       ws_.as.dkff_[k] = -g;
       cholesky_solve_in_place(ws_.as.Lg_[k], ws_.as.dkff_[k]);
-      dp = ws_.as.dq_[k];
+      dp.noalias() = qp.S[k].transpose() * c;
       dp.noalias() += qp.A[k].transpose() * w;
       dp.noalias() += ws_.as.K_[k].transpose() * g;  // H' dkff = K' g
     }
@@ -362,12 +364,12 @@ class OcpQpActiveSetRiccati {
       cholesky_solve_in_place(ws_.as.LP0_, ws_.as.dx_[0]);
     }
     for (int k = 0; k < N; ++k) {
-      VecU free_du = response_u(k);  // the fixed controls act through db_
+      // The free controls' response and the fixed ones' shift (disjoint).
+      VecU du = response_u(k);
       for (int i = 0; i < NU; ++i)
-        if (ws_.as.fixed_[k][i]) free_du(i) = 0.0;
-      ws_.as.dx_[k + 1] = ws_.as.db_[k];
-      ws_.as.dx_[k + 1].noalias() += qp.A[k] * ws_.as.dx_[k];
-      ws_.as.dx_[k + 1].noalias() += qp.B[k] * free_du;
+        if (ws_.as.fixed_[k][i]) du(i) = ws_.as.dtheta_[k](i);
+      ws_.as.dx_[k + 1].noalias() = qp.A[k] * ws_.as.dx_[k];
+      ws_.as.dx_[k + 1].noalias() += qp.B[k] * du;
     }
   }
   // u_k and pi_k of the last sweep's response, from its dx_ and affine terms
@@ -487,7 +489,7 @@ class OcpQpActiveSetRiccati {
       for (int i = 0; i < NU; ++i) {
         if (ws_.as.state_[k][i] == ws_.as.fixed_[k][i] || ws_.as.slot_[k][i] >= 0) continue;
         clear_perturbation();
-        add_perturbation(qp, k, i, 1.0);
+        add_perturbation(k, i, 1.0);
         sweep(qp);
         const int s = ws_.as.nslots_++;
         ws_.as.slot_[k][i] = static_cast<signed char>(s);
@@ -509,7 +511,7 @@ class OcpQpActiveSetRiccati {
     clear_perturbation();
     for (int s = 0; s < ws_.as.nslots_; ++s) {
       const double d = ws_.as.theta_[s] - ws_.as.theta_old_[s];
-      if (d != 0.0) add_perturbation(qp, ws_.as.where_[s][0], ws_.as.where_[s][1], d);
+      if (d != 0.0) add_perturbation(ws_.as.where_[s][0], ws_.as.where_[s][1], d);
     }
     if (ws_.as.kmax_ < 0) return true;  // theta unchanged
     sweep(qp);
@@ -602,11 +604,7 @@ class OcpQpActiveSetRiccati {
     // The perturbation is zero past kmax_ (clear_perturbation() keeps it so):
     // it starts zero, not from what the fallback left in this memory.
     Factorisation() {
-      for (int k = 0; k < N; ++k) {
-        db_[k].setZero();
-        dq_[k].setZero();
-        dr_[k].setZero();
-      }
+      for (auto& d : dtheta_) d.setZero();
     }
 
     // u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1}; Lg_ the Cholesky
@@ -620,10 +618,9 @@ class OcpQpActiveSetRiccati {
     MatXX LP0_;
     std::array<std::array<signed char, NU>, N> fixed_{};  // -1 lower, +1 upper, 0 free
     std::array<VecU, N> c_;
-    // Workspace of the repair: the perturbation, its response, the changes
-    // and the symmetric matrix M_ of their responses.
-    std::array<VecX, N> db_, dq_;
-    std::array<VecU, N> dr_, dkff_;
+    // Workspace of the repair: the perturbation (a theta per control), its
+    // response, the changes and the symmetric matrix M_ of their responses.
+    std::array<VecU, N> dtheta_, dkff_;
     std::array<VecX, N + 1> dp_, dx_;
     int kmax_ = -1;
     std::array<std::array<signed char, NU>, N> state_{};  // the repair's current set
@@ -644,8 +641,7 @@ class OcpQpActiveSetRiccati {
       layout_member<decltype(LP0_)>(v, "LP0_");
       layout_member<decltype(fixed_)>(v, "fixed_");
       layout_member<decltype(c_)>(v, "c_");
-      layout_group(v, "db_, dq_", 2 * sizeof(db_));
-      layout_group(v, "dr_, dkff_", 2 * sizeof(dr_));
+      layout_group(v, "dtheta_, dkff_", 2 * sizeof(dtheta_));
       layout_group(v, "dp_, dx_", 2 * sizeof(dp_));
       layout_group(v, "state_, slot_", 2 * sizeof(state_));
       layout_group(v, "where_, unknown_, theta_, theta_old_, value0_, rhs_",
