@@ -21,12 +21,9 @@ def check_stats(where, s):
 
 
 def check_layout(where, node):
-    """Each node's members fit in it; the root is the object itself. The
-    members of a union are its alternatives, named "(one of two)"
-    (memory_layout.hpp): each of them fits, they overlap."""
+    """Each node's members fit in it; the root is the object itself."""
     kids = node.get("members", [])
-    alternatives = bool(kids) and all("(one of two)" in k["name"] for k in kids)
-    total = (max if alternatives else sum)(k["bytes"] for k in kids) if kids else 0
+    total = sum(k["bytes"] for k in kids)
     if kids and total > node["bytes"]:
         fail(f"{where}/{node['name']}: members {total} B > {node['bytes']} B")
     for k in kids:
