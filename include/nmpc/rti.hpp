@@ -24,7 +24,6 @@
 #include <array>
 #include <cmath>
 #include <limits>
-#include <new>
 #include <type_traits>
 #include <utility>
 
@@ -32,6 +31,7 @@
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_active_set.hpp"
 #include "nmpc/rk4.hpp"
+#include "nmpc/shared_workspace.hpp"
 #include "nmpc/status.hpp"
 
 namespace nmpc {
@@ -392,7 +392,7 @@ class RtiSolver {
   // kQpFailure) until the next preparation() (the two share memory). No QP
   // solve starts from the previous one's solution.
   const Qp& qp() const { return qp_; }
-  const QpSolution& qp_solution() const { return ws_.sol; }
+  const QpSolution& qp_solution() const { return ws_.first(); }
 
   // Bytes per data member (memory_layout.hpp).
   template <class V>
@@ -436,37 +436,16 @@ class RtiSolver {
   };
   // The linearisation's workspace and the QP solution are never needed at
   // once (the QP solvers write the whole solution, from the QP alone), so
-  // they share one block of memory: the one in use is constructed in place
-  // (use_linearisation(), use_solution()); both are trivially destructible.
-  union Workspace {
-    QpSolution sol;
-    Linearisation lin;
-    Workspace() : sol() {}
-    template <class V>
-    static void layout(V& v) {
-      layout_member<QpSolution>(v, "sol: the QP solution (one of two)");
-      layout_member<Linearisation>(v, "lin: linearisation workspace (one of two)");
-    }
+  // they share one block of memory.
+  struct WorkspaceNames {
+    static constexpr const char* kFirst = "sol: the QP solution (one of two)";
+    static constexpr const char* kSecond = "lin: linearisation workspace (one of two)";
   };
-  static_assert(std::is_trivially_destructible<QpSolution>::value &&
-                    std::is_trivially_destructible<Linearisation>::value,
-                "the shared workspace ends its members' lifetimes without destructors");
+  using Workspace = SharedWorkspace<QpSolution, Linearisation, WorkspaceNames>;
 
-  Linearisation& use_linearisation() {
-    if (!lin_live_) {
-      ::new (static_cast<void*>(&ws_.lin)) Linearisation;
-      lin_live_ = true;
-    }
-    return ws_.lin;
-  }
+  Linearisation& use_linearisation() { return ws_.use_second(); }
   // Not zeroed: the QP solve overwrites it (reset() zeroes it for the getter).
-  QpSolution& use_solution() {
-    if (lin_live_) {
-      ::new (static_cast<void*>(&ws_.sol)) QpSolution(typename QpSolution::Uninitialized{});
-      lin_live_ = false;
-    }
-    return ws_.sol;
-  }
+  QpSolution& use_solution() { return ws_.use_first(typename QpSolution::Uninitialized{}); }
 
   bool linearisation_finite() const {
     for (int k = 0; k < N; ++k) {
@@ -495,7 +474,6 @@ class RtiSolver {
   Workspace ws_;
   QpSolver qp_solver_;
 
-  bool lin_live_ = false;  // which member of ws_ is alive
   bool prepared_ = false;
   SolverStatus status_ = SolverStatus::kSuccess;
   double objective_ = 0.0;
