@@ -24,6 +24,7 @@
 #include "nmpc/rti.hpp"
 #include "nmpc/rti_c_api.hpp"
 #include "nmpc/status.h"
+#include "nmpc/status.hpp"
 #include "nmpc/sample_stats.hpp"
 #include "sim/ipopt_mhe_reference.hpp"
 #include "sim/ipopt_reference.hpp"
@@ -35,8 +36,8 @@
 
 #include <algorithm>
 #include <cstdio>
-#include <initializer_list>
 #include <cstring>
+#include <initializer_list>
 #include <fstream>
 #include <functional>
 #include <iostream>
@@ -117,7 +118,7 @@ struct LoopSamples {
     bool capped = false, failed = false;
     for (int s : statuses) {
       capped = capped || s == NMPC_QP_MAX_ITERATIONS;
-      failed = failed || (s != NMPC_SUCCESS && s != NMPC_QP_MAX_ITERATIONS);
+      failed = failed || !nmpc::usable(static_cast<nmpc::SolverStatus>(s));
     }
     failures += failed;
     inexact += capped && !failed;
