@@ -12,6 +12,11 @@
 // its own), for problems whose Gauss-Newton Hessian is stage-invariant
 // (constant output Jacobians and weights: RtiSolver declares it from the
 // generated Model, never from the data).
+// With StateBounds false the problem has no state bounds at all and stores
+// none: lbx, ubx (and the solution's lam_lbx, lam_ubx) are empty arrays, the
+// storage a controller without state constraints does not need (acados'
+// idxbx empty; RtiSolver declares it from the generated Model's kStateMin,
+// kStateMax).
 // Bounds that are absent are +-infinity (std::numeric_limits<double>::infinity()).
 // With x0_fixed the bounds on x_0 are ignored; without it the cost on x_0 must make
 // the problem strictly convex in x_0 (for the MHE: the arrival cost).
@@ -43,12 +48,15 @@ class StageBlocks {
   std::array<T, kStored> b_;
 };
 
-template <int NX_, int NU_, int N_, bool SharedHessian_ = false>
+template <int NX_, int NU_, int N_, bool SharedHessian_ = false, bool StateBounds_ = true>
 struct OcpQp {
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
   static constexpr bool kSharedHessian = SharedHessian_;
+  static constexpr bool kStateBounds = StateBounds_;
+  // Nodes with state-bound storage: N + 1, or 0 without state bounds.
+  static constexpr std::size_t kStateBoundNodes = StateBounds_ ? N_ + 1 : 0;
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
@@ -64,7 +72,7 @@ struct OcpQp {
   StageBlocks<MatUU, N, kSharedHessian, false> R;
   std::array<VecX, N + 1> q;
   std::array<VecU, N> r;
-  std::array<VecX, N + 1> lbx, ubx;
+  std::array<VecX, kStateBoundNodes> lbx, ubx;  // empty without StateBounds
   std::array<VecU, N> lbu, ubu;
   bool x0_fixed = true;
   VecX x0 = VecX::Zero();
@@ -81,8 +89,9 @@ struct OcpQp {
     }
     for (int k = 0; k <= N; ++k) {
       Q[k].setZero(); q[k].setZero();
-      lbx[k].setConstant(-inf); ubx[k].setConstant(inf);
     }
+    for (auto& v : lbx) v.setConstant(-inf);
+    for (auto& v : ubx) v.setConstant(inf);
     x0.setZero();
   }
 
@@ -97,7 +106,7 @@ struct OcpQp {
     layout_member<decltype(R)>(v, kSharedHessian ? "R (shared by the stages)" : "R");
     layout_member<decltype(q)>(v, "q");
     layout_member<decltype(r)>(v, "r");
-    layout_group(v, "lbx, ubx", 2 * sizeof(lbx));
+    if constexpr (kStateBounds) layout_group(v, "lbx, ubx", 2 * sizeof(lbx));
     layout_group(v, "lbu, ubu", 2 * sizeof(lbu));
     layout_member<decltype(x0)>(v, "x0");
   }
@@ -109,17 +118,23 @@ struct OcpQp {
 // so stationarity in x_k reads Q_k x_k + S_k' u_k + q_k + A_k' pi_k - pi_{k-1}
 // - lam_lbx_k + lam_ubx_k = 0 (in u_k: R_k u_k + S_k x_k + r_k + B_k' pi_k
 // - lam_lbu_k + lam_ubu_k = 0). pi_k = dJ*/db_k; lam_* >= 0, zero for absent
-// bounds and, with x0_fixed, for x_0. See ocp_qp_ipm.hpp.
-template <int NX_, int NU_, int N_>
+// bounds and, with x0_fixed, for x_0. See ocp_qp_ipm.hpp. Without
+// StateBounds (that of the OcpQp) lam_lbx, lam_ubx are empty.
+template <int NX_, int NU_, int N_, bool StateBounds_ = true>
 struct OcpQpSolution {
   static constexpr int NX = NX_, NU = NU_, N = N_;
+  static constexpr bool kStateBounds = StateBounds_;
   std::array<Eigen::Matrix<double, NX, 1>, N + 1> x;
   std::array<Eigen::Matrix<double, NU, 1>, N> u;
   std::array<Eigen::Matrix<double, NX, 1>, N> pi;
-  std::array<Eigen::Matrix<double, NX, 1>, N + 1> lam_lbx, lam_ubx;
+  std::array<Eigen::Matrix<double, NX, 1>, StateBounds_ ? N + 1 : 0> lam_lbx, lam_ubx;
   std::array<Eigen::Matrix<double, NU, 1>, N> lam_lbu, lam_ubu;
 
   OcpQpSolution() { setZero(); }
+  // Uninitialised (no zero fill), for storage that a QP solve overwrites
+  // before it is read (RtiSolver's workspace).
+  struct Uninitialized {};
+  explicit OcpQpSolution(Uninitialized) {}
   void setZero() {
     for (auto& v : x) v.setZero();
     for (auto& v : u) v.setZero();
@@ -136,7 +151,7 @@ struct OcpQpSolution {
     layout_member<decltype(x)>(v, "x");
     layout_member<decltype(u)>(v, "u");
     layout_member<decltype(pi)>(v, "pi");
-    layout_group(v, "lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
+    if constexpr (kStateBounds) layout_group(v, "lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
     layout_group(v, "lam_lbu, lam_ubu", 2 * sizeof(lam_lbu));
   }
 };
@@ -151,8 +166,8 @@ struct OcpQpSolution {
 //   fixed: its bounds are ignored).
 // Optimality is not part of it: a feasible iterate that stopped short of the
 // optimum still satisfies the model and the bounds.
-template <int NX, int NU, int N, bool SH>
-bool primal_feasible(const OcpQp<NX, NU, N, SH>& qp, const OcpQpSolution<NX, NU, N>& sol, double tol) {
+template <int NX, int NU, int N, bool SH, bool SB>
+bool primal_feasible(const OcpQp<NX, NU, N, SH, SB>& qp, const OcpQpSolution<NX, NU, N, SB>& sol, double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   const auto bound_scale = [&bnd_scale](const auto& v) {
     for (int i = 0; i < v.size(); ++i) {
@@ -164,9 +179,11 @@ bool primal_feasible(const OcpQp<NX, NU, N, SH>& qp, const OcpQpSolution<NX, NU,
     bound_scale(qp.lbu[k]);
     bound_scale(qp.ubu[k]);
   }
-  for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) {
-    bound_scale(qp.lbx[k]);
-    bound_scale(qp.ubx[k]);
+  if constexpr (SB) {
+    for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) {
+      bound_scale(qp.lbx[k]);
+      bound_scale(qp.ubx[k]);
+    }
   }
   if (qp.x0_fixed) eq_scale = std::max(eq_scale, qp.x0.cwiseAbs().maxCoeff());
   const double eq_tol = tol * eq_scale, bnd_tol = tol * bnd_scale;
@@ -179,12 +196,14 @@ bool primal_feasible(const OcpQp<NX, NU, N, SH>& qp, const OcpQpSolution<NX, NU,
   };
   if (qp.x0_fixed && !((sol.x[0] - qp.x0).cwiseAbs().maxCoeff() <= eq_tol)) return false;
   for (int k = 0; k < N; ++k) {
-    const typename OcpQp<NX, NU, N, SH>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
+    const typename OcpQp<NX, NU, N, SH, SB>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
     if (!(e.cwiseAbs().maxCoeff() <= eq_tol)) return false;
     if (!within(qp.lbu[k], sol.u[k], qp.ubu[k], bnd_tol)) return false;
   }
-  for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) {
-    if (!within(qp.lbx[k], sol.x[k], qp.ubx[k], bnd_tol)) return false;
+  if constexpr (SB) {
+    for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) {
+      if (!within(qp.lbx[k], sol.x[k], qp.ubx[k], bnd_tol)) return false;
+    }
   }
   return true;
 }

@@ -51,12 +51,12 @@
 
 #include <array>
 #include <cmath>
-#include <new>
 #include <type_traits>
 
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
+#include "nmpc/shared_workspace.hpp"
 #include "nmpc/small_cholesky.hpp"
 
 namespace nmpc {
@@ -80,16 +80,18 @@ struct OcpQpActiveSetOptions {
   bool use_prepared = true;
 };
 
-// SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once).
-template <int NX_, int NU_, int N_, int MaxChanges_ = 16, bool SharedHessian_ = false>
+// SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once);
+// StateBounds_ false: OcpQp<NX, NU, N, SH, false> (no state bounds stored).
+template <int NX_, int NU_, int N_, int MaxChanges_ = 16, bool SharedHessian_ = false, bool StateBounds_ = true>
 class OcpQpActiveSetRiccati {
  public:
   static constexpr int NX = NX_, NU = NU_, N = N_;
   static constexpr int MaxChanges = MaxChanges_;
+  static constexpr bool kStateBounds = StateBounds_;
   static_assert(MaxChanges > 0, "OcpQpActiveSetRiccati needs room for one change");
-  using Qp = OcpQp<NX, NU, N, SharedHessian_>;
-  using Solution = OcpQpSolution<NX, NU, N>;
-  using Fallback = OcpQpIpm<NX, NU, N, SharedHessian_>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian_, StateBounds_>;
+  using Solution = OcpQpSolution<NX, NU, N, StateBounds_>;
+  using Fallback = OcpQpIpm<NX, NU, N, SharedHessian_, StateBounds_>;
 
   // Which path the last solve() took.
   enum class Path { kNone, kPredictedActiveSet, kRepairedActiveSet, kInteriorPoint };
@@ -193,16 +195,16 @@ class OcpQpActiveSetRiccati {
   }
 
   void fix(const Qp& qp, int k, int i, signed char side) {
-    ws_.as.fixed_[k][i] = side;
-    ws_.as.c_[k](i) = side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
+    ws_.first().fixed_[k][i] = side;
+    ws_.first().c_[k](i) = side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
   }
 
   // Backward Riccati recursion of the LQ problem with the controls in fixed_
   // held at c_: u_i = c_i enters as data (B c moves into b, the cross terms
   // into the gradients), and row i of the stage becomes u_i = c_i.
   bool factorise(const Qp& qp) {
-    ws_.as.P_[N] = qp.Q[N];
-    ws_.as.p_[N] = qp.q[N];
+    ws_.first().P_[N] = qp.Q[N];
+    ws_.first().p_[N] = qp.q[N];
     for (int k = N - 1; k >= 0; --k) {
       MatXU B = qp.B[k];
       MatUX S = qp.S[k];
@@ -211,8 +213,8 @@ class OcpQpActiveSetRiccati {
       VecX b = qp.b[k];
       VecX q = qp.q[k];
       for (int i = 0; i < NU; ++i) {
-        if (!ws_.as.fixed_[k][i]) continue;
-        const double c = ws_.as.c_[k](i);
+        if (!ws_.first().fixed_[k][i]) continue;
+        const double c = ws_.first().c_[k](i);
         b += B.col(i) * c;
         q += S.row(i).transpose() * c;
         r += R.col(i) * c;
@@ -225,47 +227,47 @@ class OcpQpActiveSetRiccati {
       }
       // lazyProduct throughout: Eigen would send these small fixed sizes through
       // its general (GEMM) kernel.
-      const MatXU PB = ws_.as.P_[k + 1].lazyProduct(B);
-      MatUU& G = ws_.as.Lg_[k];
+      const MatXU PB = ws_.first().P_[k + 1].lazyProduct(B);
+      MatUU& G = ws_.first().Lg_[k];
       G = R + B.transpose().lazyProduct(PB);
       const MatUX H = S + PB.transpose().lazyProduct(qp.A[k]);
-      const VecX w = ws_.as.P_[k + 1] * b + ws_.as.p_[k + 1];
+      const VecX w = ws_.first().P_[k + 1] * b + ws_.first().p_[k + 1];
       VecU g = r;
       g.noalias() += B.transpose() * w;
       if (!cholesky_in_place(G)) return false;
-      ws_.as.K_[k] = -H;
-      cholesky_solve_in_place(G, ws_.as.K_[k]);
-      ws_.as.kff_[k] = -g;
-      cholesky_solve_in_place(G, ws_.as.kff_[k]);
-      const MatXX PA = ws_.as.P_[k + 1].lazyProduct(qp.A[k]);
-      ws_.as.P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA) + H.transpose().lazyProduct(ws_.as.K_[k]);
-      ws_.as.P_[k] = 0.5 * (ws_.as.P_[k] + ws_.as.P_[k].transpose()).eval();
-      ws_.as.p_[k] = q;
-      ws_.as.p_[k].noalias() += qp.A[k].transpose() * w;
-      ws_.as.p_[k].noalias() += H.transpose() * ws_.as.kff_[k];
+      ws_.first().K_[k] = -H;
+      cholesky_solve_in_place(G, ws_.first().K_[k]);
+      ws_.first().kff_[k] = -g;
+      cholesky_solve_in_place(G, ws_.first().kff_[k]);
+      const MatXX PA = ws_.first().P_[k + 1].lazyProduct(qp.A[k]);
+      ws_.first().P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA) + H.transpose().lazyProduct(ws_.first().K_[k]);
+      ws_.first().P_[k] = 0.5 * (ws_.first().P_[k] + ws_.first().P_[k].transpose()).eval();
+      ws_.first().p_[k] = q;
+      ws_.first().p_[k].noalias() += qp.A[k].transpose() * w;
+      ws_.first().p_[k].noalias() += H.transpose() * ws_.first().kff_[k];
     }
     if (!qp.x0_fixed) {
-      ws_.as.LP0_ = ws_.as.P_[0];
-      if (!cholesky_in_place(ws_.as.LP0_)) return false;
+      ws_.first().LP0_ = ws_.first().P_[0];
+      if (!cholesky_in_place(ws_.first().LP0_)) return false;
     }
-    return ws_.as.P_[0].allFinite() && ws_.as.p_[0].allFinite();
+    return ws_.first().P_[0].allFinite() && ws_.first().p_[0].allFinite();
   }
 
   bool rollout(const Qp& qp, Solution& sol) {
     if (qp.x0_fixed) {
       sol.x[0] = qp.x0;
     } else {
-      sol.x[0] = -ws_.as.p_[0];
-      cholesky_solve_in_place(ws_.as.LP0_, sol.x[0]);
+      sol.x[0] = -ws_.first().p_[0];
+      cholesky_solve_in_place(ws_.first().LP0_, sol.x[0]);
     }
     for (int k = 0; k < N; ++k) {
-      sol.u[k].noalias() = ws_.as.K_[k] * sol.x[k];
-      sol.u[k] += ws_.as.kff_[k];
+      sol.u[k].noalias() = ws_.first().K_[k] * sol.x[k];
+      sol.u[k] += ws_.first().kff_[k];
       sol.x[k + 1] = qp.b[k];
       sol.x[k + 1].noalias() += qp.A[k] * sol.x[k];
       sol.x[k + 1].noalias() += qp.B[k] * sol.u[k];
-      sol.pi[k] = ws_.as.p_[k + 1];
-      sol.pi[k].noalias() += ws_.as.P_[k + 1] * sol.x[k + 1];
+      sol.pi[k] = ws_.first().p_[k + 1];
+      sol.pi[k].noalias() += ws_.first().P_[k + 1] * sol.x[k + 1];
     }
     return sol.x[N].allFinite();
   }
@@ -284,13 +286,13 @@ class OcpQpActiveSetRiccati {
   // state the check changed in state_ (the repair's start), or -1 if a state
   // bound is violated.
   int check_factorised_set(const Qp& qp, Solution& sol) {
-    ws_.as.state_ = ws_.as.fixed_;
+    ws_.first().state_ = ws_.first().fixed_;
     return update_active_set(qp, sol);
   }
 
   bool states_within_bounds(const Qp& qp, Solution& sol) const {
     const double tp = options_.primal_tolerance;
-    for (int k = 0; k <= N; ++k) {
+    for (int k = 0; k < int(Qp::kStateBoundNodes); ++k) {  // none without StateBounds
       sol.lam_lbx[k].setZero();
       sol.lam_ubx[k].setZero();
       if (k == 0 && qp.x0_fixed) continue;
@@ -303,95 +305,97 @@ class OcpQpActiveSetRiccati {
   }
 
   // --- Repair.
-  // Adds to the perturbation db_, dq_, dr_ a theta of control (k, i): a
-  // gradient offset if it is free in the prepared set, a shift of its value if
-  // it is fixed there.
-  void add_perturbation(const Qp& qp, int k, int i, double theta) {
-    if (ws_.as.fixed_[k][i] == 0) {
-      ws_.as.dr_[k](i) += theta;
-    } else {
-      ws_.as.db_[k] += qp.B[k].col(i) * theta;
-      ws_.as.dq_[k] += qp.S[k].row(i).transpose() * theta;
-      for (int l = 0; l < NU; ++l)
-        if (ws_.as.fixed_[k][l] == 0) ws_.as.dr_[k](l) += qp.R[k](l, i) * theta;
-      ws_.as.dr_[k](i) -= theta;
-    }
-    ws_.as.kmax_ = std::max(ws_.as.kmax_, k);
+  // Adds to the perturbation dtheta_ a theta of control (k, i): a gradient
+  // offset if it is free in the prepared set, a shift of its value if it is
+  // fixed there (sweep() turns it into the LQ problem's data).
+  void add_perturbation(int k, int i, double theta) {
+    ws_.first().dtheta_[k](i) += theta;
+    ws_.first().kmax_ = std::max(ws_.first().kmax_, k);
   }
 
   void clear_perturbation() {
-    for (int k = 0; k <= ws_.as.kmax_; ++k) {
-      ws_.as.db_[k].setZero();
-      ws_.as.dq_[k].setZero();
-      ws_.as.dr_[k].setZero();
-    }
-    ws_.as.kmax_ = -1;
+    for (int k = 0; k <= ws_.first().kmax_; ++k) ws_.first().dtheta_[k].setZero();
+    ws_.first().kmax_ = -1;
+  }
+
+  // The fixed controls' part of stage k's perturbation (the free ones' zero).
+  VecU fixed_part(int k) const {
+    VecU f = ws_.first().dtheta_[k];
+    for (int i = 0; i < NU; ++i)
+      if (ws_.first().fixed_[k][i] == 0) f(i) = 0.0;
+    return f;
   }
 
   // The response of the prepared problem to the perturbation on stages <=
   // kmax_: backward through the affine terms (dkff_, dp_), then forward from
   // dx_0 (0 with x0 fixed) to dx_; its u and pi are response_u(), response_pi().
   void sweep(const Qp& qp) {
-    for (int k = N - 1; k > ws_.as.kmax_; --k) {
-      ws_.as.dkff_[k].setZero();
-      ws_.as.dp_[k + 1].setZero();
+    for (int k = N - 1; k > ws_.first().kmax_; --k) {
+      ws_.first().dkff_[k].setZero();
+      ws_.first().dp_[k + 1].setZero();
     }
     VecX dp = VecX::Zero();  // dp_{k+1}
-    for (int k = ws_.as.kmax_; k >= 0; --k) {
-      ws_.as.dp_[k + 1] = dp;
+    for (int k = ws_.first().kmax_; k >= 0; --k) {
+      ws_.first().dp_[k + 1] = dp;
+      // A shift c of the fixed controls moves B c into b, S' c into q and
+      // R c into the free controls' gradient; row i of a fixed control reads
+      // u_i = c_i (factorise()), so its gradient offset is -c_i. A free
+      // control's theta is its gradient offset.
+      const VecU c = fixed_part(k);
+      const VecX db = qp.B[k] * c;
+      const VecU Rc = qp.R[k] * c;
       VecX w = dp;
-      w.noalias() += ws_.as.P_[k + 1] * ws_.as.db_[k];
+      w.noalias() += ws_.first().P_[k + 1] * db;
       VecU g;
       g.noalias() = qp.B[k].transpose() * w;
       for (int i = 0; i < NU; ++i)
-        if (ws_.as.fixed_[k][i]) g(i) = 0.0;
-      g += ws_.as.dr_[k];
-      ws_.as.dkff_[k] = -g;
-      cholesky_solve_in_place(ws_.as.Lg_[k], ws_.as.dkff_[k]);
-      dp = ws_.as.dq_[k];
+        g(i) = ws_.first().fixed_[k][i] ? -c(i) : g(i) + ws_.first().dtheta_[k](i) + Rc(i);
+      ws_.first().dkff_[k] = -g;
+      cholesky_solve_in_place(ws_.first().Lg_[k], ws_.first().dkff_[k]);
+      dp.noalias() = qp.S[k].transpose() * c;
       dp.noalias() += qp.A[k].transpose() * w;
-      dp.noalias() += ws_.as.K_[k].transpose() * g;  // H' dkff = K' g
+      dp.noalias() += ws_.first().K_[k].transpose() * g;  // H' dkff = K' g
     }
-    ws_.as.dp_[0] = dp;
+    ws_.first().dp_[0] = dp;
     if (qp.x0_fixed) {
-      ws_.as.dx_[0].setZero();
+      ws_.first().dx_[0].setZero();
     } else {
-      ws_.as.dx_[0] = -dp;
-      cholesky_solve_in_place(ws_.as.LP0_, ws_.as.dx_[0]);
+      ws_.first().dx_[0] = -dp;
+      cholesky_solve_in_place(ws_.first().LP0_, ws_.first().dx_[0]);
     }
     for (int k = 0; k < N; ++k) {
-      VecU free_du = response_u(k);  // the fixed controls act through db_
+      // The free controls' response and the fixed ones' shift (disjoint).
+      VecU du = response_u(k);
       for (int i = 0; i < NU; ++i)
-        if (ws_.as.fixed_[k][i]) free_du(i) = 0.0;
-      ws_.as.dx_[k + 1] = ws_.as.db_[k];
-      ws_.as.dx_[k + 1].noalias() += qp.A[k] * ws_.as.dx_[k];
-      ws_.as.dx_[k + 1].noalias() += qp.B[k] * free_du;
+        if (ws_.first().fixed_[k][i]) du(i) = ws_.first().dtheta_[k](i);
+      ws_.first().dx_[k + 1].noalias() = qp.A[k] * ws_.first().dx_[k];
+      ws_.first().dx_[k + 1].noalias() += qp.B[k] * du;
     }
   }
   // u_k and pi_k of the last sweep's response, from its dx_ and affine terms
   // (computed where needed rather than stored: a few columns are read).
   VecU response_u(int k) const {
-    VecU du = ws_.as.dkff_[k];
-    du.noalias() += ws_.as.K_[k] * ws_.as.dx_[k];
+    VecU du = ws_.first().dkff_[k];
+    du.noalias() += ws_.first().K_[k] * ws_.first().dx_[k];
     return du;
   }
   VecX response_pi(int k) const {
-    VecX dpi = ws_.as.dp_[k + 1];
-    dpi.noalias() += ws_.as.P_[k + 1] * ws_.as.dx_[k + 1];
+    VecX dpi = ws_.first().dp_[k + 1];
+    dpi.noalias() += ws_.first().P_[k + 1] * ws_.first().dx_[k + 1];
     return dpi;
   }
   // dual_value() of the last sweep's response at control (k, i).
   double response_dual(const Qp& qp, int k, int i) const {
     const VecU du = response_u(k);
-    if (ws_.as.fixed_[k][i] == 0) return du(i);
-    return dual_value(qp, ws_.as.dx_[k], du, response_pi(k), k, i);
+    if (ws_.first().fixed_[k][i] == 0) return du(i);
+    return dual_value(qp, ws_.first().dx_[k], du, response_pi(k), k, i);
   }
 
   // The part of dJ*/dtheta of control (k, i) that is linear in the solution:
   // u for a prepared-free control; for a prepared-fixed one its Lagrangian
   // gradient (the multiplier of its fixing) less r (a response has none).
   double dual_value(const Qp& qp, const VecX& x, const VecU& u, const VecX& pi, int k, int i) const {
-    if (ws_.as.fixed_[k][i] == 0) return u(i);
+    if (ws_.first().fixed_[k][i] == 0) return u(i);
     return qp.R[k].row(i).dot(u) + qp.S[k].row(i).dot(x) + qp.B[k].col(i).dot(pi);
   }
 
@@ -408,7 +412,7 @@ class OcpQpActiveSetRiccati {
       sol.lam_ubu[k].setZero();
       const VecU grad = control_gradient(qp, sol, k);
       for (int i = 0; i < NU; ++i) {
-        const signed char side = ws_.as.state_[k][i];
+        const signed char side = ws_.first().state_[k][i];
         const double u = sol.u[k](i), lb = qp.lbu[k](i), ub = qp.ubu[k](i);
         signed char next = side;
         if (side == 0) {
@@ -417,14 +421,14 @@ class OcpQpActiveSetRiccati {
         } else {
           // The bound's multiplier: from theta (nu = lam_ub - lam_lb, a gradient
           // offset) for a prepared-free control, else from the gradient.
-          const double g = ws_.as.fixed_[k][i] == 0 ? -ws_.as.theta_[ws_.as.slot_[k][i]] : grad(i);
+          const double g = ws_.first().fixed_[k][i] == 0 ? -ws_.first().theta_[ws_.first().slot_[k][i]] : grad(i);
           const double lam = side < 0 ? g : -g;
           if (lam < -td * scale(lam)) next = 0;
           else if (side < 0) sol.lam_lbu[k](i) = std::max(0.0, lam);
           else sol.lam_ubu[k](i) = std::max(0.0, lam);
         }
         if (next != side) {
-          ws_.as.state_[k][i] = next;
+          ws_.first().state_[k][i] = next;
           ++changed;
         }
       }
@@ -437,8 +441,8 @@ class OcpQpActiveSetRiccati {
   // kept: the iterate is always the base plus sum_s theta_s column_s, and a
   // step adds the response to the change of theta (low_rank_step()).
   void rebase() {
-    for (auto& row : ws_.as.slot_) row.fill(-1);
-    ws_.as.nslots_ = 0;
+    for (auto& row : ws_.first().slot_) row.fill(-1);
+    ws_.first().nslots_ = 0;
   }
 
   // Primal-dual active-set iteration from sol, the rollout of the factorised
@@ -453,14 +457,14 @@ class OcpQpActiveSetRiccati {
       int nchanges = 0, nnew = 0;
       for (int k = 0; k < N; ++k)
         for (int i = 0; i < NU; ++i)
-          if (ws_.as.state_[k][i] != ws_.as.fixed_[k][i]) {
+          if (ws_.first().state_[k][i] != ws_.first().fixed_[k][i]) {
             ++nchanges;
-            nnew += ws_.as.slot_[k][i] < 0;
+            nnew += ws_.first().slot_[k][i] < 0;
           }
       if (nchanges > MaxChanges || nnew > kRefactorisationSweeps) {
         // Factorise the current set: a new base, nothing cached.
         for (int k = 0; k < N; ++k)
-          for (int i = 0; i < NU; ++i) fix(qp, k, i, ws_.as.state_[k][i]);
+          for (int i = 0; i < NU; ++i) fix(qp, k, i, ws_.first().state_[k][i]);
         ++refactorisations_;
         if (!factorise(qp) || !rollout(qp, sol)) return false;
         rebase();
@@ -480,38 +484,38 @@ class OcpQpActiveSetRiccati {
     // Columns of the new changes: one sweep each, read at every cached one.
     // sol is the base plus sum_t theta_t column_t over the old columns, so a
     // new one's value at the base is its value at sol less that sum.
-    const int old = ws_.as.nslots_;
+    const int old = ws_.first().nslots_;
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
-        if (ws_.as.state_[k][i] == ws_.as.fixed_[k][i] || ws_.as.slot_[k][i] >= 0) continue;
+        if (ws_.first().state_[k][i] == ws_.first().fixed_[k][i] || ws_.first().slot_[k][i] >= 0) continue;
         clear_perturbation();
-        add_perturbation(qp, k, i, 1.0);
+        add_perturbation(k, i, 1.0);
         sweep(qp);
-        const int s = ws_.as.nslots_++;
-        ws_.as.slot_[k][i] = static_cast<signed char>(s);
-        ws_.as.where_[s] = {k, i};
+        const int s = ws_.first().nslots_++;
+        ws_.first().slot_[k][i] = static_cast<signed char>(s);
+        ws_.first().where_[s] = {k, i};
         for (int t = 0; t <= s; ++t) {
-          const int kt = ws_.as.where_[t][0], it2 = ws_.as.where_[t][1];
+          const int kt = ws_.first().where_[t][0], it2 = ws_.first().where_[t][1];
           const double v = response_dual(qp, kt, it2);
-          ws_.as.M_(t, s) = v;
-          ws_.as.M_(s, t) = v;  // the Hessian of J* is symmetric
+          ws_.first().M_(t, s) = v;
+          ws_.first().M_(s, t) = v;  // the Hessian of J* is symmetric
         }
-        double v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.as.fixed_[k][i] ? qp.r[k](i) : 0.0);
-        for (int t = 0; t < old; ++t) v0 -= ws_.as.M_(s, t) * ws_.as.theta_[t];
-        ws_.as.value0_[s] = v0;
+        double v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.first().fixed_[k][i] ? qp.r[k](i) : 0.0);
+        for (int t = 0; t < old; ++t) v0 -= ws_.first().M_(s, t) * ws_.first().theta_[t];
+        ws_.first().value0_[s] = v0;
       }
     }
-    for (int s = 0; s < ws_.as.nslots_; ++s) ws_.as.theta_old_[s] = s < old ? ws_.as.theta_[s] : 0.0;
+    for (int s = 0; s < ws_.first().nslots_; ++s) ws_.first().theta_old_[s] = s < old ? ws_.first().theta_[s] : 0.0;
     if (!solve_changes(qp)) return false;
     // The solution for theta: sol plus one sweep for the change of theta.
     clear_perturbation();
-    for (int s = 0; s < ws_.as.nslots_; ++s) {
-      const double d = ws_.as.theta_[s] - ws_.as.theta_old_[s];
-      if (d != 0.0) add_perturbation(qp, ws_.as.where_[s][0], ws_.as.where_[s][1], d);
+    for (int s = 0; s < ws_.first().nslots_; ++s) {
+      const double d = ws_.first().theta_[s] - ws_.first().theta_old_[s];
+      if (d != 0.0) add_perturbation(ws_.first().where_[s][0], ws_.first().where_[s][1], d);
     }
-    if (ws_.as.kmax_ < 0) return true;  // theta unchanged
+    if (ws_.first().kmax_ < 0) return true;  // theta unchanged
     sweep(qp);
-    for (int k = 0; k <= N; ++k) sol.x[k] += ws_.as.dx_[k];
+    for (int k = 0; k <= N; ++k) sol.x[k] += ws_.first().dx_[k];
     for (int k = 0; k < N; ++k) {
       sol.u[k] += response_u(k);
       sol.pi[k] += response_pi(k);
@@ -526,53 +530,53 @@ class OcpQpActiveSetRiccati {
   // symmetric but indefinite).
   bool solve_changes(const Qp& qp) {
     int nu = 0;
-    for (int s = 0; s < ws_.as.nslots_; ++s) {
-      const int k = ws_.as.where_[s][0], i = ws_.as.where_[s][1];
-      const signed char f = ws_.as.fixed_[k][i], side = ws_.as.state_[k][i];
-      ws_.as.theta_[s] = 0.0;
+    for (int s = 0; s < ws_.first().nslots_; ++s) {
+      const int k = ws_.first().where_[s][0], i = ws_.first().where_[s][1];
+      const signed char f = ws_.first().fixed_[k][i], side = ws_.first().state_[k][i];
+      ws_.first().theta_[s] = 0.0;
       if (side == f) continue;
-      if (f != 0 && side != 0) ws_.as.theta_[s] = (side < 0 ? qp.lbu[k](i) : qp.ubu[k](i)) - ws_.as.c_[k](i);
-      else ws_.as.unknown_[nu++] = s;
+      if (f != 0 && side != 0) ws_.first().theta_[s] = (side < 0 ? qp.lbu[k](i) : qp.ubu[k](i)) - ws_.first().c_[k](i);
+      else ws_.first().unknown_[nu++] = s;
     }
     if (nu == 0) return true;
     for (int a = 0; a < nu; ++a) {
-      const int s = ws_.as.unknown_[a], k = ws_.as.where_[s][0], i = ws_.as.where_[s][1];
+      const int s = ws_.first().unknown_[a], k = ws_.first().where_[s][0], i = ws_.first().where_[s][1];
       double target = 0.0;  // released: multiplier 0
-      if (ws_.as.fixed_[k][i] == 0) target = ws_.as.state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
-      double rhs = target - ws_.as.value0_[s];
-      for (int t = 0; t < ws_.as.nslots_; ++t) rhs -= ws_.as.M_(s, t) * ws_.as.theta_[t];
-      ws_.as.rhs_[a] = rhs;
-      for (int b = 0; b < nu; ++b) ws_.as.lu_(a, b) = ws_.as.M_(s, ws_.as.unknown_[b]);
+      if (ws_.first().fixed_[k][i] == 0) target = ws_.first().state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
+      double rhs = target - ws_.first().value0_[s];
+      for (int t = 0; t < ws_.first().nslots_; ++t) rhs -= ws_.first().M_(s, t) * ws_.first().theta_[t];
+      ws_.first().rhs_[a] = rhs;
+      for (int b = 0; b < nu; ++b) ws_.first().lu_(a, b) = ws_.first().M_(s, ws_.first().unknown_[b]);
     }
     for (int j = 0; j < nu; ++j) {
       int piv = j;
       for (int i = j + 1; i < nu; ++i)
-        if (std::fabs(ws_.as.lu_(i, j)) > std::fabs(ws_.as.lu_(piv, j))) piv = i;
-      if (!(std::fabs(ws_.as.lu_(piv, j)) > 0.0)) return false;
+        if (std::fabs(ws_.first().lu_(i, j)) > std::fabs(ws_.first().lu_(piv, j))) piv = i;
+      if (!(std::fabs(ws_.first().lu_(piv, j)) > 0.0)) return false;
       if (piv != j) {
-        ws_.as.lu_.row(piv).swap(ws_.as.lu_.row(j));
-        std::swap(ws_.as.rhs_[piv], ws_.as.rhs_[j]);
+        ws_.first().lu_.row(piv).swap(ws_.first().lu_.row(j));
+        std::swap(ws_.first().rhs_[piv], ws_.first().rhs_[j]);
       }
       for (int i = j + 1; i < nu; ++i) {
-        const double l = ws_.as.lu_(i, j) / ws_.as.lu_(j, j);
-        for (int b = j + 1; b < nu; ++b) ws_.as.lu_(i, b) -= l * ws_.as.lu_(j, b);
-        ws_.as.rhs_[i] -= l * ws_.as.rhs_[j];
+        const double l = ws_.first().lu_(i, j) / ws_.first().lu_(j, j);
+        for (int b = j + 1; b < nu; ++b) ws_.first().lu_(i, b) -= l * ws_.first().lu_(j, b);
+        ws_.first().rhs_[i] -= l * ws_.first().rhs_[j];
       }
     }
     for (int a = nu - 1; a >= 0; --a) {
-      double v = ws_.as.rhs_[a];
-      for (int b = a + 1; b < nu; ++b) v -= ws_.as.lu_(a, b) * ws_.as.rhs_[b];
-      ws_.as.rhs_[a] = v / ws_.as.lu_(a, a);
-      if (!std::isfinite(ws_.as.rhs_[a])) return false;
+      double v = ws_.first().rhs_[a];
+      for (int b = a + 1; b < nu; ++b) v -= ws_.first().lu_(a, b) * ws_.first().rhs_[b];
+      ws_.first().rhs_[a] = v / ws_.first().lu_(a, a);
+      if (!std::isfinite(ws_.first().rhs_[a])) return false;
     }
-    for (int a = 0; a < nu; ++a) ws_.as.theta_[ws_.as.unknown_[a]] = ws_.as.rhs_[a];
+    for (int a = 0; a < nu; ++a) ws_.first().theta_[ws_.first().unknown_[a]] = ws_.first().rhs_[a];
     return true;
   }
 
   // The interior-point solution's active set, factorised, checked, repaired.
   bool polish(const Qp& qp, Solution& sol) {
     use_factorisation();
-    for (int k = 0; k <= N; ++k) {
+    for (int k = 0; k < int(Qp::kStateBoundNodes); ++k) {
       if (k == 0 && qp.x0_fixed) continue;
       for (int i = 0; i < NX; ++i)
         if (sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0) {
@@ -600,11 +604,7 @@ class OcpQpActiveSetRiccati {
     // The perturbation is zero past kmax_ (clear_perturbation() keeps it so):
     // it starts zero, not from what the fallback left in this memory.
     Factorisation() {
-      for (int k = 0; k < N; ++k) {
-        db_[k].setZero();
-        dq_[k].setZero();
-        dr_[k].setZero();
-      }
+      for (auto& d : dtheta_) d.setZero();
     }
 
     // u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1}; Lg_ the Cholesky
@@ -618,10 +618,9 @@ class OcpQpActiveSetRiccati {
     MatXX LP0_;
     std::array<std::array<signed char, NU>, N> fixed_{};  // -1 lower, +1 upper, 0 free
     std::array<VecU, N> c_;
-    // Workspace of the repair: the perturbation, its response, the changes
-    // and the symmetric matrix M_ of their responses.
-    std::array<VecX, N> db_, dq_;
-    std::array<VecU, N> dr_, dkff_;
+    // Workspace of the repair: the perturbation (a theta per control), its
+    // response, the changes and the symmetric matrix M_ of their responses.
+    std::array<VecU, N> dtheta_, dkff_;
     std::array<VecX, N + 1> dp_, dx_;
     int kmax_ = -1;
     std::array<std::array<signed char, NU>, N> state_{};  // the repair's current set
@@ -642,8 +641,7 @@ class OcpQpActiveSetRiccati {
       layout_member<decltype(LP0_)>(v, "LP0_");
       layout_member<decltype(fixed_)>(v, "fixed_");
       layout_member<decltype(c_)>(v, "c_");
-      layout_group(v, "db_, dq_", 2 * sizeof(db_));
-      layout_group(v, "dr_, dkff_", 2 * sizeof(dr_));
+      layout_group(v, "dtheta_, dkff_", 2 * sizeof(dtheta_));
       layout_group(v, "dp_, dx_", 2 * sizeof(dp_));
       layout_group(v, "state_, slot_", 2 * sizeof(state_));
       layout_group(v, "where_, unknown_, theta_, theta_old_, value0_, rhs_",
@@ -653,42 +651,23 @@ class OcpQpActiveSetRiccati {
   };
   // The interior-point fallback and the factorisation are never needed at
   // the same time (the fallback starts afresh, from qp alone; the polish
-  // factorises anew from its solution), so they share one block of memory:
-  // the one in use is constructed in place (use_factorisation(),
-  // use_fallback()); both are trivially destructible.
-  union Workspace {
-    Factorisation as;
-    Fallback ipm;
-    Workspace() : as() {}
-    template <class V>
-    static void layout(V& v) {
-      layout_member<Factorisation>(v, "as: factorisation and repair (one of two)");
-      layout_member<Fallback>(v, "ipm: interior-point fallback (one of two)");
-    }
+  // factorises anew from its solution), so they share one block of memory.
+  struct WorkspaceNames {
+    static constexpr const char* kFirst = "as: factorisation and repair (one of two)";
+    static constexpr const char* kSecond = "ipm: interior-point fallback (one of two)";
   };
-  static_assert(std::is_trivially_destructible<Factorisation>::value &&
-                    std::is_trivially_destructible<Fallback>::value,
-                "the shared workspace ends its members' lifetimes without destructors");
+  using Workspace = SharedWorkspace<Factorisation, Fallback, WorkspaceNames>;
 
-  void use_factorisation() {
-    if (!ipm_live_) return;
-    ::new (static_cast<void*>(&ws_.as)) Factorisation;
-    ipm_live_ = false;
-  }
+  void use_factorisation() { ws_.use_first(); }
   Fallback& use_fallback() {
-    if (!ipm_live_) {
-      ::new (static_cast<void*>(&ws_.ipm)) Fallback(ipm_options_);
-      ipm_live_ = true;
-    } else {
-      ws_.ipm.options() = ipm_options_;
-    }
-    return ws_.ipm;
+    Fallback& ipm = ws_.use_second(ipm_options_);
+    ipm.options() = ipm_options_;  // a no-op where just constructed with them
+    return ipm;
   }
 
   OcpQpActiveSetOptions options_;
   OcpQpIpmOptions ipm_options_;
   Workspace ws_;
-  bool ipm_live_ = false;  // which member of ws_ is alive
   bool prepared_ = false;
   bool polished_ = false;
   Path path_ = Path::kNone;

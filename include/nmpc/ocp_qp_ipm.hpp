@@ -101,7 +101,9 @@ struct OcpQpIpmStats {
 };
 
 // SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once).
-template <int NX_, int NU_, int N_, bool SharedHessian_ = false>
+// StateBounds_ false: solves OcpQp<NX, NU, N, SH, false> (no state bounds, no
+// storage for their slacks).
+template <int NX_, int NU_, int N_, bool SharedHessian_ = false, bool StateBounds_ = true>
 class OcpQpIpm {
  public:
   static constexpr int NX = NX_;
@@ -109,8 +111,9 @@ class OcpQpIpm {
   static constexpr int N = N_;
   static_assert(NX > 0 && NU > 0 && N > 0, "OcpQpIpm needs NX, NU, N > 0");
 
-  using Qp = OcpQp<NX, NU, N, SharedHessian_>;
-  using Solution = OcpQpSolution<NX, NU, N>;
+  static constexpr bool kStateBounds = StateBounds_;
+  using Qp = OcpQp<NX, NU, N, SharedHessian_, StateBounds_>;
+  using Solution = OcpQpSolution<NX, NU, N, StateBounds_>;
 
   OcpQpIpm() = default;
   explicit OcpQpIpm(const OcpQpIpmOptions& options) : options_(options) {}
@@ -139,7 +142,7 @@ class OcpQpIpm {
     layout_group(v, "du_, du_aff_", 2 * sizeof(du_));
     layout_member<decltype(dpi_)>(v, "dpi_");
     layout_member<decltype(ddpi_)>(v, "ddpi_");
-    layout_group(v, "t_lbx_, t_ubx_", 2 * sizeof(t_lbx_));
+    if constexpr (kStateBounds) layout_group(v, "t_lbx_, t_ubx_", 2 * sizeof(t_lbx_));
     layout_group(v, "t_lbu_, t_ubu_", 2 * sizeof(t_lbu_));
   }
 
@@ -205,7 +208,9 @@ class OcpQpIpm {
   template <class F>
   void forEachBoundedBlock(const Qp& qp, Solution& sol, F&& f) {
     for (int k = 0; k <= N; ++k) {
-      if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k]);
+      if constexpr (kStateBounds) {
+        if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k]);
+      }
       if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k]);
     }
   }
@@ -368,8 +373,9 @@ class OcpQpIpm {
   VecX p0_;
   // Multiplier part of an iterative-refinement correction.
   std::array<VecX, N> ddpi_;
-  // Bound slacks (the multipliers live in the Solution).
-  std::array<VecX, N + 1> t_lbx_, t_ubx_;
+  // Bound slacks (the multipliers live in the Solution); none for states
+  // without StateBounds.
+  std::array<VecX, Qp::kStateBoundNodes> t_lbx_, t_ubx_;
   std::array<VecU, N> t_lbu_, t_ubu_;
   std::array<bool, N + 1> has_xb_{};
   std::array<bool, N> has_ub_{};
@@ -384,12 +390,12 @@ class OcpQpIpm {
 
 // Same solver, named by its QP type.
 template <class QpT>
-using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N, QpT::kSharedHessian>;
+using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N, QpT::kSharedHessian, QpT::kStateBounds>;
 
 // ---------------------------------------------------------------------------
 
-template <int NX_, int NU_, int N_, bool SH_>
-QpStatus OcpQpIpm<NX_, NU_, N_, SH_>::checkData(const Qp& qp) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::checkData(const Qp& qp) {
   num_bounds_ = 0;
   bool nan = false, empty = false;
   double bnd = 1.0;
@@ -403,8 +409,10 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_>::checkData(const Qp& qp) {
   };
   for (int k = 0; k <= N; ++k) {
     has_xb_[k] = false;
-    if (k > 0 || !qp.x0_fixed) {
-      for (int i = 0; i < NX; ++i) has_xb_[k] |= check(qp.lbx[k](i), qp.ubx[k](i));
+    if constexpr (kStateBounds) {
+      if (k > 0 || !qp.x0_fixed) {
+        for (int i = 0; i < NX; ++i) has_xb_[k] |= check(qp.lbx[k](i), qp.ubx[k](i));
+      }
     }
     if (k < N) {
       has_ub_[k] = false;
@@ -429,8 +437,8 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_>::checkData(const Qp& qp) {
   return QpStatus::kSuccess;
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-void OcpQpIpm<NX_, NU_, N_, SH_>::initialize(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
   bool warm = options_.warm_start;
   if (warm) {  // an iterate left by a kNumericalError may hold NaN
     double sum = 0.0;
@@ -443,13 +451,13 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::initialize(const Qp& qp, Solution& sol) {
     for (auto& v : sol.pi) v.setZero();
   }
   if (qp.x0_fixed) sol.x[0] = qp.x0;
-  for (int k = 0; k <= N; ++k) {
-    t_lbx_[k].setOnes(); t_ubx_[k].setOnes();
-    sol.lam_lbx[k].setZero(); sol.lam_ubx[k].setZero();
-    if (k < N) {
-      t_lbu_[k].setOnes(); t_ubu_[k].setOnes();
-      sol.lam_lbu[k].setZero(); sol.lam_ubu[k].setZero();
-    }
+  for (auto& v : t_lbx_) v.setOnes();
+  for (auto& v : t_ubx_) v.setOnes();
+  for (auto& v : sol.lam_lbx) v.setZero();
+  for (auto& v : sol.lam_ubx) v.setZero();
+  for (int k = 0; k < N; ++k) {
+    t_lbu_[k].setOnes(); t_ubu_[k].setOnes();
+    sol.lam_lbu[k].setZero(); sol.lam_ubu[k].setZero();
   }
   // Move z at least init_slack inside its bounds so that the slacks start
   // consistent (rd = 0); an interval narrower than that starts at its middle
@@ -506,8 +514,8 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::initialize(const Qp& qp, Solution& sol) {
   });
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-bool OcpQpIpm<NX_, NU_, N_, SH_>::computeResiduals(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::computeResiduals(const Qp& qp, Solution& sol) {
   double rs = 0.0, re = 0.0;
   for (int k = 0; k < N; ++k) {
     VecU& gu = rgu_[k];
@@ -528,7 +536,11 @@ bool OcpQpIpm<NX_, NU_, N_, SH_>::computeResiduals(const Qp& qp, Solution& sol) 
       gx.setZero();
       continue;
     }
-    gx = qp.q[k] - sol.lam_lbx[k] + sol.lam_ubx[k];
+    gx = qp.q[k];
+    if constexpr (kStateBounds) {
+      gx -= sol.lam_lbx[k];
+      gx += sol.lam_ubx[k];
+    }
     if (k > 0) gx -= sol.pi[k - 1];
     addProduct(gx, qp.Q[k], sol.x[k], 1.0);
     gx.noalias() += qp.S[k].transpose().lazyProduct(sol.u[k]);
@@ -536,7 +548,11 @@ bool OcpQpIpm<NX_, NU_, N_, SH_>::computeResiduals(const Qp& qp, Solution& sol) 
     rs = std::max(rs, gx.cwiseAbs().maxCoeff());
   }
   VecX& gN = rgx_[N];
-  gN = qp.q[N] - sol.pi[N - 1] - sol.lam_lbx[N] + sol.lam_ubx[N];
+  gN = qp.q[N] - sol.pi[N - 1];
+  if constexpr (kStateBounds) {
+    gN -= sol.lam_lbx[N];
+    gN += sol.lam_ubx[N];
+  }
   addProduct(gN, qp.Q[N], sol.x[N], 1.0);
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
@@ -560,8 +576,8 @@ bool OcpQpIpm<NX_, NU_, N_, SH_>::computeResiduals(const Qp& qp, Solution& sol) 
   return std::isfinite(sum);
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-bool OcpQpIpm<NX_, NU_, N_, SH_>::factorize(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
   // Only state bounds put lam/t into P (input bounds meet it in R_k + B_k'
   // P_{k+1} B_k, whose Schur complement stays moderate), so only they decide
   // whether the step needs refinement.
@@ -572,7 +588,9 @@ bool OcpQpIpm<NX_, NU_, N_, SH_>::factorize(const Qp& qp, Solution& sol) {
     return d;
   };
   P_[N] = qp.Q[N];
-  if (has_xb_[N]) P_[N].diagonal() += xBarrier(xBlock(qp, sol, N));
+  if constexpr (kStateBounds) {
+    if (has_xb_[N]) P_[N].diagonal() += xBarrier(xBlock(qp, sol, N));
+  }
   for (int k = N - 1; k >= 0; --k) {
     const MatXX& P = P_[k + 1];
     const MatXX& A = qp.A[k];
@@ -598,7 +616,9 @@ bool OcpQpIpm<NX_, NU_, N_, SH_>::factorize(const Qp& qp, Solution& sol) {
     if (!x_free) break;
     solveLowerRight(L, Yt);
     addProduct(Pk, Yt, Yt.transpose(), -1.0);
-    if (has_xb_[k]) Pk.diagonal() += xBarrier(xBlock(qp, sol, k));
+    if constexpr (kStateBounds) {
+      if (has_xb_[k]) Pk.diagonal() += xBarrier(xBlock(qp, sol, k));
+    }
     // Keep P exactly symmetric so rounding does not build up over the horizon.
     for (int j = 0; j < NX; ++j) {
       for (int i = j + 1; i < NX; ++i) Pk(i, j) = Pk(j, i) = 0.5 * (Pk(i, j) + Pk(j, i));
@@ -608,9 +628,9 @@ bool OcpQpIpm<NX_, NU_, N_, SH_>::factorize(const Qp& qp, Solution& sol) {
   return true;
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
 template <int M>
-void OcpQpIpm<NX_, NU_, N_, SH_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
                                               Rhs rhs, Eigen::Matrix<double, M, 1>& g) const {
   // Eliminating dt = sgn dz + rd and dlam = -(r_m + lam dt)/t from the Newton
   // system adds lam/t to the Hessian and sgn (r_m + lam rd)/t to the gradient.
@@ -621,15 +641,17 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::addBoundGradient(const Block<M>& b, const Eige
   });
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-void OcpQpIpm<NX_, NU_, N_, SH_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                                      std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi) {
   // Backward sweep: cost-to-go gradient p_k, and v_k = L_k^{-1} (gu_k + B_k' w)
   // stored in du[k], with w = P_{k+1} rb_k + p_{k+1}.
   const bool bounds = rhs != Rhs::kResidual;
   VecX& pN = dpi[N - 1];
   pN = rgx_[N];
-  if (bounds && has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
+  if constexpr (kStateBounds) {
+    if (bounds && has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
+  }
   for (int k = N - 1; k >= 0; --k) {
     VecX w = dpi[k];
     addProduct(w, P_[k + 1], rb_[k], 1.0);
@@ -641,7 +663,9 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, 
     if (k == 0 && qp.x0_fixed) break;
     VecX& p = k > 0 ? dpi[k - 1] : p0_;
     p = rgx_[k];
-    if (bounds && has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
+    if constexpr (kStateBounds) {
+      if (bounds && has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
+    }
     p.noalias() += qp.A[k].transpose().lazyProduct(w);
     addProduct(p, Yt_[k], v, -1.0);
   }
@@ -666,8 +690,8 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, 
   }
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-double OcpQpIpm<NX_, NU_, N_, SH_>::newtonResidual(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::newtonResidual(const Qp& qp, Solution& sol) {
   // Residual of the condensed Newton system at the step (dx_, du_, dpi_),
   // accumulated in place into rgx_, rgu_, rb_, which hold the residuals of
   // the iterate on entry (the corrector's bound terms are added here).
@@ -678,10 +702,12 @@ double OcpQpIpm<NX_, NU_, N_, SH_>::newtonResidual(const Qp& qp, Solution& sol) 
   for (int k = 0; k <= N; ++k) {
     if (k > 0 || !qp.x0_fixed) {
       VecX& g = rgx_[k];
-      if (has_xb_[k]) {
-        const auto b = xBlock(qp, sol, k);
-        addBoundGradient(b, dx_aff_[k], Rhs::kCorrector, g);
-        g += barrierOf(b).cwiseProduct(dx[k]);
+      if constexpr (kStateBounds) {
+        if (has_xb_[k]) {
+          const auto b = xBlock(qp, sol, k);
+          addBoundGradient(b, dx_aff_[k], Rhs::kCorrector, g);
+          g += barrierOf(b).cwiseProduct(dx[k]);
+        }
       }
       addProduct(g, qp.Q[k], dx[k], 1.0);
       if (k < N) {
@@ -711,8 +737,8 @@ double OcpQpIpm<NX_, NU_, N_, SH_>::newtonResidual(const Qp& qp, Solution& sol) 
   return e;
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-void OcpQpIpm<NX_, NU_, N_, SH_>::refine(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::refine(const Qp& qp, Solution& sol) {
   // Iterative refinement of the corrector step with the same factors. The
   // barrier lam/t of active state bounds reaches 1e10 and more near the
   // solution; the Riccati sweeps then lose about eps * lam/t * |dz| in dpi,
@@ -741,9 +767,9 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::refine(const Qp& qp, Solution& sol) {
   }
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
 template <int M, class F>
-void OcpQpIpm<NX_, NU_, N_, SH_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
                                                   const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const {
   for (int i = 0; i < M; ++i) {
     const bool hl = b.lb(i) > -kInf, hu = b.ub(i) < kInf;
@@ -765,8 +791,8 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::forEachComponentStep(const Block<M>& b, const 
   }
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-double OcpQpIpm<NX_, NU_, N_, SH_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
   double alpha = 1.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
     if (rhs == Rhs::kAffine) {
@@ -787,8 +813,8 @@ double OcpQpIpm<NX_, NU_, N_, SH_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs
   return alpha;
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-double OcpQpIpm<NX_, NU_, N_, SH_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
   double comp = 0.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza) {
     forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
@@ -800,8 +826,8 @@ double OcpQpIpm<NX_, NU_, N_, SH_>::affineComplementarity(const Qp& qp, Solution
   return comp / num_bounds_;
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-void OcpQpIpm<NX_, NU_, N_, SH_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
   // Slacks and multipliers first: their step depends on the old z. Absent
   // sides get a zero step, so they stay at t = 1, lam = 0.
   forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
@@ -820,8 +846,8 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::takeStep(const Qp& qp, Solution& sol, double a
   sol.x[N] += alpha * dx_[N];
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-void OcpQpIpm<NX_, NU_, N_, SH_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
   // On a (widened) interval narrower than 2 delta, lb == ub in particular,
   // only lam_lb - lam_ub is determined; report the net value on one side.
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
@@ -834,8 +860,8 @@ void OcpQpIpm<NX_, NU_, N_, SH_>::netEqualityMultipliers(const Qp& qp, Solution&
   });
 }
 
-template <int NX_, int NU_, int N_, bool SH_>
-QpStatus OcpQpIpm<NX_, NU_, N_, SH_>::solve(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve(const Qp& qp, Solution& sol) {
   stats_ = OcpQpIpmStats{};
   const QpStatus data = checkData(qp);
   if (data != QpStatus::kSuccess) return data;

@@ -12,13 +12,18 @@
 // Units are those of the Model (SI; scaled states in solver units).
 // The object holds all of its workspace: no heap allocation, no exceptions,
 // so it may live in static storage or on the stack. Not thread-safe.
+//
+// Memory. The linearisation's workspace (the integrator, the outputs and
+// their Jacobians) is needed in preparation() only and the QP solution from
+// feedback() on, so they share one union (layout() lists both): qp_solution()
+// is valid from a feedback() that ran the QP until the next preparation().
 #pragma once
 
 #include <Eigen/Core>
 
 #include <array>
 #include <cmath>
-
+#include <limits>
 #include <type_traits>
 #include <utility>
 
@@ -26,6 +31,7 @@
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_active_set.hpp"
 #include "nmpc/rk4.hpp"
+#include "nmpc/shared_workspace.hpp"
 #include "nmpc/status.hpp"
 
 namespace nmpc {
@@ -84,6 +90,19 @@ double qp_tolerance(QpSolver& s) {
   }
 }
 
+// Whether the Model bounds a state (a finite kStateMin or kStateMax, from the
+// OCP file's state min/max): without, the QP stores no state bounds.
+template <class Model>
+constexpr bool has_state_bounds() {
+  for (int i = 0; i < Model::kNx; ++i) {
+    if (Model::kStateMin[i] > -std::numeric_limits<double>::infinity() ||
+        Model::kStateMax[i] < std::numeric_limits<double>::infinity()) {
+      return true;
+    }
+  }
+  return false;
+}
+
 // Model::kConstantOutputJacobians (nmpc-codegen), false for a Model without
 // it: whether the Gauss-Newton Hessian blocks are the same at every stage.
 template <class Model, class = void>
@@ -96,9 +115,12 @@ struct ConstantOutputJacobians<Model, std::void_t<decltype(Model::kConstantOutpu
 // QpSolver: OcpQpActiveSetRiccati (default; fast when the active set persists)
 // or OcpQpIpm, or any class with the same solve()/iterations() interface. Its
 // Qp type is the QP the solver builds; by default the stage Hessian is stored
-// once where the Model's output Jacobians are constant (OcpQp's SharedHessian).
+// once where the Model's output Jacobians are constant (OcpQp's SharedHessian),
+// and state bounds are stored only where the Model has one (OcpQp's
+// StateBounds; a QpSolver with StateBounds may be named for run-time ones).
 template <class Model, class QpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN, 16,
-                                                               detail::ConstantOutputJacobians<Model>::value>>
+                                                               detail::ConstantOutputJacobians<Model>::value,
+                                                               detail::has_state_bounds<Model>()>>
 class RtiSolver {
  public:
   static constexpr int NX = Model::kNx;
@@ -116,7 +138,9 @@ class RtiSolver {
   using VecY = Eigen::Matrix<double, NY, 1>;
   using VecYN = Eigen::Matrix<double, NYN, 1>;
   using Qp = typename QpSolver::Qp;
-  using QpSolution = OcpQpSolution<NX, NU, N>;
+  using QpSolution = OcpQpSolution<NX, NU, N, Qp::kStateBounds>;
+  // Whether set_state_bounds() may bound a state.
+  static constexpr bool kStateBounds = Qp::kStateBounds;
   using QpSolverType = QpSolver;
   static_assert(!Qp::kSharedHessian || detail::ConstantOutputJacobians<Model>::value,
                 "a QP with one stage Hessian needs a Model with constant output Jacobians");
@@ -153,13 +177,9 @@ class RtiSolver {
     }
     for (auto& x : X_) x.setZero();
     for (auto& u : U_) u = lbu_.cwiseMax(VecU::Zero()).cwiseMin(ubu_);
-    // The generated output Jacobians write their structural non-zeros only.
-    Jx_.setZero();
-    Ju_.setZero();
-    JNx_.setZero();
     qp_.clear();
     qp_.x0_fixed = true;
-    qp_sol_.setZero();
+    use_solution().setZero();
     prepared_ = false;
     status_ = SolverStatus::kSuccess;
     objective_ = 0.0;
@@ -208,7 +228,13 @@ class RtiSolver {
     return assign_bounds(lb, ub, lbu_, ubu_);
   }
   // Bounds on every x_k, k >= 1; +-infinity for none. Requires lb <= ub.
+  // Without kStateBounds (a Model with no state min/max and the default
+  // QpSolver) only +-infinity is accepted, anything else is kInvalidInput.
   SolverStatus set_state_bounds(const VecX& lb, const VecX& ub) {
+    if constexpr (!kStateBounds) {
+      constexpr double inf = std::numeric_limits<double>::infinity();
+      if (!(lb.array() == -inf).all() || !(ub.array() == inf).all()) return SolverStatus::kInvalidInput;
+    }
     return assign_bounds(lb, ub, lbx_, ubx_);
   }
   // Initial guess of node k (state in [0, N], control in [0, N)).
@@ -242,40 +268,45 @@ class RtiSolver {
     objective_ = 0.0;
     // The workspace is in the object, not on the stack: this frame and the
     // integrator's would otherwise set the peak stack of an RTI step.
+    Linearisation& w = use_linearisation();
     for (int k = 0; k < N; ++k) {
-      integrator_.integrate(X_[k], U_[k], p_, od_[k], x_next_, qp_.A[k], qp_.B[k]);
-      qp_.b[k] = x_next_ - X_[k + 1];
-      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), y_.data(), Jx_.data(),
-                          Ju_.data());
-      residual_ = y_ - yref_[k];
-      Wr_ = W_.cwiseProduct(residual_);
-      objective_ += 0.5 * residual_.dot(Wr_);
+      w.integrator.integrate(X_[k], U_[k], p_, od_[k], w.x_next, qp_.A[k], qp_.B[k]);
+      qp_.b[k] = w.x_next - X_[k + 1];
+      Model::stage_output(X_[k].data(), U_[k].data(), p_.data(), od_[k].data(), w.y.data(), w.Jx.data(),
+                          w.Ju.data());
+      w.residual = w.y - yref_[k];
+      w.Wr = W_.cwiseProduct(w.residual);
+      objective_ += 0.5 * w.residual.dot(w.Wr);
       // Gauss-Newton blocks, once where the QP stores one for all stages.
       // lazyProduct: Eigen would route these small fixed sizes through its
       // general (GEMM) kernel.
       if (!Qp::kSharedHessian || k == 0) {
-        WJx_ = W_.asDiagonal() * Jx_;
-        WJu_ = W_.asDiagonal() * Ju_;
-        qp_.Q[k] = Jx_.transpose().lazyProduct(WJx_);
-        qp_.S[k] = Ju_.transpose().lazyProduct(WJx_);
-        qp_.R[k] = Ju_.transpose().lazyProduct(WJu_);
+        w.WJx = W_.asDiagonal() * w.Jx;
+        w.WJu = W_.asDiagonal() * w.Ju;
+        qp_.Q[k] = w.Jx.transpose().lazyProduct(w.WJx);
+        qp_.S[k] = w.Ju.transpose().lazyProduct(w.WJx);
+        qp_.R[k] = w.Ju.transpose().lazyProduct(w.WJu);
       }
-      qp_.q[k].noalias() = Jx_.transpose() * Wr_;
-      qp_.r[k].noalias() = Ju_.transpose() * Wr_;
+      qp_.q[k].noalias() = w.Jx.transpose() * w.Wr;
+      qp_.r[k].noalias() = w.Ju.transpose() * w.Wr;
       qp_.lbu[k] = lbu_ - U_[k];
       qp_.ubu[k] = ubu_ - U_[k];
-      qp_.lbx[k] = lbx_ - X_[k];
-      qp_.ubx[k] = ubx_ - X_[k];
+      if constexpr (kStateBounds) {
+        qp_.lbx[k] = lbx_ - X_[k];
+        qp_.ubx[k] = ubx_ - X_[k];
+      }
     }
-    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), yN_.data(), JNx_.data());
-    residualN_ = yN_ - yrefN_;
-    WrN_ = WN_.cwiseProduct(residualN_);
-    objective_ += 0.5 * residualN_.dot(WrN_);
-    WJNx_ = WN_.asDiagonal() * JNx_;
-    qp_.Q[N] = JNx_.transpose().lazyProduct(WJNx_);
-    qp_.q[N].noalias() = JNx_.transpose() * WrN_;
-    qp_.lbx[N] = lbx_ - X_[N];
-    qp_.ubx[N] = ubx_ - X_[N];
+    Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), w.yN.data(), w.JNx.data());
+    w.residualN = w.yN - yrefN_;
+    w.WrN = WN_.cwiseProduct(w.residualN);
+    objective_ += 0.5 * w.residualN.dot(w.WrN);
+    w.WJNx = WN_.asDiagonal() * w.JNx;
+    qp_.Q[N] = w.JNx.transpose().lazyProduct(w.WJNx);
+    qp_.q[N].noalias() = w.JNx.transpose() * w.WrN;
+    if constexpr (kStateBounds) {
+      qp_.lbx[N] = lbx_ - X_[N];
+      qp_.ubx[N] = ubx_ - X_[N];
+    }
     if (!std::isfinite(objective_) || !linearisation_finite()) {
       status_ = SolverStatus::kNumericalError;
       return status_;
@@ -297,20 +328,21 @@ class RtiSolver {
     if (!x0.allFinite()) return status_ = SolverStatus::kInvalidInput;
     if (!prepared_) return status_ = SolverStatus::kNotPrepared;
     qp_.x0 = x0 - X_[0];
-    const QpStatus qs = qp_solver_.solve(qp_, qp_sol_);
+    QpSolution& sol = use_solution();
+    const QpStatus qs = qp_solver_.solve(qp_, sol);
     if (qs == QpStatus::kNumericalError || qs == QpStatus::kInfeasible ||
-        (qs == QpStatus::kMaxIterations && !primal_feasible(qp_, qp_sol_, detail::qp_tolerance(qp_solver_)))) {
+        (qs == QpStatus::kMaxIterations && !primal_feasible(qp_, sol, detail::qp_tolerance(qp_solver_)))) {
       status_ = SolverStatus::kQpFailure;
       return status_;
     }
     step_norm_ = 0.0;
     for (int k = 0; k <= N; ++k) {
-      X_[k] += qp_sol_.x[k];
-      step_norm_ = std::max(step_norm_, qp_sol_.x[k].template lpNorm<Eigen::Infinity>());
+      X_[k] += sol.x[k];
+      step_norm_ = std::max(step_norm_, sol.x[k].template lpNorm<Eigen::Infinity>());
     }
     for (int k = 0; k < N; ++k) {
-      U_[k] += qp_sol_.u[k];
-      step_norm_ = std::max(step_norm_, qp_sol_.u[k].template lpNorm<Eigen::Infinity>());
+      U_[k] += sol.u[k];
+      step_norm_ = std::max(step_norm_, sol.u[k].template lpNorm<Eigen::Infinity>());
     }
     X_[0] = x0;
     prepared_ = false;
@@ -328,8 +360,9 @@ class RtiSolver {
   void shift() {
     for (int k = 0; k < N; ++k) X_[k] = X_[k + 1];
     for (int k = 0; k + 1 < N; ++k) U_[k] = U_[k + 1];
-    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next_);
-    X_[N] = x_next_.allFinite() ? x_next_ : X_[N - 1];
+    VecX x_next;
+    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next);
+    X_[N] = x_next.allFinite() ? x_next : X_[N - 1];
     prepared_ = false;
   }
 
@@ -354,9 +387,12 @@ class RtiSolver {
   const VecX& state_upper_bound() const { return ubx_; }
   bool prepared() const { return prepared_; }
   QpSolver& qp_solver() { return qp_solver_; }
-  // The last QP (x0 included after feedback()) and its solution (the step).
+  // The last QP (x0 included after feedback()) and its solution (the step),
+  // valid from a feedback() that ran the QP (kSuccess, kQpMaxIterations,
+  // kQpFailure) until the next preparation() (the two share memory). No QP
+  // solve starts from the previous one's solution.
   const Qp& qp() const { return qp_; }
-  const QpSolution& qp_solution() const { return qp_sol_; }
+  const QpSolution& qp_solution() const { return ws_.first(); }
 
   // Bytes per data member (memory_layout.hpp).
   template <class V>
@@ -369,15 +405,47 @@ class RtiSolver {
     layout_member<decltype(p_)>(v, "p_");
     layout_group(v, "lbu_, ubu_, lbx_, ubx_", 2 * sizeof(lbu_) + 2 * sizeof(lbx_));
     layout_group(v, "W_, WN_", sizeof(W_) + sizeof(WN_));
-    layout_member<decltype(integrator_)>(v, "integrator_");
-    layout_group(v, "x_next_, y_, residual_, Wr_, yN_, residualN_, WrN_", sizeof(x_next_) + 3 * sizeof(y_) + 3 * sizeof(yN_));
-    layout_group(v, "Jx_, WJx_, Ju_, WJu_, JNx_, WJNx_", 2 * (sizeof(Jx_) + sizeof(Ju_) + sizeof(JNx_)));
     layout_member<decltype(qp_)>(v, "qp_");
-    layout_member<decltype(qp_sol_)>(v, "qp_sol_");
+    layout_member<Workspace>(v, "ws_ (union)");
     layout_member<decltype(qp_solver_)>(v, "qp_solver_");
   }
 
  private:
+  // The linearisation's workspace (preparation() only).
+  struct Linearisation {
+    // The generated output Jacobians write their structural non-zeros only.
+    Linearisation() {
+      Jx.setZero();
+      Ju.setZero();
+      JNx.setZero();
+    }
+    Rk4Integrator<Model> integrator;
+    VecX x_next;
+    VecY y, residual, Wr;
+    VecYN yN, residualN, WrN;
+    Eigen::Matrix<double, NY, NX> Jx, WJx;
+    Eigen::Matrix<double, NY, NU> Ju, WJu;
+    Eigen::Matrix<double, NYN, NX> JNx, WJNx;
+
+    template <class V>
+    static void layout(V& v) {
+      layout_member<decltype(integrator)>(v, "integrator");
+      layout_group(v, "x_next, y, residual, Wr, yN, residualN, WrN", sizeof(x_next) + 3 * sizeof(y) + 3 * sizeof(yN));
+      layout_group(v, "Jx, WJx, Ju, WJu, JNx, WJNx", 2 * (sizeof(Jx) + sizeof(Ju) + sizeof(JNx)));
+    }
+  };
+  // The linearisation's workspace and the QP solution are never needed at
+  // once (the QP solvers write the whole solution, from the QP alone), so
+  // they share one block of memory.
+  struct WorkspaceNames {
+    static constexpr const char* kFirst = "sol: the QP solution (one of two)";
+    static constexpr const char* kSecond = "lin: linearisation workspace (one of two)";
+  };
+  using Workspace = SharedWorkspace<QpSolution, Linearisation, WorkspaceNames>;
+
+  Linearisation& use_linearisation() { return ws_.use_second(); }
+  // Not zeroed: the QP solve overwrites it (reset() zeroes it for the getter).
+  QpSolution& use_solution() { return ws_.use_first(typename QpSolution::Uninitialized{}); }
 
   bool linearisation_finite() const {
     for (int k = 0; k < N; ++k) {
@@ -402,15 +470,8 @@ class RtiSolver {
   Eigen::Matrix<double, NYN, 1> WN_;
 
   // Workspace.
-  Rk4Integrator<Model> integrator_;
-  VecX x_next_;
-  VecY y_, residual_, Wr_;
-  VecYN yN_, residualN_, WrN_;
-  Eigen::Matrix<double, NY, NX> Jx_, WJx_;
-  Eigen::Matrix<double, NY, NU> Ju_, WJu_;
-  Eigen::Matrix<double, NYN, NX> JNx_, WJNx_;
   Qp qp_;
-  QpSolution qp_sol_;
+  Workspace ws_;
   QpSolver qp_solver_;
 
   bool prepared_ = false;

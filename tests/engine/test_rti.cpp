@@ -21,6 +21,9 @@ using HModel = nmpc_generated::h_nmpc::Model;
 using LModel = nmpc_generated::l_nmpc::Model;
 using HSolver = nmpc::RtiSolver<HModel>;
 using LSolver = nmpc::RtiSolver<LModel>;
+// The L-NMPC with run-time state bounds (its OCP file declares none).
+using LBoundedSolver =
+    nmpc::RtiSolver<LModel, nmpc::OcpQpActiveSetRiccati<LModel::kNx, LModel::kNu, LModel::kN, 16, true, true>>;
 
 // Hover shares of each level (spec section 6): Omega_trim / sqrt(2).
 constexpr double kHoverShare[3] = {839.795 / M_SQRT2, 853.402 / M_SQRT2, 769.928 / M_SQRT2};
@@ -251,11 +254,36 @@ TEST(RtiSolver, RejectedFeedbackIsTheStatus) {
   EXPECT_EQ(solver.status(), nmpc::SolverStatus::kSuccess);
 }
 
+// State bounds are a compile-time property: the controllers' OCP files bound
+// no state, so their QPs store none (the layout's lbx, ubx, lam_lbx, lam_ubx
+// and the interior point's state slacks are gone) and set_state_bounds()
+// accepts only "none"; a QP solver named with StateBounds takes them.
+TEST(RtiSolver, StateBoundsOnlyWhereTheQpHasThem) {
+  static_assert(!HSolver::kStateBounds && !LSolver::kStateBounds, "the controllers' OCP files bound no state");
+  static_assert(LBoundedSolver::kStateBounds, "named with StateBounds");
+  static_assert(std::tuple_size<decltype(LSolver::Qp::lbx)>::value == 0 &&
+                    std::tuple_size<decltype(LSolver::QpSolution::lam_lbx)>::value == 0,
+                "no storage for state bounds");
+  static LSolver solver;
+  static LBoundedSolver bounded;
+  solver.reset();
+  bounded.reset();
+  LSolver::VecX lbx = LSolver::VecX::Constant(-INFINITY), ubx = LSolver::VecX::Constant(INFINITY);
+  EXPECT_EQ(solver.set_state_bounds(lbx, ubx), nmpc::SolverStatus::kSuccess);
+  ubx(0) = 0.6;
+  EXPECT_EQ(solver.set_state_bounds(lbx, ubx), nmpc::SolverStatus::kInvalidInput);
+  EXPECT_EQ(solver.state_upper_bound()(0), INFINITY) << "a refused bound was stored";
+  EXPECT_EQ(bounded.set_state_bounds(lbx, ubx), nmpc::SolverStatus::kSuccess);
+  EXPECT_EQ(bounded.state_upper_bound()(0), 0.6);
+}
+
 // An infeasible QP (state bounds the dynamics cannot reach from x0 within the
 // control bounds) ends the interior-point method in kMaxIterations: that
 // iterate is not primal feasible, so it is a failure and nothing is applied
 // (it used to be applied as kQpMaxIterations).
 TEST(RtiSolver, InfeasibleQpAtTheIterationLimitIsNotUsable) {
+  // The L-NMPC's OCP has no state bounds: its QP solver named with them.
+  using LSolver = LBoundedSolver;
   static LSolver solver;
   solver.reset();
   LSolver::VecOd od;

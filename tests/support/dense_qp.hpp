@@ -12,6 +12,7 @@
 #include <Eigen/Dense>
 
 #include <cmath>
+#include <limits>
 #include <string>
 #include <utility>
 #include <vector>
@@ -23,10 +24,10 @@ using Eigen::VectorXd;
 
 inline double infNorm(const VectorXd& v) { return v.size() ? v.lpNorm<Eigen::Infinity>() : 0.0; }
 
-template <int NX, int NU, int N, bool SharedHessian = false>
+template <int NX, int NU, int N, bool SharedHessian = false, bool StateBounds = true>
 struct DenseQp {
-  using Qp = OcpQp<NX, NU, N, SharedHessian>;
-  using Sol = OcpQpSolution<NX, NU, N>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian, StateBounds>;
+  using Sol = OcpQpSolution<NX, NU, N, StateBounds>;
   int n = 0;
   std::vector<int> xo, uo;  // offsets, xo[0] = -1 with x0_fixed
   MatrixXd H, C;            // cost Hessian; dynamics rows C w = d
@@ -71,10 +72,17 @@ struct DenseQp {
     for (int k = 0; k <= N; ++k) {
       if (xo[k] >= 0) {
         s.w.segment(xo[k], NX) = sol.x[k];
-        s.lb.segment(xo[k], NX) = qp.lbx[k];
-        s.ub.segment(xo[k], NX) = qp.ubx[k];
-        s.lam_lb.segment(xo[k], NX) = sol.lam_lbx[k];
-        s.lam_ub.segment(xo[k], NX) = sol.lam_ubx[k];
+        if constexpr (StateBounds) {
+          s.lb.segment(xo[k], NX) = qp.lbx[k];
+          s.ub.segment(xo[k], NX) = qp.ubx[k];
+          s.lam_lb.segment(xo[k], NX) = sol.lam_lbx[k];
+          s.lam_ub.segment(xo[k], NX) = sol.lam_ubx[k];
+        } else {  // none: the dense problem's state bounds are infinite
+          s.lb.segment(xo[k], NX).setConstant(-std::numeric_limits<double>::infinity());
+          s.ub.segment(xo[k], NX).setConstant(std::numeric_limits<double>::infinity());
+          s.lam_lb.segment(xo[k], NX).setZero();
+          s.lam_ub.segment(xo[k], NX).setZero();
+        }
       }
       if (k < N) {
         s.w.segment(uo[k], NU) = sol.u[k];
@@ -188,7 +196,7 @@ DenseResult expectMatchesDenseOnItsActiveSet(const D& dq, const S& s, const std:
 // data (to tol / 10), and it matches the dense solve on its active set to tol.
 template <class Qp, class Sol>
 void expectExactSolution(const Qp& qp, const Sol& sol, const std::string& name, double tol = 1e-8) {
-  const DenseQp<Qp::NX, Qp::NU, Qp::N, Qp::kSharedHessian> dq(qp);
+  const DenseQp<Qp::NX, Qp::NU, Qp::N, Qp::kSharedHessian, Qp::kStateBounds> dq(qp);
   const auto s = dq.stack(qp, sol);
   {
     SCOPED_TRACE(name);
