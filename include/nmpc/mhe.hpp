@@ -281,6 +281,14 @@ class MheSolver {
       status_ = SolverStatus::kQpFailure;
       return status_;
     }
+    // The QP's step is finite, but x + dx can still overflow where a state has
+    // no bound (extreme but finite data): nothing applied then.
+    for (int k = 0; k <= n_; ++k) {
+      if (!(X_[k] + sol_.x[k]).allFinite()) return status_ = SolverStatus::kNumericalError;
+    }
+    for (int k = 0; k < n_; ++k) {
+      if (!(U_[k] + sol_.u[k].template head<NU>()).allFinite()) return status_ = SolverStatus::kNumericalError;
+    }
     if (arrival_ == MheArrival::kFilter && n_ >= 1) filter_prior();
     step_norm_ = 0.0;
     for (int k = 0; k <= n_; ++k) {

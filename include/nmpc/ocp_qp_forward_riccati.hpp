@@ -521,6 +521,8 @@ class OcpQpForwardRiccati {
   }
 
   // Zeroes all bound multipliers; true if the state bounds hold (Riccati path).
+  // Written as !(a >= b) so that a NaN fails: the active set's finish() can
+  // make one from extreme but finite bounds (found by fuzz_nmhe_c_api).
   bool within_bounds(const Qp& qp, Solution& sol) const {
     const double tol = bound_tolerance_;
     for (int k = 0; k <= N; ++k) {
@@ -529,7 +531,7 @@ class OcpQpForwardRiccati {
       if (k > n_) continue;
       for (int i = 0; i < NX; ++i) {
         const double x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
-        if (x < lb - tol * scale(lb) || x > ub + tol * scale(ub)) return false;
+        if (!(x >= lb - tol * scale(lb)) || !(x <= ub + tol * scale(ub))) return false;
       }
     }
     for (int k = 0; k < N; ++k) {

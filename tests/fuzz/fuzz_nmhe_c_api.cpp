@@ -21,6 +21,7 @@ using Model = nmpc_generated::nmhe::Model;
 using nmpc::fuzz::check;
 using nmpc::fuzz::draw_doubles;
 using nmpc::fuzz::known;
+using nmpc::fuzz::trace;
 using nmpc::fuzz::usable;
 constexpr int NX = NMHE_NX, NY = NMHE_NY, N = NMHE_N;
 constexpr int NPAR = NMHE_NPAR;  // the estimated parameters: the last NPAR states
@@ -50,6 +51,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       case 0: {
         draw_doubles(in, z, kHover);
         const int s = known(nmhe_push_measurement(exact(z).get()));
+        trace("push_measurement", 0, z, s);
         if (!nmpc::fuzz::all_finite(z)) check(s == NMPC_INVALID_INPUT, "non-finite measurement accepted", s);
         break;
       }
@@ -60,34 +62,39 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
           if (in.ConsumeBool()) lbz[i] = kHover[i] - std::fabs(lbz[i]);
           if (in.ConsumeBool()) ubz[i] = kHover[i] + std::fabs(ubz[i]);
         }
-        known(nmhe_set_measurement_bounds(exact(lbz).get(), exact(ubz).get()));
+        trace("set_measurement_bounds lb", 0, lbz, known(nmhe_set_measurement_bounds(exact(lbz).get(), exact(ubz).get())));
+        trace("set_measurement_bounds ub", 0, ubz, 0);
         break;
       }
       case 2:
         draw_doubles(in, lbx, Model::kStateMin.data());
         draw_doubles(in, ubx, Model::kStateMax.data());
-        known(nmhe_set_state_bounds(exact(lbx).get(), exact(ubx).get()));
+        trace("set_state_bounds lb", 0, lbx, known(nmhe_set_state_bounds(exact(lbx).get(), exact(ubx).get())));
+        trace("set_state_bounds ub", 0, ubx, 0);
         break;
       case 3: {
         draw_doubles(in, x, Model::kArrivalPrior.data());
         const int s = known(nmhe_set_arrival_prior(exact(x).get()));
+        trace("set_arrival_prior", 0, x, s);
         check(s == (nmpc::fuzz::all_finite(x) ? NMPC_SUCCESS : NMPC_INVALID_INPUT), "set_arrival_prior", s);
         break;
       }
       case 4: {
         const int mode = in.ConsumeIntegralInRange(-1, 2);
         const int s = known(nmhe_set_arrival_update(mode));
+        trace("set_arrival_update", mode, s);
         check(s == ((mode == 0 || mode == 1) ? NMPC_SUCCESS : NMPC_INVALID_INPUT), "set_arrival_update", s);
         break;
       }
       case 5:
-        known(nmhe_preparation());
+        trace("preparation", nmhe_get_window_intervals(), known(nmhe_preparation()));
         break;
       case 6: {
         constexpr double kUntouched = -12345.678;
         double estimate[NX];
         for (double& v : estimate) v = kUntouched;
         const int s = known(nmhe_feedback(estimate));
+        trace("feedback", nmhe_get_qp_iterations(), estimate, s);
         if (usable(s)) {
           check(nmpc::fuzz::all_finite(estimate), "usable feedback with a non-finite estimate", s);
         } else {
@@ -96,6 +103,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         break;
       }
       case 7:
+        trace("init", 0, 0);
         check(known(nmhe_init()) == NMPC_SUCCESS, "init failed", -1);
         break;
       default: {

@@ -62,6 +62,9 @@ void trace(const char* call, int index, const double (&v)[M], int status) {
   for (double d : v) std::fprintf(stderr, " %.17g", d);
   std::fprintf(stderr, "\n");
 }
+inline void trace(const char* call, int index, int status) {
+  if (tracing()) std::fprintf(stderr, "%s(%d) -> %d\n", call, index, status);
+}
 
 // A property of the C API failed: report it as a crash, with the input
 // libFuzzer saves next to it.
