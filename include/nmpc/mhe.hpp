@@ -20,9 +20,9 @@
 //
 // MheSolver<Model> runs the estimator: push_measurement(), preparation(),
 // feedback(), estimates in solver and SI units. The QP of one Gauss-Newton
-// step is an OcpQp<NX, NU+NX, N> whose stage "controls" are [u_k; w_k]
-// (B_k = [dF/du, I]) and whose first node is free with the arrival cost in
-// Q_0, q_0; OcpQpForwardRiccati (ocp_qp_forward_riccati.hpp) solves it,
+// step is an MheQp<NX, NU, N> (an OcpQp whose stage "controls" are [u_k; w_k],
+// B_k = [dF/du, I], stored by its non-trivial blocks) whose first node is
+// free with the arrival cost in Q_0, q_0; OcpQpForwardRiccati (ocp_qp_forward_riccati.hpp) solves it,
 // factorised in preparation() so that feedback() costs a few matrix-vector
 // products per stage.
 //
@@ -379,7 +379,7 @@ class MheSolver {
                      2 * sizeof(lbx_) + 3 * sizeof(zmin_));
     layout_member<decltype(integrator_)>(v, "integrator_");
     layout_group(v, "linearisation workspace",
-                 2 * sizeof(x_next_) + sizeof(Bu_) + 2 * sizeof(y_) + sizeof(yN_) + 2 * sizeof(Jx_) + 2 * sizeof(Ju_) +
+                 2 * sizeof(x_next_) + 2 * sizeof(y_) + sizeof(yN_) + 2 * sizeof(Jx_) + 2 * sizeof(Ju_) +
                      sizeof(JNx_));
     layout_member<decltype(qp_)>(v, "qp_");
     layout_member<decltype(sol_)>(v, "sol_");
@@ -441,14 +441,13 @@ class MheSolver {
   }
 
 
-  // QP data that never changes: the process noise enters every stage as
-  // [0 I] in B and diag(W) in R. Stages beyond the window are neutral.
+  // QP data that never changes: the process noise weight diag(W) (its
+  // identity columns in B are implicit in MheQp). Stages beyond the window
+  // are neutral.
   void clear_qp() {
     qp_.clear();
-    qp_.x0_fixed = false;
     for (int k = 0; k < N; ++k) {
-      qp_.B[k].template rightCols<NX>().setIdentity();
-      qp_.R[k].diagonal().template tail<NX>() = Wp_;
+      qp_.W[k] = Wp_;
       neutral_stage(k);
     }
   }
@@ -456,13 +455,14 @@ class MheSolver {
   // follows the newest node and leaves the solution of the window unchanged.
   void neutral_stage(int k) {
     qp_.A[k].setIdentity();
-    qp_.B[k].template leftCols<NU>().setZero();
+    qp_.Bu[k].setZero();
     qp_.b[k].setZero();
     qp_.Q[k + 1].setZero();
     qp_.q[k + 1].setZero();
-    qp_.S[k].setZero();
-    qp_.R[k].template topLeftCorner<NU, NU>().setIdentity();
-    qp_.r[k].setZero();
+    qp_.Su[k].setZero();
+    qp_.Ru[k].setIdentity();
+    qp_.ru[k].setZero();
+    qp_.rw[k].setZero();
     qp_.lbx[k + 1].setConstant(-std::numeric_limits<double>::infinity());
     qp_.ubx[k + 1].setConstant(std::numeric_limits<double>::infinity());
   }
@@ -508,12 +508,11 @@ class MheSolver {
     const int n = n_;
     bool finite = true;
     for (int k = 0; k < n; ++k) {
-      integrator_.integrate(X_[k], U_[k], kNoP, kNoOd, x_next_, qp_.A[k], Bu_);
-      qp_.B[k].template leftCols<NU>() = Bu_;
+      integrator_.integrate(X_[k], U_[k], kNoP, kNoOd, x_next_, qp_.A[k], qp_.Bu[k]);
       qp_.b[k].setZero();
       // The noise w_k = x_{k+1} - F(x_k, u_k) is linearised where it is
-      // consistent, so b_k = 0 and its gradient W w_k sits in r_k.
-      qp_.r[k].template tail<NX>() = Wp_.cwiseProduct(X_[k + 1] - x_next_);
+      // consistent, so b_k = 0 and its gradient W w_k sits in rw_k.
+      qp_.rw[k] = Wp_.cwiseProduct(X_[k + 1] - x_next_);
       Model::stage_output(X_[k].data(), U_[k].data(), nullptr, nullptr, y_.data(), Jx_.data(), Ju_.data());
       stage_hessian(k, Jx_, Ju_);
       if (k + 1 < n) {
@@ -524,7 +523,7 @@ class MheSolver {
         Jx_last_ = Jx_;
         Ju_last_ = Ju_;
       }
-      finite = finite && qp_.A[k].allFinite() && Bu_.allFinite() && x_next_.allFinite() && y_.allFinite();
+      finite = finite && qp_.A[k].allFinite() && qp_.Bu[k].allFinite() && x_next_.allFinite() && y_.allFinite();
     }
     Model::terminal_output(X_[n].data(), nullptr, nullptr, yN_.data(), JNx_.data());
     qp_.Q[n].setZero();
@@ -585,18 +584,15 @@ class MheSolver {
       for (int e = p.start[i]; e < p.start[i + 1]; ++e) out(p.col[e]) += jac(i, p.col[e]) * v(i) * res(i);
     }
   }
-  // Q_k = Jx'VJx, S_k = [Ju'VJx; 0], R_k's control block Ju'VJu (the noise
-  // block stays diag(W)).
+  // Q_k = Jx'VJx, Su_k = Ju'VJx, Ru_k = Ju'VJu (the noise weight stays diag(W)).
   void stage_hessian(int k, const Eigen::Matrix<double, NY, NX>& jx, const Eigen::Matrix<double, NY, NU>& ju) {
     qp_.Q[k].setZero();
     add_gauss_newton<NY>(kYx, jx, V_, qp_.Q[k]);
-    auto Ru = qp_.R[k].template topLeftCorner<NU, NU>();
-    Ru.setZero();
-    add_gauss_newton<NY>(kYu, ju, V_, Ru);
+    qp_.Ru[k].setZero();
+    add_gauss_newton<NY>(kYu, ju, V_, qp_.Ru[k]);
     if constexpr (has_cross_terms()) {
-      auto Su = qp_.S[k].template topRows<NU>();
-      Su.setZero();
-      add_gauss_newton_cross<NY>(kYu, ju, kYx, jx, V_, Su);
+      qp_.Su[k].setZero();
+      add_gauss_newton_cross<NY>(kYu, ju, kYx, jx, V_, qp_.Su[k]);
     }
   }
   // Whether some output depends on both states and controls (S_k != 0).
@@ -610,9 +606,8 @@ class MheSolver {
                        const VecY& res) {
     qp_.q[k].setZero();
     add_gradient<NY>(kYx, jx, V_, res, qp_.q[k]);
-    auto ru = qp_.r[k].template head<NU>();
-    ru.setZero();
-    add_gradient<NY>(kYu, ju, V_, res, ru);
+    qp_.ru[k].setZero();
+    add_gradient<NY>(kYu, ju, V_, res, qp_.ru[k]);
   }
 
   // Filter update of the arrival cost for when the window next moves: the
@@ -656,7 +651,6 @@ class MheSolver {
   // Workspace.
   Integrator integrator_;
   VecX x_next_, arrival_q_;
-  typename Integrator::MatXU Bu_;
   VecY y_, y_last_;
   VecYN yN_;
   Eigen::Matrix<double, NY, NX> Jx_, Jx_last_;

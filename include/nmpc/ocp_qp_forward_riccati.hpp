@@ -1,7 +1,7 @@
 // Forward (information-form) Riccati solver for the stage-structured QP of
-// moving horizon estimation: an OcpQp (ocp_qp.hpp) whose first node is free
+// moving horizon estimation (MheQp below: an OcpQp whose first node is free
 // with an arrival cost and whose stage "controls" are [u_k; w_k], w_k the
-// additive process noise of the dynamics. The window is factorised forward,
+// additive process noise of the dynamics, stored by its non-trivial blocks). The window is factorised forward,
 // from the arrival cost to the newest node, as an information-form Kalman
 // filter would, so that the newest measurement enters last. State bounds are
 // handled by an active-set iteration on that factorisation or, as the last
@@ -25,19 +25,129 @@
 
 namespace nmpc {
 
-// Solver of an OcpQp<NX, NU + NX, N> with this structure on its first n
-// stages (n <= N, set by prepare()):
+// The QP of one MHE Gauss-Newton step: the OcpQp<NX, NU + NX, N> (ocp_qp.hpp)
+// with stage "controls" [du_k; dw_k], dw_k the additive process noise, and
 //
-//   B_k = [Bu_k, I]          (stage "controls" [du_k; dw_k], dw_k the process noise)
-//   R_k = [Ru_k 0; 0 diag(rw_k)],  rw_k > 0     S_k = [Su_k; 0]
-//   x0_fixed = false, Q_0 includes the arrival cost
+//   B_k = [Bu_k, I],  R_k = [Ru_k 0; 0 diag(W_k)],  S_k = [Su_k 0],
+//   r_k = [ru_k; rw_k],  x_0 free (Q_0 holds the arrival cost),  no control bounds,
 //
-// Q_k, S_k, Ru_k, q_k, r_k, b_k and the state bounds are otherwise arbitrary
+// stored by its non-trivial blocks only: the identity noise columns of B, the
+// zero blocks of R and S and the noise weight's off-diagonal are implicit
+// (498 080 B as a general OcpQp<18, 22, 30>, 224 176 B here). Units are the
+// caller's; W_k > 0 elementwise. to_ocp_qp() writes the general form (for
+// checks against a general solver or a dense KKT solve).
+template <int NX_, int NU_, int N_>
+struct MheQp {
+  static constexpr int NX = NX_;
+  static constexpr int NU = NU_;
+  static constexpr int N = N_;
+  using VecX = Eigen::Matrix<double, NX, 1>;
+  using VecU = Eigen::Matrix<double, NU, 1>;
+  using MatXX = Eigen::Matrix<double, NX, NX>;
+  using MatXU = Eigen::Matrix<double, NX, NU>;
+  using MatUX = Eigen::Matrix<double, NU, NX>;
+  using MatUU = Eigen::Matrix<double, NU, NU>;
+
+  std::array<MatXX, N> A;
+  std::array<MatXU, N> Bu;
+  std::array<VecX, N> b;
+  std::array<MatXX, N + 1> Q;  // Q[N] is the newest node's
+  std::array<MatUX, N> Su;
+  std::array<MatUU, N> Ru;
+  std::array<VecX, N> W;  // diagonal of the noise weight
+  std::array<VecX, N + 1> q;
+  std::array<VecU, N> ru;
+  std::array<VecX, N> rw;
+  std::array<VecX, N + 1> lbx, ubx;
+
+  MheQp() { clear(); }
+
+  // Zero data, unit noise weights, no bounds.
+  void clear() {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < N; ++k) {
+      A[k].setZero(); Bu[k].setZero(); b[k].setZero();
+      Su[k].setZero(); Ru[k].setZero(); W[k].setOnes();
+      ru[k].setZero(); rw[k].setZero();
+    }
+    for (int k = 0; k <= N; ++k) {
+      Q[k].setZero(); q[k].setZero();
+      lbx[k].setConstant(-inf); ubx[k].setConstant(inf);
+    }
+  }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(A)>(v, "A");
+    layout_member<decltype(Bu)>(v, "Bu");
+    layout_member<decltype(b)>(v, "b");
+    layout_member<decltype(Q)>(v, "Q");
+    layout_member<decltype(Su)>(v, "Su");
+    layout_member<decltype(Ru)>(v, "Ru");
+    layout_member<decltype(W)>(v, "W");
+    layout_group(v, "q, ru, rw", sizeof(q) + sizeof(ru) + sizeof(rw));
+    layout_group(v, "lbx, ubx", 2 * sizeof(lbx));
+  }
+};
+
+// The general form of an MheQp (x0_fixed false, no control bounds).
+template <int NX, int NU, int N>
+void to_ocp_qp(const MheQp<NX, NU, N>& m, OcpQp<NX, NU + NX, N>& qp) {
+  qp.clear();
+  qp.x0_fixed = false;
+  for (int k = 0; k < N; ++k) {
+    qp.A[k] = m.A[k];
+    qp.B[k] << m.Bu[k], Eigen::Matrix<double, NX, NX>::Identity();
+    qp.b[k] = m.b[k];
+    qp.S[k].template topRows<NU>() = m.Su[k];
+    qp.R[k].template topLeftCorner<NU, NU>() = m.Ru[k];
+    qp.R[k].diagonal().template tail<NX>() = m.W[k];
+    qp.r[k] << m.ru[k], m.rw[k];
+  }
+  for (int k = 0; k <= N; ++k) {
+    qp.Q[k] = m.Q[k];
+    qp.q[k] = m.q[k];
+    qp.lbx[k] = m.lbx[k];
+    qp.ubx[k] = m.ubx[k];
+  }
+}
+
+// primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
+// max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
+template <int NX, int NU, int N>
+bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+  double eq_scale = 1.0, bnd_scale = 1.0;
+  for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
+  for (int k = 0; k <= N; ++k) {
+    for (int i = 0; i < NX; ++i) {
+      if (std::isfinite(qp.lbx[k](i))) bnd_scale = std::max(bnd_scale, std::fabs(qp.lbx[k](i)));
+      if (std::isfinite(qp.ubx[k](i))) bnd_scale = std::max(bnd_scale, std::fabs(qp.ubx[k](i)));
+    }
+  }
+  for (int k = 0; k < N; ++k) {
+    Eigen::Matrix<double, NX, 1> e = qp.b[k] - sol.x[k + 1] + sol.u[k].template tail<NX>();
+    e.noalias() += qp.A[k] * sol.x[k];
+    e.noalias() += qp.Bu[k] * sol.u[k].template head<NU>();
+    if (!(e.cwiseAbs().maxCoeff() <= tol * eq_scale)) return false;  // NaN fails
+  }
+  for (int k = 0; k <= N; ++k) {
+    for (int i = 0; i < NX; ++i) {
+      const double x = sol.x[k](i);
+      if (!(qp.lbx[k](i) - x <= tol * bnd_scale) || !(x - qp.ubx[k](i) <= tol * bnd_scale) || !std::isfinite(x))
+        return false;
+    }
+  }
+  return true;
+}
+
+// Solver of an MheQp on its first n stages (n <= N, set by prepare()).
+// Q_k, Su_k, Ru_k, q_k, r_k, b_k and the state bounds are arbitrary
 // (the QP must be strictly convex: the arrival cost and Ru_k > 0 see to that).
 // Control bounds are not supported (every path ignores them). Only the first
 // n stages are read; the solution beyond them is x_k = x_n, u_k = 0, pi_k = 0,
-// which is the solution of the whole OcpQp when the stages k >= n are neutral
-// (MheSolver gives them A = I, B = [0, I], no cost, no bounds).
+// which is the solution of the whole QP when the stages k >= n are neutral
+// (MheSolver gives them A = I, Bu = 0, no cost, no bounds).
 //
 // Method. Eliminating dw_k = dx_{k+1} - A_k dx_k - Bu_k du_k - b_k turns the
 // QP into a least-squares problem in (dx, du) that is solved by dynamic
@@ -97,7 +207,7 @@ class OcpQpForwardRiccati {
   static constexpr int N = N_;     // intervals of a full window
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
-  using Qp = OcpQp<NX, NV, N>;
+  using Qp = MheQp<NX, NU, N>;
   using Solution = OcpQpSolution<NX, NV, N>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
@@ -176,7 +286,8 @@ class OcpQpForwardRiccati {
 
  private:
   using VecX = typename Qp::VecX;
-  using VecV = typename Qp::VecU;
+  using VecU = typename Qp::VecU;
+  using VecV = Eigen::Matrix<double, NV, 1>;
   using MatXX = typename Qp::MatXX;
   using VecXi = Eigen::Matrix<double, NXI, 1>;
   using MatZZ = Eigen::Matrix<double, NXI, NXI>;
@@ -206,7 +317,7 @@ class OcpQpForwardRiccati {
   // noise cost pulls towards.
   template <class Lin>
   static VecX noise_offset(const Qp& qp, const Lin& lin, int k) {
-    return lin.b[k] - lin.r[k].template tail<NX>().cwiseQuotient(qp.R[k].diagonal().template tail<NX>());
+    return lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
   }
 
   // The matrices of the recursion over the first n_ stages (with the barrier
@@ -218,7 +329,7 @@ class OcpQpForwardRiccati {
     MatXX P = qp.Q[0];
     if (barrier_) P.diagonal() += dQ_[0];
     for (int k = 0; k < n; ++k) {
-      const VecX wd = qp.R[k].diagonal().template tail<NX>();
+      const VecX& wd = qp.W[k];
       if (!(wd.minCoeff() > 0.0)) return false;
       // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
       // left operand and is formed column by column as combinations of its
@@ -226,7 +337,7 @@ class OcpQpForwardRiccati {
       // entry a strided dot product); the NX-row operands are padded to NXP
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
       C_.template topLeftCorner<NX, NX>() = qp.A[k];
-      C_.template block<NX, NU>(0, NX) = qp.B[k].template leftCols<NU>();
+      C_.template block<NX, NU>(0, NX) = qp.Bu[k];
       wd_.template head<NX>() = wd;
       WC_ = wd_.asDiagonal() * C_;
       Ct_ = C_.transpose();
@@ -235,8 +346,8 @@ class OcpQpForwardRiccati {
       MatZZ& L = M_;
       L = MM_.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
-      L.template bottomRightCorner<NU, NU>() += qp.R[k].template topLeftCorner<NU, NU>();
-      L.template bottomLeftCorner<NU, NX>() += qp.S[k].template topRows<NU>();
+      L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
+      L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
       if (!cholesky_in_place(L)) return false;
       MatZZ& Li = Linv_[k];
       lower_triangular_inverse(L, Li);
@@ -277,7 +388,7 @@ class OcpQpForwardRiccati {
     VecXi g;
     g.template head<NX>() = pt_prev + lin.q[k];
     if (barrier_) g.template head<NX>() += dq_[k];
-    g.template tail<NU>() = lin.r[k].template head<NU>();
+    g.template tail<NU>() = lin.ru[k];
     return g;
   }
 
@@ -332,9 +443,9 @@ class OcpQpForwardRiccati {
       du = xi.template tail<NU>();
       dw = sol.x[k + 1] - lin.b[k];
       dw.noalias() -= qp.A[k] * sol.x[k];
-      dw.noalias() -= qp.B[k].template leftCols<NU>() * du;
+      dw.noalias() -= qp.Bu[k] * du;
       // Stationarity in w: rw + W dw + pi = 0.
-      sol.pi[k] = -(lin.r[k].template tail<NX>() + qp.R[k].diagonal().template tail<NX>().cwiseProduct(dw));
+      sol.pi[k] = -(lin.rw[k] + qp.W[k].cwiseProduct(dw));
     }
     for (int k = n + 1; k <= N; ++k) sol.x[k] = sol.x[n];
     for (int k = n; k < N; ++k) {
@@ -488,10 +599,10 @@ class OcpQpForwardRiccati {
       const auto du = dxi_[k].template tail<NU>();
       VecX dw = dx_[k + 1];
       dw.noalias() -= qp.A[k] * dx_[k];
-      dw.noalias() -= qp.B[k].template leftCols<NU>() * du;
+      dw.noalias() -= qp.Bu[k] * du;
       sol.u[k].template head<NU>() += du;
       sol.u[k].template tail<NX>() += dw;
-      sol.pi[k] -= qp.R[k].diagonal().template tail<NX>().cwiseProduct(dw);
+      sol.pi[k] -= qp.W[k].cwiseProduct(dw);
     }
     for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
     if (!within_bounds(qp, sol)) return false;
@@ -654,18 +765,23 @@ class OcpQpForwardRiccati {
       gx = qp.q[k] - ll_[k] + lu_[k];
       gx.noalias() += qp.Q[k] * xc_[k];
       if (k < n) {
-        gx.noalias() += qp.S[k].transpose() * uc_[k];
+        const auto du = uc_[k].template head<NU>();
+        const auto dw = uc_[k].template tail<NX>();
+        gx.noalias() += qp.Su[k].transpose() * du;
         gx.noalias() += qp.A[k].transpose() * pic_[k];
-        VecV& gu = step_.r[k];
-        gu = qp.r[k];
-        gu.noalias() += qp.R[k] * uc_[k];
-        gu.noalias() += qp.S[k] * xc_[k];
-        gu.noalias() += qp.B[k].transpose() * pic_[k];
-        rs = std::max(rs, gu.cwiseAbs().maxCoeff());
+        // Stationarity in u and w (B = [Bu, I], R = blkdiag(Ru, diag(W))).
+        VecU& gu = step_.ru[k];
+        gu = qp.ru[k];
+        gu.noalias() += qp.Ru[k] * du;
+        gu.noalias() += qp.Su[k] * xc_[k];
+        gu.noalias() += qp.Bu[k].transpose() * pic_[k];
+        VecX& gw = step_.rw[k];
+        gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + pic_[k];
+        rs = std::max({rs, gu.cwiseAbs().maxCoeff(), gw.cwiseAbs().maxCoeff()});
         VecX& e = step_.b[k];
-        e = qp.b[k] - xc_[k + 1];
+        e = qp.b[k] - xc_[k + 1] + dw;
         e.noalias() += qp.A[k] * xc_[k];
-        e.noalias() += qp.B[k] * uc_[k];
+        e.noalias() += qp.Bu[k] * du;
         re = std::max(re, e.cwiseAbs().maxCoeff());
       }
       if (k > 0) gx -= pic_[k - 1];
@@ -720,9 +836,9 @@ class OcpQpForwardRiccati {
       gx.noalias() += qp.Q[k] * xc_[k];
       g = std::max(g, gx.cwiseAbs().maxCoeff());
       if (k < n_) {
-        VecV gu = qp.r[k];
-        gu.noalias() += qp.S[k] * xc_[k];
-        g = std::max(g, gu.cwiseAbs().maxCoeff());
+        VecU gu = qp.ru[k];
+        gu.noalias() += qp.Su[k] * xc_[k];
+        g = std::max({g, gu.cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
       }
     }
     if (!(g < kInf)) g = 1.0;  // NaN data: caught by the first residual
@@ -740,7 +856,7 @@ class OcpQpForwardRiccati {
     for (int k = 0; k <= n; ++k) {
       scale_stat_ = std::max(scale_stat_, qp.q[k].cwiseAbs().maxCoeff());
       if (k < n) {
-        scale_stat_ = std::max(scale_stat_, qp.r[k].cwiseAbs().maxCoeff());
+        scale_stat_ = std::max({scale_stat_, qp.ru[k].cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
         scale_eq_ = std::max(scale_eq_, qp.b[k].cwiseAbs().maxCoeff());
       }
       for (int i = 0; i < NX; ++i) {
@@ -885,10 +1001,10 @@ class OcpQpForwardRiccati {
   std::array<VecX, N + 1> dQ_, dq_, xc_, tl_, tu_, ll_, lu_;
   std::array<VecV, N> uc_;
   std::array<VecX, N> pic_;
-  struct StepData {  // the Newton system's linear data, as OcpQp's q, r, b
+  struct StepData {  // the Newton system's linear data, as MheQp's q, ru, rw, b
     std::array<VecX, N + 1> q;
-    std::array<VecV, N> r;
-    std::array<VecX, N> b;
+    std::array<VecU, N> ru;
+    std::array<VecX, N> rw, b;
   } step_;
   double sigma_mu_ = 0.0, corr_scale_ = 0.0, mu_ = 0.0, delta_ = 0.0;
   double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;

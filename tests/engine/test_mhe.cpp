@@ -371,8 +371,8 @@ TEST(MheSolver, NonlinearSensorsGaussNewtonBlocksAreDenseJtVJ) {
     const Eigen::RowVector3d S = ju.transpose() * V.asDiagonal() * jx;
     const double R = ju.dot(V.cwiseProduct(ju));
     const auto& qp = mhe.qp();
-    worst = std::max({worst, (qp.Q[k] - Q).norm() / Q.norm(), (qp.S[k].row(0) - S).norm() / S.norm(),
-                      std::fabs(qp.R[k](0, 0) - R) / R});
+    worst = std::max({worst, (qp.Q[k] - Q).norm() / Q.norm(), (qp.Su[k].row(0) - S).norm() / S.norm(),
+                      std::fabs(qp.Ru[k](0, 0) - R) / R});
     cross = std::max(cross, S.norm());
   }
   EXPECT_LT(worst, 1e-8);

@@ -40,31 +40,27 @@ void random_mhe_qp(Qp<NX, NU, N>& qp, std::uint64_t seed, int n) {
       for (int i = 0; i < m.rows(); ++i) m(i, j) = uni(rng);
   };
   qp.clear();
-  qp.x0_fixed = false;
   for (int k = 0; k < N; ++k) {
-    qp.B[k].template rightCols<NX>().setIdentity();
-    for (int i = 0; i < NX; ++i) qp.R[k](NU + i, NU + i) = 1.0 + 4.0 * (1.0 + uni(rng));
+    for (int i = 0; i < NX; ++i) qp.W[k](i) = 1.0 + 4.0 * (1.0 + uni(rng));
     if (k >= n) {  // neutral: x_{k+1} = x_k + w_k at no cost
       qp.A[k].setIdentity();
-      qp.R[k].template topLeftCorner<NU, NU>().setIdentity();
+      qp.Ru[k].setIdentity();
       continue;
     }
     Eigen::Matrix<double, NX, NX> a;
     rnd(a);
     qp.A[k] = Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a;
-    Eigen::Matrix<double, NX, NU> bu;
-    rnd(bu);
-    qp.B[k].template leftCols<NU>() = bu;
+    rnd(qp.Bu[k]);
     // Stage Hessian [Q Su'; Su Ru] = J'J + diag, positive definite in u.
     Eigen::Matrix<double, 8, NX + NU> J;
     rnd(J);
     const Eigen::Matrix<double, NX + NU, NX + NU> H = J.transpose() * J;
     qp.Q[k] = H.template topLeftCorner<NX, NX>();
-    qp.S[k].template topRows<NU>() = H.template bottomLeftCorner<NU, NX>();
-    qp.R[k].template topLeftCorner<NU, NU>() =
-        H.template bottomRightCorner<NU, NU>() + Eigen::Matrix<double, NU, NU>::Identity();
+    qp.Su[k] = H.template bottomLeftCorner<NU, NX>();
+    qp.Ru[k] = H.template bottomRightCorner<NU, NU>() + Eigen::Matrix<double, NU, NU>::Identity();
     rnd(qp.q[k]);
-    rnd(qp.r[k]);
+    rnd(qp.ru[k]);
+    rnd(qp.rw[k]);
     rnd(qp.b[k]);
   }
   Eigen::Matrix<double, 6, NX> JN;
@@ -101,6 +97,15 @@ int active_bounds(const Solver<NX, NU, N, MB>&, const Solution<NX, NU, N>& sol) 
   return active;
 }
 
+// The dense KKT check (tests/support/dense_qp.hpp) on the general form of qp.
+template <int NX, int NU, int N>
+void expect_exact(const nmpc::MheQp<NX, NU, N>& qp, const nmpc::OcpQpSolution<NX, NU + NX, N>& sol,
+                  const std::string& what) {
+  static nmpc::OcpQp<NX, NU + NX, N> general;
+  nmpc::to_ocp_qp(qp, general);
+  nmpc::test::expectExactSolution(general, sol, what);
+}
+
 std::string name(const char* what, int n, std::uint64_t seed) {
   return std::string(what) + " n " + std::to_string(n) + " seed " + std::to_string(seed);
 }
@@ -114,7 +119,7 @@ void riccati_is_exact(int n, std::uint64_t seed) {
   ASSERT_TRUE(solver.prepare(qp, n));
   ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
   EXPECT_EQ(solver.last_path(), (Solver<NX, NU, N>::Path::kRiccati));
-  nmpc::test::expectExactSolution(qp, sol, name("riccati", n, seed));
+  expect_exact(qp, sol, name("riccati", n, seed));
 }
 
 TEST(OcpQpForwardRiccati, RiccatiIsExactOnFullAndGrowingWindows) {
@@ -139,10 +144,11 @@ TEST(OcpQpForwardRiccati, NewestGradientsMayChangeAfterPrepare) {
       qp.q[n](i) += 3.0 * normal(rng);
       qp.b[n - 1](i) += normal(rng);
     }
-    for (int i = 0; i < kSu + kSx; ++i) qp.r[n - 1](i) += 3.0 * normal(rng);
+    for (int i = 0; i < kSu; ++i) qp.ru[n - 1](i) += 3.0 * normal(rng);
+    for (int i = 0; i < kSx; ++i) qp.rw[n - 1](i) += 3.0 * normal(rng);
     ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
     EXPECT_EQ(solver.last_path(), (Solver<kSx, kSu, kSn>::Path::kRiccati));
-    nmpc::test::expectExactSolution(qp, sol, name("newest gradients", n, 900 + n));
+    expect_exact(qp, sol, name("newest gradients", n, 900 + n));
   }
 }
 
@@ -169,7 +175,7 @@ TEST(OcpQpForwardRiccati, ViolatedBoundsAreSolvedExactlyOnTheActiveSet) {
     EXPECT_EQ(solver.last_path(), (Solver<kSx, kSu, kSn>::Path::kActiveSet));
     EXPECT_GT(solver.iterations(), 0);
     EXPECT_GT(active_bounds(solver, sol), 0);
-    nmpc::test::expectExactSolution(qp, sol, name("active set", n, seed));
+    expect_exact(qp, sol, name("active set", n, seed));
   }
 }
 
@@ -190,7 +196,7 @@ void interior_point_is_exact(std::uint64_t seed, int n, int count, bool both) {
     EXPECT_EQ(solver.last_path(), (Solver<NX, NU, N>::Path::kInteriorPoint));
     EXPECT_GT(solver.iterations(), 0);
     EXPECT_GT(active_bounds(solver, sol), 0);
-    nmpc::test::expectExactSolution(qp, sol, name("cold interior point", n, seed));
+    expect_exact(qp, sol, name("cold interior point", n, seed));
   }
   {
     solver.max_active_set_iterations() = 0;
@@ -198,13 +204,13 @@ void interior_point_is_exact(std::uint64_t seed, int n, int count, bool both) {
     ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
     solver.max_active_set_iterations() = 20;
     EXPECT_EQ(solver.last_path(), (Solver<NX, NU, N>::Path::kInteriorPoint));
-    nmpc::test::expectExactSolution(qp, sol, name("interior point after the active set", n, seed));
+    expect_exact(qp, sol, name("interior point after the active set", n, seed));
   }
   {
     ASSERT_TRUE(small.prepare(qp, n));
     ASSERT_EQ(small.solve(qp, sol), nmpc::QpStatus::kSuccess);
     EXPECT_EQ(small.last_path(), (Solver<NX, NU, N, 2>::Path::kInteriorPoint));
-    nmpc::test::expectExactSolution(qp, sol, name("interior point, bounds beyond MaxBounded", n, seed));
+    expect_exact(qp, sol, name("interior point, bounds beyond MaxBounded", n, seed));
   }
 }
 
@@ -227,7 +233,7 @@ TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
   ASSERT_TRUE(solver.prepare(qp, kSn));
   ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
   EXPECT_EQ(solver.iterations(), 1);
-  nmpc::test::expectExactSolution(qp, sol, "interior point, no bounds");
+  expect_exact(qp, sol, "interior point, no bounds");
 }
 
 TEST(OcpQpForwardRiccati, EmptyIntervalsAreHeldAtTheirValue) {
@@ -242,7 +248,7 @@ TEST(OcpQpForwardRiccati, EmptyIntervalsAreHeldAtTheirValue) {
   solver.use_prepared() = true;
   for (int k = 0; k <= kSn; ++k) EXPECT_NEAR(sol.x[k](0), 0.25, 1e-10) << k;
   // x_k(0) fixed: the dense solve with those as equalities.
-  nmpc::test::expectExactSolution(qp, sol, "lb == ub");
+  expect_exact(qp, sol, "lb == ub");
 }
 
 TEST(OcpQpForwardRiccati, IterationCapReturnsTheFeasibleIterate) {
@@ -262,7 +268,7 @@ TEST(OcpQpForwardRiccati, IterationCapReturnsTheFeasibleIterate) {
   }
   // At the cap of 30 the iterate is the solution in all but the last digits.
   EXPECT_TRUE(nmpc::primal_feasible(qp, sol, 1e-9));
-  nmpc::test::expectExactSolution(qp, sol, "iteration cap, tol 0");
+  expect_exact(qp, sol, "iteration cap, tol 0");
   solver.fallback_options() = nmpc::OcpQpIpmOptions{};
   solver.use_prepared() = true;
 }
@@ -285,7 +291,7 @@ TEST(OcpQpForwardRiccati, NotConvexIsANumericalError) {
   static Solution<kSx, kSu, kSn> sol;
   static Solver<kSx, kSu, kSn> solver;
   random_mhe_qp<kSx, kSu, kSn>(qp, 61, kSn);
-  qp.R[2].topLeftCorner<kSu, kSu>() = -1e4 * Eigen::Matrix<double, kSu, kSu>::Identity();
+  qp.Ru[2] = -1e4 * Eigen::Matrix<double, kSu, kSu>::Identity();
   EXPECT_FALSE(solver.prepare(qp, kSn));
   EXPECT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kNumericalError);
   EXPECT_EQ(solver.last_path(), (Solver<kSx, kSu, kSn>::Path::kInteriorPoint));
