@@ -152,10 +152,12 @@ class MheSolver {
   enum class Window { kAdvance, kKeep };
 
   // The QP solver starts with the Model's iteration budgets (the OCP file's
-  // `qp` section): active-set iterations, then the interior point's.
+  // `qp` section): active-set iterations, then the interior point's, then its
+  // polish's.
   MheSolver() {
     qp_solver_.max_active_set_iterations() = Model::kQpRepairIterations;
     qp_solver_.fallback_options().max_iterations = Model::kQpMaxIterations;
+    qp_solver_.max_polish_iterations() = Model::kQpPolishIterations;
     reset();
   }
 

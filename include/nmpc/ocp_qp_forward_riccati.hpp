@@ -241,6 +241,7 @@ class OcpQpForwardRiccati {
   QpStatus solve(const Qp& qp, Solution& sol) {
     const bool prepared = prepared_ && use_prepared_;
     prepared_ = false;
+    polished_ = false;
     if (prepared && riccati(qp, qp, sol)) {
       if (within_bounds(qp, sol)) {
         path_ = Path::kRiccati;
@@ -281,6 +282,10 @@ class OcpQpForwardRiccati {
   const Eigen::Matrix<double, NX, 1>& first_prediction_gradient() const { return pt0_; }
   // The interior point's parameters (see the class comment for those used).
   OcpQpIpmOptions& fallback_options() { return ipm_options_; }
+  // Polish iterations after the interior point (0: none) and whether the
+  // last solve() ended with a successful polish (an exact solution).
+  int& max_polish_iterations() { return max_polish_iterations_; }
+  bool polished_last() const { return polished_; }
   // Bound violation accepted on the Riccati path, relative to max(1, |bound|).
   double& bound_tolerance() { return bound_tolerance_; }
 
@@ -315,14 +320,25 @@ class OcpQpForwardRiccati {
 
   // e_k = b_k - W^{-1} rw_k: the residual of x_{k+1} = C xi + e that the
   // noise cost pulls towards.
+  // With fixing_ it includes the held components' A_k(:, i) c_i.
   template <class Lin>
-  static VecX noise_offset(const Qp& qp, const Lin& lin, int k) {
-    return lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
+  VecX noise_offset(const Qp& qp, const Lin& lin, int k) const {
+    VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
+    if (fixing_) {
+      for (int i = 0; i < NX; ++i)
+        if (fix_[k][i] != 0) e += fix_value(qp, k, i) * qp.A[k].col(i);
+    }
+    return e;
   }
 
   // The matrices of the recursion over the first n_ stages (with the barrier
   // diagonal dQ_ added to Q_k when barrier_), the offsets e_k and
   // pte_k = (W - Y'Y) e_k of the stages before the last, Pt_last_ of the last.
+  // With fixing_ (the polish), the components fix_ of each node are held at
+  // their bound: their columns of C and rows and columns of M are taken out
+  // (M gets a unit diagonal there), what the held values contribute to the
+  // cost goes into the linear data step_ (q_k, ru_k) as it is formed (lin is
+  // then step_), their share of the dynamics into e_k (noise_offset()).
   template <class Lin>
   bool factorise(const Qp& qp, const Lin& lin) {
     const int n = n_;
@@ -338,6 +354,10 @@ class OcpQpForwardRiccati {
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
       C_.template topLeftCorner<NX, NX>() = qp.A[k];
       C_.template block<NX, NU>(0, NX) = qp.Bu[k];
+      if (fixing_) {
+        for (int i = 0; i < NX; ++i)
+          if (fix_[k][i] != 0) C_.col(i).setZero();
+      }
       wd_.template head<NX>() = wd;
       WC_ = wd_.asDiagonal() * C_;
       Ct_ = C_.transpose();
@@ -348,6 +368,7 @@ class OcpQpForwardRiccati {
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
       L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
+      if (fixing_) hold_fixed(qp, k, L, step_.q[k], &step_.ru[k]);
       if (!cholesky_in_place(L)) return false;
       MatZZ& Li = Linv_[k];
       lower_triangular_inverse(L, Li);
@@ -378,7 +399,34 @@ class OcpQpForwardRiccati {
       if (barrier_) P.diagonal() += dQ_[k + 1];
     }
     Pn_ = P;
+    if (fixing_) hold_fixed(qp, n, Pn_, step_.q[n], nullptr);
     return cholesky_in_place(Pn_);
+  }
+
+  // The bound component i of node k is held at (polish).
+  double fix_value(const Qp& qp, int k, int i) const {
+    return fix_[k][i] < 0 ? qp.lbx[k](i) : qp.ubx[k](i);
+  }
+
+  // Takes node k's held components out of the symmetric matrix H (whose
+  // leading NX rows and columns are node k's state, the rest of the rows ru's):
+  // the held values' share H(:, i) c_i moves into the linear terms q, ru; row
+  // and column i become e_i (the held component's own equation is then
+  // decoupled, its value set by riccati()).
+  template <class H>
+  void hold_fixed(const Qp& qp, int k, H& h, VecX& q, VecU* ru) const {
+    for (int i = 0; i < NX; ++i) {
+      if (fix_[k][i] == 0) continue;
+      const double c = fix_value(qp, k, i);
+      q += c * h.col(i).template head<NX>();
+      if (ru) *ru += c * h.col(i).template tail<NU>();
+    }
+    for (int i = 0; i < NX; ++i) {
+      if (fix_[k][i] == 0) continue;
+      h.row(i).setZero();
+      h.col(i).setZero();
+      h(i, i) = 1.0;
+    }
   }
 
   // The gradient of stage k's eliminated variables, g_k = [p_k; ru_k] with
@@ -434,10 +482,12 @@ class OcpQpForwardRiccati {
     }
     sol.x[n] = -pn;
     cholesky_solve_in_place(Pn_, sol.x[n]);
+    if (fixing_) set_fixed(qp, n, sol.x[n]);
     for (int k = n - 1; k >= 0; --k) {
       VecXi xi = -h_[k];
       xi.noalias() += Gt_[k].transpose() * (sol.x[k + 1] - e_[k]);
       sol.x[k] = xi.template head<NX>();
+      if (fixing_) set_fixed(qp, k, sol.x[k]);
       auto du = sol.u[k].template head<NU>();
       auto dw = sol.u[k].template tail<NX>();
       du = xi.template tail<NU>();
@@ -455,6 +505,11 @@ class OcpQpForwardRiccati {
     bool finite = true;
     for (int k = 0; k <= n; ++k) finite = finite && sol.x[k].allFinite();
     return finite;
+  }
+
+  void set_fixed(const Qp& qp, int k, VecX& x) const {
+    for (int i = 0; i < NX; ++i)
+      if (fix_[k][i] != 0) x(i) = fix_value(qp, k, i);
   }
 
   // The change of the solution when gx_k (k >= k0) is added to q_k, all other
@@ -880,6 +935,7 @@ class OcpQpForwardRiccati {
       const bool converged = stationarity_ <= tol * scale_stat_ && dynamics_ <= tol * scale_eq_ &&
                              bounds_ <= tol * scale_bnd_ && complementarity_ <= tol * scale_stat_;
       if (converged || it >= ipm_options_.max_iterations) {
+        if (polish(qp, sol)) return QpStatus::kSuccess;
         ipm_solution(qp, sol);
         return converged ? QpStatus::kSuccess : QpStatus::kMaxIterations;
       }
@@ -918,10 +974,99 @@ class OcpQpForwardRiccati {
       if (alpha < 1e-12) {
         iterations_ = it + 1;
         residuals(qp);
+        if (polish(qp, sol)) return QpStatus::kSuccess;
         ipm_solution(qp, sol);
         return QpStatus::kMaxIterations;
       }
     }
+  }
+
+  // --- Polish. The interior point's active set (the sides whose multiplier
+  // exceeds their slack) held as equalities: the QP with those components
+  // fixed at their bounds, solved exactly by the forward recursion on the
+  // remaining ones (factorise() with fixing_), is the QP's solution if the
+  // free components meet their bounds and the held ones' multipliers (the
+  // Lagrangian's gradient there) have the right sign, both within
+  // bound_tolerance_. Otherwise the set is corrected (violated bounds held,
+  // wrong-signed ones released) and solved again, up to
+  // max_polish_iterations times; false if that does not settle it. Each
+  // iteration costs one factorisation and one pair of sweeps.
+  bool polish(const Qp& qp, Solution& sol) {
+    polished_ = false;
+    if (num_sides_ == 0 || max_polish_iterations_ <= 0) return false;
+    for (auto& f : fix_) f.fill(0);
+    for_each_side(qp, [&](int k, int i, double s, double, double t, double lam) {
+      if (!(lam > t)) return;
+      // A widened interval's two sides: the larger multiplier's.
+      if (s < 0 && fix_[k][i] < 0 && ll_[k](i) >= lam) return;
+      fix_[k][i] = s > 0 ? -1 : 1;
+    });
+    const double tol = bound_tolerance_, lam_tol = bound_tolerance_ * scale_stat_;
+    barrier_ = false;
+    for (int it = 0; it < max_polish_iterations_; ++it) {
+      for (int k = 0; k <= n_; ++k) step_.q[k] = qp.q[k];
+      for (int k = 0; k < n_; ++k) {
+        step_.ru[k] = qp.ru[k];
+        step_.rw[k] = qp.rw[k];
+        step_.b[k] = qp.b[k];
+      }
+      fixing_ = true;
+      bool ok = factorise(qp, step_);
+      if (ok) {
+        pbase_ = linear_sweep(step_);
+        ok = riccati(qp, step_, sol);
+      }
+      fixing_ = false;
+      if (!ok) return false;
+      bool changed = false;
+      for (int k = 0; k <= N; ++k) {
+        sol.lam_lbx[k].setZero();
+        sol.lam_ubx[k].setZero();
+      }
+      for (int k = 0; k <= n_; ++k) {
+        for (int i = 0; i < NX; ++i) {
+          const double lb = qp.lbx[k](i), ub = qp.ubx[k](i), x = sol.x[k](i);
+          signed char& f = fix_[k][i];
+          if (f == 0) {
+            if (x < lb - tol * scale(lb)) f = -1, changed = true;
+            else if (x > ub + tol * scale(ub)) f = 1, changed = true;
+            continue;
+          }
+          // The net multiplier lam_lb - lam_ub: the gradient of the
+          // Lagrangian without the bounds, in this component.
+          const double net = lagrangian_gradient(qp, sol, k, i);
+          if (ub - lb < 2.0 * delta_) {  // an equality: either sign
+            sol.lam_lbx[k](i) = std::max(net, 0.0);
+            sol.lam_ubx[k](i) = std::max(-net, 0.0);
+          } else if (f * net > lam_tol) {  // lower: net >= 0, upper: net <= 0
+            f = 0, changed = true;
+          } else {
+            (f < 0 ? sol.lam_lbx[k](i) : sol.lam_ubx[k](i)) = std::max(-f * net, 0.0);
+          }
+        }
+      }
+      if (!changed) {
+        for (int k = 0; k < N; ++k) {
+          sol.lam_lbu[k].setZero();
+          sol.lam_ubu[k].setZero();
+        }
+        polished_ = true;
+        return true;
+      }
+    }
+    return false;
+  }
+
+  // Component i of node k's gradient of the Lagrangian without the bound
+  // terms: Q x + q + Su'du + A'pi_k - pi_{k-1}.
+  double lagrangian_gradient(const Qp& qp, const Solution& sol, int k, int i) const {
+    double g = qp.q[k](i) + qp.Q[k].row(i).dot(sol.x[k]);
+    if (k < n_) {
+      g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
+      g += qp.A[k].col(i).dot(sol.pi[k]);
+    }
+    if (k > 0) g -= sol.pi[k - 1](i);
+    return g;
   }
 
   // The iterate into sol, with the solution conventions of the class comment;
@@ -1006,6 +1151,10 @@ class OcpQpForwardRiccati {
     std::array<VecU, N> ru;
     std::array<VecX, N> rw, b;
   } step_;
+  // Polish: the components held at a bound (-1 lower, +1 upper, 0 free).
+  std::array<std::array<signed char, NX>, N + 1> fix_{};
+  bool fixing_ = false, polished_ = false;
+  int max_polish_iterations_ = 8;
   double sigma_mu_ = 0.0, corr_scale_ = 0.0, mu_ = 0.0, delta_ = 0.0;
   double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
   double stationarity_ = 0.0, dynamics_ = 0.0, bounds_ = 0.0, complementarity_ = 0.0;

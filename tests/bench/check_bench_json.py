@@ -64,10 +64,9 @@ def main(path):
             if w is None or w["steps"] <= 0:
                 fail(f"{name}: forced path {p} did not run")
             check_stats(f"{name}.worst_case.{p}.feedback_us", w["feedback_us"])
-            # The NMHE's forced cap (tol 0) cannot be usable: a capped MHE QP
-            # iterate counts only if primal feasible within tol (status.h),
-            # and the MHE QP has no polish (the controllers' does).
-            if w["failures"] != 0 and not (name == "nmhe" and p == "iteration_cap"):
+            # Every forced path, the cap included, ends usable: the interior
+            # point's answer is polished to the exact solution (all three solvers).
+            if w["failures"] != 0:
                 fail(f"{name}: forced path {p}: {w['failures']} of {w['steps']} steps failed")
             if w["stack_bytes"] <= 0:
                 fail(f"{name}: forced path {p} reports no stack")

@@ -257,6 +257,7 @@ TEST(OcpQpForwardRiccati, IterationCapReturnsTheFeasibleIterate) {
   static Solver<kNx, kNu, kN> solver;
   bounded_instance(qp, sol, solver, 90, kN, 6, true);
   solver.use_prepared() = false;
+  solver.max_polish_iterations() = 0;  // the raw iterate
   // tol 0 never converges: the cap ends every solve (nmpc-bench --worst-case).
   solver.fallback_options().tol = 0.0;
   for (int cap : {3, 30}) {
@@ -264,13 +265,59 @@ TEST(OcpQpForwardRiccati, IterationCapReturnsTheFeasibleIterate) {
     ASSERT_TRUE(solver.prepare(qp, kN));
     EXPECT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kMaxIterations) << cap;
     EXPECT_EQ(solver.iterations(), cap);
+    EXPECT_FALSE(solver.polished_last());
     for (int k = 0; k <= kN; ++k) ASSERT_TRUE(sol.x[k].allFinite()) << cap;
   }
   // At the cap of 30 the iterate is the solution in all but the last digits.
   EXPECT_TRUE(nmpc::primal_feasible(qp, sol, 1e-9));
   expect_exact(qp, sol, "iteration cap, tol 0");
   solver.fallback_options() = nmpc::OcpQpIpmOptions{};
+  solver.max_polish_iterations() = 8;
   solver.use_prepared() = true;
+}
+
+// The polish after a capped interior point: exact whenever it reports
+// success, on random instances of both sizes, from caps of 0 to 6 iterations
+// (tol 0: the interior point never converges by itself) and with polish
+// budgets of 1 to 8; from 3 iterations on it succeeds on all of them.
+template <int NX, int NU, int N>
+void capped_polish_is_exact(std::uint64_t seed, int n, int count, bool both) {
+  static Qp<NX, NU, N> qp;
+  static Solution<NX, NU, N> sol;
+  static Solver<NX, NU, N> solver;
+  bounded_instance(qp, sol, solver, seed, n, count, both);
+  solver.use_prepared() = false;
+  solver.fallback_options().tol = 0.0;
+  for (int cap = 0; cap <= 6; ++cap) {
+    for (int budget : {1, 8}) {
+      solver.fallback_options().max_iterations = cap;
+      solver.max_polish_iterations() = budget;
+      ASSERT_TRUE(solver.prepare(qp, n));
+      const nmpc::QpStatus st = solver.solve(qp, sol);
+      const std::string what = name("capped polish", n, seed) + " cap " + std::to_string(cap) + " budget " +
+                               std::to_string(budget);
+      EXPECT_EQ(st == nmpc::QpStatus::kSuccess, solver.polished_last()) << what;
+      if (st == nmpc::QpStatus::kSuccess) {
+        EXPECT_GT(active_bounds(solver, sol), 0) << what;
+        expect_exact(qp, sol, what);
+      } else {
+        EXPECT_EQ(st, nmpc::QpStatus::kMaxIterations) << what;
+      }
+      if (cap >= 3 && budget == 8) EXPECT_TRUE(solver.polished_last()) << what;
+    }
+  }
+  solver.fallback_options() = nmpc::OcpQpIpmOptions{};
+  solver.max_polish_iterations() = 8;
+  solver.use_prepared() = true;
+}
+
+TEST(OcpQpForwardRiccati, CappedInteriorPointIsPolishedExactly) {
+  for (std::uint64_t seed = 1; seed <= 8; ++seed) {
+    const int n = seed % 3 == 0 ? kSn - 3 : kSn;
+    capped_polish_is_exact<kSx, kSu, kSn>(7000 + seed, n, 1 + seed % 3, seed % 2 == 0);
+  }
+  capped_polish_is_exact<kNx, kNu, kN>(7100, kN, 6, true);
+  capped_polish_is_exact<kNx, kNu, kN>(7101, 17, 6, false);
 }
 
 TEST(OcpQpForwardRiccati, EmptyBoundPairIsInfeasible) {
