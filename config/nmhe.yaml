@@ -134,7 +134,13 @@ integrator: {method: rk4, steps: 2}
 # factorisation of the window per iteration, ~0.13 ms on the bench machine in
 # its slow state. From its cold start it needed 6 iterations on the bench
 # loop's windows and 9-10 on tests/engine/test_mhe's windows with K_F on its
-# bound; 12 leaves a margin and bounds its worst case at ~1.6 ms (the default
-# 30 allowed ~6 ms of the 10 ms period). A window stopped by the cap is applied
-# if its iterate is primal feasible (kQpMaxIterations).
-qp: {max_iterations: 12}
+# bound; 12 leaves a margin (the default 30 allowed ~6 ms of the 10 ms
+# period). Its answer is then polished: its active set held as equalities and
+# solved exactly, each polish iteration one more factorisation; 2 bound the
+# worst case at 14 factorisations. Fewer interior-point iterations leave the
+# polish a set it does not settle in a few iterations on test_mhe's windows
+# with K_F on its bound (cap 5-8 with 2-8 polish iterations: 6-28 windows of
+# FollowsParameterStepsOnTheNoisyPlant not usable). A window whose polish does
+# not settle is applied if the interior point's iterate is primal feasible
+# (kQpMaxIterations).
+qp: {max_iterations: 12, polish_iterations: 2}

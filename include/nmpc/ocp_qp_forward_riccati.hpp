@@ -33,7 +33,7 @@ namespace nmpc {
 //
 // stored by its non-trivial blocks only: the identity noise columns of B, the
 // zero blocks of R and S and the noise weight's off-diagonal are implicit
-// (498 080 B as a general OcpQp<18, 22, 30>, 224 176 B here). Units are the
+// (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 223 872 B here). Units are the
 // caller's; W_k > 0 elementwise. to_ocp_qp() writes the general form (for
 // checks against a general solver or a dense KKT solve).
 template <int NX_, int NU_, int N_>
@@ -193,8 +193,12 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
 // so each iteration costs one forward factorisation and two sweeps
 // (predictor, corrector), and reuses the active set's and the factorisation's
 // storage. Intervals narrower than 0.2 tol scale are widened about their
-// middle, as OcpQpIpm does. Every path returns the exact QP solution (the
-// interior point to its tolerance).
+// middle, as OcpQpIpm does. Its answer, converged or stopped by the
+// iteration cap, is then polished (polish()): its active set held as
+// equalities and solved exactly, corrected up to max_polish_iterations
+// times. Every path returns the exact QP solution, the interior point when
+// its polish succeeds (polished_last()) and otherwise to its tolerance, or
+// kMaxIterations at the cap.
 //
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
