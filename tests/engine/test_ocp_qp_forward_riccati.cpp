@@ -303,7 +303,9 @@ void capped_polish_is_exact(std::uint64_t seed, int n, int count, bool both) {
       } else {
         EXPECT_EQ(st, nmpc::QpStatus::kMaxIterations) << what;
       }
-      if (cap >= 3 && budget == 8) EXPECT_TRUE(solver.polished_last()) << what;
+      if (cap >= 3 && budget == 8) {
+        EXPECT_TRUE(solver.polished_last()) << what;
+      }
     }
   }
   solver.fallback_options() = nmpc::OcpQpIpmOptions{};
