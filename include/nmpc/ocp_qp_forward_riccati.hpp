@@ -1,7 +1,7 @@
 // Forward (information-form) Riccati solver for the stage-structured QP of
-// moving horizon estimation: an OcpQp (ocp_qp.hpp) whose first node is free
+// moving horizon estimation (MheQp below: an OcpQp whose first node is free
 // with an arrival cost and whose stage "controls" are [u_k; w_k], w_k the
-// additive process noise of the dynamics. The window is factorised forward,
+// additive process noise of the dynamics, stored by its non-trivial blocks). The window is factorised forward,
 // from the arrival cost to the newest node, as an information-form Kalman
 // filter would, so that the newest measurement enters last. State bounds are
 // handled by an active-set iteration on that factorisation or, as the last
@@ -25,19 +25,129 @@
 
 namespace nmpc {
 
-// Solver of an OcpQp<NX, NU + NX, N> with this structure on its first n
-// stages (n <= N, set by prepare()):
+// The QP of one MHE Gauss-Newton step: the OcpQp<NX, NU + NX, N> (ocp_qp.hpp)
+// with stage "controls" [du_k; dw_k], dw_k the additive process noise, and
 //
-//   B_k = [Bu_k, I]          (stage "controls" [du_k; dw_k], dw_k the process noise)
-//   R_k = [Ru_k 0; 0 diag(rw_k)],  rw_k > 0     S_k = [Su_k; 0]
-//   x0_fixed = false, Q_0 includes the arrival cost
+//   B_k = [Bu_k, I],  R_k = [Ru_k 0; 0 diag(W_k)],  S_k = [Su_k 0],
+//   r_k = [ru_k; rw_k],  x_0 free (Q_0 holds the arrival cost),  no control bounds,
 //
-// Q_k, S_k, Ru_k, q_k, r_k, b_k and the state bounds are otherwise arbitrary
+// stored by its non-trivial blocks only: the identity noise columns of B, the
+// zero blocks of R and S and the noise weight's off-diagonal are implicit
+// (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 223 872 B here). Units are the
+// caller's; W_k > 0 elementwise. to_ocp_qp() writes the general form (for
+// checks against a general solver or a dense KKT solve).
+template <int NX_, int NU_, int N_>
+struct MheQp {
+  static constexpr int NX = NX_;
+  static constexpr int NU = NU_;
+  static constexpr int N = N_;
+  using VecX = Eigen::Matrix<double, NX, 1>;
+  using VecU = Eigen::Matrix<double, NU, 1>;
+  using MatXX = Eigen::Matrix<double, NX, NX>;
+  using MatXU = Eigen::Matrix<double, NX, NU>;
+  using MatUX = Eigen::Matrix<double, NU, NX>;
+  using MatUU = Eigen::Matrix<double, NU, NU>;
+
+  std::array<MatXX, N> A;
+  std::array<MatXU, N> Bu;
+  std::array<VecX, N> b;
+  std::array<MatXX, N + 1> Q;  // Q[N] is the newest node's
+  std::array<MatUX, N> Su;
+  std::array<MatUU, N> Ru;
+  std::array<VecX, N> W;  // diagonal of the noise weight
+  std::array<VecX, N + 1> q;
+  std::array<VecU, N> ru;
+  std::array<VecX, N> rw;
+  std::array<VecX, N + 1> lbx, ubx;
+
+  MheQp() { clear(); }
+
+  // Zero data, unit noise weights, no bounds.
+  void clear() {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    for (int k = 0; k < N; ++k) {
+      A[k].setZero(); Bu[k].setZero(); b[k].setZero();
+      Su[k].setZero(); Ru[k].setZero(); W[k].setOnes();
+      ru[k].setZero(); rw[k].setZero();
+    }
+    for (int k = 0; k <= N; ++k) {
+      Q[k].setZero(); q[k].setZero();
+      lbx[k].setConstant(-inf); ubx[k].setConstant(inf);
+    }
+  }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(A)>(v, "A");
+    layout_member<decltype(Bu)>(v, "Bu");
+    layout_member<decltype(b)>(v, "b");
+    layout_member<decltype(Q)>(v, "Q");
+    layout_member<decltype(Su)>(v, "Su");
+    layout_member<decltype(Ru)>(v, "Ru");
+    layout_member<decltype(W)>(v, "W");
+    layout_group(v, "q, ru, rw", sizeof(q) + sizeof(ru) + sizeof(rw));
+    layout_group(v, "lbx, ubx", 2 * sizeof(lbx));
+  }
+};
+
+// The general form of an MheQp (x0_fixed false, no control bounds).
+template <int NX, int NU, int N>
+void to_ocp_qp(const MheQp<NX, NU, N>& m, OcpQp<NX, NU + NX, N>& qp) {
+  qp.clear();
+  qp.x0_fixed = false;
+  for (int k = 0; k < N; ++k) {
+    qp.A[k] = m.A[k];
+    qp.B[k] << m.Bu[k], Eigen::Matrix<double, NX, NX>::Identity();
+    qp.b[k] = m.b[k];
+    qp.S[k].template topRows<NU>() = m.Su[k];
+    qp.R[k].template topLeftCorner<NU, NU>() = m.Ru[k];
+    qp.R[k].diagonal().template tail<NX>() = m.W[k];
+    qp.r[k] << m.ru[k], m.rw[k];
+  }
+  for (int k = 0; k <= N; ++k) {
+    qp.Q[k] = m.Q[k];
+    qp.q[k] = m.q[k];
+    qp.lbx[k] = m.lbx[k];
+    qp.ubx[k] = m.ubx[k];
+  }
+}
+
+// primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
+// max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
+template <int NX, int NU, int N>
+bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+  double eq_scale = 1.0, bnd_scale = 1.0;
+  for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
+  for (int k = 0; k <= N; ++k) {
+    for (int i = 0; i < NX; ++i) {
+      if (std::isfinite(qp.lbx[k](i))) bnd_scale = std::max(bnd_scale, std::fabs(qp.lbx[k](i)));
+      if (std::isfinite(qp.ubx[k](i))) bnd_scale = std::max(bnd_scale, std::fabs(qp.ubx[k](i)));
+    }
+  }
+  for (int k = 0; k < N; ++k) {
+    Eigen::Matrix<double, NX, 1> e = qp.b[k] - sol.x[k + 1] + sol.u[k].template tail<NX>();
+    e.noalias() += qp.A[k] * sol.x[k];
+    e.noalias() += qp.Bu[k] * sol.u[k].template head<NU>();
+    if (!(e.cwiseAbs().maxCoeff() <= tol * eq_scale)) return false;  // NaN fails
+  }
+  for (int k = 0; k <= N; ++k) {
+    for (int i = 0; i < NX; ++i) {
+      const double x = sol.x[k](i);
+      if (!(qp.lbx[k](i) - x <= tol * bnd_scale) || !(x - qp.ubx[k](i) <= tol * bnd_scale) || !std::isfinite(x))
+        return false;
+    }
+  }
+  return true;
+}
+
+// Solver of an MheQp on its first n stages (n <= N, set by prepare()).
+// Q_k, Su_k, Ru_k, q_k, r_k, b_k and the state bounds are arbitrary
 // (the QP must be strictly convex: the arrival cost and Ru_k > 0 see to that).
 // Control bounds are not supported (every path ignores them). Only the first
 // n stages are read; the solution beyond them is x_k = x_n, u_k = 0, pi_k = 0,
-// which is the solution of the whole OcpQp when the stages k >= n are neutral
-// (MheSolver gives them A = I, B = [0, I], no cost, no bounds).
+// which is the solution of the whole QP when the stages k >= n are neutral
+// (MheSolver gives them A = I, Bu = 0, no cost, no bounds).
 //
 // Method. Eliminating dw_k = dx_{k+1} - A_k dx_k - Bu_k du_k - b_k turns the
 // QP into a least-squares problem in (dx, du) that is solved by dynamic
@@ -83,8 +193,12 @@ namespace nmpc {
 // so each iteration costs one forward factorisation and two sweeps
 // (predictor, corrector), and reuses the active set's and the factorisation's
 // storage. Intervals narrower than 0.2 tol scale are widened about their
-// middle, as OcpQpIpm does. Every path returns the exact QP solution (the
-// interior point to its tolerance).
+// middle, as OcpQpIpm does. Its answer, converged or stopped by the
+// iteration cap, is then polished (polish()): its active set held as
+// equalities and solved exactly, corrected up to max_polish_iterations
+// times. Every path returns the exact QP solution, the interior point when
+// its polish succeeds (polished_last()) and otherwise to its tolerance, or
+// kMaxIterations at the cap.
 //
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
@@ -97,7 +211,7 @@ class OcpQpForwardRiccati {
   static constexpr int N = N_;     // intervals of a full window
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
-  using Qp = OcpQp<NX, NV, N>;
+  using Qp = MheQp<NX, NU, N>;
   using Solution = OcpQpSolution<NX, NV, N>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
@@ -131,6 +245,7 @@ class OcpQpForwardRiccati {
   QpStatus solve(const Qp& qp, Solution& sol) {
     const bool prepared = prepared_ && use_prepared_;
     prepared_ = false;
+    polished_ = false;
     if (prepared && riccati(qp, qp, sol)) {
       if (within_bounds(qp, sol)) {
         path_ = Path::kRiccati;
@@ -171,12 +286,17 @@ class OcpQpForwardRiccati {
   const Eigen::Matrix<double, NX, 1>& first_prediction_gradient() const { return pt0_; }
   // The interior point's parameters (see the class comment for those used).
   OcpQpIpmOptions& fallback_options() { return ipm_options_; }
+  // Polish iterations after the interior point (0: none) and whether the
+  // last solve() ended with a successful polish (an exact solution).
+  int& max_polish_iterations() { return max_polish_iterations_; }
+  bool polished_last() const { return polished_; }
   // Bound violation accepted on the Riccati path, relative to max(1, |bound|).
   double& bound_tolerance() { return bound_tolerance_; }
 
  private:
   using VecX = typename Qp::VecX;
-  using VecV = typename Qp::VecU;
+  using VecU = typename Qp::VecU;
+  using VecV = Eigen::Matrix<double, NV, 1>;
   using MatXX = typename Qp::MatXX;
   using VecXi = Eigen::Matrix<double, NXI, 1>;
   using MatZZ = Eigen::Matrix<double, NXI, NXI>;
@@ -204,21 +324,32 @@ class OcpQpForwardRiccati {
 
   // e_k = b_k - W^{-1} rw_k: the residual of x_{k+1} = C xi + e that the
   // noise cost pulls towards.
+  // With fixing_ it includes the held components' A_k(:, i) c_i.
   template <class Lin>
-  static VecX noise_offset(const Qp& qp, const Lin& lin, int k) {
-    return lin.b[k] - lin.r[k].template tail<NX>().cwiseQuotient(qp.R[k].diagonal().template tail<NX>());
+  VecX noise_offset(const Qp& qp, const Lin& lin, int k) const {
+    VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
+    if (fixing_) {
+      for (int i = 0; i < NX; ++i)
+        if (fix_[k][i] != 0) e += fix_value(qp, k, i) * qp.A[k].col(i);
+    }
+    return e;
   }
 
   // The matrices of the recursion over the first n_ stages (with the barrier
   // diagonal dQ_ added to Q_k when barrier_), the offsets e_k and
   // pte_k = (W - Y'Y) e_k of the stages before the last, Pt_last_ of the last.
+  // With fixing_ (the polish), the components fix_ of each node are held at
+  // their bound: their columns of C and rows and columns of M are taken out
+  // (M gets a unit diagonal there), what the held values contribute to the
+  // cost goes into the linear data step_ (q_k, ru_k) as it is formed (lin is
+  // then step_), their share of the dynamics into e_k (noise_offset()).
   template <class Lin>
   bool factorise(const Qp& qp, const Lin& lin) {
     const int n = n_;
     MatXX P = qp.Q[0];
     if (barrier_) P.diagonal() += dQ_[0];
     for (int k = 0; k < n; ++k) {
-      const VecX wd = qp.R[k].diagonal().template tail<NX>();
+      const VecX& wd = qp.W[k];
       if (!(wd.minCoeff() > 0.0)) return false;
       // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
       // left operand and is formed column by column as combinations of its
@@ -226,7 +357,11 @@ class OcpQpForwardRiccati {
       // entry a strided dot product); the NX-row operands are padded to NXP
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
       C_.template topLeftCorner<NX, NX>() = qp.A[k];
-      C_.template block<NX, NU>(0, NX) = qp.B[k].template leftCols<NU>();
+      C_.template block<NX, NU>(0, NX) = qp.Bu[k];
+      if (fixing_) {
+        for (int i = 0; i < NX; ++i)
+          if (fix_[k][i] != 0) C_.col(i).setZero();
+      }
       wd_.template head<NX>() = wd;
       WC_ = wd_.asDiagonal() * C_;
       Ct_ = C_.transpose();
@@ -235,8 +370,9 @@ class OcpQpForwardRiccati {
       MatZZ& L = M_;
       L = MM_.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
-      L.template bottomRightCorner<NU, NU>() += qp.R[k].template topLeftCorner<NU, NU>();
-      L.template bottomLeftCorner<NU, NX>() += qp.S[k].template topRows<NU>();
+      L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
+      L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
+      if (fixing_) hold_fixed(qp, k, L, step_.q[k], &step_.ru[k]);
       if (!cholesky_in_place(L)) return false;
       MatZZ& Li = Linv_[k];
       lower_triangular_inverse(L, Li);
@@ -267,7 +403,34 @@ class OcpQpForwardRiccati {
       if (barrier_) P.diagonal() += dQ_[k + 1];
     }
     Pn_ = P;
+    if (fixing_) hold_fixed(qp, n, Pn_, step_.q[n], nullptr);
     return cholesky_in_place(Pn_);
+  }
+
+  // The bound component i of node k is held at (polish).
+  double fix_value(const Qp& qp, int k, int i) const {
+    return fix_[k][i] < 0 ? qp.lbx[k](i) : qp.ubx[k](i);
+  }
+
+  // Takes node k's held components out of the symmetric matrix H (whose
+  // leading NX rows and columns are node k's state, the rest of the rows ru's):
+  // the held values' share H(:, i) c_i moves into the linear terms q, ru; row
+  // and column i become e_i (the held component's own equation is then
+  // decoupled, its value set by riccati()).
+  template <class H>
+  void hold_fixed(const Qp& qp, int k, H& h, VecX& q, VecU* ru) const {
+    for (int i = 0; i < NX; ++i) {
+      if (fix_[k][i] == 0) continue;
+      const double c = fix_value(qp, k, i);
+      q += c * h.col(i).template head<NX>();
+      if (ru) *ru += c * h.col(i).template tail<NU>();
+    }
+    for (int i = 0; i < NX; ++i) {
+      if (fix_[k][i] == 0) continue;
+      h.row(i).setZero();
+      h.col(i).setZero();
+      h(i, i) = 1.0;
+    }
   }
 
   // The gradient of stage k's eliminated variables, g_k = [p_k; ru_k] with
@@ -277,7 +440,7 @@ class OcpQpForwardRiccati {
     VecXi g;
     g.template head<NX>() = pt_prev + lin.q[k];
     if (barrier_) g.template head<NX>() += dq_[k];
-    g.template tail<NU>() = lin.r[k].template head<NU>();
+    g.template tail<NU>() = lin.ru[k];
     return g;
   }
 
@@ -323,18 +486,20 @@ class OcpQpForwardRiccati {
     }
     sol.x[n] = -pn;
     cholesky_solve_in_place(Pn_, sol.x[n]);
+    if (fixing_) set_fixed(qp, n, sol.x[n]);
     for (int k = n - 1; k >= 0; --k) {
       VecXi xi = -h_[k];
       xi.noalias() += Gt_[k].transpose() * (sol.x[k + 1] - e_[k]);
       sol.x[k] = xi.template head<NX>();
+      if (fixing_) set_fixed(qp, k, sol.x[k]);
       auto du = sol.u[k].template head<NU>();
       auto dw = sol.u[k].template tail<NX>();
       du = xi.template tail<NU>();
       dw = sol.x[k + 1] - lin.b[k];
       dw.noalias() -= qp.A[k] * sol.x[k];
-      dw.noalias() -= qp.B[k].template leftCols<NU>() * du;
+      dw.noalias() -= qp.Bu[k] * du;
       // Stationarity in w: rw + W dw + pi = 0.
-      sol.pi[k] = -(lin.r[k].template tail<NX>() + qp.R[k].diagonal().template tail<NX>().cwiseProduct(dw));
+      sol.pi[k] = -(lin.rw[k] + qp.W[k].cwiseProduct(dw));
     }
     for (int k = n + 1; k <= N; ++k) sol.x[k] = sol.x[n];
     for (int k = n; k < N; ++k) {
@@ -344,6 +509,11 @@ class OcpQpForwardRiccati {
     bool finite = true;
     for (int k = 0; k <= n; ++k) finite = finite && sol.x[k].allFinite();
     return finite;
+  }
+
+  void set_fixed(const Qp& qp, int k, VecX& x) const {
+    for (int i = 0; i < NX; ++i)
+      if (fix_[k][i] != 0) x(i) = fix_value(qp, k, i);
   }
 
   // The change of the solution when gx_k (k >= k0) is added to q_k, all other
@@ -488,10 +658,10 @@ class OcpQpForwardRiccati {
       const auto du = dxi_[k].template tail<NU>();
       VecX dw = dx_[k + 1];
       dw.noalias() -= qp.A[k] * dx_[k];
-      dw.noalias() -= qp.B[k].template leftCols<NU>() * du;
+      dw.noalias() -= qp.Bu[k] * du;
       sol.u[k].template head<NU>() += du;
       sol.u[k].template tail<NX>() += dw;
-      sol.pi[k] -= qp.R[k].diagonal().template tail<NX>().cwiseProduct(dw);
+      sol.pi[k] -= qp.W[k].cwiseProduct(dw);
     }
     for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
     if (!within_bounds(qp, sol)) return false;
@@ -656,18 +826,23 @@ class OcpQpForwardRiccati {
       gx = qp.q[k] - ll_[k] + lu_[k];
       gx.noalias() += qp.Q[k] * xc_[k];
       if (k < n) {
-        gx.noalias() += qp.S[k].transpose() * uc_[k];
+        const auto du = uc_[k].template head<NU>();
+        const auto dw = uc_[k].template tail<NX>();
+        gx.noalias() += qp.Su[k].transpose() * du;
         gx.noalias() += qp.A[k].transpose() * pic_[k];
-        VecV& gu = step_.r[k];
-        gu = qp.r[k];
-        gu.noalias() += qp.R[k] * uc_[k];
-        gu.noalias() += qp.S[k] * xc_[k];
-        gu.noalias() += qp.B[k].transpose() * pic_[k];
-        rs = std::max(rs, gu.cwiseAbs().maxCoeff());
+        // Stationarity in u and w (B = [Bu, I], R = blkdiag(Ru, diag(W))).
+        VecU& gu = step_.ru[k];
+        gu = qp.ru[k];
+        gu.noalias() += qp.Ru[k] * du;
+        gu.noalias() += qp.Su[k] * xc_[k];
+        gu.noalias() += qp.Bu[k].transpose() * pic_[k];
+        VecX& gw = step_.rw[k];
+        gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + pic_[k];
+        rs = std::max({rs, gu.cwiseAbs().maxCoeff(), gw.cwiseAbs().maxCoeff()});
         VecX& e = step_.b[k];
-        e = qp.b[k] - xc_[k + 1];
+        e = qp.b[k] - xc_[k + 1] + dw;
         e.noalias() += qp.A[k] * xc_[k];
-        e.noalias() += qp.B[k] * uc_[k];
+        e.noalias() += qp.Bu[k] * du;
         re = std::max(re, e.cwiseAbs().maxCoeff());
       }
       if (k > 0) gx -= pic_[k - 1];
@@ -722,9 +897,9 @@ class OcpQpForwardRiccati {
       gx.noalias() += qp.Q[k] * xc_[k];
       g = std::max(g, gx.cwiseAbs().maxCoeff());
       if (k < n_) {
-        VecV gu = qp.r[k];
-        gu.noalias() += qp.S[k] * xc_[k];
-        g = std::max(g, gu.cwiseAbs().maxCoeff());
+        VecU gu = qp.ru[k];
+        gu.noalias() += qp.Su[k] * xc_[k];
+        g = std::max({g, gu.cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
       }
     }
     if (!(g < kInf)) g = 1.0;  // NaN data: caught by the first residual
@@ -742,7 +917,7 @@ class OcpQpForwardRiccati {
     for (int k = 0; k <= n; ++k) {
       scale_stat_ = std::max(scale_stat_, qp.q[k].cwiseAbs().maxCoeff());
       if (k < n) {
-        scale_stat_ = std::max(scale_stat_, qp.r[k].cwiseAbs().maxCoeff());
+        scale_stat_ = std::max({scale_stat_, qp.ru[k].cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
         scale_eq_ = std::max(scale_eq_, qp.b[k].cwiseAbs().maxCoeff());
       }
       for (int i = 0; i < NX; ++i) {
@@ -766,6 +941,7 @@ class OcpQpForwardRiccati {
       const bool converged = stationarity_ <= tol * scale_stat_ && dynamics_ <= tol * scale_eq_ &&
                              bounds_ <= tol * scale_bnd_ && complementarity_ <= tol * scale_stat_;
       if (converged || it >= ipm_options_.max_iterations) {
+        if (polish(qp, sol)) return QpStatus::kSuccess;
         ipm_solution(qp, sol);
         return converged ? QpStatus::kSuccess : QpStatus::kMaxIterations;
       }
@@ -804,10 +980,99 @@ class OcpQpForwardRiccati {
       if (alpha < 1e-12) {
         iterations_ = it + 1;
         residuals(qp);
+        if (polish(qp, sol)) return QpStatus::kSuccess;
         ipm_solution(qp, sol);
         return QpStatus::kMaxIterations;
       }
     }
+  }
+
+  // --- Polish. The interior point's active set (the sides whose multiplier
+  // exceeds their slack) held as equalities: the QP with those components
+  // fixed at their bounds, solved exactly by the forward recursion on the
+  // remaining ones (factorise() with fixing_), is the QP's solution if the
+  // free components meet their bounds and the held ones' multipliers (the
+  // Lagrangian's gradient there) have the right sign, both within
+  // bound_tolerance_. Otherwise the set is corrected (violated bounds held,
+  // wrong-signed ones released) and solved again, up to
+  // max_polish_iterations times; false if that does not settle it. Each
+  // iteration costs one factorisation and one pair of sweeps.
+  bool polish(const Qp& qp, Solution& sol) {
+    polished_ = false;
+    if (num_sides_ == 0 || max_polish_iterations_ <= 0) return false;
+    for (auto& f : fix_) f.fill(0);
+    for_each_side(qp, [&](int k, int i, double s, double, double t, double lam) {
+      if (!(lam > t)) return;
+      // A widened interval's two sides: the larger multiplier's.
+      if (s < 0 && fix_[k][i] < 0 && ll_[k](i) >= lam) return;
+      fix_[k][i] = s > 0 ? -1 : 1;
+    });
+    const double tol = bound_tolerance_, lam_tol = bound_tolerance_ * scale_stat_;
+    barrier_ = false;
+    for (int it = 0; it < max_polish_iterations_; ++it) {
+      for (int k = 0; k <= n_; ++k) step_.q[k] = qp.q[k];
+      for (int k = 0; k < n_; ++k) {
+        step_.ru[k] = qp.ru[k];
+        step_.rw[k] = qp.rw[k];
+        step_.b[k] = qp.b[k];
+      }
+      fixing_ = true;
+      bool ok = factorise(qp, step_);
+      if (ok) {
+        pbase_ = linear_sweep(step_);
+        ok = riccati(qp, step_, sol);
+      }
+      fixing_ = false;
+      if (!ok) return false;
+      bool changed = false;
+      for (int k = 0; k <= N; ++k) {
+        sol.lam_lbx[k].setZero();
+        sol.lam_ubx[k].setZero();
+      }
+      for (int k = 0; k <= n_; ++k) {
+        for (int i = 0; i < NX; ++i) {
+          const double lb = qp.lbx[k](i), ub = qp.ubx[k](i), x = sol.x[k](i);
+          signed char& f = fix_[k][i];
+          if (f == 0) {
+            if (x < lb - tol * scale(lb)) f = -1, changed = true;
+            else if (x > ub + tol * scale(ub)) f = 1, changed = true;
+            continue;
+          }
+          // The net multiplier lam_lb - lam_ub: the gradient of the
+          // Lagrangian without the bounds, in this component.
+          const double net = lagrangian_gradient(qp, sol, k, i);
+          if (ub - lb < 2.0 * delta_) {  // an equality: either sign
+            sol.lam_lbx[k](i) = std::max(net, 0.0);
+            sol.lam_ubx[k](i) = std::max(-net, 0.0);
+          } else if (f * net > lam_tol) {  // lower: net >= 0, upper: net <= 0
+            f = 0, changed = true;
+          } else {
+            (f < 0 ? sol.lam_lbx[k](i) : sol.lam_ubx[k](i)) = std::max(-f * net, 0.0);
+          }
+        }
+      }
+      if (!changed) {
+        for (int k = 0; k < N; ++k) {
+          sol.lam_lbu[k].setZero();
+          sol.lam_ubu[k].setZero();
+        }
+        polished_ = true;
+        return true;
+      }
+    }
+    return false;
+  }
+
+  // Component i of node k's gradient of the Lagrangian without the bound
+  // terms: Q x + q + Su'du + A'pi_k - pi_{k-1}.
+  double lagrangian_gradient(const Qp& qp, const Solution& sol, int k, int i) const {
+    double g = qp.q[k](i) + qp.Q[k].row(i).dot(sol.x[k]);
+    if (k < n_) {
+      g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
+      g += qp.A[k].col(i).dot(sol.pi[k]);
+    }
+    if (k > 0) g -= sol.pi[k - 1](i);
+    return g;
   }
 
   // The iterate into sol, with the solution conventions of the class comment;
@@ -887,11 +1152,15 @@ class OcpQpForwardRiccati {
   std::array<VecX, N + 1> dQ_, dq_, xc_, tl_, tu_, ll_, lu_;
   std::array<VecV, N> uc_;
   std::array<VecX, N> pic_;
-  struct StepData {  // the Newton system's linear data, as OcpQp's q, r, b
+  struct StepData {  // the Newton system's linear data, as MheQp's q, ru, rw, b
     std::array<VecX, N + 1> q;
-    std::array<VecV, N> r;
-    std::array<VecX, N> b;
+    std::array<VecU, N> ru;
+    std::array<VecX, N> rw, b;
   } step_;
+  // Polish: the components held at a bound (-1 lower, +1 upper, 0 free).
+  std::array<std::array<signed char, NX>, N + 1> fix_{};
+  bool fixing_ = false, polished_ = false;
+  int max_polish_iterations_ = 8;
   double sigma_mu_ = 0.0, corr_scale_ = 0.0, mu_ = 0.0, delta_ = 0.0;
   double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
   double stationarity_ = 0.0, dynamics_ = 0.0, bounds_ = 0.0, complementarity_ = 0.0;
