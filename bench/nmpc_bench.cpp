@@ -67,19 +67,21 @@ struct PathFigures {
   int inexact = 0;         // its usable steps at the QP's iteration limit (not the exact QP solution)
 };
 
-// One data member of a solver object (memory_layout.hpp): its name, bytes
-// and depth (0 the object itself, 1 its members, ...).
+// One data member of a solver object (memory_layout.hpp): its name, bytes,
+// depth (0 the object itself, 1 its members, ...) and whether its members
+// overlap (alternatives in one block: a union, a SharedWorkspace).
 struct LayoutRow {
   std::string name;
   size_t bytes = 0;
   int depth = 0;
+  bool overlaps = false;
 };
 
 // The visitor of memory_layout.hpp that records the rows in order.
 struct LayoutRecorder {
   std::vector<LayoutRow> rows;
   int depth = 0;
-  void begin(const char* name, size_t bytes) { rows.push_back({name, bytes, depth++}); }
+  void begin(const char* name, size_t bytes, bool overlaps) { rows.push_back({name, bytes, depth++, overlaps}); }
   void end() { --depth; }
 };
 
@@ -484,18 +486,19 @@ void print_table(const std::vector<SolverFigures>& figs) {
   }
 }
 
-// Bytes not in the listed members of rows[i] (padding, small members), or
-// -1 where it has none listed or they overlap (a union's alternatives).
+// Bytes of rows[i] not in its listed members (padding, small members): its
+// size less their sum, or less the largest where they overlap; -1 where it
+// lists none.
 long unlisted_bytes(const std::vector<LayoutRow>& rows, size_t i) {
-  size_t sum = 0;
+  size_t listed = 0;
   bool any = false;
   for (size_t j = i + 1; j < rows.size() && rows[j].depth > rows[i].depth; ++j) {
     if (rows[j].depth == rows[i].depth + 1) {
-      sum += rows[j].bytes;
+      listed = rows[i].overlaps ? std::max(listed, rows[j].bytes) : listed + rows[j].bytes;
       any = true;
     }
   }
-  return any && sum <= rows[i].bytes ? static_cast<long>(rows[i].bytes - sum) : -1;
+  return any && listed <= rows[i].bytes ? static_cast<long>(rows[i].bytes - listed) : -1;
 }
 
 void print_layouts(const std::vector<SolverFigures>& figs) {
@@ -504,7 +507,8 @@ void print_layouts(const std::vector<SolverFigures>& figs) {
     for (size_t i = 0; i < f.layout.size(); ++i) {
       const LayoutRow& r = f.layout[i];
       const long rest = unlisted_bytes(f.layout, i);
-      std::printf("  %*s%-*s %9zu", 2 * r.depth, "", 44 - 2 * r.depth, r.name.c_str(), r.bytes);
+      const std::string label = r.name + (r.overlaps ? " (union)" : "");
+      std::printf("  %*s%-*s %9zu", 2 * r.depth, "", 44 - 2 * r.depth, label.c_str(), r.bytes);
       if (rest > 0) std::printf("   (%ld in padding and small members)", rest);
       std::printf("\n");
     }
@@ -515,6 +519,7 @@ void print_layouts(const std::vector<SolverFigures>& figs) {
 std::string json_layout(const std::vector<LayoutRow>& rows, size_t i) {
   std::ostringstream o;
   o << "{\"name\": \"" << rows[i].name << "\", \"bytes\": " << rows[i].bytes;
+  if (rows[i].overlaps) o << ", \"overlaps\": true";
   bool first = true;
   for (size_t j = i + 1; j < rows.size() && rows[j].depth > rows[i].depth; ++j) {
     if (rows[j].depth != rows[i].depth + 1) continue;

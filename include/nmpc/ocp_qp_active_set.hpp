@@ -39,7 +39,12 @@
 // Memory. The factorisation with the repair's workspace and the interior-point
 // fallback are never needed at once (the fallback starts from the QP alone,
 // the polish factorises its result anew), so they share one union: sizeof is
-// about the larger of the two, not their sum (layout() lists both).
+// about the larger of the two, not their sum (layout() lists both). The
+// factorisation keeps in full only what the fast path reads (P_k, p_k, K_k,
+// kff_k); the repair's Cholesky factors and its matrix M are packed
+// triangles, the values of the fixed controls are read from the bounds, the
+// perturbation is stored per changed control and a sweep's states are used as
+// they are computed, not stored.
 //
 // Sizes are fixed at compile time; no allocation, no exceptions. The data
 // conventions, multiplier signs and preconditions are those of OcpQpIpm
@@ -56,6 +61,7 @@
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
+#include "nmpc/packed_lower.hpp"
 #include "nmpc/shared_workspace.hpp"
 #include "nmpc/small_cholesky.hpp"
 
@@ -163,7 +169,7 @@ class OcpQpActiveSetRiccati {
   static void layout(V& v) {
     layout_member<decltype(options_)>(v, "options_");
     layout_member<decltype(ipm_options_)>(v, "ipm_options_");
-    layout_member<Workspace>(v, "ws_ (union)");
+    layout_member<Workspace>(v, "ws_");
   }
 
  private:
@@ -189,22 +195,27 @@ class OcpQpActiveSetRiccati {
         signed char f = 0;
         if (std::fabs(lb) <= options_.active_tolerance * scale(lb)) f = -1;
         if (std::fabs(ub) <= options_.active_tolerance * scale(ub)) f = 1;
-        fix(qp, k, i, f);
+        fix(k, i, f);
       }
     }
   }
 
-  void fix(const Qp& qp, int k, int i, signed char side) {
-    ws_.first().fixed_[k][i] = side;
-    ws_.first().c_[k](i) = side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
+  void fix(int k, int i, signed char side) { ws_.first().fixed_[k][i] = side; }
+  // The value c at which control (k, i) is held on side (-1 lower, +1 upper;
+  // 0: free, 0). From the bounds, not stored: prepare() and solve() see the
+  // same bounds.
+  static double fixed_value(const Qp& qp, int k, int i, signed char side) {
+    return side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
   }
 
   // Backward Riccati recursion of the LQ problem with the controls in fixed_
-  // held at c_: u_i = c_i enters as data (B c moves into b, the cross terms
-  // into the gradients), and row i of the stage becomes u_i = c_i.
+  // held at their bounds c (fixed_value()): u_i = c_i enters as data (B c
+  // moves into b, the cross terms into the gradients), and row i of the stage
+  // becomes u_i = c_i. P_0 is formed (into LP0_) only for a free x_0.
   bool factorise(const Qp& qp) {
-    ws_.first().P_[N] = qp.Q[N];
-    ws_.first().p_[N] = qp.q[N];
+    Factorisation& f = ws_.first();
+    f.P(N) = qp.Q[N];
+    f.p_[N] = qp.q[N];
     for (int k = N - 1; k >= 0; --k) {
       MatXU B = qp.B[k];
       MatUX S = qp.S[k];
@@ -213,8 +224,8 @@ class OcpQpActiveSetRiccati {
       VecX b = qp.b[k];
       VecX q = qp.q[k];
       for (int i = 0; i < NU; ++i) {
-        if (!ws_.first().fixed_[k][i]) continue;
-        const double c = ws_.first().c_[k](i);
+        if (!f.fixed_[k][i]) continue;
+        const double c = fixed_value(qp, k, i, f.fixed_[k][i]);
         b += B.col(i) * c;
         q += S.row(i).transpose() * c;
         r += R.col(i) * c;
@@ -227,30 +238,30 @@ class OcpQpActiveSetRiccati {
       }
       // lazyProduct throughout: Eigen would send these small fixed sizes through
       // its general (GEMM) kernel.
-      const MatXU PB = ws_.first().P_[k + 1].lazyProduct(B);
-      MatUU& G = ws_.first().Lg_[k];
-      G = R + B.transpose().lazyProduct(PB);
+      const MatXX& Pn = f.P(k + 1);
+      const MatXU PB = Pn.lazyProduct(B);
+      MatUU G = R + B.transpose().lazyProduct(PB);
       const MatUX H = S + PB.transpose().lazyProduct(qp.A[k]);
-      const VecX w = ws_.first().P_[k + 1] * b + ws_.first().p_[k + 1];
+      const VecX w = Pn * b + f.p_[k + 1];
       VecU g = r;
       g.noalias() += B.transpose() * w;
       if (!cholesky_in_place(G)) return false;
-      ws_.first().K_[k] = -H;
-      cholesky_solve_in_place(G, ws_.first().K_[k]);
-      ws_.first().kff_[k] = -g;
-      cholesky_solve_in_place(G, ws_.first().kff_[k]);
-      const MatXX PA = ws_.first().P_[k + 1].lazyProduct(qp.A[k]);
-      ws_.first().P_[k] = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA) + H.transpose().lazyProduct(ws_.first().K_[k]);
-      ws_.first().P_[k] = 0.5 * (ws_.first().P_[k] + ws_.first().P_[k].transpose()).eval();
-      ws_.first().p_[k] = q;
-      ws_.first().p_[k].noalias() += qp.A[k].transpose() * w;
-      ws_.first().p_[k].noalias() += H.transpose() * ws_.first().kff_[k];
+      f.Lg_[k].pack(G);
+      f.K_[k] = -H;
+      cholesky_solve_in_place(G, f.K_[k]);
+      f.kff_[k] = -g;
+      cholesky_solve_in_place(G, f.kff_[k]);
+      f.p_[k] = q;
+      f.p_[k].noalias() += qp.A[k].transpose() * w;
+      f.p_[k].noalias() += H.transpose() * f.kff_[k];
+      if (k == 0 && qp.x0_fixed) break;
+      MatXX& Pk = k > 0 ? f.P(k) : f.LP0_;
+      const MatXX PA = Pn.lazyProduct(qp.A[k]);
+      Pk = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA) + H.transpose().lazyProduct(f.K_[k]);
+      Pk = 0.5 * (Pk + Pk.transpose()).eval();
     }
-    if (!qp.x0_fixed) {
-      ws_.first().LP0_ = ws_.first().P_[0];
-      if (!cholesky_in_place(ws_.first().LP0_)) return false;
-    }
-    return ws_.first().P_[0].allFinite() && ws_.first().p_[0].allFinite();
+    if (!qp.x0_fixed && !(f.LP0_.allFinite() && cholesky_in_place(f.LP0_))) return false;
+    return f.K_[0].allFinite() && f.p_[0].allFinite();
   }
 
   bool rollout(const Qp& qp, Solution& sol) {
@@ -267,7 +278,7 @@ class OcpQpActiveSetRiccati {
       sol.x[k + 1].noalias() += qp.A[k] * sol.x[k];
       sol.x[k + 1].noalias() += qp.B[k] * sol.u[k];
       sol.pi[k] = ws_.first().p_[k + 1];
-      sol.pi[k].noalias() += ws_.first().P_[k + 1] * sol.x[k + 1];
+      sol.pi[k].noalias() += ws_.first().P(k + 1) * sol.x[k + 1];
     }
     return sol.x[N].allFinite();
   }
@@ -305,38 +316,51 @@ class OcpQpActiveSetRiccati {
   }
 
   // --- Repair.
-  // Adds to the perturbation dtheta_ a theta of control (k, i): a gradient
-  // offset if it is free in the prepared set, a shift of its value if it is
-  // fixed there (sweep() turns it into the LQ problem's data).
+  // Adds to the perturbation a theta of control (k, i), which has a column
+  // (slot_): a gradient offset if it is free in the prepared set, a shift of
+  // its value if it is fixed there (sweep() turns it into the LQ problem's
+  // data). Only controls with a column are ever perturbed, so the
+  // perturbation is stored per column (dtheta_), not per control.
   void add_perturbation(int k, int i, double theta) {
-    ws_.first().dtheta_[k](i) += theta;
+    ws_.first().dtheta_[ws_.first().slot_[k][i]] += theta;
     ws_.first().kmax_ = std::max(ws_.first().kmax_, k);
   }
 
   void clear_perturbation() {
-    for (int k = 0; k <= ws_.first().kmax_; ++k) ws_.first().dtheta_[k].setZero();
+    ws_.first().dtheta_.fill(0.0);
     ws_.first().kmax_ = -1;
+  }
+
+  // The perturbation of control (k, i).
+  double perturbation(int k, int i) const {
+    const int s = ws_.first().slot_[k][i];
+    return s < 0 ? 0.0 : ws_.first().dtheta_[s];
   }
 
   // The fixed controls' part of stage k's perturbation (the free ones' zero).
   VecU fixed_part(int k) const {
-    VecU f = ws_.first().dtheta_[k];
-    for (int i = 0; i < NU; ++i)
-      if (ws_.first().fixed_[k][i] == 0) f(i) = 0.0;
+    VecU f;
+    for (int i = 0; i < NU; ++i) f(i) = ws_.first().fixed_[k][i] == 0 ? 0.0 : perturbation(k, i);
     return f;
   }
 
   // The response of the prepared problem to the perturbation on stages <=
   // kmax_: backward through the affine terms (dkff_, dp_), then forward from
-  // dx_0 (0 with x0 fixed) to dx_; its u and pi are response_u(), response_pi().
-  void sweep(const Qp& qp) {
-    for (int k = N - 1; k > ws_.first().kmax_; --k) {
-      ws_.first().dkff_[k].setZero();
-      ws_.first().dp_[k + 1].setZero();
+  // dx_0 (0 with x0 fixed), calling visit(k, dx_k, du_k, dx_{k+1}) at each
+  // stage (du_k the free controls' response and the fixed ones' shift); the
+  // response's pi_k is response_pi(k, dx_{k+1}). The states are not stored:
+  // each caller takes what it needs on the way.
+  template <class Visit>
+  void sweep(const Qp& qp, Visit&& visit) {
+    Factorisation& f = ws_.first();
+    for (int k = N - 1; k > f.kmax_; --k) {
+      f.dkff_[k].setZero();
+      f.dp_[k].setZero();
     }
     VecX dp = VecX::Zero();  // dp_{k+1}
-    for (int k = ws_.first().kmax_; k >= 0; --k) {
-      ws_.first().dp_[k + 1] = dp;
+    MatUU L;
+    for (int k = f.kmax_; k >= 0; --k) {
+      f.dp_[k] = dp;
       // A shift c of the fixed controls moves B c into b, S' c into q and
       // R c into the free controls' gradient; row i of a fixed control reads
       // u_i = c_i (factorise()), so its gradient offset is -c_i. A free
@@ -345,50 +369,49 @@ class OcpQpActiveSetRiccati {
       const VecX db = qp.B[k] * c;
       const VecU Rc = qp.R[k] * c;
       VecX w = dp;
-      w.noalias() += ws_.first().P_[k + 1] * db;
+      w.noalias() += f.P(k + 1) * db;
       VecU g;
       g.noalias() = qp.B[k].transpose() * w;
       for (int i = 0; i < NU; ++i)
-        g(i) = ws_.first().fixed_[k][i] ? -c(i) : g(i) + ws_.first().dtheta_[k](i) + Rc(i);
-      ws_.first().dkff_[k] = -g;
-      cholesky_solve_in_place(ws_.first().Lg_[k], ws_.first().dkff_[k]);
+        g(i) = f.fixed_[k][i] ? -c(i) : g(i) + perturbation(k, i) + Rc(i);
+      f.dkff_[k] = -g;
+      f.Lg_[k].unpack_lower(L);
+      cholesky_solve_in_place(L, f.dkff_[k]);
       dp.noalias() = qp.S[k].transpose() * c;
       dp.noalias() += qp.A[k].transpose() * w;
-      dp.noalias() += ws_.first().K_[k].transpose() * g;  // H' dkff = K' g
+      dp.noalias() += f.K_[k].transpose() * g;  // H' dkff = K' g
     }
-    ws_.first().dp_[0] = dp;
+    VecX dx;
     if (qp.x0_fixed) {
-      ws_.first().dx_[0].setZero();
+      dx.setZero();
     } else {
-      ws_.first().dx_[0] = -dp;
-      cholesky_solve_in_place(ws_.first().LP0_, ws_.first().dx_[0]);
+      dx = -dp;
+      cholesky_solve_in_place(f.LP0_, dx);
     }
     for (int k = 0; k < N; ++k) {
       // The free controls' response and the fixed ones' shift (disjoint).
-      VecU du = response_u(k);
+      VecU du = f.dkff_[k];
+      du.noalias() += f.K_[k] * dx;
       for (int i = 0; i < NU; ++i)
-        if (ws_.first().fixed_[k][i]) du(i) = ws_.first().dtheta_[k](i);
-      ws_.first().dx_[k + 1].noalias() = qp.A[k] * ws_.first().dx_[k];
-      ws_.first().dx_[k + 1].noalias() += qp.B[k] * du;
+        if (f.fixed_[k][i]) du(i) = perturbation(k, i);
+      VecX dx_next;
+      dx_next.noalias() = qp.A[k] * dx;
+      dx_next.noalias() += qp.B[k] * du;
+      visit(k, static_cast<const VecX&>(dx), static_cast<const VecU&>(du), static_cast<const VecX&>(dx_next));
+      dx = dx_next;
     }
   }
-  // u_k and pi_k of the last sweep's response, from its dx_ and affine terms
-  // (computed where needed rather than stored: a few columns are read).
-  VecU response_u(int k) const {
-    VecU du = ws_.first().dkff_[k];
-    du.noalias() += ws_.first().K_[k] * ws_.first().dx_[k];
-    return du;
-  }
-  VecX response_pi(int k) const {
-    VecX dpi = ws_.first().dp_[k + 1];
-    dpi.noalias() += ws_.first().P_[k + 1] * ws_.first().dx_[k + 1];
+  // pi_k of the last sweep's response, from its dx_{k+1} and affine term.
+  VecX response_pi(int k, const VecX& dx_next) const {
+    VecX dpi = ws_.first().dp_[k];
+    dpi.noalias() += ws_.first().P(k + 1) * dx_next;
     return dpi;
   }
-  // dual_value() of the last sweep's response at control (k, i).
-  double response_dual(const Qp& qp, int k, int i) const {
-    const VecU du = response_u(k);
+  // dual_value() of a sweep's response at control (k, i), from what it
+  // visits at stage k.
+  double response_dual(const Qp& qp, int k, int i, const VecX& dx, const VecU& du, const VecX& dx_next) const {
     if (ws_.first().fixed_[k][i] == 0) return du(i);
-    return dual_value(qp, ws_.first().dx_[k], du, response_pi(k), k, i);
+    return dual_value(qp, dx, du, response_pi(k, dx_next), k, i);
   }
 
   // The part of dJ*/dtheta of control (k, i) that is linear in the solution:
@@ -464,7 +487,7 @@ class OcpQpActiveSetRiccati {
       if (nchanges > MaxChanges || nnew > kRefactorisationSweeps) {
         // Factorise the current set: a new base, nothing cached.
         for (int k = 0; k < N; ++k)
-          for (int i = 0; i < NU; ++i) fix(qp, k, i, ws_.first().state_[k][i]);
+          for (int i = 0; i < NU; ++i) fix(k, i, ws_.first().state_[k][i]);
         ++refactorisations_;
         if (!factorise(qp) || !rollout(qp, sol)) return false;
         rebase();
@@ -488,18 +511,19 @@ class OcpQpActiveSetRiccati {
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
         if (ws_.first().state_[k][i] == ws_.first().fixed_[k][i] || ws_.first().slot_[k][i] >= 0) continue;
-        clear_perturbation();
-        add_perturbation(k, i, 1.0);
-        sweep(qp);
         const int s = ws_.first().nslots_++;
         ws_.first().slot_[k][i] = static_cast<signed char>(s);
         ws_.first().where_[s] = {k, i};
-        for (int t = 0; t <= s; ++t) {
-          const int kt = ws_.first().where_[t][0], it2 = ws_.first().where_[t][1];
-          const double v = response_dual(qp, kt, it2);
-          ws_.first().M_(t, s) = v;
-          ws_.first().M_(s, t) = v;  // the Hessian of J* is symmetric
-        }
+        clear_perturbation();
+        add_perturbation(k, i, 1.0);
+        // Row s of M_ (the Hessian of J* is symmetric: M_ stores one triangle).
+        sweep(qp, [&](int kk, const VecX& dx, const VecU& du, const VecX& dx_next) {
+          for (int t = 0; t <= s; ++t) {
+            if (ws_.first().where_[t][0] == kk) {
+              ws_.first().M_(t, s) = response_dual(qp, kk, ws_.first().where_[t][1], dx, du, dx_next);
+            }
+          }
+        });
         double v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.first().fixed_[k][i] ? qp.r[k](i) : 0.0);
         for (int t = 0; t < old; ++t) v0 -= ws_.first().M_(s, t) * ws_.first().theta_[t];
         ws_.first().value0_[s] = v0;
@@ -514,12 +538,12 @@ class OcpQpActiveSetRiccati {
       if (d != 0.0) add_perturbation(ws_.first().where_[s][0], ws_.first().where_[s][1], d);
     }
     if (ws_.first().kmax_ < 0) return true;  // theta unchanged
-    sweep(qp);
-    for (int k = 0; k <= N; ++k) sol.x[k] += ws_.first().dx_[k];
-    for (int k = 0; k < N; ++k) {
-      sol.u[k] += response_u(k);
-      sol.pi[k] += response_pi(k);
-    }
+    sweep(qp, [&](int k, const VecX& dx, const VecU& du, const VecX& dx_next) {
+      sol.x[k] += dx;
+      sol.u[k] += du;
+      sol.pi[k] += response_pi(k, dx_next);
+      if (k == N - 1) sol.x[N] += dx_next;
+    });
     return sol.x[N].allFinite();
   }
 
@@ -535,7 +559,7 @@ class OcpQpActiveSetRiccati {
       const signed char f = ws_.first().fixed_[k][i], side = ws_.first().state_[k][i];
       ws_.first().theta_[s] = 0.0;
       if (side == f) continue;
-      if (f != 0 && side != 0) ws_.first().theta_[s] = (side < 0 ? qp.lbu[k](i) : qp.ubu[k](i)) - ws_.first().c_[k](i);
+      if (f != 0 && side != 0) ws_.first().theta_[s] = fixed_value(qp, k, i, side) - fixed_value(qp, k, i, f);
       else ws_.first().unknown_[nu++] = s;
     }
     if (nu == 0) return true;
@@ -590,7 +614,7 @@ class OcpQpActiveSetRiccati {
         signed char f = 0;
         if (sol.lam_lbu[k](i) > sl) f = -1;
         else if (sol.lam_ubu[k](i) > su) f = 1;
-        fix(qp, k, i, f);
+        fix(k, i, f);
       }
     }
     ++refactorisations_;
@@ -601,52 +625,52 @@ class OcpQpActiveSetRiccati {
 
   // The prepared factorisation and the repair's workspace.
   struct Factorisation {
-    // The perturbation is zero past kmax_ (clear_perturbation() keeps it so):
-    // it starts zero, not from what the fallback left in this memory.
-    Factorisation() {
-      for (auto& d : dtheta_) d.setZero();
-    }
-
-    // u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1}; Lg_ the Cholesky
-    // factors of the reduced Hessians R + B'PB, LP0_ that of P_0 (only without
-    // a fixed x0).
-    std::array<MatXX, N + 1> P_;
+    // u_k = K_k x_k + kff_k, pi_k = P_{k+1} x_{k+1} + p_{k+1} (P_[k - 1] is
+    // P_k, k >= 1: P()); Lg_ the Cholesky factors of the reduced Hessians
+    // R + B'PB (packed: only the repair reads them), LP0_ that of P_0 (only
+    // without a fixed x0).
+    std::array<MatXX, N> P_;
     std::array<VecX, N + 1> p_;
     std::array<MatUX, N> K_;
     std::array<VecU, N> kff_;
-    std::array<MatUU, N> Lg_;
+    std::array<PackedLower<NU>, N> Lg_;
     MatXX LP0_;
     std::array<std::array<signed char, NU>, N> fixed_{};  // -1 lower, +1 upper, 0 free
-    std::array<VecU, N> c_;
-    // Workspace of the repair: the perturbation (a theta per control), its
-    // response, the changes and the symmetric matrix M_ of their responses.
-    std::array<VecU, N> dtheta_, dkff_;
-    std::array<VecX, N + 1> dp_, dx_;
+    // Workspace of the repair: the affine terms of the perturbation's
+    // response (dp_[k] at x_{k+1}), the changes, their perturbation (a theta
+    // per column) and the symmetric matrix M_ of their responses (one
+    // triangle stored).
+    std::array<VecU, N> dkff_;
+    std::array<VecX, N> dp_;
     int kmax_ = -1;
     std::array<std::array<signed char, NU>, N> state_{};  // the repair's current set
     std::array<std::array<signed char, NU>, N> slot_{};   // column of M_, -1 none
     std::array<std::array<int, 2>, MaxChanges> where_{};  // (k, i) of each column
     std::array<int, MaxChanges> unknown_{};
-    std::array<double, MaxChanges> theta_{}, theta_old_{}, value0_{}, rhs_{};
-    Eigen::Matrix<double, MaxChanges, MaxChanges> M_, lu_;
+    std::array<double, MaxChanges> theta_{}, theta_old_{}, value0_{}, rhs_{}, dtheta_{};
+    PackedLower<MaxChanges> M_;
+    Eigen::Matrix<double, MaxChanges, MaxChanges> lu_;
     int nslots_ = 0;
+
+    MatXX& P(int k) { return P_[static_cast<std::size_t>(k - 1)]; }
+    const MatXX& P(int k) const { return P_[static_cast<std::size_t>(k - 1)]; }
 
     template <class V>
     static void layout(V& v) {
-      layout_member<decltype(P_)>(v, "P_");
+      layout_member<decltype(P_)>(v, "P_ (P_1..P_N)");
       layout_member<decltype(p_)>(v, "p_");
       layout_member<decltype(K_)>(v, "K_");
       layout_member<decltype(kff_)>(v, "kff_");
-      layout_member<decltype(Lg_)>(v, "Lg_");
+      layout_member<decltype(Lg_)>(v, "Lg_ (packed lower triangles)");
       layout_member<decltype(LP0_)>(v, "LP0_");
       layout_member<decltype(fixed_)>(v, "fixed_");
-      layout_member<decltype(c_)>(v, "c_");
-      layout_group(v, "dtheta_, dkff_", 2 * sizeof(dtheta_));
-      layout_group(v, "dp_, dx_", 2 * sizeof(dp_));
+      layout_member<decltype(dkff_)>(v, "dkff_");
+      layout_member<decltype(dp_)>(v, "dp_");
       layout_group(v, "state_, slot_", 2 * sizeof(state_));
-      layout_group(v, "where_, unknown_, theta_, theta_old_, value0_, rhs_",
-                   sizeof(where_) + sizeof(unknown_) + 4 * sizeof(theta_));
-      layout_group(v, "M_, lu_", 2 * sizeof(M_));
+      layout_group(v, "where_, unknown_, theta_, theta_old_, value0_, rhs_, dtheta_",
+                   sizeof(where_) + sizeof(unknown_) + 5 * sizeof(theta_));
+      layout_member<decltype(M_)>(v, "M_ (packed lower triangle)");
+      layout_member<decltype(lu_)>(v, "lu_");
     }
   };
   // The interior-point fallback and the factorisation are never needed at

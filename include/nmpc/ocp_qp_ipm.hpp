@@ -65,6 +65,7 @@
 
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
+#include "nmpc/packed_lower.hpp"
 
 namespace nmpc {
 
@@ -134,14 +135,18 @@ class OcpQpIpm {
   // Bytes per data member (memory_layout.hpp).
   template <class V>
   static void layout(V& v) {
-    layout_member<decltype(P_)>(v, "P_");
+    layout_member<decltype(P_)>(v, "P_ (packed lower triangles)");
     layout_member<decltype(L_)>(v, "L_");
     layout_member<decltype(Yt_)>(v, "Yt_");
     layout_group(v, "rgx_, rgu_, rb_", sizeof(rgx_) + sizeof(rgu_) + sizeof(rb_));
-    layout_group(v, "dx_, dx_aff_", 2 * sizeof(dx_));
+    if constexpr (kStateBounds) {
+      layout_group(v, "dx_, dx_aff_", sizeof(dx_) + sizeof(dx_aff_));
+    } else {
+      layout_member<decltype(dx_)>(v, "dx_");
+    }
     layout_group(v, "du_, du_aff_", 2 * sizeof(du_));
     layout_member<decltype(dpi_)>(v, "dpi_");
-    layout_member<decltype(ddpi_)>(v, "ddpi_");
+    if constexpr (kStateBounds) layout_member<decltype(ddpi_)>(v, "ddpi_");
     if constexpr (kStateBounds) layout_group(v, "t_lbx_, t_ubx_", 2 * sizeof(t_lbx_));
     layout_group(v, "t_lbu_, t_ubu_", 2 * sizeof(t_lbu_));
   }
@@ -212,6 +217,17 @@ class OcpQpIpm {
         if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k]);
       }
       if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k]);
+    }
+  }
+
+  // Where the predictor writes its state step: only state bounds' corrector
+  // terms read it, so without them it goes into dx_ (which the corrector
+  // overwrites) and dx_aff_ takes no memory.
+  std::array<VecX, N + 1>& predictor_dx() {
+    if constexpr (kStateBounds) {
+      return dx_aff_;
+    } else {
+      return dx_;
     }
   }
 
@@ -353,12 +369,13 @@ class OcpQpIpm {
   OcpQpIpmOptions options_;
   OcpQpIpmStats stats_;
 
-  // Riccati factors. P_[k]: cost-to-go Hessian at x_k (P_[0] only without
-  // x0_fixed, and then overwritten by its Cholesky factor). L_[k]: Cholesky
+  // Riccati factors. P_[k]: cost-to-go Hessian at x_k, packed (symmetric;
+  // P_[0] only without x0_fixed, and then overwritten by its Cholesky factor,
+  // lower-triangular). L_[k]: Cholesky
   // factor, stored as cholesky() says, of R_k + B_k' P_{k+1} B_k (+ barrier).
   // Yt_[k] = (S_k + B_k' P_{k+1} A_k)' L_k^{-T}. Then P_k = Q_k + A_k' P_{k+1}
   // A_k - Yt_k Yt_k' (+ barrier) and du_k = -L_k^{-T} (Yt_k' dx_k + v_k).
-  std::array<MatXX, N + 1> P_;
+  std::array<PackedLower<NX>, N + 1> P_;
   std::array<MatUU, N> L_;
   std::array<MatXU, N> Yt_;
   // Residuals of stationarity (x, u) and dynamics at the current iterate.
@@ -366,13 +383,16 @@ class OcpQpIpm {
   std::array<VecU, N> rgu_;
   std::array<VecX, N> rb_;
   // Affine (predictor) and combined steps. dpi_[k] holds p_{k+1}, the
-  // cost-to-go gradient, between the backward and the forward sweep.
-  std::array<VecX, N + 1> dx_, dx_aff_;
+  // cost-to-go gradient, between the backward and the forward sweep. No
+  // dx_aff_ without state bounds (predictor_dx()).
+  std::array<VecX, N + 1> dx_;
+  std::array<VecX, kStateBounds ? N + 1 : 0> dx_aff_;
   std::array<VecU, N> du_, du_aff_;
   std::array<VecX, N> dpi_;
   VecX p0_;
-  // Multiplier part of an iterative-refinement correction.
-  std::array<VecX, N> ddpi_;
+  // Multiplier part of an iterative-refinement correction (which only state
+  // bounds need: refine()).
+  std::array<VecX, kStateBounds ? N : 0> ddpi_;
   // Bound slacks (the multipliers live in the Solution); none for states
   // without StateBounds.
   std::array<VecX, Qp::kStateBoundNodes> t_lbx_, t_ubx_;
@@ -587,12 +607,12 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
     barrier_max_ = std::max(barrier_max_, d.maxCoeff());
     return d;
   };
-  P_[N] = qp.Q[N];
+  MatXX P = qp.Q[N];  // P_{k+1}, unpacked
   if constexpr (kStateBounds) {
-    if (has_xb_[N]) P_[N].diagonal() += xBarrier(xBlock(qp, sol, N));
+    if (has_xb_[N]) P.diagonal() += xBarrier(xBlock(qp, sol, N));
   }
+  P_[N].pack(P);
   for (int k = N - 1; k >= 0; --k) {
-    const MatXX& P = P_[k + 1];
     const MatXX& A = qp.A[k];
     const MatXU& B = qp.B[k];
     const MatXU PB = product(P, B);
@@ -601,7 +621,7 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
     addProductT(L, B, PB, 1.0);
     if (has_ub_[k]) L.diagonal() += barrierOf(uBlock(qp, sol, k));
     const bool x_free = k > 0 || !qp.x0_fixed;  // else x_0 is data: no P_0, Yt_0
-    MatXX& Pk = P_[k];
+    MatXX& Pk = P;  // P_k replaces P_{k+1} once PB and PA are formed
     MatXU& Yt = Yt_[k];
     if (x_free) {
       // Independent of the factorisation below, so issued first to overlap
@@ -623,8 +643,12 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
     for (int j = 0; j < NX; ++j) {
       for (int i = j + 1; i < NX; ++i) Pk(i, j) = Pk(j, i) = 0.5 * (Pk(i, j) + Pk(j, i));
     }
+    P_[k].pack(Pk);
   }
-  if (!qp.x0_fixed && !cholesky(P_[0])) return false;
+  if (!qp.x0_fixed) {  // P holds P_0
+    if (!cholesky(P)) return false;
+    P_[0].pack(P);
+  }
   return true;
 }
 
@@ -652,9 +676,11 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs 
   if constexpr (kStateBounds) {
     if (bounds && has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
   }
+  MatXX P;  // P_{k+1}, unpacked
   for (int k = N - 1; k >= 0; --k) {
     VecX w = dpi[k];
-    addProduct(w, P_[k + 1], rb_[k], 1.0);
+    P_[k + 1].unpack_symmetric(P);
+    addProduct(w, P, rb_[k], 1.0);
     VecU& v = du[k];
     v = rgu_[k];
     if (bounds && has_ub_[k]) addBoundGradient(uBlock(qp, sol, k), du_aff_[k], rhs, v);
@@ -675,8 +701,9 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs 
     dx[0].setZero();
   } else {
     dx[0] = -p0_;
-    solveLower(P_[0], dx[0]);
-    solveLowerT(P_[0], dx[0]);
+    P_[0].unpack_lower(P);
+    solveLower(P, dx[0]);
+    solveLowerT(P, dx[0]);
   }
   for (int k = 0; k < N; ++k) {
     const bool x_free = k > 0 || !qp.x0_fixed;
@@ -686,7 +713,10 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs 
     dx[k + 1] = rb_[k];
     if (x_free) addProduct(dx[k + 1], qp.A[k], dx[k], 1.0);
     addProduct(dx[k + 1], qp.B[k], du[k], 1.0);
-    if (with_pi) addProduct(dpi[k], P_[k + 1], dx[k + 1], 1.0);
+    if (with_pi) {
+      P_[k + 1].unpack_symmetric(P);
+      addProduct(dpi[k], P, dx[k + 1], 1.0);
+    }
   }
 }
 
@@ -743,6 +773,9 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::refine(const Qp& qp, Solution& sol) {
   // barrier lam/t of active state bounds reaches 1e10 and more near the
   // solution; the Riccati sweeps then lose about eps * lam/t * |dz| in dpi,
   // which would stall stationarity long before the tolerance.
+  if constexpr (!kStateBounds) {
+    return;  // no state bound, no barrier in P (barrier_max_ is 0)
+  } else {
   if (options_.refinement_steps <= 0 || barrier_max_ == 0.0) return;
   const double target = 0.1 * options_.tol * std::min(scale_stat_, scale_eq_);
   double dz = 0.0;
@@ -764,6 +797,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::refine(const Qp& qp, Solution& sol) {
       dpi_[k] += ddpi_[k];
     }
     dx_[N] += rgx_[N];
+  }
   }
 }
 
@@ -890,7 +924,7 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve(const Qp& qp, Solution& sol) {
       continue;
     }
     // Predictor: affine-scaling direction (no dpi needed).
-    solveLq(qp, sol, Rhs::kAffine, dx_aff_, du_aff_, dpi_, false);
+    solveLq(qp, sol, Rhs::kAffine, predictor_dx(), du_aff_, dpi_, false);
     const double alpha_aff = maxStep(qp, sol, Rhs::kAffine);
     const double mu_aff = affineComplementarity(qp, sol, alpha_aff);
     const double ratio = std::min(1.0, mu_aff / mu);

@@ -406,7 +406,7 @@ class RtiSolver {
     layout_group(v, "lbu_, ubu_, lbx_, ubx_", 2 * sizeof(lbu_) + 2 * sizeof(lbx_));
     layout_group(v, "W_, WN_", sizeof(W_) + sizeof(WN_));
     layout_member<decltype(qp_)>(v, "qp_");
-    layout_member<Workspace>(v, "ws_ (union)");
+    layout_member<Workspace>(v, "ws_");
     layout_member<decltype(qp_solver_)>(v, "qp_solver_");
   }
 

@@ -53,6 +53,7 @@ class SharedWorkspace {
   const B& second() const { return u_.b; }
 
   // Bytes per alternative (memory_layout.hpp); they overlap.
+  static constexpr bool kLayoutOverlaps = true;
   template <class V>
   static void layout(V& v) {
     layout_member<A>(v, Names::kFirst);

@@ -21,10 +21,11 @@ def check_stats(where, s):
 
 
 def check_layout(where, node):
-    """Each node's members fit in it (a union's alternatives, named "(union)" by
-    nmpc-bench, each on its own); returns the bytes its members list."""
+    """Each node's members fit in it (where "overlaps", alternatives in one
+    block such as a union, each on its own); returns the bytes its members
+    list."""
     kids = node.get("members", [])
-    union = "(union)" in node["name"]
+    union = node.get("overlaps", False) is True
     total = max((k["bytes"] for k in kids), default=0) if union else sum(k["bytes"] for k in kids)
     if kids and total > node["bytes"]:
         fail(f"{where}/{node['name']}: members {total} B > {node['bytes']} B")

@@ -140,6 +140,61 @@ TEST(OcpQpActiveSetRiccati, UnpreparedSolveUsesInteriorPoint) {
   nmpc::test::expectExactSolution(qp, sol, "unprepared");
 }
 
+// The controllers' QP shape (stage Hessian shared, no state bounds), on each
+// path: the prepared set right, repaired by low-rank updates, and the
+// interior point (no state bounds: no predictor state step stored) polished.
+TEST(OcpQpActiveSetRiccati, SharedHessianWithoutStateBoundsIsExactOnEachPath) {
+  constexpr int NX = 6, NU = 4, N = 30;
+  using Solver = nmpc::OcpQpActiveSetRiccati<NX, NU, N, 16, true, false>;
+  using P = Solver::Path;
+  static nmpc::OcpQp<NX, NU, N> full;
+  static nmpc::OcpQp<NX, NU, N, true, false> qp;
+  static nmpc::OcpQpSolution<NX, NU, N, false> sol;
+  static Solver solver;
+  for (std::uint64_t seed = 51; seed <= 56; ++seed) {
+    const bool x0_fixed = seed % 2 == 1;
+    random_qp(full, seed, true, x0_fixed);
+    qp.x0_fixed = x0_fixed;
+    qp.x0 = full.x0;
+    qp.Q[0] = full.Q[0];
+    qp.S[0] = full.S[0];
+    qp.R[0] = full.R[0];
+    qp.Q[N] = full.Q[N];
+    for (int k = 0; k < N; ++k) {
+      qp.A[k] = full.A[k];
+      qp.B[k] = full.B[k];
+      qp.b[k] = full.b[k];
+      qp.lbu[k] = full.lbu[k];
+      qp.ubu[k] = full.ubu[k];
+    }
+    for (int k = 0; k <= N; ++k) qp.q[k] = full.q[k];
+    const struct {
+      int flips;
+      bool use_prepared;
+      P path;
+    } cases[] = {{-1, true, P::kPredictedActiveSet}, {2, true, P::kRepairedActiveSet}, {-1, false, P::kInteriorPoint}};
+    for (const auto& c : cases) {
+      // Pushed against every bound at zero except `flips` of them.
+      for (int k = 0, f = 0; k < N; ++k) {
+        for (int i = 0; i < NU; ++i) {
+          qp.r[k](i) = full.r[k](i);
+          if (full.lbu[k](i) == 0.0 && f++ < c.flips) qp.r[k](i) = -20.0;
+        }
+      }
+      solver.options().use_prepared = c.use_prepared;
+      solver.prepare(qp);
+      const std::string name = "shared Hessian, no state bounds, seed " + std::to_string(seed) + " path " +
+                               std::to_string(int(c.path));
+      ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess) << name;
+      EXPECT_EQ(solver.last_path(), c.path) << name;
+      if (c.path == P::kInteriorPoint) {
+        EXPECT_TRUE(solver.polished_last()) << name;
+      }
+      nmpc::test::expectExactSolution(qp, sol, name);
+    }
+  }
+}
+
 TEST(OcpQpActiveSetRiccati, NoPathAllocates) {
   static nmpc::OcpQp<6, 4, 30> qp;
   static nmpc::OcpQpSolution<6, 4, 30> sol;

@@ -25,6 +25,7 @@
 #include <memory>
 #include <new>
 #include <random>
+#include <string>
 #include <vector>
 
 namespace nmpc {
@@ -419,6 +420,55 @@ TEST(OcpQpIpm, NoAllocation) {
     int it = 0;
     EXPECT_EQ(allocationsOfSolve(*qp, *sol, st, it), 0u);
     EXPECT_EQ(st, QpStatus::kSuccess);
+  }
+}
+
+// The controllers' QP shape: one stage Hessian for all stages, input bounds
+// only (the solver then keeps no predictor state step and no refinement
+// buffer). Against the dense KKT solve on its active set, x0 fixed and free.
+TEST(OcpQpIpm, SharedHessianWithoutStateBoundsMatchesDense) {
+  constexpr int NX = 6, NU = 4, N = 30;
+  using Qp = OcpQp<NX, NU, N, true, false>;
+  using Ipm = OcpQpIpm<NX, NU, N, true, false>;
+  for (unsigned seed : {41u, 42u, 43u, 44u}) {
+    const bool x0_fixed = seed % 2 == 1;
+    std::mt19937 rng(seed);
+    auto full = std::make_unique<OcpQp<NX, NU, N>>();
+    randomQp(*full, rng, x0_fixed);
+    auto qp = std::make_unique<Qp>();
+    qp->x0_fixed = x0_fixed;
+    qp->x0 = full->x0;
+    qp->Q[0] = full->Q[0] + MatrixXd::Identity(NX, NX);  // strictly convex in a free x_0
+    qp->S[0] = full->S[0];
+    qp->R[0] = full->R[0];
+    qp->Q[N] = full->Q[N];
+    for (int k = 0; k < N; ++k) {
+      qp->A[k] = full->A[k];
+      qp->B[k] = full->B[k];
+      qp->b[k] = full->b[k];
+      qp->q[k] = full->q[k];
+      qp->r[k] = full->r[k];
+    }
+    qp->q[N] = full->q[N];
+    auto ipm = std::make_unique<Ipm>();
+    auto sol = std::make_unique<OcpQpSolution<NX, NU, N, false>>();
+    ASSERT_EQ(ipm->solve(*qp, *sol), QpStatus::kSuccess);
+    // Both bounds of every input at half its largest unconstrained magnitude.
+    for (int i = 0; i < NU; ++i) {
+      double m = 0.0;
+      for (int k = 0; k < N; ++k) m = std::max(m, std::abs(sol->u[k](i)));
+      for (int k = 0; k < N; ++k) {
+        qp->lbu[k](i) = -0.5 * m;
+        qp->ubu[k](i) = 0.5 * m;
+      }
+    }
+    ipm->options().tol = 1e-13;
+    ASSERT_EQ(ipm->solve(*qp, *sol), QpStatus::kSuccess) << "seed " << seed;
+    const DenseQp<NX, NU, N, true, false> dq(*qp);
+    const auto s = dq.stack(*qp, *sol);
+    expectKkt(dq, s, 1e-8);
+    const std::string name = "shared Hessian, no state bounds, seed " + std::to_string(seed);
+    EXPECT_GE(expectMatchesDenseOnItsActiveSet(dq, s, name, 1e-8).active, 10) << name;
   }
 }
 

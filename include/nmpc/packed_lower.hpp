@@ -1,0 +1,61 @@
+// Packed storage of a small symmetric or lower-triangular M x M block: its
+// lower triangle only, column by column, M (M + 1) / 2 values instead of M^2
+// (LAPACK's 'L' packed format). For blocks that are kept between the steps of
+// a solver but are not on its fastest path: the interior point's cost-to-go
+// Hessians, the active set's Cholesky factors and its repair matrix. A solver
+// unpacks a block into a full Eigen matrix where it multiplies with it (one
+// copy per use, cheap next to the product) and packs what it computes.
+//
+// Fixed size at compile time; no allocation. The values are uninitialised
+// until written (pack() or operator()).
+#pragma once
+
+#include <Eigen/Core>
+
+#include <array>
+
+namespace nmpc {
+
+template <int M>
+class PackedLower {
+ public:
+  static_assert(M > 0, "PackedLower needs M > 0");
+  static constexpr int kSize = M * (M + 1) / 2;
+  using Matrix = Eigen::Matrix<double, M, M>;
+
+  // Element (i, j) of the symmetric matrix: (i, j) and (j, i) are one value.
+  double& operator()(int i, int j) { return v_[index(i, j)]; }
+  double operator()(int i, int j) const { return v_[index(i, j)]; }
+
+  // The lower triangle of a (its strict upper part is not read).
+  void pack(const Matrix& a) {
+    for (int j = 0, n = 0; j < M; ++j)
+      for (int i = j; i < M; ++i) v_[n++] = a(i, j);
+  }
+  // a := the symmetric matrix (the lower triangle mirrored).
+  void unpack_symmetric(Matrix& a) const {
+    for (int j = 0, n = 0; j < M; ++j)
+      for (int i = j; i < M; ++i) a(i, j) = a(j, i) = v_[n++];
+  }
+  // a := the lower-triangular matrix (strict upper part zero).
+  void unpack_lower(Matrix& a) const {
+    for (int j = 0, n = 0; j < M; ++j) {
+      for (int i = 0; i < j; ++i) a(i, j) = 0.0;
+      for (int i = j; i < M; ++i) a(i, j) = v_[n++];
+    }
+  }
+  bool all_finite() const {
+    double s = 0.0;
+    for (double x : v_) s += x * 0.0;  // NaN for a NaN or an infinity
+    return s == 0.0;
+  }
+
+ private:
+  // Column j starts after the M + (M - 1) + ... + (M - j + 1) values before it.
+  static constexpr int index(int i, int j) {
+    return i >= j ? j * M - j * (j - 1) / 2 + (i - j) : i * M - i * (i - 1) / 2 + (j - i);
+  }
+  std::array<double, kSize> v_;
+};
+
+}  // namespace nmpc
