@@ -44,11 +44,6 @@ class PackedLower {
       for (int i = j; i < M; ++i) a(i, j) = v_[n++];
     }
   }
-  bool all_finite() const {
-    double s = 0.0;
-    for (double x : v_) s += x * 0.0;  // NaN for a NaN or an infinity
-    return s == 0.0;
-  }
 
  private:
   // Column j starts after the M + (M - 1) + ... + (M - j + 1) values before it.
