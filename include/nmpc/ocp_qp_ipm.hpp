@@ -63,6 +63,7 @@
 #include <cmath>
 #include <limits>
 
+#include "nmpc/mehrotra.hpp"
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/packed_lower.hpp"
@@ -158,6 +159,11 @@ class OcpQpIpm {
   using MatXU = typename Qp::MatXU;
   using MatUU = typename Qp::MatUU;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
+  // Never aim below a tenth of the tolerance (lam/t reaches 1e16 otherwise);
+  // the floor holds at tol < 1e-16 too (tol = 0: nmpc-bench's forced
+  // iteration cap), where the factorisation would otherwise fail before the
+  // cap. A step may end on the boundary (tau -> 1).
+  static constexpr MehrotraPolicy kMehrotra{0.1, 1e-16, 1.0};
 
   // The bounds of one x_k or u_k and their slacks and multipliers. An absent
   // side keeps slack 1 and multiplier 0, so it drops out of the barrier
@@ -185,10 +191,10 @@ class OcpQpIpm {
   // rgu_, rb_ (iterative refinement).
   enum class Rhs { kAffine, kCorrector, kResidual };
 
-  Block<NX> xBlock(const Qp& qp, Solution& sol, int k) {
+  Block<NX> x_block(const Qp& qp, Solution& sol, int k) {
     return {qp.lbx[k], qp.ubx[k], sol.x[k], t_lbx_[k], t_ubx_[k], sol.lam_lbx[k], sol.lam_ubx[k], delta_};
   }
-  Block<NU> uBlock(const Qp& qp, Solution& sol, int k) {
+  Block<NU> u_block(const Qp& qp, Solution& sol, int k) {
     return {qp.lbu[k], qp.ubu[k], sol.u[k], t_lbu_[k], t_ubu_[k], sol.lam_lbu[k], sol.lam_ubu[k], delta_};
   }
 
@@ -196,7 +202,7 @@ class OcpQpIpm {
   // lower bound (slack z - lb), -1 for an upper one (slack ub - z); rd is the
   // slack residual (z - lb) - t resp. (ub - z) - t.
   template <int M, class F>
-  static void forEachSide(const Block<M>& b, F&& f) {
+  static void for_each_side(const Block<M>& b, F&& f) {
     for (int i = 0; i < M; ++i) {
       if (b.lb(i) > -kInf) f(i, 1.0, b.z(i) - b.lo(i) - b.t_lb(i), b.t_lb(i), b.lam_lb(i));
       if (b.ub(i) < kInf) f(i, -1.0, b.hi(i) - b.z(i) - b.t_ub(i), b.t_ub(i), b.lam_ub(i));
@@ -205,18 +211,18 @@ class OcpQpIpm {
 
   // Barrier Hessian lam/t of a block (an absent side adds 0/1).
   template <int M>
-  static Eigen::Matrix<double, M, 1> barrierOf(const Block<M>& b) {
+  static Eigen::Matrix<double, M, 1> barrier_of(const Block<M>& b) {
     return b.lam_lb.cwiseQuotient(b.t_lb) + b.lam_ub.cwiseQuotient(b.t_ub);
   }
 
   // f(block, dz, dz_aff) for every block with at least one present bound.
   template <class F>
-  void forEachBoundedBlock(const Qp& qp, Solution& sol, F&& f) {
+  void for_each_bounded_block(const Qp& qp, Solution& sol, F&& f) {
     for (int k = 0; k <= N; ++k) {
       if constexpr (kStateBounds) {
-        if (has_xb_[k]) f(xBlock(qp, sol, k), dx_[k], dx_aff_[k]);
+        if (has_xb_[k]) f(x_block(qp, sol, k), dx_[k], dx_aff_[k]);
       }
-      if (k < N && has_ub_[k]) f(uBlock(qp, sol, k), du_[k], du_aff_[k]);
+      if (k < N && has_ub_[k]) f(u_block(qp, sol, k), du_[k], du_aff_[k]);
     }
   }
 
@@ -231,26 +237,26 @@ class OcpQpIpm {
     }
   }
 
-  QpStatus checkData(const Qp& qp);
+  QpStatus check_data(const Qp& qp);
   void initialize(const Qp& qp, Solution& sol);
-  bool computeResiduals(const Qp& qp, Solution& sol);
+  bool compute_residuals(const Qp& qp, Solution& sol);
   bool factorize(const Qp& qp, Solution& sol);
   template <int M>
-  void addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff, Rhs rhs,
+  void add_bound_gradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff, Rhs rhs,
                         Eigen::Matrix<double, M, 1>& g) const;
-  void solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
+  void solve_lq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi);
-  double newtonResidual(const Qp& qp, Solution& sol);
+  double newton_residual(const Qp& qp, Solution& sol);
   void refine(const Qp& qp, Solution& sol);
   // f(i, dt_lb, dlam_lb, dt_ub, dlam_ub) for each bounded component of the
   // block, for the combined step; absent sides get zeros.
   template <int M, class F>
-  void forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
+  void for_each_component_step(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
                             const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const;
-  double maxStep(const Qp& qp, Solution& sol, Rhs rhs);
-  double affineComplementarity(const Qp& qp, Solution& sol, double alpha);
-  void takeStep(const Qp& qp, Solution& sol, double alpha);
-  void netEqualityMultipliers(const Qp& qp, Solution& sol);
+  double max_step(const Qp& qp, Solution& sol, Rhs rhs);
+  double affine_complementarity(const Qp& qp, Solution& sol, double alpha);
+  void take_step(const Qp& qp, Solution& sol, double alpha);
+  void net_equality_multipliers(const Qp& qp, Solution& sol);
 
   // r_m of one side for the corrector: lam t + dlam_aff dt_aff - sigma mu,
   // with the affine step of the side from dz_aff (one division per side and
@@ -262,7 +268,7 @@ class OcpQpIpm {
   }
   // alpha := largest step <= alpha with v + alpha dv >= 0 (a division only
   // when the side actually limits the step).
-  static void limitStep(double v, double dv, double& alpha) {
+  static void limit_step(double v, double dv, double& alpha) {
     if (v + alpha * dv < 0.0) alpha = -v / dv;
   }
 
@@ -276,7 +282,7 @@ class OcpQpIpm {
   // beats Eigen's blocked GEMM/GEMV (packing dominates) and stays clear of
   // them (and of a false GCC 12 AVX-512 -Wmaybe-uninitialized in them).
   template <class C, class A, class B>
-  static void addProduct(C& c, const A& a, const B& b, double s) {
+  static void add_product(C& c, const A& a, const B& b, double s) {
     constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::ColsAtCompileTime;
     if constexpr (kRows + kCols + kDepth < 20) {
       if (s > 0.0) {
@@ -301,13 +307,13 @@ class OcpQpIpm {
       c.noalias() = a.lazyProduct(b);
     } else {
       c.setZero();
-      addProduct(c, a, b, 1.0);
+      add_product(c, a, b, 1.0);
     }
     return c;
   }
   // c += s a' b, likewise (the larger case on a column-major copy of a').
   template <class C, class A, class B>
-  static void addProductT(C& c, const A& a, const B& b, double s) {
+  static void add_product_t(C& c, const A& a, const B& b, double s) {
     constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::RowsAtCompileTime;
     if constexpr (kRows + kCols + kDepth < 20) {
       if (s > 0.0) {
@@ -317,13 +323,13 @@ class OcpQpIpm {
       }
     } else {
       const Eigen::Matrix<double, kRows, kDepth> at = a.transpose();
-      addProduct(c, at, b, s);
+      add_product(c, at, b, s);
     }
   }
 
   // Cholesky factor L of a in place, stored as its strictly lower part with
   // the reciprocals of its diagonal on the diagonal (no division in the
-  // substitutions) and a zero strict upper part (which solveLower's column
+  // substitutions) and a zero strict upper part (which solve_lower's column
   // updates rely on). Fails on a pivot that is not positive or not finite,
   // which also catches NaN.
   template <int M>
@@ -341,7 +347,7 @@ class OcpQpIpm {
   }
   // v := L^{-1} v.
   template <int M>
-  static void solveLower(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
+  static void solve_lower(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
     for (int j = 0; j < M; ++j) {
       const double t = v(j) * l(j, j);
       v -= t * l.col(j);  // also hits v(j), which is set next
@@ -350,7 +356,7 @@ class OcpQpIpm {
   }
   // v := L^{-T} v.
   template <int M>
-  static void solveLowerT(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
+  static void solve_lower_t(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
     for (int j = M - 1; j >= 0; --j) {
       double s = v(j);
       for (int r = j + 1; r < M; ++r) s -= l(r, j) * v(r);
@@ -359,7 +365,7 @@ class OcpQpIpm {
   }
   // y := y L^{-T} (the columns of y' are right-hand sides).
   template <int R, int M>
-  static void solveLowerRight(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, R, M>& y) {
+  static void solve_lower_right(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, R, M>& y) {
     for (int j = 0; j < M; ++j) {
       y.col(j) *= l(j, j);
       for (int c = j + 1; c < M; ++c) y.col(c) -= l(c, j) * y.col(j);
@@ -415,7 +421,7 @@ using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N, QpT::kSharedHessian, QpT:
 // ---------------------------------------------------------------------------
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::checkData(const Qp& qp) {
+QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::check_data(const Qp& qp) {
   num_bounds_ = 0;
   bool nan = false, empty = false;
   double bnd = 1.0;
@@ -483,7 +489,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
   // consistent (rd = 0); an interval narrower than that starts at its middle
   // with inconsistent slacks, which the infeasible-start method corrects.
   const double s = options_.init_slack;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+  for_each_bounded_block(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       const double lb = b.lo(i), ub = b.hi(i);
       const bool hl = lb > -kInf, hu = ub < kInf;
@@ -514,19 +520,19 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
   for (int k = 0; k <= N; ++k) {
     if (k < N) {
       VecU gu = qp.r[k];
-      addProduct(gu, qp.R[k], sol.u[k], 1.0);
-      addProduct(gu, qp.S[k], sol.x[k], 1.0);
+      add_product(gu, qp.R[k], sol.u[k], 1.0);
+      add_product(gu, qp.S[k], sol.x[k], 1.0);
       g = std::max(g, gu.cwiseAbs().maxCoeff());
     }
     if (k == 0 && qp.x0_fixed) continue;
     VecX gx = qp.q[k];
-    addProduct(gx, qp.Q[k], sol.x[k], 1.0);
+    add_product(gx, qp.Q[k], sol.x[k], 1.0);
     if (k < N) gx.noalias() += qp.S[k].transpose().lazyProduct(sol.u[k]);
     g = std::max(g, gx.cwiseAbs().maxCoeff());
   }
   if (!(g < kInf)) g = 1.0;  // NaN data: caught by the first residual
   const double mu0 = options_.mu0 * std::sqrt(g);
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+  for_each_bounded_block(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       if (b.lb(i) > -kInf) b.lam_lb(i) = mu0 / b.t_lb(i);
       if (b.ub(i) < kInf) b.lam_ub(i) = mu0 / b.t_ub(i);
@@ -535,20 +541,20 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
 }
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::computeResiduals(const Qp& qp, Solution& sol) {
+bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::compute_residuals(const Qp& qp, Solution& sol) {
   double rs = 0.0, re = 0.0;
   for (int k = 0; k < N; ++k) {
     VecU& gu = rgu_[k];
     gu = qp.r[k] - sol.lam_lbu[k] + sol.lam_ubu[k];
-    addProduct(gu, qp.R[k], sol.u[k], 1.0);
-    addProduct(gu, qp.S[k], sol.x[k], 1.0);
+    add_product(gu, qp.R[k], sol.u[k], 1.0);
+    add_product(gu, qp.S[k], sol.x[k], 1.0);
     gu.noalias() += qp.B[k].transpose().lazyProduct(sol.pi[k]);
     rs = std::max(rs, gu.cwiseAbs().maxCoeff());
 
     VecX& e = rb_[k];
     e = qp.b[k] - sol.x[k + 1];
-    addProduct(e, qp.A[k], sol.x[k], 1.0);
-    addProduct(e, qp.B[k], sol.u[k], 1.0);
+    add_product(e, qp.A[k], sol.x[k], 1.0);
+    add_product(e, qp.B[k], sol.u[k], 1.0);
     re = std::max(re, e.cwiseAbs().maxCoeff());
 
     VecX& gx = rgx_[k];
@@ -562,7 +568,7 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::computeResiduals(const Qp& qp, Solution& 
       gx += sol.lam_ubx[k];
     }
     if (k > 0) gx -= sol.pi[k - 1];
-    addProduct(gx, qp.Q[k], sol.x[k], 1.0);
+    add_product(gx, qp.Q[k], sol.x[k], 1.0);
     gx.noalias() += qp.S[k].transpose().lazyProduct(sol.u[k]);
     gx.noalias() += qp.A[k].transpose().lazyProduct(sol.pi[k]);
     rs = std::max(rs, gx.cwiseAbs().maxCoeff());
@@ -573,12 +579,12 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::computeResiduals(const Qp& qp, Solution& 
     gN -= sol.lam_lbx[N];
     gN += sol.lam_ubx[N];
   }
-  addProduct(gN, qp.Q[N], sol.x[N], 1.0);
+  add_product(gN, qp.Q[N], sol.x[N], 1.0);
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
   double rd_max = 0.0, comp = 0.0, comp_max = 0.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
-    forEachSide(b, [&](int, double, double rd, double& t, double& lam) {
+  for_each_bounded_block(qp, sol, [&](auto b, const auto&, const auto&) {
+    for_each_side(b, [&](int, double, double rd, double& t, double& lam) {
       rd_max = std::max(rd_max, std::abs(rd));
       comp += t * lam;
       comp_max = std::max(comp_max, t * lam);
@@ -602,14 +608,14 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
   // P_{k+1} B_k, whose Schur complement stays moderate), so only they decide
   // whether the step needs refinement.
   barrier_max_ = 0.0;
-  auto xBarrier = [this](const Block<NX>& b) {
-    const VecX d = barrierOf(b);
+  auto x_barrier = [this](const Block<NX>& b) {
+    const VecX d = barrier_of(b);
     barrier_max_ = std::max(barrier_max_, d.maxCoeff());
     return d;
   };
   MatXX P = qp.Q[N];  // P_{k+1}, unpacked
   if constexpr (kStateBounds) {
-    if (has_xb_[N]) P.diagonal() += xBarrier(xBlock(qp, sol, N));
+    if (has_xb_[N]) P.diagonal() += x_barrier(x_block(qp, sol, N));
   }
   P_[N].pack(P);
   for (int k = N - 1; k >= 0; --k) {
@@ -618,8 +624,8 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
     const MatXU PB = product(P, B);
     MatUU& L = L_[k];
     L = qp.R[k];
-    addProductT(L, B, PB, 1.0);
-    if (has_ub_[k]) L.diagonal() += barrierOf(uBlock(qp, sol, k));
+    add_product_t(L, B, PB, 1.0);
+    if (has_ub_[k]) L.diagonal() += barrier_of(u_block(qp, sol, k));
     const bool x_free = k > 0 || !qp.x0_fixed;  // else x_0 is data: no P_0, Yt_0
     MatXX& Pk = P;  // P_k replaces P_{k+1} once PB and PA are formed
     MatXU& Yt = Yt_[k];
@@ -628,16 +634,16 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
       // with its sqrt/division latency chain.
       const MatXX PA = product(P, A);
       Pk = qp.Q[k];
-      addProductT(Pk, A, PA, 1.0);
+      add_product_t(Pk, A, PA, 1.0);
       Yt = qp.S[k].transpose();
-      addProductT(Yt, A, PB, 1.0);
+      add_product_t(Yt, A, PB, 1.0);
     }
     if (!cholesky(L)) return false;
     if (!x_free) break;
-    solveLowerRight(L, Yt);
-    addProduct(Pk, Yt, Yt.transpose(), -1.0);
+    solve_lower_right(L, Yt);
+    add_product(Pk, Yt, Yt.transpose(), -1.0);
     if constexpr (kStateBounds) {
-      if (has_xb_[k]) Pk.diagonal() += xBarrier(xBlock(qp, sol, k));
+      if (has_xb_[k]) Pk.diagonal() += x_barrier(x_block(qp, sol, k));
     }
     // Keep P exactly symmetric so rounding does not build up over the horizon.
     for (int j = 0; j < NX; ++j) {
@@ -654,11 +660,11 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
 template <int M>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::add_bound_gradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
                                               Rhs rhs, Eigen::Matrix<double, M, 1>& g) const {
   // Eliminating dt = sgn dz + rd and dlam = -(r_m + lam dt)/t from the Newton
   // system adds lam/t to the Hessian and sgn (r_m + lam rd)/t to the gradient.
-  forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+  for_each_side(b, [&](int i, double sgn, double rd, double& t, double& lam) {
     const double inv_t = 1.0 / t;
     const double rm = rhs == Rhs::kAffine ? lam * t : corrector(sgn, rd, t, inv_t, lam, dz_aff(i));
     g(i) += sgn * (rm + lam * rd) * inv_t;
@@ -666,7 +672,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::addBoundGradient(const Block<M>& b, const
 }
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve_lq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                                      std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi) {
   // Backward sweep: cost-to-go gradient p_k, and v_k = L_k^{-1} (gu_k + B_k' w)
   // stored in du[k], with w = P_{k+1} rb_k + p_{k+1}.
@@ -674,26 +680,26 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs 
   VecX& pN = dpi[N - 1];
   pN = rgx_[N];
   if constexpr (kStateBounds) {
-    if (bounds && has_xb_[N]) addBoundGradient(xBlock(qp, sol, N), dx_aff_[N], rhs, pN);
+    if (bounds && has_xb_[N]) add_bound_gradient(x_block(qp, sol, N), dx_aff_[N], rhs, pN);
   }
   MatXX P;  // P_{k+1}, unpacked
   for (int k = N - 1; k >= 0; --k) {
     VecX w = dpi[k];
     P_[k + 1].unpack_symmetric(P);
-    addProduct(w, P, rb_[k], 1.0);
+    add_product(w, P, rb_[k], 1.0);
     VecU& v = du[k];
     v = rgu_[k];
-    if (bounds && has_ub_[k]) addBoundGradient(uBlock(qp, sol, k), du_aff_[k], rhs, v);
+    if (bounds && has_ub_[k]) add_bound_gradient(u_block(qp, sol, k), du_aff_[k], rhs, v);
     v.noalias() += qp.B[k].transpose().lazyProduct(w);
-    solveLower(L_[k], v);
+    solve_lower(L_[k], v);
     if (k == 0 && qp.x0_fixed) break;
     VecX& p = k > 0 ? dpi[k - 1] : p0_;
     p = rgx_[k];
     if constexpr (kStateBounds) {
-      if (bounds && has_xb_[k]) addBoundGradient(xBlock(qp, sol, k), dx_aff_[k], rhs, p);
+      if (bounds && has_xb_[k]) add_bound_gradient(x_block(qp, sol, k), dx_aff_[k], rhs, p);
     }
     p.noalias() += qp.A[k].transpose().lazyProduct(w);
-    addProduct(p, Yt_[k], v, -1.0);
+    add_product(p, Yt_[k], v, -1.0);
   }
 
   // Forward sweep.
@@ -702,26 +708,26 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs 
   } else {
     dx[0] = -p0_;
     P_[0].unpack_lower(P);
-    solveLower(P, dx[0]);
-    solveLowerT(P, dx[0]);
+    solve_lower(P, dx[0]);
+    solve_lower_t(P, dx[0]);
   }
   for (int k = 0; k < N; ++k) {
     const bool x_free = k > 0 || !qp.x0_fixed;
     du[k] = -du[k];
     if (x_free) du[k].noalias() -= Yt_[k].transpose().lazyProduct(dx[k]);
-    solveLowerT(L_[k], du[k]);
+    solve_lower_t(L_[k], du[k]);
     dx[k + 1] = rb_[k];
-    if (x_free) addProduct(dx[k + 1], qp.A[k], dx[k], 1.0);
-    addProduct(dx[k + 1], qp.B[k], du[k], 1.0);
+    if (x_free) add_product(dx[k + 1], qp.A[k], dx[k], 1.0);
+    add_product(dx[k + 1], qp.B[k], du[k], 1.0);
     if (with_pi) {
       P_[k + 1].unpack_symmetric(P);
-      addProduct(dpi[k], P, dx[k + 1], 1.0);
+      add_product(dpi[k], P, dx[k + 1], 1.0);
     }
   }
 }
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::newtonResidual(const Qp& qp, Solution& sol) {
+double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::newton_residual(const Qp& qp, Solution& sol) {
   // Residual of the condensed Newton system at the step (dx_, du_, dpi_),
   // accumulated in place into rgx_, rgu_, rb_, which hold the residuals of
   // the iterate on entry (the corrector's bound terms are added here).
@@ -734,12 +740,12 @@ double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::newtonResidual(const Qp& qp, Solution& 
       VecX& g = rgx_[k];
       if constexpr (kStateBounds) {
         if (has_xb_[k]) {
-          const auto b = xBlock(qp, sol, k);
-          addBoundGradient(b, dx_aff_[k], Rhs::kCorrector, g);
-          g += barrierOf(b).cwiseProduct(dx[k]);
+          const auto b = x_block(qp, sol, k);
+          add_bound_gradient(b, dx_aff_[k], Rhs::kCorrector, g);
+          g += barrier_of(b).cwiseProduct(dx[k]);
         }
       }
-      addProduct(g, qp.Q[k], dx[k], 1.0);
+      add_product(g, qp.Q[k], dx[k], 1.0);
       if (k < N) {
         g.noalias() += qp.S[k].transpose().lazyProduct(du[k]);
         g.noalias() += qp.A[k].transpose().lazyProduct(dpi[k]);
@@ -750,18 +756,18 @@ double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::newtonResidual(const Qp& qp, Solution& 
     if (k == N) break;
     VecU& g = rgu_[k];
     if (has_ub_[k]) {
-      const auto b = uBlock(qp, sol, k);
-      addBoundGradient(b, du_aff_[k], Rhs::kCorrector, g);
-      g += barrierOf(b).cwiseProduct(du[k]);
+      const auto b = u_block(qp, sol, k);
+      add_bound_gradient(b, du_aff_[k], Rhs::kCorrector, g);
+      g += barrier_of(b).cwiseProduct(du[k]);
     }
-    addProduct(g, qp.R[k], du[k], 1.0);
-    addProduct(g, qp.S[k], dx[k], 1.0);
+    add_product(g, qp.R[k], du[k], 1.0);
+    add_product(g, qp.S[k], dx[k], 1.0);
     g.noalias() += qp.B[k].transpose().lazyProduct(dpi[k]);
     e = std::max(e, g.cwiseAbs().maxCoeff());
     VecX& c = rb_[k];
     c -= dx[k + 1];
-    addProduct(c, qp.A[k], dx[k], 1.0);
-    addProduct(c, qp.B[k], du[k], 1.0);
+    add_product(c, qp.A[k], dx[k], 1.0);
+    add_product(c, qp.B[k], du[k], 1.0);
     e = std::max(e, c.cwiseAbs().maxCoeff());
   }
   return e;
@@ -786,11 +792,11 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::refine(const Qp& qp, Solution& sol) {
   // blocks) that skips the residual while the barrier is still mild.
   if (1e3 * std::numeric_limits<double>::epsilon() * barrier_max_ * dz < target) return;
   for (int r = 0; r < options_.refinement_steps; ++r) {
-    if (r > 0) computeResiduals(qp, sol);  // same iterate: same values
-    if (!(newtonResidual(qp, sol) > target)) return;
+    if (r > 0) compute_residuals(qp, sol);  // same iterate: same values
+    if (!(newton_residual(qp, sol) > target)) return;
     // The correction (dx, du) goes into rgx_, rgu_: the backward sweep has
     // consumed each block before the forward sweep writes it.
-    solveLq(qp, sol, Rhs::kResidual, rgx_, rgu_, ddpi_, true);
+    solve_lq(qp, sol, Rhs::kResidual, rgx_, rgu_, ddpi_, true);
     for (int k = 0; k < N; ++k) {
       dx_[k] += rgx_[k];
       du_[k] += rgu_[k];
@@ -803,7 +809,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::refine(const Qp& qp, Solution& sol) {
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
 template <int M, class F>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::for_each_component_step(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
                                                   const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const {
   for (int i = 0; i < M; ++i) {
     const bool hl = b.lb(i) > -kInf, hu = b.ub(i) < kInf;
@@ -826,21 +832,21 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::forEachComponentStep(const Block<M>& b, c
 }
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
+double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::max_step(const Qp& qp, Solution& sol, Rhs rhs) {
   double alpha = 1.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
+  for_each_bounded_block(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
     if (rhs == Rhs::kAffine) {
-      forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+      for_each_side(b, [&](int i, double sgn, double rd, double& t, double& lam) {
         const double dt = sgn * dza(i) + rd;
-        limitStep(t, dt, alpha);
-        limitStep(lam, -lam * (t + dt) / t, alpha);
+        limit_step(t, dt, alpha);
+        limit_step(lam, -lam * (t + dt) / t, alpha);
       });
     } else {
-      forEachComponentStep(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
-        limitStep(b.t_lb(i), dtl, alpha);
-        limitStep(b.lam_lb(i), dll, alpha);
-        limitStep(b.t_ub(i), dtu, alpha);
-        limitStep(b.lam_ub(i), dlu, alpha);
+      for_each_component_step(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
+        limit_step(b.t_lb(i), dtl, alpha);
+        limit_step(b.lam_lb(i), dll, alpha);
+        limit_step(b.t_ub(i), dtu, alpha);
+        limit_step(b.lam_ub(i), dlu, alpha);
       });
     }
   });
@@ -848,10 +854,10 @@ double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::maxStep(const Qp& qp, Solution& sol, Rh
 }
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
+double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::affine_complementarity(const Qp& qp, Solution& sol, double alpha) {
   double comp = 0.0;
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza) {
-    forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
+  for_each_bounded_block(qp, sol, [&](auto b, const auto&, const auto& dza) {
+    for_each_side(b, [&](int i, double sgn, double rd, double& t, double& lam) {
       const double dt = sgn * dza(i) + rd;
       const double dlam = -lam * (t + dt) / t;
       comp += (t + alpha * dt) * (lam + alpha * dlam);
@@ -861,11 +867,11 @@ double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::affineComplementarity(const Qp& qp, Sol
 }
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::take_step(const Qp& qp, Solution& sol, double alpha) {
   // Slacks and multipliers first: their step depends on the old z. Absent
   // sides get a zero step, so they stay at t = 1, lam = 0.
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
-    forEachComponentStep(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
+  for_each_bounded_block(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
+    for_each_component_step(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
       b.t_lb(i) += alpha * dtl;
       b.lam_lb(i) += alpha * dll;
       b.t_ub(i) += alpha * dtu;
@@ -881,10 +887,10 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::takeStep(const Qp& qp, Solution& sol, dou
 }
 
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::net_equality_multipliers(const Qp& qp, Solution& sol) {
   // On a (widened) interval narrower than 2 delta, lb == ub in particular,
   // only lam_lb - lam_ub is determined; report the net value on one side.
-  forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
+  for_each_bounded_block(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       if (!(b.ub(i) - b.lb(i) < 2.0 * b.delta)) continue;
       const double net = b.lam_lb(i) - b.lam_ub(i);
@@ -897,21 +903,21 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::netEqualityMultipliers(const Qp& qp, Solu
 template <int NX_, int NU_, int N_, bool SH_, bool SB_>
 QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve(const Qp& qp, Solution& sol) {
   stats_ = OcpQpIpmStats{};
-  const QpStatus data = checkData(qp);
+  const QpStatus data = check_data(qp);
   if (data != QpStatus::kSuccess) return data;
   initialize(qp, sol);
   const double tol = options_.tol;
   for (int it = 0;; ++it) {
     stats_.iterations = it;
-    if (!computeResiduals(qp, sol)) return QpStatus::kNumericalError;
+    if (!compute_residuals(qp, sol)) return QpStatus::kNumericalError;
     const double mu = mu_;
     if (stats_.stationarity <= tol * scale_stat_ && stats_.dynamics <= tol * scale_eq_ &&
         stats_.bounds <= tol * scale_bnd_ && stats_.complementarity <= tol * scale_stat_) {
-      netEqualityMultipliers(qp, sol);
+      net_equality_multipliers(qp, sol);
       return QpStatus::kSuccess;
     }
     if (it >= options_.max_iterations) {
-      netEqualityMultipliers(qp, sol);
+      net_equality_multipliers(qp, sol);
       return QpStatus::kMaxIterations;
     }
     if (!factorize(qp, sol)) return QpStatus::kNumericalError;
@@ -919,38 +925,27 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve(const Qp& qp, Solution& sol) {
     if (num_bounds_ == 0) {
       // Plain equality-constrained QP: one Newton step is exact.
       sigma_mu_ = 0.0;
-      solveLq(qp, sol, Rhs::kAffine, dx_, du_, dpi_, true);
-      takeStep(qp, sol, 1.0);
+      solve_lq(qp, sol, Rhs::kAffine, dx_, du_, dpi_, true);
+      take_step(qp, sol, 1.0);
       continue;
     }
     // Predictor: affine-scaling direction (no dpi needed).
-    solveLq(qp, sol, Rhs::kAffine, predictor_dx(), du_aff_, dpi_, false);
-    const double alpha_aff = maxStep(qp, sol, Rhs::kAffine);
-    const double mu_aff = affineComplementarity(qp, sol, alpha_aff);
-    const double ratio = std::min(1.0, mu_aff / mu);
-    // Never aim below a tenth of the tolerance: overshooting slacks only
-    // inflate lam/t (it reaches 1e16 otherwise), and with it the rounding of
-    // the Riccati recursion, without making the result any more accurate.
-    // The floor holds at tol < 1e-16 too (tol = 0: nmpc-bench's forced
-    // iteration cap): without it mu runs into denormals and the factorisation
-    // fails before the cap.
-    sigma_mu_ = std::max(ratio * ratio * ratio * mu, 0.1 * std::max(tol, 1e-16) * scale_stat_);
-    // Mehrotra's second-order term is that of the full affine step; when only
-    // a short affine step is possible it overshoots and the iteration can
-    // cycle, so damp it then.
-    corr_scale_ = std::min(1.0, 4.0 * alpha_aff);
+    solve_lq(qp, sol, Rhs::kAffine, predictor_dx(), du_aff_, dpi_, false);
+    const double alpha_aff = max_step(qp, sol, Rhs::kAffine);
+    const double mu_aff = affine_complementarity(qp, sol, alpha_aff);
+    sigma_mu_ = kMehrotra.centring_target(mu, mu_aff, tol, scale_stat_);
+    corr_scale_ = MehrotraPolicy::corrector_weight(alpha_aff);
     // Corrector: centred direction with the second-order term of the predictor.
-    solveLq(qp, sol, Rhs::kCorrector, dx_, du_, dpi_, true);
+    solve_lq(qp, sol, Rhs::kCorrector, dx_, du_, dpi_, true);
     refine(qp, sol);
-    // Let the fraction to the boundary tend to 1 as mu -> 0 (superlinear tail).
-    const double tau = std::max(options_.step_fraction, 1.0 - mu);
-    const double alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));
+    const double tau = kMehrotra.fraction_to_boundary(options_.step_fraction, mu);
+    const double alpha = std::min(1.0, tau * max_step(qp, sol, Rhs::kCorrector));
     if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
-    takeStep(qp, sol, alpha);
+    take_step(qp, sol, alpha);
     if (alpha < 1e-12) {
       stats_.iterations = it + 1;
-      computeResiduals(qp, sol);
-      netEqualityMultipliers(qp, sol);
+      compute_residuals(qp, sol);
+      net_equality_multipliers(qp, sol);
       return QpStatus::kMaxIterations;
     }
   }
