@@ -246,19 +246,20 @@ class OcpQpActiveSetRiccati {
       VecU g = r;
       g.noalias() += B.transpose() * w;
       if (!cholesky_in_place(G)) return false;
-      f.Lg_[k].pack(G);
       f.K_[k] = -H;
       cholesky_solve_in_place(G, f.K_[k]);
       f.kff_[k] = -g;
       cholesky_solve_in_place(G, f.kff_[k]);
+      f.Lg_[k].pack(G);
+      if (k > 0 || !qp.x0_fixed) {
+        const MatXX PA = Pn.lazyProduct(qp.A[k]);
+        MatXX& Pk = k > 0 ? f.P(k) : f.LP0_;
+        Pk = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA) + H.transpose().lazyProduct(f.K_[k]);
+        Pk = 0.5 * (Pk + Pk.transpose()).eval();
+      }
       f.p_[k] = q;
       f.p_[k].noalias() += qp.A[k].transpose() * w;
       f.p_[k].noalias() += H.transpose() * f.kff_[k];
-      if (k == 0 && qp.x0_fixed) break;
-      MatXX& Pk = k > 0 ? f.P(k) : f.LP0_;
-      const MatXX PA = Pn.lazyProduct(qp.A[k]);
-      Pk = qp.Q[k] + qp.A[k].transpose().lazyProduct(PA) + H.transpose().lazyProduct(f.K_[k]);
-      Pk = 0.5 * (Pk + Pk.transpose()).eval();
     }
     if (!qp.x0_fixed && !(f.LP0_.allFinite() && cholesky_in_place(f.LP0_))) return false;
     return f.K_[0].allFinite() && f.p_[0].allFinite();

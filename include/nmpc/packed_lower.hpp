@@ -27,22 +27,25 @@ class PackedLower {
   double& operator()(int i, int j) { return v_[index(i, j)]; }
   double operator()(int i, int j) const { return v_[index(i, j)]; }
 
+  // Loops of constant trip count with the triangle as a condition, so that
+  // the compiler unrolls them completely (a triangular loop it vectorises
+  // with run-time trip counts, which costs more than the copy at these sizes).
+
   // The lower triangle of a (its strict upper part is not read).
   void pack(const Matrix& a) {
-    for (int j = 0, n = 0; j < M; ++j)
-      for (int i = j; i < M; ++i) v_[n++] = a(i, j);
+    for (int j = 0; j < M; ++j)
+      for (int i = 0; i < M; ++i)
+        if (i >= j) v_[index(i, j)] = a(i, j);
   }
   // a := the symmetric matrix (the lower triangle mirrored).
   void unpack_symmetric(Matrix& a) const {
-    for (int j = 0, n = 0; j < M; ++j)
-      for (int i = j; i < M; ++i) a(i, j) = a(j, i) = v_[n++];
+    for (int j = 0; j < M; ++j)
+      for (int i = 0; i < M; ++i) a(i, j) = v_[index(i, j)];
   }
   // a := the lower-triangular matrix (strict upper part zero).
   void unpack_lower(Matrix& a) const {
-    for (int j = 0, n = 0; j < M; ++j) {
-      for (int i = 0; i < j; ++i) a(i, j) = 0.0;
-      for (int i = j; i < M; ++i) a(i, j) = v_[n++];
-    }
+    for (int j = 0; j < M; ++j)
+      for (int i = 0; i < M; ++i) a(i, j) = i >= j ? v_[index(i, j)] : 0.0;
   }
 
  private:
