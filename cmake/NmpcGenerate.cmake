@@ -1,4 +1,4 @@
-# nmpc_generate(NAME <name> CONFIG <ocp.yaml> [SOLVER] [NO_INSTALL] DEPENDS <model.yaml>...)
+# nmpc_generate(NAME <name> CONFIG <ocp.yaml> [SCALAR double|float] [SOLVER] [NO_INSTALL] DEPENDS <model.yaml>...)
 #
 # Runs nmpc-codegen on an OCP file into ${NMPC_GENERATED_DIR}/<name>/ whenever the
 # file, the files it depends on or the generator change, and builds
@@ -7,6 +7,8 @@
 #                  and its C API
 #                  (include "<name>_solver.h")
 # NO_INSTALL: a problem of the tests only (neither installed nor built portable).
+# SCALAR: the file's problem generated as <name> with this scalar (nmpc-codegen
+# --name --scalar): a float variant of a config without a copy of it.
 # The target `regenerate` reruns the generator for every problem unconditionally.
 set(NMPC_GENERATED_DIR ${CMAKE_BINARY_DIR}/generated CACHE PATH "Where nmpc-codegen writes")
 if(NOT TARGET regenerate)
@@ -48,7 +50,7 @@ elseif(NOT TARGET nmpc_host_codegen)
 endif()
 
 function(nmpc_generate)
-  cmake_parse_arguments(G "SOLVER;NO_INSTALL" "NAME;CONFIG" "DEPENDS" ${ARGN})
+  cmake_parse_arguments(G "SOLVER;NO_INSTALL" "NAME;CONFIG;SCALAR" "DEPENDS" ${ARGN})
   set(out ${NMPC_GENERATED_DIR}/${G_NAME})
   set(model_sources ${out}/${G_NAME}_model.hpp ${out}/${G_NAME}_model.cpp)
   set(outputs ${model_sources})
@@ -57,6 +59,9 @@ function(nmpc_generate)
     list(APPEND outputs ${solver_sources})
   endif()
   set(command ${NMPC_CODEGEN_COMMAND} ${G_CONFIG} -o ${out})
+  if(G_SCALAR)  # a variant of the file's problem: its own name, this scalar
+    list(APPEND command --name ${G_NAME} --scalar ${G_SCALAR})
+  endif()
   if(NMPC_LSAN_OPTIONS AND TARGET nmpc-codegen)  # a sanitized generator (CMakeLists.txt)
     set(command ${CMAKE_COMMAND} -E env LSAN_OPTIONS=${NMPC_LSAN_OPTIONS} ${command})
   endif()

@@ -1,6 +1,7 @@
 // The solver files of one problem (emit.hpp): the C API header <name>_solver.h
 // and <name>_solver.cpp, which instantiates the engine's solver for the model.
 #include "emit.hpp"
+#include "printer.hpp"
 
 #include <cctype>
 #include <filesystem>
@@ -14,6 +15,7 @@ namespace {
 // <prefix>_solver* solver, <params>)` on an instance and `<ret> <prefix>_<name>(
 // <params>)` on the static one; both forward to the engine's C API template as
 // `<instance>.api.<call>`.
+// In the controllers' table `real` is the solver's scalar (double or float).
 struct CFunction {
   const char* doc;  // may be empty
   const char* ret;
@@ -27,24 +29,24 @@ const std::vector<CFunction>& controller_api() {
       {"Back to the config's defaults (references, parameters, online data, bounds)\n"
        " * and a zero initial guess.", "int", "init", "void", "init()"},
       {"Stage reference (NY values) of stage in [0, N), or of every stage for -1.", "int", "set_reference",
-       "int stage, const double* y", "set_reference(stage, y)"},
-      {"", "int", "set_terminal_reference", "const double* yN", "set_terminal_reference(yN)"},
+       "int stage, const real* y", "set_reference(stage, y)"},
+      {"", "int", "set_terminal_reference", "const real* yN", "set_terminal_reference(yN)"},
       {"Online data (NOD values) of node in [0, N], or of every node for -1.", "int", "set_online_data",
-       "int node, const double* od", "set_online_data(node, od)"},
-      {"", "int", "set_parameters", "const double* p", "set_parameters(p)"},
+       "int node, const real* od", "set_online_data(node, od)"},
+      {"", "int", "set_parameters", "const real* p", "set_parameters(p)"},
       {"Bounds on every control / state (k >= 1); +-INFINITY for none; lb <= ub.", "int",
-       "set_control_bounds", "const double* lb, const double* ub", "set_control_bounds(lb, ub)"},
-      {"", "int", "set_state_bounds", "const double* lb, const double* ub", "set_state_bounds(lb, ub)"},
-      {"Initial guess: every node at state x.", "int", "initialize_state", "const double* x",
+       "set_control_bounds", "const real* lb, const real* ub", "set_control_bounds(lb, ub)"},
+      {"", "int", "set_state_bounds", "const real* lb, const real* ub", "set_state_bounds(lb, ub)"},
+      {"Initial guess: every node at state x.", "int", "initialize_state", "const real* x",
        "initialize_state(x)"},
       {"RTI: linearise and build the QP (no measurement needed yet).", "int", "preparation", "void",
        "preparation()"},
       {"RTI: solve for the measured state x0; writes the first control to u0 (may be NULL).", "int",
-       "feedback", "const double* x0, double* u0", "feedback(x0, u0)"},
+       "feedback", "const real* x0, real* u0", "feedback(x0, u0)"},
       {"Shift the trajectory one interval as the next initial guess.", "void", "shift", "void", "shift()"},
-      {"Reading never changes the solver.", "int", "get_state", "int node, double* x", "get_state(node, x)"},
-      {"", "int", "get_control", "int stage, double* u", "get_control(stage, u)"},
-      {"", "double", "get_objective", "void", "objective()"},
+      {"Reading never changes the solver.", "int", "get_state", "int node, real* x", "get_state(node, x)"},
+      {"", "int", "get_control", "int stage, real* u", "get_control(stage, u)"},
+      {"", "real", "get_objective", "void", "objective()"},
       {"", "int", "get_status", "void", "status()"},
       {"", "int", "get_qp_iterations", "void", "qp_iterations()"},
       {"", "double", "get_preparation_time_us", "void", "preparation_us()"},
@@ -83,6 +85,23 @@ const std::vector<CFunction>& estimator_api() {
   return f;
 }
 
+// `text` with each word `real` replaced by the scalar's name.
+std::string with_scalar(const char* text, Scalar scalar) {
+  std::string s = text;
+  const std::string to = scalar_name(scalar);
+  for (size_t i = s.find("real"); i != std::string::npos; i = s.find("real", i)) {
+    const bool word = (i == 0 || !std::isalnum(static_cast<unsigned char>(s[i - 1]))) &&
+                      (i + 4 == s.size() || !std::isalnum(static_cast<unsigned char>(s[i + 4])));
+    if (word) {
+      s.replace(i, 4, to);
+      i += to.size();
+    } else {
+      i += 4;
+    }
+  }
+  return s;
+}
+
 }  // namespace
 
 std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp, const SymbolicProblem& sp) {
@@ -97,10 +116,13 @@ std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp, const Symbolic
   const std::string type = n + "_solver";  // the opaque instance type
   // The parameter list of the handle-taking variant of f.
   // Getters read the instance only: const.
-  const auto with_handle = [&type](const CFunction& f) {
+  // The return type and parameters of f in this problem's scalar.
+  const auto ret = [&ocp](const CFunction& f) { return with_scalar(f.ret, ocp.scalar); };
+  const auto params = [&ocp](const CFunction& f) { return with_scalar(f.params, ocp.scalar); };
+  const auto with_handle = [&type, &params](const CFunction& f) {
     const bool reads = std::string(f.name).rfind("get_", 0) == 0;
     return (reads ? "const " : "") + type + "* solver" +
-           (std::string(f.params) == "void" ? "" : std::string(", ") + f.params);
+           (std::string(f.params) == "void" ? "" : std::string(", ") + params(f));
   };
 
   std::ostringstream h;
@@ -108,7 +130,10 @@ std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp, const Symbolic
     << "/* C API of the " << n << " " << what << ": " << ocp.description << ".\n"
     << " * Instances in caller-provided memory, and one in static storage behind the\n"
     << " * functions without a handle. Arrays are in the order of " << n << "_model.hpp\n"
-    << " * (names and units there); every int function returns an nmpc_status. */\n"
+    << " * (names and units there); every int function returns an nmpc_status."
+    << (ocp.scalar == Scalar::kFloat ? "\n * The arrays and the objective are float, the solver's own scalar (scalar:\n"
+                                       " * float): no conversion inside; the timings are double. */\n"
+                                     : " */\n")
     << "#ifndef " << N << "_SOLVER_H\n#define " << N << "_SOLVER_H\n\n"
     << "#include <stddef.h>\n\n#include \"nmpc/status.h\"\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
     << "enum {\n"
@@ -135,10 +160,10 @@ std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp, const Symbolic
     << "/* The functions of one instance; solver: from " << n << "_create, not NULL. */\n";
   for (const CFunction& f : api) {
     if (*f.doc) h << "/* " << f.doc << " */\n";
-    h << f.ret << " " << type << "_" << f.name << "(" << with_handle(f) << ");\n";
+    h << ret(f) << " " << type << "_" << f.name << "(" << with_handle(f) << ");\n";
   }
   h << "\n/* The same functions on the instance in static storage. */\n";
-  for (const CFunction& f : api) h << f.ret << " " << n << "_" << f.name << "(" << f.params << ");\n";
+  for (const CFunction& f : api) h << ret(f) << " " << n << "_" << f.name << "(" << params(f) << ");\n";
   h << "\n#ifdef __cplusplus\n}\n#endif\n\n#endif /* " << N << "_SOLVER_H */\n";
 
   std::ostringstream c;
@@ -168,12 +193,12 @@ std::vector<GeneratedFile> emit_solver(const OcpDescription& ocp, const Symbolic
     << "  if (solver != nullptr) solver->~" << type << "();\n"
     << "}\n\n";
   for (const CFunction& f : api) {
-    c << f.ret << " " << type << "_" << f.name << "(" << with_handle(f) << ") { "
+    c << ret(f) << " " << type << "_" << f.name << "(" << with_handle(f) << ") { "
       << (std::string(f.ret) == "void" ? "" : "return ") << "solver->api." << f.call << "; }\n";
   }
   c << "\n";
   for (const CFunction& f : api) {
-    c << f.ret << " " << n << "_" << f.name << "(" << f.params << ") { "
+    c << ret(f) << " " << n << "_" << f.name << "(" << params(f) << ") { "
       << (std::string(f.ret) == "void" ? "" : "return ") << "g_solver.api." << f.call << "; }\n";
   }
   c << "}  // extern \"C\"\n";

@@ -125,15 +125,16 @@ std::string variable_block(const std::string& what, const std::string& size,
 }
 
 std::string function(const std::string& signature, const std::vector<Assignment>& body,
-                     const std::vector<const SymbolVector*>& inputs) {
-  return "void Model::" + signature + " {\n" + print_function_body(body, inputs) + "}\n\n";
+                     const std::vector<const SymbolVector*>& inputs, Scalar scalar) {
+  return "void Model::" + signature + " {\n" + print_function_body(body, inputs, scalar) + "}\n\n";
 }
 
-std::string params(const std::vector<std::string>& names) {
+std::string params(const std::vector<std::string>& names, Scalar scalar) {
+  const std::string t = scalar_name(scalar);
   std::string s;
   for (size_t i = 0; i < names.size(); ++i) {
     const bool out = names[i].rfind("out_", 0) == 0;
-    s += std::string(i ? ", " : "") + "[[maybe_unused]] " + (out ? "double* " : "const double* ") +
+    s += std::string(i ? ", " : "") + "[[maybe_unused]] " + (out ? t + "* " : "const " + t + "* ") +
          names[i];
   }
   return s;
@@ -162,7 +163,10 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
   add_matrix(y, "out_y_u", sp.y_u);
   add_vector(yN, "out_y", sp.y_terminal);
   add_matrix(yN, "out_y_x", sp.y_terminal_x);
-  const HoistedBodies hoisted = print_hoisted_bodies(fj, all, sp.x);
+  const Scalar scalar = ocp.scalar;
+  const bool single = scalar == Scalar::kFloat;
+  const std::string T = scalar_name(scalar);  // the model functions' arrays
+  const HoistedBodies hoisted = print_hoisted_bodies(fj, all, sp.x, scalar);
 
   std::ostringstream h;
   h << banner
@@ -175,6 +179,10 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
     << "namespace " << ns << " {\n\n"
     << "struct Model {\n"
     << "  static constexpr double kInf = std::numeric_limits<double>::infinity();\n"
+    << (single ? "  // The model functions' arrays are float (single-precision arithmetic); the\n"
+                 "  // constants below stay double (the solver rounds them once). Absent: double.\n"
+                 "  using Scalar = float;\n"
+               : "")
     << "  static constexpr const char* kName = " << cpp_string(ocp.name) << ";\n"
     << "  static constexpr bool kIsEstimator = " << (estimator ? "true" : "false") << ";\n"
     << "  static constexpr int kNx = " << ocp.states.size() << ";   // states\n"
@@ -255,48 +263,48 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
     << ";\n"
     << "\n"
     << "  // xdot = f(x, u, p, od)\n"
-    << "  static void dynamics(const double* in_x, const double* in_u, const double* in_p,\n"
-    << "                       const double* in_od, double* out_f);\n"
+    << "  static void dynamics(const " << T << "* in_x, const " << T << "* in_u, const " << T << "* in_p,\n"
+    << "                       const " << T << "* in_od, " << T << "* out_f);\n"
     << "  // f and its Jacobians d f/d x (kNx x kNx), d f/d u (kNx x kNu), d f/d p (kNx x kNp)\n"
-    << "  static void dynamics_jacobian(const double* in_x, const double* in_u, const double* in_p,\n"
-    << "                                const double* in_od, double* out_f, double* out_f_x,\n"
-    << "                                double* out_f_u, double* out_f_p);\n"
+    << "  static void dynamics_jacobian(const " << T << "* in_x, const " << T << "* in_u, const " << T << "* in_p,\n"
+    << "                                const " << T << "* in_od, " << T << "* out_f, " << T << "* out_f_x,\n"
+    << "                                " << T << "* out_f_u, " << T << "* out_f_p);\n"
     << "  // The same split for integrators: interval_constants() computes the parts that\n"
     << "  // depend on u, p and od only (constant over a shooting interval) into\n"
     << "  // c[kNumIntervalConstants]; dynamics_jacobian() with c reuses them at every stage.\n"
     << "  static constexpr int kNumIntervalConstants = " << hoisted.count << ";\n"
-    << "  static void interval_constants(const double* in_u, const double* in_p, const double* in_od,\n"
-    << "                                 double* out_c);\n"
-    << "  static void dynamics_jacobian(const double* in_x, const double* in_u, const double* in_p,\n"
-    << "                                const double* in_od, const double* in_c, double* out_f,\n"
-    << "                                double* out_f_x, double* out_f_u, double* out_f_p);\n"
+    << "  static void interval_constants(const " << T << "* in_u, const " << T << "* in_p, const " << T << "* in_od,\n"
+    << "                                 " << T << "* out_c);\n"
+    << "  static void dynamics_jacobian(const " << T << "* in_x, const " << T << "* in_u, const " << T << "* in_p,\n"
+    << "                                const " << T << "* in_od, const " << T << "* in_c, " << T << "* out_f,\n"
+    << "                                " << T << "* out_f_x, " << T << "* out_f_u, " << T << "* out_f_p);\n"
     << "  // y (kNy) and d y/d x (kNy x kNx), d y/d u (kNy x kNu)\n"
-    << "  static void stage_output(const double* in_x, const double* in_u, const double* in_p,\n"
-    << "                           const double* in_od, double* out_y, double* out_y_x,\n"
-    << "                           double* out_y_u);\n"
+    << "  static void stage_output(const " << T << "* in_x, const " << T << "* in_u, const " << T << "* in_p,\n"
+    << "                           const " << T << "* in_od, " << T << "* out_y, " << T << "* out_y_x,\n"
+    << "                           " << T << "* out_y_u);\n"
     << "  // yN (kNyN) and d yN/d x (kNyN x kNx)\n"
-    << "  static void terminal_output(const double* in_x, const double* in_p, const double* in_od,\n"
-    << "                              double* out_y, double* out_y_x);\n"
+    << "  static void terminal_output(const " << T << "* in_x, const " << T << "* in_p, const " << T << "* in_od,\n"
+    << "                              " << T << "* out_y, " << T << "* out_y_x);\n"
     << "};\n\n}  // namespace " << ns << "\n";
 
   std::ostringstream c;
   c << banner << "#include \"" << ocp.name << "_model.hpp\"\n\n#include <cmath>\n\n"
     << "namespace " << ns << " {\n\n"
-    << function("dynamics(" + params({"in_x", "in_u", "in_p", "in_od", "out_f"}) + ")", f, all)
+    << function("dynamics(" + params({"in_x", "in_u", "in_p", "in_od", "out_f"}, scalar) + ")", f, all, scalar)
     << "void Model::dynamics_jacobian(" +
-           params({"in_x", "in_u", "in_p", "in_od", "out_f", "out_f_x", "out_f_u", "out_f_p"}) + ") {\n"
-    << "  double c[kNumIntervalConstants > 0 ? kNumIntervalConstants : 1];\n"
+           params({"in_x", "in_u", "in_p", "in_od", "out_f", "out_f_x", "out_f_u", "out_f_p"}, scalar) + ") {\n"
+    << "  " << T << " c[kNumIntervalConstants > 0 ? kNumIntervalConstants : 1];\n"
     << "  interval_constants(in_u, in_p, in_od, c);\n"
     << "  dynamics_jacobian(in_x, in_u, in_p, in_od, c, out_f, out_f_x, out_f_u, out_f_p);\n}\n\n"
-    << "void Model::interval_constants(" + params({"in_u", "in_p", "in_od", "out_c"}) + ") {\n"
+    << "void Model::interval_constants(" + params({"in_u", "in_p", "in_od", "out_c"}, scalar) + ") {\n"
     << hoisted.constants << "}\n\n"
     << "void Model::dynamics_jacobian(" +
-           params({"in_x", "in_u", "in_p", "in_od", "in_c", "out_f", "out_f_x", "out_f_u", "out_f_p"}) + ") {\n"
+           params({"in_x", "in_u", "in_p", "in_od", "in_c", "out_f", "out_f_x", "out_f_u", "out_f_p"}, scalar) + ") {\n"
     << hoisted.main << "}\n\n"
     << function("stage_output(" + params({"in_x", "in_u", "in_p", "in_od", "out_y", "out_y_x",
-                                          "out_y_u"}) + ")", y, all)
-    << function("terminal_output(" + params({"in_x", "in_p", "in_od", "out_y", "out_y_x"}) + ")",
-                yN, terminal)
+                                          "out_y_u"}, scalar) + ")", y, all, scalar)
+    << function("terminal_output(" + params({"in_x", "in_p", "in_od", "out_y", "out_y_x"}, scalar) + ")",
+                yN, terminal, scalar)
     << "}  // namespace " << ns << "\n";
 
   return {{ocp.name + "_model.hpp", h.str()}, {ocp.name + "_model.cpp", c.str()}};

@@ -358,13 +358,18 @@ OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
   const YAML::Node root = r.load(ocp_text);
   r.check_map(root, "the OCP file",
               {"name", "kind", "model", "states", "controls", "dynamics", "cost", "horizon", "integrator"},
-              {"description", "parameters", "online_data", "definitions", "estimator", "qp"});
+              {"description", "parameters", "online_data", "definitions", "estimator", "qp", "scalar"});
   OcpDescription ocp;
   ocp.source_file = origin;
   ocp.name = r.string(root["name"], "name");
   if (!is_identifier(ocp.name)) r.fail(root["name"], "name '" + ocp.name + "' is not a C identifier");
   if (root["description"]) ocp.description = r.string(root["description"], "description");
   const std::string kind = r.string(root["kind"], "kind");
+  if (root["scalar"]) {
+    const std::string scalar = r.string(root["scalar"], "scalar");
+    if (scalar == "float") ocp.scalar = Scalar::kFloat;
+    else if (scalar != "double") r.fail(root["scalar"], "scalar must be 'double' or 'float', got '" + scalar + "'");
+  }
   if (kind == "controller") ocp.kind = ProblemKind::kController;
   else if (kind == "estimator") ocp.kind = ProblemKind::kEstimator;
   else r.fail(root["kind"], "kind must be 'controller' or 'estimator', got '" + kind + "'");
@@ -517,7 +522,22 @@ OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
     if (qp["polish_iterations"])
       ocp.qp_polish_iterations = r.non_negative_int(qp["polish_iterations"], "qp polish_iterations");
   }
+  if (ocp.scalar == Scalar::kFloat && ocp.kind == ProblemKind::kEstimator)
+    r.fail(root["scalar"], "scalar: float is for controllers; the estimator (MheSolver) is double only");
   return ocp;
+}
+
+void override_name_and_scalar(OcpDescription& ocp, const std::string& name, const std::string& scalar) {
+  if (!name.empty()) {
+    if (!is_identifier(name)) throw InputError("--name '" + name + "' is not a C identifier");
+    ocp.name = name;
+  }
+  if (scalar.empty()) return;
+  if (scalar == "float") ocp.scalar = Scalar::kFloat;
+  else if (scalar == "double") ocp.scalar = Scalar::kDouble;
+  else throw InputError("--scalar must be 'double' or 'float', got '" + scalar + "'");
+  if (ocp.scalar == Scalar::kFloat && ocp.kind == ProblemKind::kEstimator)
+    throw InputError("--scalar float is for controllers; the estimator (MheSolver) is double only");
 }
 
 }  // namespace codegen

@@ -73,6 +73,10 @@ struct EstimatorSettings {
 
 enum class ProblemKind { kController, kEstimator };
 
+// The floating-point type of the generated model functions and of the solver
+// built on them (the OCP file's `scalar`).
+enum class Scalar { kDouble, kFloat };
+
 struct OcpDescription {
   std::string name;  // C identifier
   std::string description;
@@ -95,6 +99,7 @@ struct OcpDescription {
   int qp_max_iterations = 30;
   int qp_repair_iterations = 8;
   int qp_polish_iterations = 8;
+  Scalar scalar = Scalar::kDouble;  // `scalar: double | float`
 };
 
 // Reads `ocp_path` and the model file it names (relative to it).
@@ -116,6 +121,11 @@ using ModelLoader = std::function<ModelSource(const std::string& model)>;
 // malformed input.
 OcpDescription parse_ocp(const std::string& ocp_text, const std::string& origin,
                          const ModelLoader& load_model);
+
+// `name` and `scalar` replaced (nmpc-codegen --name/--scalar: a float variant
+// of a shipped OCP file without a copy of it). Throws InputError for a name
+// that is not a C identifier or a scalar other than "double" or "float".
+void override_name_and_scalar(OcpDescription& ocp, const std::string& name, const std::string& scalar);
 
 // The functions an expression may call.
 const std::vector<std::string>& known_functions();

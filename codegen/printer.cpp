@@ -179,8 +179,8 @@ class Dag {
 class CsePrinter {
  public:
   // `external`: nodes computed elsewhere, printed as the given name.
-  explicit CsePrinter(const Dag& dag, std::map<int, std::string> external = {})
-      : dag_(dag), temp_of_(std::move(external)) {}
+  CsePrinter(const Dag& dag, Scalar scalar, std::map<int, std::string> external = {})
+      : dag_(dag), scalar_(scalar), temp_of_(std::move(external)) {}
 
   void count(int id) {
     if (id == kNone) return;
@@ -200,11 +200,11 @@ class CsePrinter {
 
   // c * node
   Printed print_scaled(double c, int id) {
-    if (id == kNone) return {format_double(c), c < 0};
+    if (id == kNone) return {lit(c), c < 0};
     const Printed p = print(id);
     if (c == 1.0) return p;
     if (c == -1.0) return {"-" + as_operand(p), true};
-    return {format_double(c) + "*" + as_operand(p), c < 0};
+    return {lit(c) + "*" + as_operand(p), c < 0};
   }
 
   Printed print(int id) {
@@ -213,13 +213,13 @@ class CsePrinter {
       used_symbols_.insert(n.name);
       return {n.name, false};
     }
-    if (n.kind == Node::Kind::kNumber) return {format_double(n.value), n.value < 0};
+    if (n.kind == Node::Kind::kNumber) return {lit(n.value), n.value < 0};
     auto t = temp_of_.find(id);
     if (t != temp_of_.end()) return {t->second, false};
     Printed p = print_node(n);
     if (uses_[id] > 1) {
       const std::string name = "tmp" + std::to_string(temps_count_++);
-      temps_ += "  const double " + name + " = " + p.text + ";\n";
+      temps_ += std::string("  const ") + scalar_name(scalar_) + " " + name + " = " + p.text + ";\n";
       temp_of_.emplace(id, name);
       return {name, false};
     }
@@ -235,7 +235,7 @@ class CsePrinter {
       case Node::Kind::kSum: {
         std::string s;
         for (const auto& [c, t] : n.terms) append_term(s, print_scaled(c, t).text);
-        if (n.value != 0.0) append_term(s, format_double(n.value));
+        if (n.value != 0.0) append_term(s, lit(n.value));
         return {s, true};
       }
       case Node::Kind::kProduct: return print_product(n);
@@ -275,7 +275,7 @@ class CsePrinter {
     }
     const double c = n.value;
     std::string s;
-    if (std::fabs(c) != 1.0 || num.empty()) s = format_double(std::fabs(c));
+    if (std::fabs(c) != 1.0 || num.empty()) s = lit(std::fabs(c));
     if (!num.empty()) s += (s.empty() ? "" : "*") + num;
     if (!den.empty()) s += "/" + (den.find_first_of("*/") != std::string::npos ? "(" + den + ")" : den);
     if (c < 0) return {"-" + s, true};
@@ -295,15 +295,18 @@ class CsePrinter {
       if (n == 1.5) return {b + "*std::sqrt(" + b + ")", false};
       if (n == -1.0 || n == -2.0 || n == -3.0 || n == -0.5 || n == -1.5) {
         const std::string pos = print_power(base, exponent, !negate).text;
-        return {"1.0/" + (pos.find('*') != std::string::npos ? "(" + pos + ")" : pos), false};
+        return {lit(1.0) + "/" + (pos.find('*') != std::string::npos ? "(" + pos + ")" : pos), false};
       }
-      return {"std::pow(" + b + ", " + format_double(n) + ")", false};
+      return {"std::pow(" + b + ", " + lit(n) + ")", false};
     }
     const std::string x = print(exponent).text;
     return {"std::pow(" + b + ", " + (negate ? "-(" + x + ")" : x) + ")", false};
   }
 
+  std::string lit(double v) const { return format_literal(v, scalar_); }
+
   const Dag& dag_;
+  Scalar scalar_;
   std::map<int, int> uses_;
   std::map<int, std::string> temp_of_;
   std::string temps_;
@@ -345,14 +348,28 @@ std::string format_double(double value) {
   return s;
 }
 
+std::string format_literal(double value, Scalar scalar) {
+  if (scalar == Scalar::kDouble) return format_double(value);
+  const float f = static_cast<float>(value);
+  if (!std::isfinite(f)) throw std::logic_error("format_literal: " + format_double(value) + " is not a finite float");
+  char buf[64];
+  const auto result = std::to_chars(buf, buf + sizeof buf, f);  // shortest float round trip
+  std::string s(buf, result.ptr);
+  if (s.find_first_of(".en") == std::string::npos) s += ".0";
+  return s + "f";
+}
+
+const char* scalar_name(Scalar scalar) { return scalar == Scalar::kFloat ? "float" : "double"; }
+
 namespace {
 
-std::string locals_for(const std::set<std::string>& used, const std::vector<const SymbolVector*>& inputs) {
+std::string locals_for(const std::set<std::string>& used, const std::vector<const SymbolVector*>& inputs,
+                       Scalar scalar) {
   std::string locals;
   for (const SymbolVector* in : inputs) {
     for (size_t i = 0; i < in->symbols.size(); ++i) {
       if (used.count(in->local_names[i])) {
-        locals += "  const double " + in->local_names[i] + " = " + in->argument + "[" + std::to_string(i) + "];\n";
+        locals += std::string("  const ") + scalar_name(scalar) + " " + in->local_names[i] + " = " + in->argument + "[" + std::to_string(i) + "];\n";
       }
     }
   }
@@ -370,29 +387,29 @@ std::vector<std::pair<double, int>> convert_all(Dag& dag, const std::vector<Assi
 
 std::string print_assignments(const Dag& dag, const std::vector<Assignment>& assignments,
                               const std::vector<std::pair<double, int>>& values,
-                              const std::vector<const SymbolVector*>& inputs,
+                              const std::vector<const SymbolVector*>& inputs, Scalar scalar,
                               std::map<int, std::string> external = {}) {
-  CsePrinter printer(dag, std::move(external));
+  CsePrinter printer(dag, scalar, std::move(external));
   for (const auto& v : values) printer.count(v.second);
   std::string lines;
   for (size_t i = 0; i < assignments.size(); ++i) {
     lines += "  " + assignments[i].target + " = " + printer.print_scaled(values[i].first, values[i].second).text + ";\n";
   }
-  return locals_for(printer.used_symbols(), inputs) + printer.temps() + lines;
+  return locals_for(printer.used_symbols(), inputs, scalar) + printer.temps() + lines;
 }
 
 }  // namespace
 
 std::string print_function_body(const std::vector<Assignment>& assignments,
-                                const std::vector<const SymbolVector*>& inputs) {
+                                const std::vector<const SymbolVector*>& inputs, Scalar scalar) {
   Dag dag;
   const auto values = convert_all(dag, assignments);
-  return print_assignments(dag, assignments, values, inputs);
+  return print_assignments(dag, assignments, values, inputs, scalar);
 }
 
 HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
                                    const std::vector<const SymbolVector*>& inputs,
-                                   const SymbolVector& varying) {
+                                   const SymbolVector& varying, Scalar scalar) {
   Dag dag;
   const auto values = convert_all(dag, assignments);
   std::set<std::string> varying_names(varying.local_names.begin(), varying.local_names.end());
@@ -428,8 +445,8 @@ HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
   for (const SymbolVector* in : inputs) {
     if (in != &varying) constant_inputs.push_back(in);
   }
-  out.constants = print_assignments(dag, constant_assignments, constant_values, constant_inputs);
-  out.main = print_assignments(dag, assignments, values, inputs, external);
+  out.constants = print_assignments(dag, constant_assignments, constant_values, constant_inputs, scalar);
+  out.main = print_assignments(dag, assignments, values, inputs, scalar, external);
   return out;
 }
 

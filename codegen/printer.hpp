@@ -19,9 +19,13 @@ struct Assignment {
 };
 
 // Body of one straight-line function: a local per input symbol it uses, the
-// shared subexpressions as `const double tmpK`, then the assignments.
+// shared subexpressions as `const double tmpK`, then the assignments. With
+// Scalar::kFloat every local and temporary is a float and every literal a
+// float literal (format_literal), so the std:: functions take their float
+// overloads: single-precision arithmetic throughout.
 std::string print_function_body(const std::vector<Assignment>& assignments,
-                                const std::vector<const SymbolVector*>& inputs);
+                                const std::vector<const SymbolVector*>& inputs,
+                                Scalar scalar = Scalar::kDouble);
 
 // Bodies of a function split for loop-invariant code motion: `constants`
 // computes every maximal subexpression that does not depend on `varying` into
@@ -34,10 +38,19 @@ struct HoistedBodies {
 };
 HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
                                    const std::vector<const SymbolVector*>& inputs,
-                                   const SymbolVector& varying);
+                                   const SymbolVector& varying, Scalar scalar = Scalar::kDouble);
 
 // A finite double as the shortest literal that reads back to the same value
 // (std::logic_error for NaN and infinities: the front end rejects them).
 std::string format_double(double value);
+
+// A number as a literal of the scalar type: format_double's for double; for
+// float the shortest literal that reads back to the float nearest value, with
+// an `f` suffix ("1.5f", "9.81f"); std::logic_error where that float is not
+// finite.
+std::string format_literal(double value, Scalar scalar);
+
+// The C++ name of the scalar type: "double" or "float".
+const char* scalar_name(Scalar scalar);
 
 }  // namespace codegen

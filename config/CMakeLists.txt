@@ -4,6 +4,13 @@ set(model ${CMAKE_CURRENT_SOURCE_DIR}/tricopter.yaml)
 foreach(problem h_nmpc l_nmpc nmhe)
   nmpc_generate(NAME ${problem} CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/${problem}.yaml SOLVER DEPENDS ${model})
 endforeach()
+# The controllers in single precision (config/README.md, `scalar`): the same
+# OCP files generated with scalar float, for the float flight loop
+# (config/square_float.yaml), the bench and the tests.
+foreach(problem h_nmpc l_nmpc)
+  nmpc_generate(NAME ${problem}_float CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/${problem}.yaml SCALAR float SOLVER
+                DEPENDS ${model})
+endforeach()
 # The estimator with a reduced sensor set (position, attitude, rates; no
 # velocity): its model for the tests, the Ipopt check and the simulator.
 nmpc_generate(NAME nmhe_reduced_sensors CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/nmhe_reduced_sensors.yaml DEPENDS ${model})

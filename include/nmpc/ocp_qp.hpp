@@ -17,7 +17,9 @@
 // storage a controller without state constraints does not need (acados'
 // idxbx empty; RtiSolver declares it from the generated Model's kStateMin,
 // kStateMax).
-// Bounds that are absent are +-infinity (std::numeric_limits<double>::infinity()).
+// Scalar_ (double or float) is that of every block, the solution's too (the
+// QP solvers compute in it).
+// Bounds that are absent are +-infinity (std::numeric_limits<Scalar>::infinity()).
 // With x0_fixed the bounds on x_0 are ignored; without it the cost on x_0 must make
 // the problem strictly convex in x_0 (for the MHE: the arrival cost).
 #pragma once
@@ -48,8 +50,9 @@ class StageBlocks {
   std::array<T, kStored> b_;
 };
 
-template <int NX_, int NU_, int N_, bool SharedHessian_ = false, bool StateBounds_ = true>
+template <int NX_, int NU_, int N_, bool SharedHessian_ = false, bool StateBounds_ = true, class Scalar_ = double>
 struct OcpQp {
+  using Scalar = Scalar_;
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
@@ -57,12 +60,12 @@ struct OcpQp {
   static constexpr bool kStateBounds = StateBounds_;
   // Nodes with state-bound storage: N + 1, or 0 without state bounds.
   static constexpr std::size_t kStateBoundNodes = StateBounds_ ? N_ + 1 : 0;
-  using VecX = Eigen::Matrix<double, NX, 1>;
-  using VecU = Eigen::Matrix<double, NU, 1>;
-  using MatXX = Eigen::Matrix<double, NX, NX>;
-  using MatXU = Eigen::Matrix<double, NX, NU>;
-  using MatUX = Eigen::Matrix<double, NU, NX>;
-  using MatUU = Eigen::Matrix<double, NU, NU>;
+  using VecX = Eigen::Matrix<Scalar, NX, 1>;
+  using VecU = Eigen::Matrix<Scalar, NU, 1>;
+  using MatXX = Eigen::Matrix<Scalar, NX, NX>;
+  using MatXU = Eigen::Matrix<Scalar, NX, NU>;
+  using MatUX = Eigen::Matrix<Scalar, NU, NX>;
+  using MatUU = Eigen::Matrix<Scalar, NU, NU>;
 
   std::array<MatXX, N> A;
   std::array<MatXU, N> B;
@@ -81,7 +84,7 @@ struct OcpQp {
 
   // Zero data, no bounds.
   void clear() {
-    constexpr double inf = std::numeric_limits<double>::infinity();
+    constexpr Scalar inf = std::numeric_limits<Scalar>::infinity();
     for (int k = 0; k < N; ++k) {
       A[k].setZero(); B[k].setZero(); b[k].setZero();
       S[k].setZero(); R[k].setZero(); r[k].setZero();
@@ -120,15 +123,16 @@ struct OcpQp {
 // - lam_lbu_k + lam_ubu_k = 0). pi_k = dJ*/db_k; lam_* >= 0, zero for absent
 // bounds and, with x0_fixed, for x_0. See ocp_qp_ipm.hpp. Without
 // StateBounds (that of the OcpQp) lam_lbx, lam_ubx are empty.
-template <int NX_, int NU_, int N_, bool StateBounds_ = true>
+template <int NX_, int NU_, int N_, bool StateBounds_ = true, class Scalar_ = double>
 struct OcpQpSolution {
+  using Scalar = Scalar_;
   static constexpr int NX = NX_, NU = NU_, N = N_;
   static constexpr bool kStateBounds = StateBounds_;
-  std::array<Eigen::Matrix<double, NX, 1>, N + 1> x;
-  std::array<Eigen::Matrix<double, NU, 1>, N> u;
-  std::array<Eigen::Matrix<double, NX, 1>, N> pi;
-  std::array<Eigen::Matrix<double, NX, 1>, StateBounds_ ? N + 1 : 0> lam_lbx, lam_ubx;
-  std::array<Eigen::Matrix<double, NU, 1>, N> lam_lbu, lam_ubu;
+  std::array<Eigen::Matrix<Scalar, NX, 1>, N + 1> x;
+  std::array<Eigen::Matrix<Scalar, NU, 1>, N> u;
+  std::array<Eigen::Matrix<Scalar, NX, 1>, N> pi;
+  std::array<Eigen::Matrix<Scalar, NX, 1>, StateBounds_ ? N + 1 : 0> lam_lbx, lam_ubx;
+  std::array<Eigen::Matrix<Scalar, NU, 1>, N> lam_lbu, lam_ubu;
 
   OcpQpSolution() { setZero(); }
   // Uninitialised (no zero fill), for storage that a QP solve overwrites
@@ -166,16 +170,17 @@ struct OcpQpSolution {
 //   fixed: its bounds are ignored).
 // Optimality is not part of it: a feasible iterate that stopped short of the
 // optimum still satisfies the model and the bounds.
-template <int NX, int NU, int N, bool SH, bool SB>
-bool primal_feasible(const OcpQp<NX, NU, N, SH, SB>& qp, const OcpQpSolution<NX, NU, N, SB>& sol, double tol) {
+template <int NX, int NU, int N, bool SH, bool SB, class Scalar>
+bool primal_feasible(const OcpQp<NX, NU, N, SH, SB, Scalar>& qp, const OcpQpSolution<NX, NU, N, SB, Scalar>& sol,
+                     double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   const auto bound_scale = [&bnd_scale](const auto& v) {
     for (int i = 0; i < v.size(); ++i) {
-      if (std::isfinite(v(i))) bnd_scale = std::max(bnd_scale, std::abs(v(i)));
+      if (std::isfinite(v(i))) bnd_scale = std::max(bnd_scale, double(std::abs(v(i))));
     }
   };
   for (int k = 0; k < N; ++k) {
-    eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
+    eq_scale = std::max(eq_scale, double(qp.b[k].cwiseAbs().maxCoeff()));
     bound_scale(qp.lbu[k]);
     bound_scale(qp.ubu[k]);
   }
@@ -185,7 +190,7 @@ bool primal_feasible(const OcpQp<NX, NU, N, SH, SB>& qp, const OcpQpSolution<NX,
       bound_scale(qp.ubx[k]);
     }
   }
-  if (qp.x0_fixed) eq_scale = std::max(eq_scale, qp.x0.cwiseAbs().maxCoeff());
+  if (qp.x0_fixed) eq_scale = std::max(eq_scale, double(qp.x0.cwiseAbs().maxCoeff()));
   const double eq_tol = tol * eq_scale, bnd_tol = tol * bnd_scale;
   // Written as !(a <= b) so that NaN fails.
   const auto within = [](const auto& lb, const auto& z, const auto& ub, double t) {
@@ -196,7 +201,7 @@ bool primal_feasible(const OcpQp<NX, NU, N, SH, SB>& qp, const OcpQpSolution<NX,
   };
   if (qp.x0_fixed && !((sol.x[0] - qp.x0).cwiseAbs().maxCoeff() <= eq_tol)) return false;
   for (int k = 0; k < N; ++k) {
-    const typename OcpQp<NX, NU, N, SH, SB>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
+    const typename OcpQp<NX, NU, N, SH, SB, Scalar>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
     if (!(e.cwiseAbs().maxCoeff() <= eq_tol)) return false;
     if (!within(qp.lbu[k], sol.u[k], qp.ubu[k], bnd_tol)) return false;
   }

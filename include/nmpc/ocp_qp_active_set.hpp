@@ -56,6 +56,7 @@
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
+#include "nmpc/scalar_traits.hpp"
 #include "nmpc/shared_workspace.hpp"
 #include "nmpc/small_cholesky.hpp"
 
@@ -64,11 +65,11 @@ namespace nmpc {
 struct OcpQpActiveSetOptions {
   // A control bound counts as active in the guess when the delta bound is
   // within this of zero, relative to max(1, |bound|).
-  double active_tolerance = 1e-7;
+  double active_tolerance = Precision<double>::kActiveTolerance;
   // Tolerances of the optimality check: bound violation (relative to
   // max(1, |bound|)) and multiplier sign (relative to max(1, |gradient|)).
-  double primal_tolerance = 1e-9;
-  double dual_tolerance = 1e-9;
+  double primal_tolerance = Precision<double>::kPrimalTolerance;
+  double dual_tolerance = Precision<double>::kDualTolerance;
   // Active-set iterations on the prepared factorisation before the
   // interior-point fallback (0: no repair).
   int max_repair_iterations = 8;
@@ -80,18 +81,33 @@ struct OcpQpActiveSetOptions {
   bool use_prepared = true;
 };
 
+// The options of a Scalar's solver: the defaults above with that precision's
+// tolerances (scalar_traits.hpp).
+template <class Scalar>
+OcpQpActiveSetOptions default_active_set_options() {
+  OcpQpActiveSetOptions o;
+  o.active_tolerance = Precision<Scalar>::kActiveTolerance;
+  o.primal_tolerance = Precision<Scalar>::kPrimalTolerance;
+  o.dual_tolerance = Precision<Scalar>::kDualTolerance;
+  return o;
+}
+
 // SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once);
 // StateBounds_ false: OcpQp<NX, NU, N, SH, false> (no state bounds stored).
-template <int NX_, int NU_, int N_, int MaxChanges_ = 16, bool SharedHessian_ = false, bool StateBounds_ = true>
+// Scalar_: the arithmetic (double or float); both options default to its
+// precision (default_active_set_options(), default_ipm_options()).
+template <int NX_, int NU_, int N_, int MaxChanges_ = 16, bool SharedHessian_ = false, bool StateBounds_ = true,
+          class Scalar_ = double>
 class OcpQpActiveSetRiccati {
  public:
+  using Scalar = Scalar_;
   static constexpr int NX = NX_, NU = NU_, N = N_;
   static constexpr int MaxChanges = MaxChanges_;
   static constexpr bool kStateBounds = StateBounds_;
   static_assert(MaxChanges > 0, "OcpQpActiveSetRiccati needs room for one change");
-  using Qp = OcpQp<NX, NU, N, SharedHessian_, StateBounds_>;
-  using Solution = OcpQpSolution<NX, NU, N, StateBounds_>;
-  using Fallback = OcpQpIpm<NX, NU, N, SharedHessian_, StateBounds_>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian_, StateBounds_, Scalar>;
+  using Solution = OcpQpSolution<NX, NU, N, StateBounds_, Scalar>;
+  using Fallback = OcpQpIpm<NX, NU, N, SharedHessian_, StateBounds_, Scalar>;
 
   // Which path the last solve() took.
   enum class Path { kNone, kPredictedActiveSet, kRepairedActiveSet, kInteriorPoint };
@@ -180,12 +196,12 @@ class OcpQpActiveSetRiccati {
   static constexpr int kRefactorisationSweeps = 8;
   static_assert(MaxChanges <= 127, "slot_ holds signed char");
 
-  static double scale(double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; }
+  static Scalar scale(Scalar v) { return std::isfinite(v) ? std::max(Scalar(1), std::fabs(v)) : Scalar(1); }
 
   void predict_active_set(const Qp& qp) {
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
-        const double lb = qp.lbu[k](i), ub = qp.ubu[k](i);
+        const Scalar lb = qp.lbu[k](i), ub = qp.ubu[k](i);
         signed char f = 0;
         if (std::fabs(lb) <= options_.active_tolerance * scale(lb)) f = -1;
         if (std::fabs(ub) <= options_.active_tolerance * scale(ub)) f = 1;
@@ -214,7 +230,7 @@ class OcpQpActiveSetRiccati {
       VecX q = qp.q[k];
       for (int i = 0; i < NU; ++i) {
         if (!ws_.first().fixed_[k][i]) continue;
-        const double c = ws_.first().c_[k](i);
+        const Scalar c = ws_.first().c_[k](i);
         b += B.col(i) * c;
         q += S.row(i).transpose() * c;
         r += R.col(i) * c;
@@ -291,13 +307,13 @@ class OcpQpActiveSetRiccati {
   }
 
   bool states_within_bounds(const Qp& qp, Solution& sol) const {
-    const double tp = options_.primal_tolerance;
+    const Scalar tp = options_.primal_tolerance;
     for (int k = 0; k < int(Qp::kStateBoundNodes); ++k) {  // none without StateBounds
       sol.lam_lbx[k].setZero();
       sol.lam_ubx[k].setZero();
       if (k == 0 && qp.x0_fixed) continue;
       for (int i = 0; i < NX; ++i) {
-        const double x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+        const Scalar x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
         if (x < lb - tp * scale(lb) || x > ub + tp * scale(ub)) return false;
       }
     }
@@ -308,7 +324,7 @@ class OcpQpActiveSetRiccati {
   // Adds to the perturbation dtheta_ a theta of control (k, i): a gradient
   // offset if it is free in the prepared set, a shift of its value if it is
   // fixed there (sweep() turns it into the LQ problem's data).
-  void add_perturbation(int k, int i, double theta) {
+  void add_perturbation(int k, int i, Scalar theta) {
     ws_.first().dtheta_[k](i) += theta;
     ws_.first().kmax_ = std::max(ws_.first().kmax_, k);
   }
@@ -385,7 +401,7 @@ class OcpQpActiveSetRiccati {
     return dpi;
   }
   // dual_value() of the last sweep's response at control (k, i).
-  double response_dual(const Qp& qp, int k, int i) const {
+  Scalar response_dual(const Qp& qp, int k, int i) const {
     const VecU du = response_u(k);
     if (ws_.first().fixed_[k][i] == 0) return du(i);
     return dual_value(qp, ws_.first().dx_[k], du, response_pi(k), k, i);
@@ -394,7 +410,7 @@ class OcpQpActiveSetRiccati {
   // The part of dJ*/dtheta of control (k, i) that is linear in the solution:
   // u for a prepared-free control; for a prepared-fixed one its Lagrangian
   // gradient (the multiplier of its fixing) less r (a response has none).
-  double dual_value(const Qp& qp, const VecX& x, const VecU& u, const VecX& pi, int k, int i) const {
+  Scalar dual_value(const Qp& qp, const VecX& x, const VecU& u, const VecX& pi, int k, int i) const {
     if (ws_.first().fixed_[k][i] == 0) return u(i);
     return qp.R[k].row(i).dot(u) + qp.S[k].row(i).dot(x) + qp.B[k].col(i).dot(pi);
   }
@@ -405,7 +421,7 @@ class OcpQpActiveSetRiccati {
   // controls that changed state, or -1 if a state bound is violated.
   int update_active_set(const Qp& qp, Solution& sol) {
     if (!states_within_bounds(qp, sol)) return -1;
-    const double tp = options_.primal_tolerance, td = options_.dual_tolerance;
+    const Scalar tp = options_.primal_tolerance, td = options_.dual_tolerance;
     int changed = 0;
     for (int k = 0; k < N; ++k) {
       sol.lam_lbu[k].setZero();
@@ -413,7 +429,7 @@ class OcpQpActiveSetRiccati {
       const VecU grad = control_gradient(qp, sol, k);
       for (int i = 0; i < NU; ++i) {
         const signed char side = ws_.first().state_[k][i];
-        const double u = sol.u[k](i), lb = qp.lbu[k](i), ub = qp.ubu[k](i);
+        const Scalar u = sol.u[k](i), lb = qp.lbu[k](i), ub = qp.ubu[k](i);
         signed char next = side;
         if (side == 0) {
           if (u < lb - tp * scale(lb)) next = -1;
@@ -421,8 +437,8 @@ class OcpQpActiveSetRiccati {
         } else {
           // The bound's multiplier: from theta (nu = lam_ub - lam_lb, a gradient
           // offset) for a prepared-free control, else from the gradient.
-          const double g = ws_.first().fixed_[k][i] == 0 ? -ws_.first().theta_[ws_.first().slot_[k][i]] : grad(i);
-          const double lam = side < 0 ? g : -g;
+          const Scalar g = ws_.first().fixed_[k][i] == 0 ? -ws_.first().theta_[ws_.first().slot_[k][i]] : grad(i);
+          const Scalar lam = side < 0 ? g : -g;
           if (lam < -td * scale(lam)) next = 0;
           else if (side < 0) sol.lam_lbu[k](i) = std::max(0.0, lam);
           else sol.lam_ubu[k](i) = std::max(0.0, lam);
@@ -496,11 +512,11 @@ class OcpQpActiveSetRiccati {
         ws_.first().where_[s] = {k, i};
         for (int t = 0; t <= s; ++t) {
           const int kt = ws_.first().where_[t][0], it2 = ws_.first().where_[t][1];
-          const double v = response_dual(qp, kt, it2);
+          const Scalar v = response_dual(qp, kt, it2);
           ws_.first().M_(t, s) = v;
           ws_.first().M_(s, t) = v;  // the Hessian of J* is symmetric
         }
-        double v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.first().fixed_[k][i] ? qp.r[k](i) : 0.0);
+        Scalar v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.first().fixed_[k][i] ? qp.r[k](i) : 0.0);
         for (int t = 0; t < old; ++t) v0 -= ws_.first().M_(s, t) * ws_.first().theta_[t];
         ws_.first().value0_[s] = v0;
       }
@@ -510,7 +526,7 @@ class OcpQpActiveSetRiccati {
     // The solution for theta: sol plus one sweep for the change of theta.
     clear_perturbation();
     for (int s = 0; s < ws_.first().nslots_; ++s) {
-      const double d = ws_.first().theta_[s] - ws_.first().theta_old_[s];
+      const Scalar d = ws_.first().theta_[s] - ws_.first().theta_old_[s];
       if (d != 0.0) add_perturbation(ws_.first().where_[s][0], ws_.first().where_[s][1], d);
     }
     if (ws_.first().kmax_ < 0) return true;  // theta unchanged
@@ -541,9 +557,9 @@ class OcpQpActiveSetRiccati {
     if (nu == 0) return true;
     for (int a = 0; a < nu; ++a) {
       const int s = ws_.first().unknown_[a], k = ws_.first().where_[s][0], i = ws_.first().where_[s][1];
-      double target = 0.0;  // released: multiplier 0
+      Scalar target = 0.0;  // released: multiplier 0
       if (ws_.first().fixed_[k][i] == 0) target = ws_.first().state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
-      double rhs = target - ws_.first().value0_[s];
+      Scalar rhs = target - ws_.first().value0_[s];
       for (int t = 0; t < ws_.first().nslots_; ++t) rhs -= ws_.first().M_(s, t) * ws_.first().theta_[t];
       ws_.first().rhs_[a] = rhs;
       for (int b = 0; b < nu; ++b) ws_.first().lu_(a, b) = ws_.first().M_(s, ws_.first().unknown_[b]);
@@ -558,13 +574,13 @@ class OcpQpActiveSetRiccati {
         std::swap(ws_.first().rhs_[piv], ws_.first().rhs_[j]);
       }
       for (int i = j + 1; i < nu; ++i) {
-        const double l = ws_.first().lu_(i, j) / ws_.first().lu_(j, j);
+        const Scalar l = ws_.first().lu_(i, j) / ws_.first().lu_(j, j);
         for (int b = j + 1; b < nu; ++b) ws_.first().lu_(i, b) -= l * ws_.first().lu_(j, b);
         ws_.first().rhs_[i] -= l * ws_.first().rhs_[j];
       }
     }
     for (int a = nu - 1; a >= 0; --a) {
-      double v = ws_.first().rhs_[a];
+      Scalar v = ws_.first().rhs_[a];
       for (int b = a + 1; b < nu; ++b) v -= ws_.first().lu_(a, b) * ws_.first().rhs_[b];
       ws_.first().rhs_[a] = v / ws_.first().lu_(a, a);
       if (!std::isfinite(ws_.first().rhs_[a])) return false;
@@ -580,13 +596,13 @@ class OcpQpActiveSetRiccati {
       if (k == 0 && qp.x0_fixed) continue;
       for (int i = 0; i < NX; ++i)
         if (sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0) {
-          const double xl = sol.x[k](i) - qp.lbx[k](i), xu = qp.ubx[k](i) - sol.x[k](i);
+          const Scalar xl = sol.x[k](i) - qp.lbx[k](i), xu = qp.ubx[k](i) - sol.x[k](i);
           if (sol.lam_lbx[k](i) > xl || sol.lam_ubx[k](i) > xu) return false;  // an active state bound
         }
     }
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
-        const double sl = sol.u[k](i) - qp.lbu[k](i), su = qp.ubu[k](i) - sol.u[k](i);
+        const Scalar sl = sol.u[k](i) - qp.lbu[k](i), su = qp.ubu[k](i) - sol.u[k](i);
         signed char f = 0;
         if (sol.lam_lbu[k](i) > sl) f = -1;
         else if (sol.lam_ubu[k](i) > su) f = 1;
@@ -627,8 +643,8 @@ class OcpQpActiveSetRiccati {
     std::array<std::array<signed char, NU>, N> slot_{};   // column of M_, -1 none
     std::array<std::array<int, 2>, MaxChanges> where_{};  // (k, i) of each column
     std::array<int, MaxChanges> unknown_{};
-    std::array<double, MaxChanges> theta_{}, theta_old_{}, value0_{}, rhs_{};
-    Eigen::Matrix<double, MaxChanges, MaxChanges> M_, lu_;
+    std::array<Scalar, MaxChanges> theta_{}, theta_old_{}, value0_{}, rhs_{};
+    Eigen::Matrix<Scalar, MaxChanges, MaxChanges> M_, lu_;
     int nslots_ = 0;
 
     template <class V>
@@ -665,8 +681,8 @@ class OcpQpActiveSetRiccati {
     return ipm;
   }
 
-  OcpQpActiveSetOptions options_;
-  OcpQpIpmOptions ipm_options_;
+  OcpQpActiveSetOptions options_ = default_active_set_options<Scalar>();
+  OcpQpIpmOptions ipm_options_ = default_ipm_options<Scalar>();
   Workspace ws_;
   bool prepared_ = false;
   bool polished_ = false;

@@ -65,6 +65,7 @@
 
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
+#include "nmpc/scalar_traits.hpp"
 
 namespace nmpc {
 
@@ -74,7 +75,7 @@ struct OcpQpIpmOptions {
   // and complementarity (max of lam .* slack) are scaled by max(1, |q|, |r|),
   // dynamics by max(1, |b|, |x0|) and bound slacks by max(1, |finite bounds|)
   // (infinity norms over the horizon).
-  double tol = 1e-10;
+  double tol = Precision<double>::kQpTolerance;
   // Start: slacks at least init_slack inside the bounds, each multiplier at
   // mu0 sqrt(G) / slack with G = max(1, |cost gradient at the start|), so the
   // initial complementarity follows the cost scale.
@@ -91,6 +92,15 @@ struct OcpQpIpmOptions {
   int refinement_steps = 1;
 };
 
+// The options of a Scalar's solver: the defaults above with that precision's
+// tolerance (Precision<Scalar>::kQpTolerance).
+template <class Scalar>
+OcpQpIpmOptions default_ipm_options() {
+  OcpQpIpmOptions o;
+  o.tol = Precision<Scalar>::kQpTolerance;
+  return o;
+}
+
 // Residuals of the last iterate, unscaled infinity norms (see OcpQpIpmOptions).
 struct OcpQpIpmStats {
   int iterations = 0;
@@ -102,20 +112,22 @@ struct OcpQpIpmStats {
 
 // SharedHessian_: solves OcpQp<NX, NU, N, true> (stage Hessian stored once).
 // StateBounds_ false: solves OcpQp<NX, NU, N, SH, false> (no state bounds, no
-// storage for their slacks).
-template <int NX_, int NU_, int N_, bool SharedHessian_ = false, bool StateBounds_ = true>
+// storage for their slacks). Scalar_: the arithmetic (double or float); the
+// options default to its precision (default_ipm_options()).
+template <int NX_, int NU_, int N_, bool SharedHessian_ = false, bool StateBounds_ = true, class Scalar_ = double>
 class OcpQpIpm {
  public:
+  using Scalar = Scalar_;
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
   static_assert(NX > 0 && NU > 0 && N > 0, "OcpQpIpm needs NX, NU, N > 0");
 
   static constexpr bool kStateBounds = StateBounds_;
-  using Qp = OcpQp<NX, NU, N, SharedHessian_, StateBounds_>;
-  using Solution = OcpQpSolution<NX, NU, N, StateBounds_>;
+  using Qp = OcpQp<NX, NU, N, SharedHessian_, StateBounds_, Scalar>;
+  using Solution = OcpQpSolution<NX, NU, N, StateBounds_, Scalar>;
 
-  OcpQpIpm() = default;
+  OcpQpIpm() : options_(default_ipm_options<Scalar>()) {}
   explicit OcpQpIpm(const OcpQpIpmOptions& options) : options_(options) {}
 
   // Solves qp into sol. kSuccess: converged. kMaxIterations: not converged
@@ -152,14 +164,16 @@ class OcpQpIpm {
   using MatXX = typename Qp::MatXX;
   using MatXU = typename Qp::MatXU;
   using MatUU = typename Qp::MatUU;
-  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  static constexpr Scalar kInf = std::numeric_limits<Scalar>::infinity();
+  static constexpr Scalar kCentringFloor = Scalar(Precision<Scalar>::kCentringFloor);
+  static constexpr Scalar kMinStepLength = Scalar(Precision<Scalar>::kMinStepLength);
 
   // The bounds of one x_k or u_k and their slacks and multipliers. An absent
   // side keeps slack 1 and multiplier 0, so it drops out of the barrier
   // Hessian lam/t without a mask; only the per-side loops test finiteness.
   template <int M>
   struct Block {
-    using Vec = Eigen::Matrix<double, M, 1>;
+    using Vec = Eigen::Matrix<Scalar, M, 1>;
     const Vec& lb;
     const Vec& ub;
     Vec& z;
@@ -167,12 +181,12 @@ class OcpQpIpm {
     Vec& t_ub;
     Vec& lam_lb;
     Vec& lam_ub;
-    double delta;
+    Scalar delta;
     // The bounds the barrier uses: an interval narrower than 2 delta (lb == ub
     // in particular) is widened to that about its middle, so that it has an
     // interior; delta is a tenth of the bound tolerance.
-    double lo(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) - delta : lb(i); }
-    double hi(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) + delta : ub(i); }
+    Scalar lo(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) - delta : lb(i); }
+    Scalar hi(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) + delta : ub(i); }
   };
 
   // Right-hand side of a condensed solve: predictor (r_m = lam t), corrector
@@ -200,7 +214,7 @@ class OcpQpIpm {
 
   // Barrier Hessian lam/t of a block (an absent side adds 0/1).
   template <int M>
-  static Eigen::Matrix<double, M, 1> barrierOf(const Block<M>& b) {
+  static Eigen::Matrix<Scalar, M, 1> barrierOf(const Block<M>& b) {
     return b.lam_lb.cwiseQuotient(b.t_lb) + b.lam_ub.cwiseQuotient(b.t_ub);
   }
 
@@ -220,33 +234,33 @@ class OcpQpIpm {
   bool computeResiduals(const Qp& qp, Solution& sol);
   bool factorize(const Qp& qp, Solution& sol);
   template <int M>
-  void addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff, Rhs rhs,
-                        Eigen::Matrix<double, M, 1>& g) const;
+  void addBoundGradient(const Block<M>& b, const Eigen::Matrix<Scalar, M, 1>& dz_aff, Rhs rhs,
+                        Eigen::Matrix<Scalar, M, 1>& g) const;
   void solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi);
-  double newtonResidual(const Qp& qp, Solution& sol);
+  Scalar newtonResidual(const Qp& qp, Solution& sol);
   void refine(const Qp& qp, Solution& sol);
   // f(i, dt_lb, dlam_lb, dt_ub, dlam_ub) for each bounded component of the
   // block, for the combined step; absent sides get zeros.
   template <int M, class F>
-  void forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
-                            const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const;
-  double maxStep(const Qp& qp, Solution& sol, Rhs rhs);
-  double affineComplementarity(const Qp& qp, Solution& sol, double alpha);
-  void takeStep(const Qp& qp, Solution& sol, double alpha);
+  void forEachComponentStep(const Block<M>& b, const Eigen::Matrix<Scalar, M, 1>& dz,
+                            const Eigen::Matrix<Scalar, M, 1>& dz_aff, F&& f) const;
+  Scalar maxStep(const Qp& qp, Solution& sol, Rhs rhs);
+  Scalar affineComplementarity(const Qp& qp, Solution& sol, Scalar alpha);
+  void takeStep(const Qp& qp, Solution& sol, Scalar alpha);
   void netEqualityMultipliers(const Qp& qp, Solution& sol);
 
   // r_m of one side for the corrector: lam t + dlam_aff dt_aff - sigma mu,
   // with the affine step of the side from dz_aff (one division per side and
   // pass: inv_t = 1/t is passed in).
-  double corrector(double sgn, double rd, double t, double inv_t, double lam, double dz_aff) const {
-    const double dt_aff = sgn * dz_aff + rd;
-    const double dlam_aff = -lam * (t + dt_aff) * inv_t;
+  Scalar corrector(Scalar sgn, Scalar rd, Scalar t, Scalar inv_t, Scalar lam, Scalar dz_aff) const {
+    const Scalar dt_aff = sgn * dz_aff + rd;
+    const Scalar dlam_aff = -lam * (t + dt_aff) * inv_t;
     return lam * t + corr_scale_ * dlam_aff * dt_aff - sigma_mu_;
   }
   // alpha := largest step <= alpha with v + alpha dv >= 0 (a division only
   // when the side actually limits the step).
-  static void limitStep(double v, double dv, double& alpha) {
+  static void limitStep(Scalar v, Scalar dv, Scalar& alpha) {
     if (v + alpha * dv < 0.0) alpha = -v / dv;
   }
 
@@ -260,7 +274,7 @@ class OcpQpIpm {
   // beats Eigen's blocked GEMM/GEMV (packing dominates) and stays clear of
   // them (and of a false GCC 12 AVX-512 -Wmaybe-uninitialized in them).
   template <class C, class A, class B>
-  static void addProduct(C& c, const A& a, const B& b, double s) {
+  static void addProduct(C& c, const A& a, const B& b, Scalar s) {
     constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::ColsAtCompileTime;
     if constexpr (kRows + kCols + kDepth < 20) {
       if (s > 0.0) {
@@ -270,7 +284,7 @@ class OcpQpIpm {
       }
     } else {
       for (int j = 0; j < kCols; ++j) {
-        Eigen::Matrix<double, kRows, 1> acc = c.col(j);
+        Eigen::Matrix<Scalar, kRows, 1> acc = c.col(j);
         for (int k = 0; k < kDepth; ++k) acc += (s * b(k, j)) * a.col(k);
         c.col(j) = acc;
       }
@@ -279,8 +293,8 @@ class OcpQpIpm {
 
   // a b, likewise.
   template <class A, class B>
-  static Eigen::Matrix<double, A::RowsAtCompileTime, B::ColsAtCompileTime> product(const A& a, const B& b) {
-    Eigen::Matrix<double, A::RowsAtCompileTime, B::ColsAtCompileTime> c;
+  static Eigen::Matrix<Scalar, A::RowsAtCompileTime, B::ColsAtCompileTime> product(const A& a, const B& b) {
+    Eigen::Matrix<Scalar, A::RowsAtCompileTime, B::ColsAtCompileTime> c;
     if constexpr (A::RowsAtCompileTime + B::ColsAtCompileTime + A::ColsAtCompileTime < 20) {
       c.noalias() = a.lazyProduct(b);
     } else {
@@ -291,7 +305,7 @@ class OcpQpIpm {
   }
   // c += s a' b, likewise (the larger case on a column-major copy of a').
   template <class C, class A, class B>
-  static void addProductT(C& c, const A& a, const B& b, double s) {
+  static void addProductT(C& c, const A& a, const B& b, Scalar s) {
     constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::RowsAtCompileTime;
     if constexpr (kRows + kCols + kDepth < 20) {
       if (s > 0.0) {
@@ -300,7 +314,7 @@ class OcpQpIpm {
         c.noalias() -= a.transpose().lazyProduct(b);
       }
     } else {
-      const Eigen::Matrix<double, kRows, kDepth> at = a.transpose();
+      const Eigen::Matrix<Scalar, kRows, kDepth> at = a.transpose();
       addProduct(c, at, b, s);
     }
   }
@@ -311,11 +325,11 @@ class OcpQpIpm {
   // updates rely on). Fails on a pivot that is not positive or not finite,
   // which also catches NaN.
   template <int M>
-  static bool cholesky(Eigen::Matrix<double, M, M>& a) {
+  static bool cholesky(Eigen::Matrix<Scalar, M, M>& a) {
     for (int j = 0; j < M; ++j) {
-      const double d = a(j, j);
+      const Scalar d = a(j, j);
       if (!(d > 0.0 && d < kInf)) return false;
-      const double inv = 1.0 / std::sqrt(d);
+      const Scalar inv = 1.0 / std::sqrt(d);
       a.col(j) *= inv;  // rows above j are scratch until zeroed below
       a(j, j) = inv;
       for (int c = j + 1; c < M; ++c) a.col(c) -= a(c, j) * a.col(j);
@@ -325,25 +339,25 @@ class OcpQpIpm {
   }
   // v := L^{-1} v.
   template <int M>
-  static void solveLower(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
+  static void solveLower(const Eigen::Matrix<Scalar, M, M>& l, Eigen::Matrix<Scalar, M, 1>& v) {
     for (int j = 0; j < M; ++j) {
-      const double t = v(j) * l(j, j);
+      const Scalar t = v(j) * l(j, j);
       v -= t * l.col(j);  // also hits v(j), which is set next
       v(j) = t;
     }
   }
   // v := L^{-T} v.
   template <int M>
-  static void solveLowerT(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, M, 1>& v) {
+  static void solveLowerT(const Eigen::Matrix<Scalar, M, M>& l, Eigen::Matrix<Scalar, M, 1>& v) {
     for (int j = M - 1; j >= 0; --j) {
-      double s = v(j);
+      Scalar s = v(j);
       for (int r = j + 1; r < M; ++r) s -= l(r, j) * v(r);
       v(j) = s * l(j, j);
     }
   }
   // y := y L^{-T} (the columns of y' are right-hand sides).
   template <int R, int M>
-  static void solveLowerRight(const Eigen::Matrix<double, M, M>& l, Eigen::Matrix<double, R, M>& y) {
+  static void solveLowerRight(const Eigen::Matrix<Scalar, M, M>& l, Eigen::Matrix<Scalar, R, M>& y) {
     for (int j = 0; j < M; ++j) {
       y.col(j) *= l(j, j);
       for (int c = j + 1; c < M; ++c) y.col(c) -= l(c, j) * y.col(j);
@@ -380,26 +394,26 @@ class OcpQpIpm {
   std::array<bool, N + 1> has_xb_{};
   std::array<bool, N> has_ub_{};
   int num_bounds_ = 0;
-  double mu_ = 0.0;  // mean complementarity
-  double barrier_max_ = 0.0;  // largest lam/t of a state bound, last factorisation
-  double sigma_mu_ = 0.0;
-  double corr_scale_ = 1.0;  // weight of the corrector's second-order term
-  double scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
-  double delta_ = 0.0;  // see Block::lo()
+  Scalar mu_ = 0.0;  // mean complementarity
+  Scalar barrier_max_ = 0.0;  // largest lam/t of a state bound, last factorisation
+  Scalar sigma_mu_ = 0.0;
+  Scalar corr_scale_ = 1.0;  // weight of the corrector's second-order term
+  Scalar scale_stat_ = 1.0, scale_eq_ = 1.0, scale_bnd_ = 1.0;
+  Scalar delta_ = 0.0;  // see Block::lo()
 };
 
 // Same solver, named by its QP type.
 template <class QpT>
-using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N, QpT::kSharedHessian, QpT::kStateBounds>;
+using OcpQpIpmFor = OcpQpIpm<QpT::NX, QpT::NU, QpT::N, QpT::kSharedHessian, QpT::kStateBounds, typename QpT::Scalar>;
 
 // ---------------------------------------------------------------------------
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::checkData(const Qp& qp) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::checkData(const Qp& qp) {
   num_bounds_ = 0;
   bool nan = false, empty = false;
-  double bnd = 1.0;
-  auto check = [&](double lb, double ub) {
+  Scalar bnd = 1.0;
+  auto check = [&](Scalar lb, Scalar ub) {
     nan |= std::isnan(lb) || std::isnan(ub);
     empty |= lb > ub || lb == kInf || ub == -kInf;
     bool any = false;
@@ -423,7 +437,7 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::checkData(const Qp& qp) {
   if (empty) return QpStatus::kInfeasible;
 
   // NaN in the remaining data shows up in the residuals; these are only scales.
-  double stat = 1.0, eq = 1.0;
+  Scalar stat = 1.0, eq = 1.0;
   for (int k = 0; k < N; ++k) {
     stat = std::max(stat, qp.r[k].cwiseAbs().maxCoeff());
     eq = std::max(eq, qp.b[k].cwiseAbs().maxCoeff());
@@ -437,11 +451,11 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::checkData(const Qp& qp) {
   return QpStatus::kSuccess;
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::initialize(const Qp& qp, Solution& sol) {
   bool warm = options_.warm_start;
   if (warm) {  // an iterate left by a kNumericalError may hold NaN
-    double sum = 0.0;
+    Scalar sum = 0.0;
     for (int k = 0; k < N; ++k) sum += sol.x[k].sum() + sol.u[k].sum() + sol.pi[k].sum();
     warm = std::isfinite(sum + sol.x[N].sum());
   }
@@ -462,12 +476,12 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
   // Move z at least init_slack inside its bounds so that the slacks start
   // consistent (rd = 0); an interval narrower than that starts at its middle
   // with inconsistent slacks, which the infeasible-start method corrects.
-  const double s = options_.init_slack;
+  const Scalar s = options_.init_slack;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
-      const double lb = b.lo(i), ub = b.hi(i);
+      const Scalar lb = b.lo(i), ub = b.hi(i);
       const bool hl = lb > -kInf, hu = ub < kInf;
-      double& z = b.z(i);
+      Scalar& z = b.z(i);
       if (hl && hu) {
         if (ub - lb <= 2.0 * s) {
           z = 0.5 * (lb + ub);
@@ -490,7 +504,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
   // the start (at least 1): multipliers end up at the scale of the gradient
   // and slacks at that of z, and the geometric mean keeps the iteration count
   // flat over cost scalings of 1e-3 to 1e4.
-  double g = 1.0;
+  Scalar g = 1.0;
   for (int k = 0; k <= N; ++k) {
     if (k < N) {
       VecU gu = qp.r[k];
@@ -505,7 +519,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
     g = std::max(g, gx.cwiseAbs().maxCoeff());
   }
   if (!(g < kInf)) g = 1.0;  // NaN data: caught by the first residual
-  const double mu0 = options_.mu0 * std::sqrt(g);
+  const Scalar mu0 = options_.mu0 * std::sqrt(g);
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       if (b.lb(i) > -kInf) b.lam_lb(i) = mu0 / b.t_lb(i);
@@ -514,9 +528,9 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::initialize(const Qp& qp, Solution& sol) {
   });
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::computeResiduals(const Qp& qp, Solution& sol) {
-  double rs = 0.0, re = 0.0;
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+bool OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::computeResiduals(const Qp& qp, Solution& sol) {
+  Scalar rs = 0.0, re = 0.0;
   for (int k = 0; k < N; ++k) {
     VecU& gu = rgu_[k];
     gu = qp.r[k] - sol.lam_lbu[k] + sol.lam_ubu[k];
@@ -556,9 +570,9 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::computeResiduals(const Qp& qp, Solution& 
   addProduct(gN, qp.Q[N], sol.x[N], 1.0);
   rs = std::max(rs, gN.cwiseAbs().maxCoeff());
 
-  double rd_max = 0.0, comp = 0.0, comp_max = 0.0;
+  Scalar rd_max = 0.0, comp = 0.0, comp_max = 0.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
-    forEachSide(b, [&](int, double, double rd, double& t, double& lam) {
+    forEachSide(b, [&](int, Scalar, Scalar rd, Scalar& t, Scalar& lam) {
       rd_max = std::max(rd_max, std::abs(rd));
       comp += t * lam;
       comp_max = std::max(comp_max, t * lam);
@@ -570,14 +584,14 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::computeResiduals(const Qp& qp, Solution& 
   stats_.complementarity = comp_max;
   mu_ = num_bounds_ > 0 ? comp / num_bounds_ : 0.0;
   // max() drops NaN, so test the sums, which propagate it.
-  double sum = 0.0;
+  Scalar sum = 0.0;
   for (int k = 0; k < N; ++k) sum += rgu_[k].sum() + rb_[k].sum() + rgx_[k].sum();
   sum += rgx_[N].sum() + comp + rd_max;
   return std::isfinite(sum);
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+bool OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::factorize(const Qp& qp, Solution& sol) {
   // Only state bounds put lam/t into P (input bounds meet it in R_k + B_k'
   // P_{k+1} B_k, whose Schur complement stays moderate), so only they decide
   // whether the step needs refinement.
@@ -628,21 +642,21 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_>::factorize(const Qp& qp, Solution& sol) {
   return true;
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
 template <int M>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz_aff,
-                                              Rhs rhs, Eigen::Matrix<double, M, 1>& g) const {
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::addBoundGradient(const Block<M>& b, const Eigen::Matrix<Scalar, M, 1>& dz_aff,
+                                              Rhs rhs, Eigen::Matrix<Scalar, M, 1>& g) const {
   // Eliminating dt = sgn dz + rd and dlam = -(r_m + lam dt)/t from the Newton
   // system adds lam/t to the Hessian and sgn (r_m + lam rd)/t to the gradient.
-  forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
-    const double inv_t = 1.0 / t;
-    const double rm = rhs == Rhs::kAffine ? lam * t : corrector(sgn, rd, t, inv_t, lam, dz_aff(i));
+  forEachSide(b, [&](int i, Scalar sgn, Scalar rd, Scalar& t, Scalar& lam) {
+    const Scalar inv_t = 1.0 / t;
+    const Scalar rm = rhs == Rhs::kAffine ? lam * t : corrector(sgn, rd, t, inv_t, lam, dz_aff(i));
     g(i) += sgn * (rm + lam * rd) * inv_t;
   });
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::solveLq(const Qp& qp, Solution& sol, Rhs rhs, std::array<VecX, N + 1>& dx,
                                      std::array<VecU, N>& du, std::array<VecX, N>& dpi, bool with_pi) {
   // Backward sweep: cost-to-go gradient p_k, and v_k = L_k^{-1} (gu_k + B_k' w)
   // stored in du[k], with w = P_{k+1} rb_k + p_{k+1}.
@@ -690,15 +704,15 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solveLq(const Qp& qp, Solution& sol, Rhs 
   }
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::newtonResidual(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+S_ OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::newtonResidual(const Qp& qp, Solution& sol) {
   // Residual of the condensed Newton system at the step (dx_, du_, dpi_),
   // accumulated in place into rgx_, rgu_, rb_, which hold the residuals of
   // the iterate on entry (the corrector's bound terms are added here).
   const auto& dx = dx_;
   const auto& du = du_;
   const auto& dpi = dpi_;
-  double e = 0.0;
+  Scalar e = 0.0;
   for (int k = 0; k <= N; ++k) {
     if (k > 0 || !qp.x0_fixed) {
       VecX& g = rgx_[k];
@@ -737,21 +751,21 @@ double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::newtonResidual(const Qp& qp, Solution& 
   return e;
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::refine(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::refine(const Qp& qp, Solution& sol) {
   // Iterative refinement of the corrector step with the same factors. The
   // barrier lam/t of active state bounds reaches 1e10 and more near the
   // solution; the Riccati sweeps then lose about eps * lam/t * |dz| in dpi,
   // which would stall stationarity long before the tolerance.
   if (options_.refinement_steps <= 0 || barrier_max_ == 0.0) return;
-  const double target = 0.1 * options_.tol * std::min(scale_stat_, scale_eq_);
-  double dz = 0.0;
+  const Scalar target = 0.1 * options_.tol * std::min(scale_stat_, scale_eq_);
+  Scalar dz = 0.0;
   for (int k = 0; k < N; ++k) {
     dz = std::max(dz, std::max(dx_[k + 1].cwiseAbs().maxCoeff(), du_[k].cwiseAbs().maxCoeff()));
   }
   // Cheap a-priori bound (with a margin for the conditioning of the stage
   // blocks) that skips the residual while the barrier is still mild.
-  if (1e3 * std::numeric_limits<double>::epsilon() * barrier_max_ * dz < target) return;
+  if (1e3 * std::numeric_limits<Scalar>::epsilon() * barrier_max_ * dz < target) return;
   for (int r = 0; r < options_.refinement_steps; ++r) {
     if (r > 0) computeResiduals(qp, sol);  // same iterate: same values
     if (!(newtonResidual(qp, sol) > target)) return;
@@ -767,23 +781,23 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::refine(const Qp& qp, Solution& sol) {
   }
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
 template <int M, class F>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<double, M, 1>& dz,
-                                                  const Eigen::Matrix<double, M, 1>& dz_aff, F&& f) const {
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::forEachComponentStep(const Block<M>& b, const Eigen::Matrix<Scalar, M, 1>& dz,
+                                                  const Eigen::Matrix<Scalar, M, 1>& dz_aff, F&& f) const {
   for (int i = 0; i < M; ++i) {
     const bool hl = b.lb(i) > -kInf, hu = b.ub(i) < kInf;
     if (!hl && !hu) continue;
-    double dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0;
+    Scalar dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0;
     if (hl) {
-      const double t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lo(i) - t;
-      const double inv_t = 1.0 / t;
+      const Scalar t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lo(i) - t;
+      const Scalar inv_t = 1.0 / t;
       dtl = dz(i) + rd;
       dll = -(corrector(1.0, rd, t, inv_t, lam, dz_aff(i)) + lam * dtl) * inv_t;
     }
     if (hu) {
-      const double t = b.t_ub(i), lam = b.lam_ub(i), rd = b.hi(i) - b.z(i) - t;
-      const double inv_t = 1.0 / t;
+      const Scalar t = b.t_ub(i), lam = b.lam_ub(i), rd = b.hi(i) - b.z(i) - t;
+      const Scalar inv_t = 1.0 / t;
       dtu = -dz(i) + rd;
       dlu = -(corrector(-1.0, rd, t, inv_t, lam, dz_aff(i)) + lam * dtu) * inv_t;
     }
@@ -791,18 +805,18 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::forEachComponentStep(const Block<M>& b, c
   }
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
-  double alpha = 1.0;
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+S_ OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::maxStep(const Qp& qp, Solution& sol, Rhs rhs) {
+  Scalar alpha = 1.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
     if (rhs == Rhs::kAffine) {
-      forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
-        const double dt = sgn * dza(i) + rd;
+      forEachSide(b, [&](int i, Scalar sgn, Scalar rd, Scalar& t, Scalar& lam) {
+        const Scalar dt = sgn * dza(i) + rd;
         limitStep(t, dt, alpha);
         limitStep(lam, -lam * (t + dt) / t, alpha);
       });
     } else {
-      forEachComponentStep(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
+      forEachComponentStep(b, dz, dza, [&](int i, Scalar dtl, Scalar dll, Scalar dtu, Scalar dlu) {
         limitStep(b.t_lb(i), dtl, alpha);
         limitStep(b.lam_lb(i), dll, alpha);
         limitStep(b.t_ub(i), dtu, alpha);
@@ -813,25 +827,25 @@ double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::maxStep(const Qp& qp, Solution& sol, Rh
   return alpha;
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-double OcpQpIpm<NX_, NU_, N_, SH_, SB_>::affineComplementarity(const Qp& qp, Solution& sol, double alpha) {
-  double comp = 0.0;
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+S_ OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::affineComplementarity(const Qp& qp, Solution& sol, Scalar alpha) {
+  Scalar comp = 0.0;
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto& dza) {
-    forEachSide(b, [&](int i, double sgn, double rd, double& t, double& lam) {
-      const double dt = sgn * dza(i) + rd;
-      const double dlam = -lam * (t + dt) / t;
+    forEachSide(b, [&](int i, Scalar sgn, Scalar rd, Scalar& t, Scalar& lam) {
+      const Scalar dt = sgn * dza(i) + rd;
+      const Scalar dlam = -lam * (t + dt) / t;
       comp += (t + alpha * dt) * (lam + alpha * dlam);
     });
   });
   return comp / num_bounds_;
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::takeStep(const Qp& qp, Solution& sol, double alpha) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::takeStep(const Qp& qp, Solution& sol, Scalar alpha) {
   // Slacks and multipliers first: their step depends on the old z. Absent
   // sides get a zero step, so they stay at t = 1, lam = 0.
   forEachBoundedBlock(qp, sol, [&](auto b, const auto& dz, const auto& dza) {
-    forEachComponentStep(b, dz, dza, [&](int i, double dtl, double dll, double dtu, double dlu) {
+    forEachComponentStep(b, dz, dza, [&](int i, Scalar dtl, Scalar dll, Scalar dtu, Scalar dlu) {
       b.t_lb(i) += alpha * dtl;
       b.lam_lb(i) += alpha * dll;
       b.t_ub(i) += alpha * dtu;
@@ -846,31 +860,31 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::takeStep(const Qp& qp, Solution& sol, dou
   sol.x[N] += alpha * dx_[N];
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-void OcpQpIpm<NX_, NU_, N_, SH_, SB_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::netEqualityMultipliers(const Qp& qp, Solution& sol) {
   // On a (widened) interval narrower than 2 delta, lb == ub in particular,
   // only lam_lb - lam_ub is determined; report the net value on one side.
   forEachBoundedBlock(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       if (!(b.ub(i) - b.lb(i) < 2.0 * b.delta)) continue;
-      const double net = b.lam_lb(i) - b.lam_ub(i);
+      const Scalar net = b.lam_lb(i) - b.lam_ub(i);
       b.lam_lb(i) = std::max(net, 0.0);
       b.lam_ub(i) = std::max(-net, 0.0);
     }
   });
 }
 
-template <int NX_, int NU_, int N_, bool SH_, bool SB_>
-QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve(const Qp& qp, Solution& sol) {
+template <int NX_, int NU_, int N_, bool SH_, bool SB_, class S_>
+QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::solve(const Qp& qp, Solution& sol) {
   stats_ = OcpQpIpmStats{};
   const QpStatus data = checkData(qp);
   if (data != QpStatus::kSuccess) return data;
   initialize(qp, sol);
-  const double tol = options_.tol;
+  const Scalar tol = options_.tol;
   for (int it = 0;; ++it) {
     stats_.iterations = it;
     if (!computeResiduals(qp, sol)) return QpStatus::kNumericalError;
-    const double mu = mu_;
+    const Scalar mu = mu_;
     if (stats_.stationarity <= tol * scale_stat_ && stats_.dynamics <= tol * scale_eq_ &&
         stats_.bounds <= tol * scale_bnd_ && stats_.complementarity <= tol * scale_stat_) {
       netEqualityMultipliers(qp, sol);
@@ -891,16 +905,17 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve(const Qp& qp, Solution& sol) {
     }
     // Predictor: affine-scaling direction (no dpi needed).
     solveLq(qp, sol, Rhs::kAffine, dx_aff_, du_aff_, dpi_, false);
-    const double alpha_aff = maxStep(qp, sol, Rhs::kAffine);
-    const double mu_aff = affineComplementarity(qp, sol, alpha_aff);
-    const double ratio = std::min(1.0, mu_aff / mu);
+    const Scalar alpha_aff = maxStep(qp, sol, Rhs::kAffine);
+    const Scalar mu_aff = affineComplementarity(qp, sol, alpha_aff);
+    const Scalar ratio = std::min(1.0, mu_aff / mu);
     // Never aim below a tenth of the tolerance: overshooting slacks only
     // inflate lam/t (it reaches 1e16 otherwise), and with it the rounding of
     // the Riccati recursion, without making the result any more accurate.
-    // The floor holds at tol < 1e-16 too (tol = 0: nmpc-bench's forced
-    // iteration cap): without it mu runs into denormals and the factorisation
-    // fails before the cap.
-    sigma_mu_ = std::max(ratio * ratio * ratio * mu, 0.1 * std::max(tol, 1e-16) * scale_stat_);
+    // The floor holds at tol < kCentringFloor too (tol = 0: nmpc-bench's
+    // forced iteration cap): without it mu runs into denormals and the
+    // factorisation fails before the cap.
+    sigma_mu_ = std::max<Scalar>(ratio * ratio * ratio * mu,
+                                 Scalar(0.1) * std::max<Scalar>(tol, kCentringFloor) * scale_stat_);
     // Mehrotra's second-order term is that of the full affine step; when only
     // a short affine step is possible it overshoots and the iteration can
     // cycle, so damp it then.
@@ -909,11 +924,11 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_>::solve(const Qp& qp, Solution& sol) {
     solveLq(qp, sol, Rhs::kCorrector, dx_, du_, dpi_, true);
     refine(qp, sol);
     // Let the fraction to the boundary tend to 1 as mu -> 0 (superlinear tail).
-    const double tau = std::max(options_.step_fraction, 1.0 - mu);
-    const double alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));
+    const Scalar tau = std::max(options_.step_fraction, 1.0 - mu);
+    const Scalar alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));
     if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
     takeStep(qp, sol, alpha);
-    if (alpha < 1e-12) {
+    if (alpha < kMinStepLength) {
       stats_.iterations = it + 1;
       computeResiduals(qp, sol);
       netEqualityMultipliers(qp, sol);

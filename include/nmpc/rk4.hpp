@@ -8,7 +8,9 @@
 //
 // Model is a class emitted by nmpc-codegen (see <name>_model.hpp): it supplies
 // kNx, kNu, kNp, kNod, kIntervalS, kIntegratorSteps, the sparsity patterns and
-// the static functions dynamics() and dynamics_jacobian().
+// the static functions dynamics() and dynamics_jacobian(). The integrator
+// computes in the Model's scalar (ModelScalar, scalar_traits.hpp: float for a
+// model generated with `scalar: float`, else double).
 #pragma once
 
 #include <Eigen/Core>
@@ -18,6 +20,7 @@
 #include <utility>
 
 #include "nmpc/memory_layout.hpp"
+#include "nmpc/scalar_traits.hpp"
 
 namespace nmpc {
 
@@ -68,14 +71,15 @@ class Rk4Integrator {
   static constexpr int NOD = Model::kNod;
   static constexpr int kSteps = Model::kIntegratorSteps;
   static constexpr double kIntervalS = Model::kIntervalS;
+  using Scalar = ModelScalar<Model>;
 
-  using VecX = Eigen::Matrix<double, NX, 1>;
-  using VecU = Eigen::Matrix<double, NU, 1>;
-  using VecP = Eigen::Matrix<double, NP, 1>;
-  using VecOd = Eigen::Matrix<double, NOD, 1>;
-  using MatXX = Eigen::Matrix<double, NX, NX>;
-  using MatXU = Eigen::Matrix<double, NX, NU>;
-  using MatXP = Eigen::Matrix<double, NX, NP>;
+  using VecX = Eigen::Matrix<Scalar, NX, 1>;
+  using VecU = Eigen::Matrix<Scalar, NU, 1>;
+  using VecP = Eigen::Matrix<Scalar, NP, 1>;
+  using VecOd = Eigen::Matrix<Scalar, NOD, 1>;
+  using MatXX = Eigen::Matrix<Scalar, NX, NX>;
+  using MatXU = Eigen::Matrix<Scalar, NX, NU>;
+  using MatXP = Eigen::Matrix<Scalar, NX, NP>;
 
   Rk4Integrator() {
     // The generated Jacobians write their structural non-zeros only.
@@ -91,17 +95,17 @@ class Rk4Integrator {
 
   // x_next = F(x, u, p, od): the interval kIntervalS in kSteps RK4 steps.
   static void simulate(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next) {
-    constexpr double h = kIntervalS / kSteps;
+    constexpr Scalar h = static_cast<Scalar>(kIntervalS / kSteps);
     VecX xi = x, k1, k2, k3, k4, tmp;
     for (int s = 0; s < kSteps; ++s) {
       f(xi, u, p, od, k1);
-      tmp = xi + (0.5 * h) * k1;
+      tmp = xi + (kHalf * h) * k1;
       f(tmp, u, p, od, k2);
-      tmp = xi + (0.5 * h) * k2;
+      tmp = xi + (kHalf * h) * k2;
       f(tmp, u, p, od, k3);
       tmp = xi + h * k3;
       f(tmp, u, p, od, k4);
-      xi += (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+      xi += (h / kSix) * (k1 + kTwo * k2 + kTwo * k3 + k4);
     }
     x_next = xi;
   }
@@ -130,6 +134,8 @@ class Rk4Integrator {
   }
 
  private:
+  static constexpr Scalar kHalf = Scalar(0.5), kTwo = Scalar(2), kSix = Scalar(6);
+
   static void f(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& out) {
     Model::dynamics(x.data(), u.data(), p.data(), od.data(), out.data());
   }
@@ -142,7 +148,7 @@ class Rk4Integrator {
   // closure of f_x's): column-major, scalar code on its pattern only.
   static constexpr int padded(int c) { return c <= 1 ? c : c <= 2 ? 2 : c <= 4 ? 4 : (c + 7) / 8 * 8; }
   template <int C>
-  using Sens = Eigen::Matrix<double, NX, padded(C), (padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
+  using Sens = Eigen::Matrix<Scalar, NX, padded(C), (padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
   using SensX = MatXX;
   using SensU = Sens<NU>;
   using SensP = Sens<NP>;
@@ -198,7 +204,7 @@ class Rk4Integrator {
   template <const auto& Pattern, int R, int C, class MatS, class MatOut, std::size_t... J>
   void add_scaled_row_on_pattern(const MatS& S, MatOut& out, std::index_sequence<J...>) const {
     constexpr int NCOL = MatS::ColsAtCompileTime;
-    const double a = fx_(R, C);
+    const Scalar a = fx_(R, C);
     ((Pattern[static_cast<std::size_t>(C * NCOL + static_cast<int>(J))] ? void(out(R, J) += a * S(C, J)) : void()),
      ...);
   }
@@ -206,7 +212,7 @@ class Rk4Integrator {
   template <bool kParams>
   void run(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next, MatXX& A,
            MatXU& B, MatXP* P) {
-    constexpr double h = kIntervalS / kSteps;
+    constexpr Scalar h = static_cast<Scalar>(kIntervalS / kSteps);
     // u, p and od are held over the interval: their subexpressions once.
     Model::interval_constants(u.data(), p.data(), od.data(), c_.data());
     VecX xi = x;
@@ -215,34 +221,34 @@ class Rk4Integrator {
     Sp_.setZero();
     for (int s = 0; s < kSteps; ++s) {
       stage<kParams>(xi, u, p, od, Sx_, Su_, Sp_, k1_, Kx1_, Ku1_, Kp1_);
-      xt_ = xi + (0.5 * h) * k1_;
-      Sxt_ = Sx_ + (0.5 * h) * Kx1_;
-      Sut_ = Su_ + (0.5 * h) * Ku1_;
-      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (0.5 * h) * Kp1_;
+      xt_ = xi + (kHalf * h) * k1_;
+      Sxt_ = Sx_ + (kHalf * h) * Kx1_;
+      Sut_ = Su_ + (kHalf * h) * Ku1_;
+      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (kHalf * h) * Kp1_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xt_ = xi + (0.5 * h) * k2_;
-      Sxt_ = Sx_ + (0.5 * h) * Kx2_;
-      Sut_ = Su_ + (0.5 * h) * Ku2_;
-      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (0.5 * h) * Kp2_;
+      xt_ = xi + (kHalf * h) * k2_;
+      Sxt_ = Sx_ + (kHalf * h) * Kx2_;
+      Sut_ = Su_ + (kHalf * h) * Ku2_;
+      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (kHalf * h) * Kp2_;
       // Accumulate the weighted sum as we go: k1 + 2 k2 (+ 2 k3 + k4 below).
-      k1_ += 2.0 * k2_;
-      Kx1_ += 2.0 * Kx2_;
-      Ku1_ += 2.0 * Ku2_;
-      if constexpr (kParams && NP > 0) Kp1_ += 2.0 * Kp2_;
+      k1_ += kTwo * k2_;
+      Kx1_ += kTwo * Kx2_;
+      Ku1_ += kTwo * Ku2_;
+      if constexpr (kParams && NP > 0) Kp1_ += kTwo * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       xt_ = xi + h * k2_;
       Sxt_ = Sx_ + h * Kx2_;
       Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
-      k1_ += 2.0 * k2_;
-      Kx1_ += 2.0 * Kx2_;
-      Ku1_ += 2.0 * Ku2_;
-      if constexpr (kParams && NP > 0) Kp1_ += 2.0 * Kp2_;
+      k1_ += kTwo * k2_;
+      Kx1_ += kTwo * Kx2_;
+      Ku1_ += kTwo * Ku2_;
+      if constexpr (kParams && NP > 0) Kp1_ += kTwo * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xi += (h / 6.0) * (k1_ + k2_);
-      Sx_ += (h / 6.0) * (Kx1_ + Kx2_);
-      Su_ += (h / 6.0) * (Ku1_ + Ku2_);
-      if constexpr (kParams && NP > 0) Sp_ += (h / 6.0) * (Kp1_ + Kp2_);
+      xi += (h / kSix) * (k1_ + k2_);
+      Sx_ += (h / kSix) * (Kx1_ + Kx2_);
+      Su_ += (h / kSix) * (Ku1_ + Ku2_);
+      if constexpr (kParams && NP > 0) Sp_ += (h / kSix) * (Kp1_ + Kp2_);
     }
     x_next = xi;
     A = Sx_;
@@ -250,7 +256,7 @@ class Rk4Integrator {
     if constexpr (kParams && NP > 0) *P = Sp_.template leftCols<NP>();
   }
 
-  std::array<double, (Model::kNumIntervalConstants > 0 ? Model::kNumIntervalConstants : 1)> c_{};
+  std::array<Scalar, (Model::kNumIntervalConstants > 0 ? Model::kNumIntervalConstants : 1)> c_{};
   MatXX fx_;
   MatXU fu_;
   MatXP fp_;

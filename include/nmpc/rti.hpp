@@ -9,7 +9,10 @@
 //   s.t. x_0 = x0,  x_{k+1} = F(x_k, u_k, p, od_k)   (RK4, Model::kIntegratorSteps per interval)
 //        umin <= u_k <= umax,  xmin <= x_k <= xmax (k >= 1)
 //
-// Units are those of the Model (SI; scaled states in solver units).
+// Units are those of the Model (SI; scaled states in solver units). The solver
+// computes in the Model's scalar (ModelScalar, scalar_traits.hpp: float for an
+// OCP file with `scalar: float`), its default QP solver too; the Model's
+// constants (weights, references, bounds) are rounded to it once.
 // The object holds all of its workspace: no heap allocation, no exceptions,
 // so it may live in static storage or on the stack. Not thread-safe.
 //
@@ -31,6 +34,7 @@
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_active_set.hpp"
 #include "nmpc/rk4.hpp"
+#include "nmpc/scalar_traits.hpp"
 #include "nmpc/shared_workspace.hpp"
 #include "nmpc/status.hpp"
 
@@ -70,7 +74,8 @@ void apply_qp_budgets(QpSolver& s) {
 
 // The tolerance a QP solver converges to (primal_feasible() of a kMaxIterations
 // iterate is judged by it): OcpQpIpm's options().tol, or that of the
-// interior-point fallback of OcpQpActiveSetRiccati; 1e-9 for other solvers.
+// interior-point fallback of OcpQpActiveSetRiccati; for other solvers that of
+// their scalar's precision (Precision::kFeasibilityTolerance, 1e-9 in double).
 template <class T, class = void>
 struct HasTol : std::false_type {};
 template <class T>
@@ -86,7 +91,7 @@ double qp_tolerance(QpSolver& s) {
   } else if constexpr (HasFallback<QpSolver>::value) {
     return s.fallback_options().tol;
   } else {
-    return 1e-9;
+    return Precision<typename QpSolver::Qp::Scalar>::kFeasibilityTolerance;
   }
 }
 
@@ -120,9 +125,10 @@ struct ConstantOutputJacobians<Model, std::void_t<decltype(Model::kConstantOutpu
 // StateBounds; a QpSolver with StateBounds may be named for run-time ones).
 template <class Model, class QpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN, 16,
                                                                detail::ConstantOutputJacobians<Model>::value,
-                                                               detail::has_state_bounds<Model>()>>
+                                                               detail::has_state_bounds<Model>(), ModelScalar<Model>>>
 class RtiSolver {
  public:
+  using Scalar = ModelScalar<Model>;
   static constexpr int NX = Model::kNx;
   static constexpr int NU = Model::kNu;
   static constexpr int NP = Model::kNp;
@@ -131,14 +137,15 @@ class RtiSolver {
   static constexpr int NYN = Model::kNyN;
   static constexpr int N = Model::kN;
 
-  using VecX = Eigen::Matrix<double, NX, 1>;
-  using VecU = Eigen::Matrix<double, NU, 1>;
-  using VecP = Eigen::Matrix<double, NP, 1>;
-  using VecOd = Eigen::Matrix<double, NOD, 1>;
-  using VecY = Eigen::Matrix<double, NY, 1>;
-  using VecYN = Eigen::Matrix<double, NYN, 1>;
+  using VecX = Eigen::Matrix<Scalar, NX, 1>;
+  using VecU = Eigen::Matrix<Scalar, NU, 1>;
+  using VecP = Eigen::Matrix<Scalar, NP, 1>;
+  using VecOd = Eigen::Matrix<Scalar, NOD, 1>;
+  using VecY = Eigen::Matrix<Scalar, NY, 1>;
+  using VecYN = Eigen::Matrix<Scalar, NYN, 1>;
   using Qp = typename QpSolver::Qp;
-  using QpSolution = OcpQpSolution<NX, NU, N, Qp::kStateBounds>;
+  using QpSolution = OcpQpSolution<NX, NU, N, Qp::kStateBounds, Scalar>;
+  static_assert(std::is_same_v<typename Qp::Scalar, Scalar>, "the QP solver computes in the Model's scalar");
   // Whether set_state_bounds() may bound a state.
   static constexpr bool kStateBounds = Qp::kStateBounds;
   using QpSolverType = QpSolver;
@@ -232,7 +239,7 @@ class RtiSolver {
   // QpSolver) only +-infinity is accepted, anything else is kInvalidInput.
   SolverStatus set_state_bounds(const VecX& lb, const VecX& ub) {
     if constexpr (!kStateBounds) {
-      constexpr double inf = std::numeric_limits<double>::infinity();
+      constexpr Scalar inf = std::numeric_limits<Scalar>::infinity();
       if (!(lb.array() == -inf).all() || !(ub.array() == inf).all()) return SolverStatus::kInvalidInput;
     }
     return assign_bounds(lb, ub, lbx_, ubx_);
@@ -373,9 +380,9 @@ class RtiSolver {
   // included (the setters report through their return value only).
   SolverStatus status() const { return status_; }
   // The cost at the last linearisation point (computed by preparation()).
-  double objective() const { return objective_; }
+  Scalar objective() const { return objective_; }
   // Infinity norm of the last applied step (for iterating to convergence).
-  double step_norm() const { return step_norm_; }
+  Scalar step_norm() const { return step_norm_; }
   int qp_iterations() const { return qp_solver_.iterations(); }
   const VecY& reference(int k) const { return yref_[k]; }
   const VecYN& terminal_reference() const { return yrefN_; }
@@ -423,9 +430,9 @@ class RtiSolver {
     VecX x_next;
     VecY y, residual, Wr;
     VecYN yN, residualN, WrN;
-    Eigen::Matrix<double, NY, NX> Jx, WJx;
-    Eigen::Matrix<double, NY, NU> Ju, WJu;
-    Eigen::Matrix<double, NYN, NX> JNx, WJNx;
+    Eigen::Matrix<Scalar, NY, NX> Jx, WJx;
+    Eigen::Matrix<Scalar, NY, NU> Ju, WJu;
+    Eigen::Matrix<Scalar, NYN, NX> JNx, WJNx;
 
     template <class V>
     static void layout(V& v) {
@@ -466,8 +473,8 @@ class RtiSolver {
   VecP p_;
   VecU lbu_, ubu_;
   VecX lbx_, ubx_;
-  Eigen::Matrix<double, NY, 1> W_;
-  Eigen::Matrix<double, NYN, 1> WN_;
+  Eigen::Matrix<Scalar, NY, 1> W_;
+  Eigen::Matrix<Scalar, NYN, 1> WN_;
 
   // Workspace.
   Qp qp_;
@@ -476,8 +483,8 @@ class RtiSolver {
 
   bool prepared_ = false;
   SolverStatus status_ = SolverStatus::kSuccess;
-  double objective_ = 0.0;
-  double step_norm_ = 0.0;
+  Scalar objective_ = 0;
+  Scalar step_norm_ = 0;
 };
 
 }  // namespace nmpc

@@ -27,8 +27,8 @@ class SolverCApi {
     preparation_us_ = 1e-3 * static_cast<double>(now_ns() - t0);
     return code(s);
   }
-  // Solver units, NX values each.
-  int set_state_bounds(const double* lb, const double* ub) {
+  // Solver units, NX values each, in the solver's scalar.
+  int set_state_bounds(const typename Solver::VecX::Scalar* lb, const typename Solver::VecX::Scalar* ub) {
     if (lb == nullptr || ub == nullptr) return invalid();
     return code(solver_.set_state_bounds(Eigen::Map<const typename Solver::VecX>(lb),
                                          Eigen::Map<const typename Solver::VecX>(ub)));
