@@ -440,8 +440,8 @@ class OcpQpActiveSetRiccati {
           const Scalar g = ws_.first().fixed_[k][i] == 0 ? -ws_.first().theta_[ws_.first().slot_[k][i]] : grad(i);
           const Scalar lam = side < 0 ? g : -g;
           if (lam < -td * scale(lam)) next = 0;
-          else if (side < 0) sol.lam_lbu[k](i) = std::max(0.0, lam);
-          else sol.lam_ubu[k](i) = std::max(0.0, lam);
+          else if (side < 0) sol.lam_lbu[k](i) = std::max<Scalar>(0, lam);
+          else sol.lam_ubu[k](i) = std::max<Scalar>(0, lam);
         }
         if (next != side) {
           ws_.first().state_[k][i] = next;

@@ -485,7 +485,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::initialize(const Qp& qp, Solution& so
       if (hl && hu) {
         if (ub - lb <= 2.0 * s) {
           z = 0.5 * (lb + ub);
-          b.t_lb(i) = b.t_ub(i) = std::max(0.5 * (ub - lb), 1e-2 * s);
+          b.t_lb(i) = b.t_ub(i) = std::max<Scalar>(0.5 * (ub - lb), 1e-2 * s);
         } else {
           z = std::min(std::max(z, lb + s), ub - s);
           b.t_lb(i) = z - lb;
@@ -868,8 +868,8 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::netEqualityMultipliers(const Qp& qp, 
     for (int i = 0; i < b.z.size(); ++i) {
       if (!(b.ub(i) - b.lb(i) < 2.0 * b.delta)) continue;
       const Scalar net = b.lam_lb(i) - b.lam_ub(i);
-      b.lam_lb(i) = std::max(net, 0.0);
-      b.lam_ub(i) = std::max(-net, 0.0);
+      b.lam_lb(i) = std::max<Scalar>(net, 0);
+      b.lam_ub(i) = std::max<Scalar>(-net, 0);
     }
   });
 }
@@ -907,7 +907,7 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::solve(const Qp& qp, Solution& sol
     solveLq(qp, sol, Rhs::kAffine, dx_aff_, du_aff_, dpi_, false);
     const Scalar alpha_aff = maxStep(qp, sol, Rhs::kAffine);
     const Scalar mu_aff = affineComplementarity(qp, sol, alpha_aff);
-    const Scalar ratio = std::min(1.0, mu_aff / mu);
+    const Scalar ratio = std::min<Scalar>(1, mu_aff / mu);
     // Never aim below a tenth of the tolerance: overshooting slacks only
     // inflate lam/t (it reaches 1e16 otherwise), and with it the rounding of
     // the Riccati recursion, without making the result any more accurate.
@@ -919,13 +919,13 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::solve(const Qp& qp, Solution& sol
     // Mehrotra's second-order term is that of the full affine step; when only
     // a short affine step is possible it overshoots and the iteration can
     // cycle, so damp it then.
-    corr_scale_ = std::min(1.0, 4.0 * alpha_aff);
+    corr_scale_ = std::min<Scalar>(1, 4 * alpha_aff);
     // Corrector: centred direction with the second-order term of the predictor.
     solveLq(qp, sol, Rhs::kCorrector, dx_, du_, dpi_, true);
     refine(qp, sol);
     // Let the fraction to the boundary tend to 1 as mu -> 0 (superlinear tail).
-    const Scalar tau = std::max(options_.step_fraction, 1.0 - mu);
-    const Scalar alpha = std::min(1.0, tau * maxStep(qp, sol, Rhs::kCorrector));
+    const Scalar tau = std::max<Scalar>(options_.step_fraction, 1 - mu);
+    const Scalar alpha = std::min<Scalar>(1, tau * maxStep(qp, sol, Rhs::kCorrector));
     if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
     takeStep(qp, sol, alpha);
     if (alpha < kMinStepLength) {

@@ -2,6 +2,9 @@
 nmpc_add_test(test_rk4 SOURCES test_rk4.cpp
   LIBS h_nmpc_model l_nmpc_model nmhe_model nmpc_engine nmpc_test_support)
 nmpc_add_test(test_rti SOURCES test_rti.cpp LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)
+# The float controllers against the double ones on nmpc-bench's closed loops.
+nmpc_add_test(test_float_controllers SOURCES test_float_controllers.cpp
+  LIBS h_nmpc_model l_nmpc_model h_nmpc_float_model l_nmpc_float_model nmpc_engine nmpc_test_support)
 # Every solver's construction, steps and QP fallback paths, counted.
 nmpc_add_test(test_no_allocation SOURCES test_no_allocation.cpp
   LIBS h_nmpc_model l_nmpc_model nmhe_model nmpc_engine nmpc_test_support)
