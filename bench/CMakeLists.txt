@@ -15,7 +15,7 @@ if(NMPC_BUILD_HOST_TOOLS)
   # timings are reported, never asserted).
   find_package(CLI11 REQUIRED)
   add_executable(nmpc-bench nmpc_bench.cpp)
-  target_link_libraries(nmpc-bench PRIVATE h_nmpc_solver l_nmpc_solver nmpc_ipopt_reference
+  target_link_libraries(nmpc-bench PRIVATE h_nmpc_solver l_nmpc_solver h_nmpc_float_model l_nmpc_float_model nmpc_ipopt_reference
     nmpc_stack_meter CLI11::CLI11 Threads::Threads)
   target_link_libraries(nmpc-bench PRIVATE nmhe_model nmpc_ipopt_mhe_reference)
   # A sanitized build times nothing: the bench (the largest translation unit)

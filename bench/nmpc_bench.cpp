@@ -14,8 +14,13 @@
 // each path's worst case and the peak stack of a run on it. Last, each solver
 // object's layout: the bytes of each data member, recursively through the QP,
 // the QP solver and the integrator (memory_layout.hpp; "layout" in the JSON).
+// h_nmpc_float and l_nmpc_float are the same controllers generated with scalar
+// float (config/CMakeLists.txt): the same loops, in float through their float
+// C API, against Ipopt on the double problem.
 //   nmpc-bench [--steps N] [--json FILE] [--worst-case]
+#include "h_nmpc_float_model.hpp"
 #include "h_nmpc_model.hpp"
+#include "l_nmpc_float_model.hpp"
 #include "l_nmpc_model.hpp"
 #include "nmhe_model.hpp"
 #include "nmpc/clock.hpp"
@@ -171,17 +176,20 @@ PathFigures forced_path(const char* name, const std::function<LoopSamples()>& lo
 
 // Closed loop of one controller against its own model, through the C API
 // object the generated <name>_solver.cpp holds (RtiCApi). `reference(step, y,
-// yN)` sets the references of each step.
-template <class Model>
+// yN)` sets the references of each step. IpoptModel: the double model of the
+// same problem (Model itself, or the double one of a float Model), for Ipopt.
+template <class Model, class IpoptModel = Model>
 class ControllerBench {
  public:
   using Solver = nmpc::RtiSolver<Model>;
+  using Scalar = typename Solver::Scalar;
   using QpSolver = typename Solver::QpSolverType;
   using Path = typename QpSolver::Path;
   using Reference = std::function<void(int, std::vector<double>&, std::vector<double>&)>;
 
   ControllerBench(std::vector<double> od, std::vector<double> p, Reference reference)
-      : od_(std::move(od)), p_(std::move(p)), reference_(std::move(reference)) {
+      : od_(od.begin(), od.end()), p_(p.begin(), p.end()), od_d_(std::move(od)), p_d_(std::move(p)),
+        reference_(std::move(reference)) {
     if (od_.size() != static_cast<size_t>(Model::kNod) || p_.size() != static_cast<size_t>(Model::kNp)) {
       throw std::invalid_argument("online data or parameters of the wrong size");
     }
@@ -201,8 +209,7 @@ class ControllerBench {
     LoopSamples l;
     for (int s = 0; s < steps; ++s) {
       reference_(s, y, yN);
-      api_.set_reference(-1, y.data());
-      api_.set_terminal_reference(yN.data());
+      set_references(y, yN);
       const std::uint64_t t0 = nmpc::now_ns();
       const int ps = api_.preparation();
       const std::uint64_t t1 = nmpc::now_ns();
@@ -253,17 +260,18 @@ class ControllerBench {
     // One Ipopt solve of the NLP of the first step after a reference change
     // (cold start from x0), and RTI iterated to convergence on it for the cost.
     using Integrator = nmpc::Rk4Integrator<Model>;
+    using IpoptIntegrator = nmpc::Rk4Integrator<IpoptModel>;
     std::vector<double> y(Model::kStageReference.begin(), Model::kStageReference.end());
     std::vector<double> yN(Model::kTerminalReference.begin(), Model::kTerminalReference.end());
     reference_(0, y, yN);
-    const Eigen::Map<const typename Integrator::VecP> pv(p_.data());
-    const Eigen::Map<const typename Integrator::VecOd> odv(od_.data());
-    nmpc::sim::IpoptReference<Model> ipopt;
-    ipopt.set_initial_state(Integrator::VecX::Zero());
+    const Eigen::Map<const typename IpoptIntegrator::VecP> pv(p_d_.data());
+    const Eigen::Map<const typename IpoptIntegrator::VecOd> odv(od_d_.data());
+    nmpc::sim::IpoptReference<IpoptModel> ipopt;
+    ipopt.set_initial_state(IpoptIntegrator::VecX::Zero());
     ipopt.set_parameters(pv);
-    ipopt.set_online_data(typename Integrator::VecOd(odv));
-    ipopt.set_stage_references(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecY>(y.data()));
-    ipopt.set_terminal_reference(Eigen::Map<const typename nmpc::sim::IpoptReference<Model>::VecYN>(yN.data()));
+    ipopt.set_online_data(typename IpoptIntegrator::VecOd(odv));
+    ipopt.set_stage_references(Eigen::Map<const typename nmpc::sim::IpoptReference<IpoptModel>::VecY>(y.data()));
+    ipopt.set_terminal_reference(Eigen::Map<const typename nmpc::sim::IpoptReference<IpoptModel>::VecYN>(yN.data()));
     const auto result = ipopt.solve();
     fig.ipopt_us = result.solve_time_us;
     fig.ipopt_iterations = result.iterations;
@@ -272,8 +280,7 @@ class ControllerBench {
     api_.init();
     api_.set_online_data(-1, od_.data());
     api_.set_parameters(p_.data());
-    api_.set_reference(-1, y.data());
-    api_.set_terminal_reference(yN.data());
+    set_references(y, yN);
     typename Integrator::VecX x = Integrator::VecX::Zero();
     typename Integrator::VecU u;
     for (int i = 0; i < 50; ++i) {
@@ -293,8 +300,17 @@ class ControllerBench {
   }
 
  private:
+  // The references in the solver's scalar (its C API takes that scalar).
+  void set_references(const std::vector<double>& y, const std::vector<double>& yN) {
+    y_.assign(y.begin(), y.end());
+    yN_.assign(yN.begin(), yN.end());
+    api_.set_reference(-1, y_.data());
+    api_.set_terminal_reference(yN_.data());
+  }
+
   static inline nmpc::RtiCApi<Solver> api_;  // static storage, as in <name>_solver.cpp
-  std::vector<double> od_, p_;
+  std::vector<Scalar> od_, p_, y_, yN_;  // in the solver's scalar
+  std::vector<double> od_d_, p_d_;       // the same, double (Ipopt)
   Reference reference_;
 };
 
@@ -588,8 +604,9 @@ int main(int argc, char** argv) {
   app.add_option("--steps", steps, "closed-loop RTI steps per solver (>= 5000 for reported figures)");
   app.add_option("--json", json, "also write the figures as JSON to this file");
   std::vector<std::string> only;
-  app.add_option("--solver", only, "time only these solvers (h_nmpc, l_nmpc, nmhe; default all)")
-      ->check(CLI::IsMember({"h_nmpc", "l_nmpc", "nmhe"}));
+  app.add_option("--solver", only,
+                 "time only these solvers (h_nmpc, l_nmpc, nmhe, h_nmpc_float, l_nmpc_float; default all)")
+      ->check(CLI::IsMember({"h_nmpc", "l_nmpc", "nmhe", "h_nmpc_float", "l_nmpc_float"}));
   bool worst_case = false;
   app.add_flag("--worst-case", worst_case,
                "also force each QP path on every step (active-set change, cold interior point, iteration cap) "
@@ -604,30 +621,34 @@ int main(int argc, char** argv) {
   };
 
   // H-NMPC: way points of a 1.5 m square, a new one every 2 s.
-  if (wanted("h_nmpc")) {
-    ControllerBench<nmpc_generated::h_nmpc::Model> h(
+  const auto run_high = [&](auto model, const char* name) {
+    using Model = decltype(model);
+    ControllerBench<Model, nmpc_generated::h_nmpc::Model> h(
         {0, 0, 0, 0.1414, share[0], share[1], share[2], 0, 0}, {6.85e-6},
         [](int s, std::vector<double>& y, std::vector<double>& yN) {
           static const double wp[4][3] = {{1.5, 0, 0.5}, {1.5, 1.5, 0}, {0, 1.5, -0.5}, {0, 0, 0}};
           const double* w = wp[(s / 200) % 4];
           for (int i = 0; i < 3; ++i) y[i] = yN[i] = w[i];
         });
-    figs.push_back(h.run("h_nmpc", steps, worst_case));
-  }
-
+    figs.push_back(h.run(name, steps, worst_case));
+  };
   // L-NMPC: attitude steps of 0.3 rad, a new one every second.
-  if (wanted("l_nmpc")) {
-    ControllerBench<nmpc_generated::l_nmpc::Model> l(
+  const auto run_low = [&](auto model, const char* name) {
+    using Model = decltype(model);
+    ControllerBench<Model, nmpc_generated::l_nmpc::Model> l(
         {share[0], share[1], share[2], 0, 0}, {6.85e-6, 3.35e-7},
         [](int s, std::vector<double>& y, std::vector<double>& yN) {
           static const double att[4][3] = {{0.3, 0, 0}, {0, -0.3, 0}, {0, 0, 0.3}, {0, 0, 0}};
           const double* a = att[(s / 100) % 4];
           for (int i = 0; i < 3; ++i) y[i] = yN[i] = a[i];
         });
-    figs.push_back(l.run("l_nmpc", steps, worst_case));
-  }
-
+    figs.push_back(l.run(name, steps, worst_case));
+  };
+  if (wanted("h_nmpc")) run_high(nmpc_generated::h_nmpc::Model{}, "h_nmpc");
+  if (wanted("l_nmpc")) run_low(nmpc_generated::l_nmpc::Model{}, "l_nmpc");
   if (wanted("nmhe")) figs.push_back(run_nmhe(steps, worst_case));
+  if (wanted("h_nmpc_float")) run_high(nmpc_generated::h_nmpc_float::Model{}, "h_nmpc_float");
+  if (wanted("l_nmpc_float")) run_low(nmpc_generated::l_nmpc_float::Model{}, "l_nmpc_float");
 
   std::printf("nmpc-bench on %s\n\n", machine().c_str());
   print_table(figs);

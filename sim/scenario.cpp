@@ -296,7 +296,7 @@ void read_acceptance(const Reader& r, const YAML::Node& n, Scenario& s) {
 Scenario read_scenario(const YAML::Node& root, const std::string& path) {
   Reader r(path);
   r.keys(root, "the scenario",
-         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "estimator", "command_delay_s", "parameter_variation",
+         {"name", "model", "duration_s", "sample_s", "waypoints", "reference_preview", "rti_scheme", "estimator", "controllers", "command_delay_s", "parameter_variation",
           "rates_hz", "noise", "plant", "plant_mismatch", "initial_position_m", "faults", "estimator_prior", "supervisor",
           "acceptance"},
          {"name", "duration_s", "sample_s", "waypoints", "parameter_variation", "noise", "plant"});
@@ -343,6 +343,13 @@ Scenario read_scenario(const YAML::Node& root, const std::string& path) {
     if (name == "nmhe") s.estimator = Scenario::Estimator::kNmhe;
     else if (name == "nmhe_reduced_sensors") s.estimator = Scenario::Estimator::kNmheReducedSensors;
     else r.fail(e, "estimator must be nmhe or nmhe_reduced_sensors");
+  }
+  if (const YAML::Node c = root["controllers"]) {
+    const std::string name = c.IsScalar() ? c.Scalar() : "";
+    if (name == "float") s.float_controllers = true;
+    else if (name != "double") r.fail(c, "controllers must be double or float");
+    if (s.float_controllers && s.estimator != Scenario::Estimator::kNmhe)
+      r.fail(c, "controllers: float flies with the NMHE (estimator: nmhe)");
   }
 
   if (const YAML::Node cd = root["command_delay_s"]) {

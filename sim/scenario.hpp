@@ -119,6 +119,10 @@ struct Scenario {
   // tricopter::ReducedSensorsFlightLoop).
   enum class Estimator { kNmhe, kNmheReducedSensors };
   Estimator estimator = Estimator::kNmhe;
+  // The controllers' scalar (key controllers: double, the default; float, the
+  // H-NMPC and L-NMPC generated with scalar float: tricopter::
+  // FloatControllersFlightLoop, with the NMHE).
+  bool float_controllers = false;
 
   PlantMismatch plant_mismatch;
   // Where the vehicle rests at t = 0 (x, y [m]; key initial_position_m).

@@ -128,6 +128,7 @@ void write_summary(const std::string& path, const Scenario& s, const RunSummary&
       << ", \"w\": " << g(r.rms_velocity_m_s[2]) << "},\n"
       << "  \"estimator\": \"" << (s.estimator == Scenario::Estimator::kNmhe ? "nmhe" : "nmhe_reduced_sensors")
       << "\",\n"
+      << "  \"controllers\": \"" << (s.float_controllers ? "float" : "double") << "\",\n"
       << "  \"param_error_after_settle\": {\"K_F\": " << g(r.KF_error_after_settle) << ", \"K_tau\": "
       << g(r.Ktau_error_after_settle) << "},\n"
       << "  \"bound_violations\": " << r.bound_violations << ",\n"
@@ -274,12 +275,15 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   // The controller: the flight loop in-process, or the firmware over the SITL link.
   std::unique_ptr<tricopter::FlightLoop> loop;
   std::unique_ptr<tricopter::ReducedSensorsFlightLoop> reduced_loop;  // with `estimator: nmhe_reduced_sensors`
+  std::unique_ptr<tricopter::FloatControllersFlightLoop> float_loop;  // with `controllers: float`
   std::unique_ptr<SitlClient> sitl;
   if (options.sitl_address.empty()) {
     // ~1 MB of solvers: not on the stack.
-    if (s.estimator == Scenario::Estimator::kNmhe) loop = std::make_unique<tricopter::FlightLoop>(settings);
+    if (s.float_controllers) float_loop = std::make_unique<tricopter::FloatControllersFlightLoop>(settings);
+    else if (s.estimator == Scenario::Estimator::kNmhe) loop = std::make_unique<tricopter::FlightLoop>(settings);
     else reduced_loop = std::make_unique<tricopter::ReducedSensorsFlightLoop>(settings);
   } else {
+    if (s.float_controllers) throw std::runtime_error(s.name + ": the firmware over the SITL link runs the double controllers");
     if (s.estimator != Scenario::Estimator::kNmhe)
       throw std::runtime_error(s.name + ": the firmware over the SITL link runs the NMHE (estimator: nmhe)");
     // The link has no "no measurement" datagram (the firmware's own timeout is its dropout).
@@ -386,7 +390,8 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     const tricopter::Measurement* delivered = dropped ? nullptr : &m;
     const tricopter::LoopOutput& out = sitl   ? sitl->step(m, preview, t, collect_until)
                                        : loop ? loop->step(delivered, preview)
-                                              : reduced_loop->step(delivered, preview);
+                                       : float_loop ? float_loop->step(delivered, preview)
+                                                    : reduced_loop->step(delivered, preview);
     if (out.measurement_missing) ++r.measurements_missing;
     ++samples;
 

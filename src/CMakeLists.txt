@@ -4,8 +4,9 @@
 # -> L-NMPC), the same code on the host and on the vehicle.
 add_library(tricopter_allocation STATIC allocation.cpp)
 target_include_directories(tricopter_allocation PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>)
-add_library(tricopter_flight_loop STATIC flight_loop.cpp flight_loop_reduced_sensors.cpp supervisor.cpp)
+add_library(tricopter_flight_loop STATIC flight_loop.cpp flight_loop_reduced_sensors.cpp flight_loop_float.cpp
+  supervisor.cpp)
 target_link_libraries(tricopter_flight_loop PUBLIC tricopter_allocation h_nmpc_model l_nmpc_model nmhe_model
-  nmhe_reduced_sensors_model
+  nmhe_reduced_sensors_model h_nmpc_float_model l_nmpc_float_model
   nmpc_engine)
 target_compile_options(tricopter_flight_loop PRIVATE -fno-exceptions -fno-rtti)

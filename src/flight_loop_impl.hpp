@@ -63,11 +63,16 @@ static_assert(HModel::kNy == HModel::kNx + HModel::kNu && LModel::kNy == LModel:
 // must vanish are the velocity (H-NMPC) or rate (L-NMPC) derivatives, states 3-5
 // of both. Without it the H-NMPC flew a steady 1 N wind 0.18 m downwind and the
 // L-NMPC held a weak rotor's roll 0.07 rad short of its command.
-template <class Model>
-Eigen::Matrix<double, Model::kNu, 1> offset_free_input_reference(
-    const Eigen::Matrix<double, Model::kNx, 1>& x_rest, const Eigen::Matrix<double, Model::kNp, 1>& p,
-    const Eigen::Matrix<double, Model::kNod, 1>& od, const Eigen::Matrix<double, Model::kNod, 1>& od_undisturbed,
-    const std::array<bool, Model::kNu>& free) {
+// The arguments in the controller's scalar (a float controller's are
+// widened), the result double.
+template <class Model, class X, class P, class Od>
+Eigen::Matrix<double, Model::kNu, 1> offset_free_input_reference(const X& x_rest_s, const P& p_s, const Od& od_s,
+                                                                 const Od& od_undisturbed_s,
+                                                                 const std::array<bool, Model::kNu>& free) {
+  const Eigen::Matrix<double, Model::kNx, 1> x_rest = x_rest_s.template cast<double>();
+  const Eigen::Matrix<double, Model::kNp, 1> p = p_s.template cast<double>();
+  const Eigen::Matrix<double, Model::kNod, 1> od = od_s.template cast<double>(),
+                                              od_undisturbed = od_undisturbed_s.template cast<double>();
   using Target = nmpc::SteadyStateTarget<Model, 3>;
   typename Target::VecU nominal, weight;
   for (int i = 0; i < Model::kNu; ++i) {
@@ -183,19 +188,19 @@ bool finite(const Measurement& z) {
 
 }  // namespace
 
-template <class EModel>
-BasicFlightLoop<EModel>::BasicFlightLoop(const FlightLoopSettings& settings) : settings_(settings), settings_error_(validate(settings)) {
+template <class EModel, class HM, class LM>
+BasicFlightLoop<EModel, HM, LM>::BasicFlightLoop(const FlightLoopSettings& settings) : settings_(settings), settings_error_(validate(settings)) {
   reset();
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::inject(InjectedFault fault, int samples, double magnitude) {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::inject(InjectedFault fault, int samples, double magnitude) {
   injected_[static_cast<int>(fault)] = std::max(0, samples);
   if (fault == InjectedFault::kEstimateOffset) injected_offset_m_ = magnitude;
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::reset() {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::reset() {
   nmhe_.reset();
   high_.reset();
   low_.reset();
@@ -223,12 +228,12 @@ void BasicFlightLoop<EModel>::reset() {
   injected_offset_m_ = 0.0;
 }
 
-template <class EModel>
-double BasicFlightLoop<EModel>::prior_KF() const {
+template <class EModel, class HM, class LM>
+double BasicFlightLoop<EModel, HM, LM>::prior_KF() const {
   return EModel::kArrivalPrior[kKF] * settings_.KF_prior_factor * EModel::kStateScale[kKF];
 }
-template <class EModel>
-double BasicFlightLoop<EModel>::prior_Ktau() const {
+template <class EModel, class HM, class LM>
+double BasicFlightLoop<EModel, HM, LM>::prior_Ktau() const {
   return EModel::kArrivalPrior[kKtau] * settings_.Ktau_prior_factor * EModel::kStateScale[kKtau];
 }
 
@@ -238,8 +243,8 @@ double BasicFlightLoop<EModel>::prior_Ktau() const {
 // A prior the NMHE refuses (a non-finite estimate) is replaced by the config's
 // priors (and zero for the states no sensor sees); the status is that of the prior finally set (refused only for a
 // non-finite z, which the callers never pass).
-template <class EModel>
-nmpc::SolverStatus BasicFlightLoop<EModel>::restart_estimator(const Measurement& z) {
+template <class EModel, class HM, class LM>
+nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::restart_estimator(const Measurement& z) {
   nmhe_.reset();
   nmpc::SolverStatus st = nmhe_.set_arrival_prior(
       estimator_state<EModel>(sensed<EModel>(z.state, out_.state_estimate), out_.KF_estimate, out_.Ktau_estimate,
@@ -252,8 +257,8 @@ nmpc::SolverStatus BasicFlightLoop<EModel>::restart_estimator(const Measurement&
   return st;
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::forget_estimates() {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::forget_estimates() {
   out_.KF_estimate = prior_KF();
   out_.Ktau_estimate = prior_Ktau();
   for (int i = 0; i < 4; ++i) out_.disturbance_estimate[i] = EModel::kArrivalPrior[kFdX + i] * EModel::kStateScale[kFdX + i];
@@ -261,8 +266,8 @@ void BasicFlightLoop<EModel>::forget_estimates() {
 
 // One NMHE interval of the estimate with the NMHE's own model and the command
 // the actuators were given.
-template <class EModel>
-State BasicFlightLoop<EModel>::predicted_estimate() const {
+template <class EModel, class HM, class LM>
+State BasicFlightLoop<EModel, HM, LM>::predicted_estimate() const {
   const typename Estimator::VecX x =
       estimator_state<EModel>(out_.state_estimate, out_.KF_estimate, out_.Ktau_estimate, out_.disturbance_estimate);
   typename Estimator::VecX next;
@@ -275,11 +280,11 @@ State BasicFlightLoop<EModel>::predicted_estimate() const {
   return p;
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::predict_estimate() { out_.state_estimate = predicted_estimate(); }
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::predict_estimate() { out_.state_estimate = predicted_estimate(); }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::estimate(const Measurement* z) {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::estimate(const Measurement* z) {
   bool valid = z != nullptr && finite(*z);
   out_.measurement_missing = !valid;
   out_.estimator_restarted = false;
@@ -422,8 +427,8 @@ void BasicFlightLoop<EModel>::estimate(const Measurement* z) {
 
 // The set-points the H-NMPC tracks this sample: the user's, supervised, in
 // normal flight; the safe mode's own hold or descent otherwise.
-template <class EModel>
-void BasicFlightLoop<EModel>::supervise_setpoints(SetpointOrigin origin) {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::supervise_setpoints(SetpointOrigin origin) {
   if (origin == SetpointOrigin::kFailsafe && mode_ != FlightMode::kSafeHold && mode_ != FlightMode::kSafeDescent) {
     setpoint_supervisor_.follow(setpoints_m_[0]);
   } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
@@ -444,28 +449,28 @@ void BasicFlightLoop<EModel>::supervise_setpoints(SetpointOrigin origin) {
   out_.setpoint_m = setpoints_m_[0];
 }
 
-template <class EModel>
-nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_high(int ahead) {
+template <class EModel, class HM, class LM>
+nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::prepare_high(int ahead) {
   const State& x = out_.state_estimate;
-  HighSolver::VecOd od;
+  typename HighSolver::VecOd od;
   od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2],
       out_.disturbance_estimate[0], out_.disturbance_estimate[1];
   nmpc::SolverStatus st =
-      first_failure({high_.set_parameters(HighSolver::VecP(out_.KF_estimate)), high_.set_online_data(od)});
+      first_failure({high_.set_parameters(typename HighSolver::VecP(out_.KF_estimate)), high_.set_online_data(od)});
   // Stage k tracks the set-point due k intervals ahead (the mission is known in
   // advance, so the controller sees a step coming over its horizon).
-  HighSolver::VecY y;
+  typename HighSolver::VecY y;
   for (int i = 0; i < HModel::kNy; ++i) y(i) = HModel::kStageReference[i];
   {
-    HighSolver::VecOd od_rest = od, od_undisturbed;
-    od_rest.head<3>().setZero();  // at rest: no body rates
+    typename HighSolver::VecOd od_rest = od, od_undisturbed;
+    od_rest.template head<3>().setZero();  // at rest: no body rates
     od_undisturbed = od_rest;
-    od_undisturbed.segment<2>(kHighFdX).setZero();
-    HighSolver::VecX x_rest = HighSolver::VecX::Zero();
+    od_undisturbed.template segment<2>(kHighFdX).setZero();
+    typename HighSolver::VecX x_rest = HighSolver::VecX::Zero();
     // The attitude is commanded (phi, theta, Fz move; yaw is the user's).
-    const auto u_ref = offset_free_input_reference<HModel>(x_rest, HighSolver::VecP(out_.KF_estimate), od_rest,
+    const auto u_ref = offset_free_input_reference<HM>(x_rest, typename HighSolver::VecP(out_.KF_estimate), od_rest,
                                                            od_undisturbed, {true, true, false, true});
-    y.tail<HModel::kNu>() = u_ref;
+    y.template tail<HModel::kNu>() = u_ref.template cast<typename HighSolver::Scalar>();
   }
   // Prepared for a sample `ahead` samples from the set-points' (the next one in
   // prepare()): node k is then set-point k + ahead (sample = interval), the last held.
@@ -473,16 +478,18 @@ nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_high(int ahead) {
     for (int i = 0; i < 3; ++i) y(i) = setpoints_m_[std::min(k + ahead, HModel::kN)][i];
     st = first_failure({st, high_.set_reference(k, y)});
   }
-  HighSolver::VecYN yN;
+  typename HighSolver::VecYN yN;
   for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
   for (int i = 0; i < 3; ++i) yN(i) = setpoints_m_[HModel::kN][i];
   st = first_failure({st, high_.set_terminal_reference(yN)});
   return st == nmpc::SolverStatus::kSuccess ? high_.preparation() : st;
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::feedback_high() {
-  const HighSolver::VecX x0 = Eigen::Map<const HighSolver::VecX>(out_.state_estimate.data());
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::feedback_high() {
+  // The loop's estimate (double), in the controller's scalar.
+  const typename HighSolver::VecX x0 = Eigen::Map<const Eigen::Matrix<double, HM::kNx, 1>>(out_.state_estimate.data())
+                                           .template cast<typename HighSolver::Scalar>();
   nmpc::SolverStatus st = feedback_first() && high_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_high(0);
   if (st == nmpc::SolverStatus::kSuccess) st = high_.feedback(x0);
   if (injected(InjectedFault::kHighFailure)) st = nmpc::SolverStatus::kQpFailure;
@@ -515,8 +522,8 @@ void BasicFlightLoop<EModel>::feedback_high() {
   settle_trajectory(high_, st, x0, !feedback_first());
 }
 
-template <class EModel>
-nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_low() {
+template <class EModel, class HM, class LM>
+nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::prepare_low() {
   // References: the H-NMPC's attitude command on every stage (spec section 3).
   // Its planned attitude stage by stage decays over the horizon as the H-NMPC
   // expects the vehicle to respond at once; the L-NMPC then rolled to a third
@@ -530,31 +537,32 @@ nmpc::SolverStatus BasicFlightLoop<EModel>::prepare_low() {
     if (c != attitude[i]) out_.health |= kHealthAttitudeLimited;
     attitude[i] = c;
   }
-  const LowSolver::VecP p(out_.KF_estimate, out_.Ktau_estimate);
-  LowSolver::VecOd od;
+  const typename LowSolver::VecP p(out_.KF_estimate, out_.Ktau_estimate);
+  typename LowSolver::VecOd od;
   od << out_.high_share[0], out_.high_share[1], out_.high_share[2], out_.disturbance_estimate[2],
       out_.disturbance_estimate[3];
-  LowSolver::VecY y;
+  typename LowSolver::VecY y;
   for (int i = 0; i < LModel::kNy; ++i) y(i) = LModel::kStageReference[i];
   for (int i = 0; i < 3; ++i) y(i) = attitude[i];
   {
-    LowSolver::VecOd od_undisturbed = od;
-    od_undisturbed.tail<2>().setZero();
-    LowSolver::VecX x_rest = LowSolver::VecX::Zero();
+    typename LowSolver::VecOd od_undisturbed = od;
+    od_undisturbed.template tail<2>().setZero();
+    typename LowSolver::VecX x_rest = LowSolver::VecX::Zero();
     for (int i = 0; i < 3; ++i) x_rest(i) = attitude[i];
-    y.tail<LModel::kNu>() =
-        offset_free_input_reference<LModel>(x_rest, p, od, od_undisturbed, {true, true, true, true});
+    y.template tail<LM::kNu>() = offset_free_input_reference<LM>(x_rest, p, od, od_undisturbed, {true, true, true, true})
+                                     .template cast<typename LowSolver::Scalar>();
   }
-  LowSolver::VecYN yN = LowSolver::VecYN::Zero();
+  typename LowSolver::VecYN yN = LowSolver::VecYN::Zero();
   for (int i = 0; i < 3; ++i) yN(i) = attitude[i];
   const nmpc::SolverStatus st = first_failure(
       {low_.set_parameters(p), low_.set_online_data(od), low_.set_reference(y), low_.set_terminal_reference(yN)});
   return st == nmpc::SolverStatus::kSuccess ? low_.preparation() : st;
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::feedback_low() {
-  const LowSolver::VecX x0 = Eigen::Map<const LowSolver::VecX>(out_.state_estimate.data() + 6);
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::feedback_low() {
+  const typename LowSolver::VecX x0 = Eigen::Map<const Eigen::Matrix<double, LM::kNx, 1>>(out_.state_estimate.data() + 6)
+                                          .template cast<typename LowSolver::Scalar>();
   nmpc::SolverStatus st = feedback_first() && low_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_low();
   if (st == nmpc::SolverStatus::kSuccess) st = low_.feedback(x0);
   if (injected(InjectedFault::kLowFailure)) st = nmpc::SolverStatus::kQpFailure;
@@ -591,8 +599,8 @@ void BasicFlightLoop<EModel>::feedback_low() {
 // The safe mode's attitude and thrust when the H-NMPC has no plan left: near
 // level (the H-NMPC's trim roll, which balances the tilted back rotor's side
 // force), a PD hold of the set-point (hold position, or the descent) of its own.
-template <class EModel>
-std::array<double, 4> BasicFlightLoop<EModel>::safe_hold_command() const {
+template <class EModel, class HM, class LM>
+std::array<double, 4> BasicFlightLoop<EModel, HM, LM>::safe_hold_command() const {
   constexpr double kG = 9.81, kP = 1.0, kD = 1.5, kTilt = 0.2;  // [m/s^2], [1/s^2], [1/s], [rad]
   const State& x = out_.state_estimate;
   const double cph = std::cos(x[6]), sph = std::sin(x[6]), cth = std::cos(x[7]), sth = std::sin(x[7]);
@@ -611,8 +619,8 @@ std::array<double, 4> BasicFlightLoop<EModel>::safe_hold_command() const {
 }
 
 // Solver health -> mode, after this sample's solvers ran.
-template <class EModel>
-void BasicFlightLoop<EModel>::update_mode() {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::update_mode() {
   const bool failed = !nmpc::usable(out_.nmhe_status) && !out_.measurement_missing && airborne_;
   const bool sample_failed = failed || (out_.health & (kHealthHighFallback | kHealthLowFallback)) != 0;
   failing_samples_ = sample_failed ? failing_samples_ + 1 : 0;
@@ -655,8 +663,8 @@ void BasicFlightLoop<EModel>::update_mode() {
   }
 }
 
-template <class EModel>
-const LoopOutput& BasicFlightLoop<EModel>::feedback(const Measurement* z, const PositionPreview& setpoints_m, SetpointOrigin origin) {
+template <class EModel, class HM, class LM>
+const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback(const Measurement* z, const PositionPreview& setpoints_m, SetpointOrigin origin) {
   const std::uint64_t t0 = nmpc::now_ns();
   out_.health = 0;
   if (settings_error_ != nullptr) {  // refusing: idle
@@ -718,8 +726,8 @@ const LoopOutput& BasicFlightLoop<EModel>::feedback(const Measurement* z, const 
   return out_;
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::prepare() {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::prepare() {
   if (!feedback_first() || settings_error_ != nullptr) return;
   // tick_ is the next sample's now: prepare the solvers that run in it.
   const std::uint64_t t0 = nmpc::now_ns();
@@ -742,8 +750,8 @@ void BasicFlightLoop<EModel>::prepare() {
   out_.loop_us = out_.feedback_us + out_.prepare_us;
 }
 
-template <class EModel>
-void BasicFlightLoop<EModel>::skip(int samples) {
+template <class EModel, class HM, class LM>
+void BasicFlightLoop<EModel, HM, LM>::skip(int samples) {
   if (samples <= 0) return;
   if (airborne_) {
     for (int i = 0; i < samples; ++i) predict_estimate();
@@ -754,8 +762,8 @@ void BasicFlightLoop<EModel>::skip(int samples) {
   tick_ += samples;
 }
 
-template <class EModel>
-const LoopOutput& BasicFlightLoop<EModel>::step(const Measurement* z, const PositionPreview& setpoints_m) {
+template <class EModel, class HM, class LM>
+const LoopOutput& BasicFlightLoop<EModel, HM, LM>::step(const Measurement* z, const PositionPreview& setpoints_m) {
   feedback(z, setpoints_m);
   prepare();
   return out_;

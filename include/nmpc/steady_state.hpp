@@ -12,10 +12,13 @@
 // causes and leaves the nominal reference as it was.
 //
 // Works on any generated model (Model::dynamics_jacobian, fixed sizes, no
-// allocation). Preconditions: `rows` are distinct state indices (the
+// allocation); the iteration is double, a float model's functions (`scalar:
+// float`) are evaluated in float and its tolerance is float's
+// (Precision::kSteadyStateTolerance, scalar_traits.hpp). Preconditions: `rows` are distinct state indices (the
 // derivatives that must vanish), weights > 0, bounds from the model.
 #pragma once
 
+#include "nmpc/scalar_traits.hpp"
 #include "nmpc/small_cholesky.hpp"
 
 #include <Eigen/Core>
@@ -23,6 +26,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <type_traits>
 
 namespace nmpc {
 
@@ -42,6 +46,8 @@ class SteadyStateTarget {
   using VecU = Eigen::Matrix<double, NU, 1>;
   using VecP = Eigen::Matrix<double, Model::kNp, 1>;
   using VecOd = Eigen::Matrix<double, Model::kNod, 1>;
+  using ModelScalarT = ModelScalar<Model>;
+  static constexpr double kDefaultTolerance = Precision<ModelScalarT>::kSteadyStateTolerance;
 
   // rows: the state derivatives to zero; free: the inputs that may move away
   // from the nominal one; weight: the metric of "closest" (the stage cost's).
@@ -51,6 +57,10 @@ class SteadyStateTarget {
     fx_.setZero();
     fu_.setZero();
     fp_.setZero();
+    fs_.setZero();
+    fxs_.setZero();
+    fus_.setZero();
+    fps_.setZero();
   }
 
   // u_ss for state x: starts at u_nominal, Gauss-Newton on the minimum-norm
@@ -58,13 +68,12 @@ class SteadyStateTarget {
   // u holds the last iterate (finite, within the bounds) whether or not it
   // converged.
   SteadyStateResult solve(const VecX& x, const VecU& u_nominal, const VecP& p, const VecOd& od, VecU& u,
-                          int max_iterations = 10, double tolerance = 1e-7) const {
+                          int max_iterations = 10, double tolerance = kDefaultTolerance) const {
     SteadyStateResult result;
     std::array<bool, NU> active = free_;
     u = u_nominal;
     for (int it = 0;; ++it) {
-      Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), f_.data(), fx_.data(), fu_.data(),
-                               fp_.data());
+      evaluate(x, u, p, od);
       Eigen::Matrix<double, NR, 1> r;
       Eigen::Matrix<double, NR, NU> J;
       for (int i = 0; i < NR; ++i) {
@@ -110,6 +119,24 @@ class SteadyStateTarget {
   }
 
  private:
+  // f_, fx_, fu_ at (x, u, p, od), in the model's scalar.
+  void evaluate(const VecX& x, const VecU& u, const VecP& p, const VecOd& od) const {
+    if constexpr (std::is_same_v<ModelScalarT, double>) {
+      Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), f_.data(), fx_.data(), fu_.data(),
+                               fp_.data());
+    } else {
+      const Eigen::Matrix<ModelScalarT, NX, 1> xs = x.template cast<ModelScalarT>();
+      const Eigen::Matrix<ModelScalarT, NU, 1> us = u.template cast<ModelScalarT>();
+      const Eigen::Matrix<ModelScalarT, Model::kNp, 1> ps = p.template cast<ModelScalarT>();
+      const Eigen::Matrix<ModelScalarT, Model::kNod, 1> ods = od.template cast<ModelScalarT>();
+      Model::dynamics_jacobian(xs.data(), us.data(), ps.data(), ods.data(), fs_.data(), fxs_.data(), fus_.data(),
+                               fps_.data());
+      f_ = fs_.template cast<double>();
+      fx_ = fxs_.template cast<double>();
+      fu_ = fus_.template cast<double>();
+    }
+  }
+
   std::array<int, NR> rows_;
   std::array<bool, NU> free_;
   VecU weight_;
@@ -118,6 +145,12 @@ class SteadyStateTarget {
   mutable Eigen::Matrix<double, NX, NX> fx_;
   mutable Eigen::Matrix<double, NX, NU> fu_;
   mutable Eigen::Matrix<double, NX, (Model::kNp > 0 ? Model::kNp : 1)> fp_;
+  // The same for a float model (unused, size-1 placeholders, for a double one).
+  static constexpr bool kSingle = !std::is_same_v<ModelScalarT, double>;
+  mutable Eigen::Matrix<ModelScalarT, kSingle ? NX : 1, 1> fs_;
+  mutable Eigen::Matrix<ModelScalarT, kSingle ? NX : 1, kSingle ? NX : 1> fxs_;
+  mutable Eigen::Matrix<ModelScalarT, kSingle ? NX : 1, kSingle ? NU : 1> fus_;
+  mutable Eigen::Matrix<ModelScalarT, kSingle ? NX : 1, (kSingle && Model::kNp > 0 ? Model::kNp : 1)> fps_;
 };
 
 }  // namespace nmpc

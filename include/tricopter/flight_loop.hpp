@@ -57,6 +57,12 @@
 // (position, attitude, rates: the velocities only through the model). Both
 // are compiled in src/ (flight_loop.cpp, flight_loop_reduced_sensors.cpp:
 // a program that uses FlightLoop only links no second loop).
+// The controllers are template parameters too (HighModel, LowModel: the
+// shipped H-NMPC and L-NMPC, or a variant of the same problems, the same
+// names and sizes): FloatControllersFlightLoop flies the float ones
+// (config/CMakeLists.txt: h_nmpc_float, l_nmpc_float, `scalar: float`) with
+// the NMHE (double); the loop's own data stay double and are rounded to the
+// controllers' scalar where they enter them (flight_loop_float.cpp).
 //
 // The object holds every solver in place (no heap, no exceptions); feedback(),
 // prepare() and step() do not allocate. Not thread-safe. Units SI.
@@ -65,7 +71,9 @@
 #include <array>
 #include <cstdint>
 
+#include "h_nmpc_float_model.hpp"
 #include "h_nmpc_model.hpp"
+#include "l_nmpc_float_model.hpp"
 #include "l_nmpc_model.hpp"
 #include "nmhe_model.hpp"
 #include "nmhe_reduced_sensors_model.hpp"
@@ -160,11 +168,12 @@ struct LoopOutput {
   double feedback_us = 0.0, prepare_us = 0.0, loop_us = 0.0;
 };
 
-template <class EstimatorModel>
+template <class EstimatorModel, class HighModel = nmpc_generated::h_nmpc::Model,
+          class LowModel = nmpc_generated::l_nmpc::Model>
 class BasicFlightLoop {
  public:
-  using HighSolver = nmpc::RtiSolver<nmpc_generated::h_nmpc::Model>;
-  using LowSolver = nmpc::RtiSolver<nmpc_generated::l_nmpc::Model>;
+  using HighSolver = nmpc::RtiSolver<HighModel>;
+  using LowSolver = nmpc::RtiSolver<LowModel>;
   using Estimator = nmpc::MheSolver<EstimatorModel>;
 
   // Invalid settings (validate()) leave the loop refusing: every sample then
@@ -178,7 +187,7 @@ class BasicFlightLoop {
 
   // Position set-points [m, F_E, z up] at the H-NMPC's nodes: entry k is due
   // k intervals (k * kIntervalS) from now; entry 0 is the current one.
-  using HModel = nmpc_generated::h_nmpc::Model;
+  using HModel = HighModel;
   using PositionPreview = std::array<std::array<double, 3>, HModel::kN + 1>;
 
   // The measurement -> command part of one sample; z == nullptr: none arrived
@@ -227,7 +236,7 @@ class BasicFlightLoop {
   bool injected(InjectedFault f) const { return injected_[static_cast<int>(f)] > 0; }
 
   using Plan = std::array<std::array<double, 4>, HModel::kN>;
-  static_assert(HModel::kN == nmpc_generated::l_nmpc::Model::kN, "one plan length for both levels");
+  static_assert(HModel::kN == LowModel::kN, "one plan length for both levels");
   // A solver's last usable plan and how many samples old it is.
   struct StoredPlan {
     Plan u{};
@@ -268,5 +277,9 @@ using FlightLoop = BasicFlightLoop<nmpc_generated::nmhe::Model>;
 using ReducedSensorsFlightLoop = BasicFlightLoop<nmpc_generated::nmhe_reduced_sensors::Model>;
 extern template class BasicFlightLoop<nmpc_generated::nmhe::Model>;
 extern template class BasicFlightLoop<nmpc_generated::nmhe_reduced_sensors::Model>;
+using FloatControllersFlightLoop =
+    BasicFlightLoop<nmpc_generated::nmhe::Model, nmpc_generated::h_nmpc_float::Model, nmpc_generated::l_nmpc_float::Model>;
+extern template class BasicFlightLoop<nmpc_generated::nmhe::Model, nmpc_generated::h_nmpc_float::Model,
+                                      nmpc_generated::l_nmpc_float::Model>;
 
 }  // namespace tricopter

@@ -120,3 +120,26 @@ TEST(SquareScenario, ReducedSensorsFliesAndEstimatesVelocities) {
 }
 
 }  // namespace
+
+// Issue #11 section 3: the square with the float H-NMPC and L-NMPC
+// (config/square_float.yaml: h_nmpc_float, l_nmpc_float and the NMHE), both
+// runs in this test: position RMSE within 5 % of the double run's on each
+// axis, no bound violation, no solver failure, the plant's envelope.
+TEST(SquareScenario, FloatControllersFlyAsTheDoubleOnes) {
+  const nmpc::sim::Scenario d = nmpc::sim::load_scenario(std::string(NMPC_CONFIG_DIR) + "/square.yaml");
+  const nmpc::sim::Scenario f = nmpc::sim::load_scenario(std::string(NMPC_CONFIG_DIR) + "/square_float.yaml");
+  ASSERT_FALSE(d.float_controllers);
+  ASSERT_TRUE(f.float_controllers);
+  const nmpc::sim::RunSummary rd = nmpc::sim::run_scenario(d, nmpc::sim::RunOptions{});
+  const nmpc::sim::RunSummary rf = nmpc::sim::run_scenario(f, nmpc::sim::RunOptions{});
+  std::cout << "position RMSE [m] double " << rd.rmse_position_m[0] << " " << rd.rmse_position_m[1] << " "
+            << rd.rmse_position_m[2] << ", float " << rf.rmse_position_m[0] << " " << rf.rmse_position_m[1] << " "
+            << rf.rmse_position_m[2] << "\nfloat: bound violations " << rf.bound_violations << ", solver failures "
+            << rf.solver_failures << ", QP iteration limits " << rf.qp_max_iterations << "; H-NMPC median "
+            << rf.h_nmpc_us.median << " us (double " << rd.h_nmpc_us.median << "), L-NMPC median "
+            << rf.l_nmpc_us.median << " us (double " << rd.l_nmpc_us.median << ")\n";
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(rf.rmse_position_m[i], rd.rmse_position_m[i], 0.05 * rd.rmse_position_m[i]) << i;
+  EXPECT_EQ(rf.bound_violations, 0);
+  expect_sound_flight(rf);
+  EXPECT_TRUE(rf.passed);
+}
