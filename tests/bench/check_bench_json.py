@@ -39,7 +39,12 @@ def main(path):
     d = json.load(open(path))
     forced = {"h_nmpc": ("active_set_change", "cold_interior_point", "iteration_cap"),
               "l_nmpc": ("active_set_change", "cold_interior_point", "iteration_cap"),
-              "nmhe": ("cold_interior_point", "iteration_cap")}
+              "nmhe": ("cold_interior_point", "iteration_cap"),
+              "h_nmpc_float": ("active_set_change", "cold_interior_point", "iteration_cap"),
+              "l_nmpc_float": ("active_set_change", "cold_interior_point", "iteration_cap")}
+    # The float controllers against Ipopt on the double problem: float rounding
+    # (eps 1.2e-7; measured 5.7e-8 and 4.1e-8 relative, 2026-12-22).
+    objective_tolerance = {"h_nmpc_float": 1e-6, "l_nmpc_float": 1e-6}
     for name, paths in forced.items():
         if name not in d:
             fail(f"no {name}")
@@ -50,7 +55,7 @@ def main(path):
             check_stats(f"{name}.{k}", f[k])
         rti, ipopt = f["objective"]["rti"], f["objective"]["ipopt"]
         rel = abs(rti - ipopt) / max(1e-12, abs(ipopt))
-        if not rel <= 1e-8:
+        if not rel <= objective_tolerance.get(name, 1e-8):
             fail(f"{name}: objective {rti!r} vs Ipopt's {ipopt!r} (relative {rel:.2e})")
         obj = f["memory_bytes"]["object"]
         if f["layout"].get("bytes") != obj:

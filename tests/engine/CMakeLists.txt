@@ -7,7 +7,7 @@ nmpc_add_test(test_float_controllers SOURCES test_float_controllers.cpp
   LIBS h_nmpc_model l_nmpc_model h_nmpc_float_model l_nmpc_float_model nmpc_engine nmpc_test_support)
 # Every solver's construction, steps and QP fallback paths, counted.
 nmpc_add_test(test_no_allocation SOURCES test_no_allocation.cpp
-  LIBS h_nmpc_model l_nmpc_model nmhe_model nmpc_engine nmpc_test_support)
+  LIBS h_nmpc_model l_nmpc_model h_nmpc_float_model l_nmpc_float_model nmhe_model nmpc_engine nmpc_test_support)
 nmpc_add_test(test_c_api SOURCES test_c_api.cpp LIBS h_nmpc_solver l_nmpc_solver nmhe_solver nmpc_test_support)
 # The C API's instances in caller-provided memory, from a C program.
 enable_language(C)

@@ -16,7 +16,9 @@
 #include "nmpc/rti.hpp"
 #include "nmpc/rti_c_api.hpp"
 
+#include "h_nmpc_float_model.hpp"
 #include "h_nmpc_model.hpp"
+#include "l_nmpc_float_model.hpp"
 #include "l_nmpc_model.hpp"
 #include "nmhe_model.hpp"
 
@@ -140,6 +142,35 @@ TEST(NoAllocation, LNmpcAloneConstructionStepsAndFallback) {
   LSolver::VecX kicked;
   kicked << 0.3, -0.3, 0.2, 6, -6, 4;  // rad, rad/s: rotor speeds and tilt at their limits
   controller_paths_do_not_allocate(*solver, LSolver::VecX::Zero(), kicked);
+}
+
+// The float controllers (h_nmpc_float, l_nmpc_float: scalar float), the
+// same paths.
+TEST(NoAllocation, FloatControllersConstructionStepsAndFallback) {
+  using HF = nmpc::RtiSolver<nmpc_generated::h_nmpc_float::Model>;
+  using LF = nmpc::RtiSolver<nmpc_generated::l_nmpc_float::Model>;
+  HF* high = nullptr;
+  LF* low = nullptr;
+  {
+    EigenNoMallocScope scope;
+    high = &construct_in_static_storage<HF>();
+    low = &construct_in_static_storage<LF>();
+    HF::VecOd hod;
+    hod << 0, 0, 0, 0.1414f, 839.795f / float(M_SQRT2), 853.402f / float(M_SQRT2), 769.928f / float(M_SQRT2), 0, 0;
+    EXPECT_EQ(high->set_online_data(hod), SolverStatus::kSuccess);
+    LF::VecOd lod;
+    lod << 593.8f, 603.4f, 544.4f, 0, 0;
+    EXPECT_EQ(low->set_online_data(lod), SolverStatus::kSuccess);
+    EXPECT_EQ(scope.count(), 0u);
+  }
+  HF::VecX hkicked;
+  hkicked << 4, -4, 3, 3, -3, 4;
+  controller_paths_do_not_allocate(*high, HF::VecX::Zero(), hkicked);
+  LF::VecX lkicked;
+  lkicked << 0.3f, -0.3f, 0.2f, 6, -6, 4;
+  controller_paths_do_not_allocate(*low, LF::VecX::Zero(), lkicked);
+  std::printf("sizeof(RtiSolver<h_nmpc_float>) = %zu bytes, sizeof(RtiSolver<l_nmpc_float>) = %zu bytes\n",
+              sizeof(HF), sizeof(LF));
 }
 
 // Measurements of the NMHE's own model flying from its arrival prior with
