@@ -99,13 +99,13 @@ class Rk4Integrator {
     VecX xi = x, k1, k2, k3, k4, tmp;
     for (int s = 0; s < kSteps; ++s) {
       f(xi, u, p, od, k1);
-      tmp = xi + (kHalf * h) * k1;
+      tmp = xi + (Scalar(0.5) * h) * k1;
       f(tmp, u, p, od, k2);
-      tmp = xi + (kHalf * h) * k2;
+      tmp = xi + (Scalar(0.5) * h) * k2;
       f(tmp, u, p, od, k3);
       tmp = xi + h * k3;
       f(tmp, u, p, od, k4);
-      xi += (h / kSix) * (k1 + kTwo * k2 + kTwo * k3 + k4);
+      xi += (h / Scalar(6)) * (k1 + Scalar(2) * k2 + Scalar(2) * k3 + k4);
     }
     x_next = xi;
   }
@@ -134,8 +134,6 @@ class Rk4Integrator {
   }
 
  private:
-  static constexpr Scalar kHalf = Scalar(0.5), kTwo = Scalar(2), kSix = Scalar(6);
-
   static void f(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& out) {
     Model::dynamics(x.data(), u.data(), p.data(), od.data(), out.data());
   }
@@ -221,34 +219,34 @@ class Rk4Integrator {
     Sp_.setZero();
     for (int s = 0; s < kSteps; ++s) {
       stage<kParams>(xi, u, p, od, Sx_, Su_, Sp_, k1_, Kx1_, Ku1_, Kp1_);
-      xt_ = xi + (kHalf * h) * k1_;
-      Sxt_ = Sx_ + (kHalf * h) * Kx1_;
-      Sut_ = Su_ + (kHalf * h) * Ku1_;
-      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (kHalf * h) * Kp1_;
+      xt_ = xi + (Scalar(0.5) * h) * k1_;
+      Sxt_ = Sx_ + (Scalar(0.5) * h) * Kx1_;
+      Sut_ = Su_ + (Scalar(0.5) * h) * Ku1_;
+      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp1_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xt_ = xi + (kHalf * h) * k2_;
-      Sxt_ = Sx_ + (kHalf * h) * Kx2_;
-      Sut_ = Su_ + (kHalf * h) * Ku2_;
-      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (kHalf * h) * Kp2_;
+      xt_ = xi + (Scalar(0.5) * h) * k2_;
+      Sxt_ = Sx_ + (Scalar(0.5) * h) * Kx2_;
+      Sut_ = Su_ + (Scalar(0.5) * h) * Ku2_;
+      if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp2_;
       // Accumulate the weighted sum as we go: k1 + 2 k2 (+ 2 k3 + k4 below).
-      k1_ += kTwo * k2_;
-      Kx1_ += kTwo * Kx2_;
-      Ku1_ += kTwo * Ku2_;
-      if constexpr (kParams && NP > 0) Kp1_ += kTwo * Kp2_;
+      k1_ += Scalar(2) * k2_;
+      Kx1_ += Scalar(2) * Kx2_;
+      Ku1_ += Scalar(2) * Ku2_;
+      if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       xt_ = xi + h * k2_;
       Sxt_ = Sx_ + h * Kx2_;
       Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
-      k1_ += kTwo * k2_;
-      Kx1_ += kTwo * Kx2_;
-      Ku1_ += kTwo * Ku2_;
-      if constexpr (kParams && NP > 0) Kp1_ += kTwo * Kp2_;
+      k1_ += Scalar(2) * k2_;
+      Kx1_ += Scalar(2) * Kx2_;
+      Ku1_ += Scalar(2) * Ku2_;
+      if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xi += (h / kSix) * (k1_ + k2_);
-      Sx_ += (h / kSix) * (Kx1_ + Kx2_);
-      Su_ += (h / kSix) * (Ku1_ + Ku2_);
-      if constexpr (kParams && NP > 0) Sp_ += (h / kSix) * (Kp1_ + Kp2_);
+      xi += (h / Scalar(6)) * (k1_ + k2_);
+      Sx_ += (h / Scalar(6)) * (Kx1_ + Kx2_);
+      Su_ += (h / Scalar(6)) * (Ku1_ + Ku2_);
+      if constexpr (kParams && NP > 0) Sp_ += (h / Scalar(6)) * (Kp1_ + Kp2_);
     }
     x_next = xi;
     A = Sx_;
