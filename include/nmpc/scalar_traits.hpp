@@ -30,52 +30,41 @@ struct ModelScalarOf<Model, std::void_t<typename Model::Scalar>> {
 template <class Model>
 using ModelScalar = typename ModelScalarOf<Model>::type;
 
-// The tolerances of a precision. Relative tolerances are relative to
-// max(1, |value|) as their users (ocp_qp_ipm.hpp, ocp_qp_active_set.hpp) say.
+// The tolerances of a precision: each line gives the double value, then the
+// float one. Relative tolerances are relative to max(1, |value|) as their
+// users (ocp_qp_ipm.hpp, ocp_qp_active_set.hpp) say.
 template <class Scalar>
-struct Precision;
-
-template <>
-struct Precision<double> {
-  // OcpQpIpmOptions::tol: the interior point's convergence test.
-  static constexpr double kQpTolerance = 1e-10;
+struct Precision {
+  static_assert(std::is_same_v<Scalar, double> || std::is_same_v<Scalar, float>, "double or float");
+  static constexpr bool kSingle = std::is_same_v<Scalar, float>;
+  // OcpQpIpmOptions::tol: the interior point's convergence test. Float: the
+  // residuals of an iterate are rounded at ~eps |data| (~1e-6 at the
+  // controllers' gradient scales); 1e-4 is ~1000 eps, reached in as many
+  // iterations as the double's 1e-10.
+  static constexpr double kQpTolerance = kSingle ? 1e-4 : 1e-10;
   // The interior point's centring target never goes below 0.1 max(tol, this)
   // times the stationarity scale (mu would otherwise run into denormals at a
-  // forced tol = 0).
-  static constexpr double kCentringFloor = 1e-16;
+  // forced tol = 0). Float: ~eps^2, below which lam t is rounding.
+  static constexpr double kCentringFloor = kSingle ? 1e-12 : 1e-16;
   // A step shorter than this ends the interior point (kMaxIterations).
-  static constexpr double kMinStepLength = 1e-12;
-  // OcpQpActiveSetOptions: a bound active in the guess, bound violation and
-  // multiplier sign of the optimality check.
-  static constexpr double kActiveTolerance = 1e-7;
-  static constexpr double kPrimalTolerance = 1e-9;
-  static constexpr double kDualTolerance = 1e-9;
+  // Float: ~10 eps, a shorter step changes no float iterate.
+  static constexpr double kMinStepLength = kSingle ? 1e-6 : 1e-12;
+  // OcpQpActiveSetOptions: a bound active in the guess. Float: a bound left
+  // active by the previous step sits at it within a few ulps (U + (lb - U)
+  // rounded); 1e-5 is ~100 eps.
+  static constexpr double kActiveTolerance = kSingle ? 1e-5 : 1e-7;
+  // OcpQpActiveSetOptions: bound violation and multiplier sign of the
+  // optimality check. Float: the rollout and the multipliers carry ~eps
+  // times the Riccati factors' conditioning (~1e2 here); a check at the
+  // double's 1e-9 would reject exact float solutions and send every step to
+  // the interior point.
+  static constexpr double kPrimalTolerance = kSingle ? 1e-5 : 1e-9;
+  static constexpr double kDualTolerance = kSingle ? 1e-5 : 1e-9;
   // primal_feasible()'s tolerance for a QP solver without options().tol.
-  static constexpr double kFeasibilityTolerance = 1e-9;
-  // SteadyStateTarget: the residual of the rows that must vanish.
-  static constexpr double kSteadyStateTolerance = 1e-7;
-};
-
-template <>
-struct Precision<float> {
-  // Residuals of a float iterate are rounded at ~eps |data| (~1e-6 at the
-  // controllers' gradient scales): 1e-4 is ~1000 eps, reached in as many
-  // iterations as the double solver's 1e-10.
-  static constexpr double kQpTolerance = 1e-4;
-  // ~eps^2: below it lam t is rounding.
-  static constexpr double kCentringFloor = 1e-12;
-  // ~10 eps: a shorter step changes no float iterate.
-  static constexpr double kMinStepLength = 1e-6;
-  // A bound left active by the previous step sits at it within a few ulps of
-  // the bound (U + (lb - U) rounded): 1e-5 is ~100 eps.
-  static constexpr double kActiveTolerance = 1e-5;
-  // The rollout and the multipliers carry ~eps times the Riccati factors'
-  // conditioning (~1e2 here): a check at the double's 1e-9 would reject exact
-  // float solutions and send every step to the interior point.
-  static constexpr double kPrimalTolerance = 1e-5;
-  static constexpr double kDualTolerance = 1e-5;
-  static constexpr double kFeasibilityTolerance = 1e-4;
-  static constexpr double kSteadyStateTolerance = 1e-4;
+  static constexpr double kFeasibilityTolerance = kSingle ? 1e-4 : 1e-9;
+  // SteadyStateTarget: the residual of the rows that must vanish (m/s^2,
+  // rad/s^2 of O(10) terms: float rounds them at ~1e-6).
+  static constexpr double kSteadyStateTolerance = kSingle ? 1e-4 : 1e-7;
 };
 
 }  // namespace nmpc

@@ -129,31 +129,33 @@ auto low_loop(bool interior_point) {
       interior_point);
 }
 
-// The bounds are ~10x the maxima measured on these loops (2026-12-22, in
-// the comments: a few ulps of float at each control's magnitude, 1.4 rad and
-// ~7 N for the H-NMPC's, ~600 rad/s for the rotor speeds).
+// No failure, and each control's difference within its bound.
+template <class C>
+void expect_matches(const C& c, const std::array<double, C::NU>& bound) {
+  EXPECT_EQ(c.double_failures, 0);
+  EXPECT_EQ(c.float_failures, 0);
+  for (int i = 0; i < C::NU; ++i) EXPECT_LT(c.max_du[i], bound[i]) << "control " << i;
+}
+
+// The bounds are ~10x the maxima measured on these loops (2026-12-22: a few
+// ulps of float at each control's magnitude, 1.4 rad and ~7 N for the
+// H-NMPC's, ~600 rad/s for the rotor speeds): H-NMPC 4.7e-7, 3.3e-7,
+// 1.0e-7 rad, 2.5e-5 N; L-NMPC 1.2e-4, 1.4e-4, 2.5e-4 rad/s, 4.5e-7 rad.
+// Model literals rounded to 4 digits (a mutation of format_literal) gave
+// 2.7e-6 rad, 9.7e-4 N and 0.17-0.25 rad/s, 7.2e-4 rad.
+constexpr std::array<double, 4> kHighBound = {5e-6, 5e-6, 5e-6, 2.5e-4};
+constexpr std::array<double, 4> kLowBound = {2.5e-3, 2.5e-3, 2.5e-3, 5e-6};
+
 TEST(FloatControllers, HighLevelMatchesDoubleOnTheBenchLoop) {
   const auto c = high_loop(false);
   report("H-NMPC", c, nmpc_generated::h_nmpc::Model::kControlNames.data());
-  EXPECT_EQ(c.double_failures, 0);
-  EXPECT_EQ(c.float_failures, 0);
-  // Measured: 4.7e-7, 3.3e-7, 1.0e-7 rad, 2.5e-5 N.
-  EXPECT_LT(c.max_du[0], 5e-6);
-  EXPECT_LT(c.max_du[1], 5e-6);
-  EXPECT_LT(c.max_du[2], 5e-6);
-  EXPECT_LT(c.max_du[3], 2.5e-4);
+  expect_matches(c, kHighBound);
 }
 
 TEST(FloatControllers, LowLevelMatchesDoubleOnTheBenchLoop) {
   const auto c = low_loop(false);
   report("L-NMPC", c, nmpc_generated::l_nmpc::Model::kControlNames.data());
-  EXPECT_EQ(c.double_failures, 0);
-  EXPECT_EQ(c.float_failures, 0);
-  // Measured: 1.2e-4, 1.4e-4, 2.5e-4 rad/s, 4.5e-7 rad.
-  EXPECT_LT(c.max_du[0], 2.5e-3);
-  EXPECT_LT(c.max_du[1], 2.5e-3);
-  EXPECT_LT(c.max_du[2], 2.5e-3);
-  EXPECT_LT(c.max_du[3], 5e-6);
+  expect_matches(c, kLowBound);
 }
 
 // The interior-point fallback (and its polish) on every step: the float
@@ -162,19 +164,11 @@ TEST(FloatControllers, InteriorPointPathMatchesDouble) {
   const auto h = high_loop(true);
   report("H-NMPC (interior point)", h, nmpc_generated::h_nmpc::Model::kControlNames.data());
   EXPECT_EQ(h.float_fallbacks, h.steps);
-  EXPECT_EQ(h.double_failures, 0);
-  EXPECT_EQ(h.float_failures, 0);
+  expect_matches(h, kHighBound);
   const auto l = low_loop(true);
   report("L-NMPC (interior point)", l, nmpc_generated::l_nmpc::Model::kControlNames.data());
   EXPECT_EQ(l.float_fallbacks, l.steps);
-  EXPECT_EQ(l.double_failures, 0);
-  EXPECT_EQ(l.float_failures, 0);
-  for (int i = 0; i < 3; ++i) {
-    EXPECT_LT(h.max_du[i], 5e-6) << i;
-    EXPECT_LT(l.max_du[i], 2.5e-3) << i;
-  }
-  EXPECT_LT(h.max_du[3], 2.5e-4);
-  EXPECT_LT(l.max_du[3], 5e-6);
+  expect_matches(l, kLowBound);
 }
 
 // The generated C API of a float controller takes and gives float arrays.
