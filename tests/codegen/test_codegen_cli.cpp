@@ -4,6 +4,7 @@
 // none, codegen/output_set.hpp), also when the generator fails or dies midway.
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
@@ -227,6 +228,42 @@ TEST_F(CodegenCli, QpBudgetRefused) {
   expect_refused(base() + "qp: {max_iterations: 0}\n", "qp max_iterations must be positive", 17);
   expect_refused(base() + "qp: {repair_iterations: -1}\n", "qp repair_iterations must not be negative", 17);
   expect_refused(base() + "qp: {max_iteration: 5}\n", "unknown key 'max_iteration'", 17);
+}
+
+// scalar: float (or --scalar float on a double file, the same bytes): float
+// model functions (float locals and arguments, f-suffixed literals, so the
+// std:: functions take their float overloads), `using Scalar = float;`, a
+// float C API; the double header names no Scalar.
+TEST_F(CodegenCli, FloatScalarGeneratesSinglePrecision) {
+  write(dir_ / "toy.yaml", base() + "scalar: float\n");
+  const CodegenRun r = run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string());
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const std::string src = read(dir_ / "out" / "toy_model.cpp");
+  EXPECT_EQ(src.find("double"), std::string::npos) << src;
+  EXPECT_NE(src.find("const float "), std::string::npos) << src;
+  bool float_literal = false;
+  for (size_t i = 1; i < src.size(); ++i) float_literal |= src[i] == 'f' && std::isdigit(static_cast<unsigned char>(src[i - 1]));
+  EXPECT_TRUE(float_literal) << src;
+  EXPECT_NE(read(dir_ / "out" / "toy_model.hpp").find("using Scalar = float;"), std::string::npos);
+  const std::string api = read(dir_ / "out" / "toy_solver.h");
+  EXPECT_NE(api.find("int toy_feedback(const float* x0, float* u0);"), std::string::npos) << api;
+  EXPECT_NE(api.find("double toy_get_feedback_time_us(void);"), std::string::npos) << api;
+
+  write(dir_ / "toy.yaml", base());
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "two").string() + " --scalar float").exit_code, 0);
+  EXPECT_EQ(read(dir_ / "two" / "toy_model.cpp"), src);
+  ASSERT_EQ(run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "three").string()).exit_code, 0);
+  EXPECT_EQ(read(dir_ / "three" / "toy_model.hpp").find("Scalar"), std::string::npos);
+  EXPECT_NE(read(dir_ / "three" / "toy_solver.h").find("int toy_feedback(const double* x0, double* u0);"),
+            std::string::npos);
+}
+
+TEST_F(CodegenCli, ScalarRefused) {
+  expect_refused(base() + "scalar: half\n", "scalar must be 'double' or 'float', got 'half'", 17);
+  write(dir_ / "toy.yaml", base());
+  const CodegenRun r = run_codegen((dir_ / "toy.yaml").string() + " -o " + (dir_ / "out").string() + " --scalar half");
+  EXPECT_EQ(r.exit_code, 1) << r.out;
+  EXPECT_NE(r.out.find("--scalar must be 'double' or 'float'"), std::string::npos) << r.out;
 }
 
 TEST_F(CodegenCli, TwoRunsGiveIdenticalBytes) {
