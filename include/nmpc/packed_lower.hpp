@@ -6,8 +6,9 @@
 // unpacks a block into a full Eigen matrix where it multiplies with it (one
 // copy per use, cheap next to the product) and packs what it computes.
 //
-// Fixed size at compile time; no allocation. The values are uninitialised
-// until written (pack() or operator()).
+// Scalar: double or float (the solver's). Fixed size at compile time; no
+// allocation. The values are uninitialised until written (pack() or
+// operator()).
 #pragma once
 
 #include <Eigen/Core>
@@ -16,16 +17,16 @@
 
 namespace nmpc {
 
-template <int M>
+template <int M, class Scalar = double>
 class PackedLower {
  public:
   static_assert(M > 0, "PackedLower needs M > 0");
   static constexpr int kSize = M * (M + 1) / 2;
-  using Matrix = Eigen::Matrix<double, M, M>;
+  using Matrix = Eigen::Matrix<Scalar, M, M>;
 
   // Element (i, j) of the symmetric matrix: (i, j) and (j, i) are one value.
-  double& operator()(int i, int j) { return v_[index(i, j)]; }
-  double operator()(int i, int j) const { return v_[index(i, j)]; }
+  Scalar& operator()(int i, int j) { return v_[index(i, j)]; }
+  Scalar operator()(int i, int j) const { return v_[index(i, j)]; }
 
   // Loops of constant trip count with the triangle as a condition, so that
   // the compiler unrolls them completely (a triangular loop it vectorises
@@ -53,7 +54,7 @@ class PackedLower {
   static constexpr int index(int i, int j) {
     return i >= j ? j * M - j * (j - 1) / 2 + (i - j) : i * M - i * (i - 1) / 2 + (j - i);
   }
-  std::array<double, kSize> v_;
+  std::array<Scalar, kSize> v_;
 };
 
 }  // namespace nmpc
