@@ -326,7 +326,7 @@ class OcpQpActiveSetRiccati {
       if (k == 0 && qp.x0_fixed) continue;
       for (int i = 0; i < NX; ++i) {
         const Scalar x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
-        if (x < lb - tp * scale(lb) || x > ub + tp * scale(ub)) return false;
+        if (!(x >= lb - tp * scale(lb)) || !(x <= ub + tp * scale(ub))) return false;  // a NaN fails
       }
     }
     return true;

@@ -19,6 +19,7 @@
 #include <cmath>
 #include <limits>
 
+#include "nmpc/mehrotra.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"  // OcpQpIpmOptions: the interior point's parameters
 #include "nmpc/small_cholesky.hpp"
@@ -302,6 +303,7 @@ class OcpQpForwardRiccati {
   using MatZZ = Eigen::Matrix<double, NXI, NXI>;
   using MatXZ = Eigen::Matrix<double, NX, NXI>;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
+  static constexpr MehrotraPolicy kMehrotra{1e-3, 1e-12, 1.0 - 1e-10};
 
   static double scale(double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; }
 
@@ -957,23 +959,20 @@ class OcpQpForwardRiccati {
       for (int k = 0; k <= n; ++k) dx_[k] = sol.x[k];
       const double alpha_aff = max_step(qp, sol, false);
       const double mu_aff = affine_complementarity(qp, alpha_aff);
-      const double ratio = std::min(1.0, mu_aff / mu);
       // The centring target never goes below 1e-3 tol (OcpQpIpm: 0.1 tol): in
       // the step form the barrier's rounding stays small, and the last
       // iterates then leave an error below 1e-8 in weakly determined
-      // multipliers (the tests' dense KKT check). The floor holds at tol < 1e-12
-      // too (tol = 0: the forced iteration cap), which keeps slacks and
-      // multipliers far from zero and subnormal arithmetic. As OcpQpIpm, the
-      // second-order term is damped after a short affine step.
-      sigma_mu_ = std::max(ratio * ratio * ratio * mu, 1e-3 * std::max(tol, 1e-12) * scale_stat_);
-      corr_scale_ = std::min(1.0, 4.0 * alpha_aff);
+      // multipliers (the tests' dense KKT check); the tol floor 1e-12 keeps it
+      // off zero at tol = 0 (the forced iteration cap).
+      sigma_mu_ = kMehrotra.centring_target(mu, mu_aff, tol, scale_stat_);
+      corr_scale_ = MehrotraPolicy::corrector_weight(alpha_aff);
       // Corrector: the same factors, new barrier gradients.
       barrier_terms(qp, true);
       pbase_ = linear_sweep(step_);
       if (!riccati(qp, step_, sol)) return QpStatus::kNumericalError;
-      // The fraction to the boundary tends to 1 as mu -> 0 (superlinear tail),
-      // but never reaches it: a zero slack would divide by zero.
-      const double tau = std::min(std::max(ipm_options_.step_fraction, 1.0 - mu), 1.0 - 1e-10);
+      // The fraction to the boundary never reaches 1 here: a zero slack would
+      // divide by zero.
+      const double tau = kMehrotra.fraction_to_boundary(ipm_options_.step_fraction, mu);
       const double alpha = std::min(1.0, tau * max_step(qp, sol, true));
       if (!std::isfinite(alpha)) return QpStatus::kNumericalError;
       take_step(qp, sol, alpha);

@@ -46,7 +46,7 @@ class PackedLower {
   // a := the lower-triangular matrix (strict upper part zero).
   void unpack_lower(Matrix& a) const {
     for (int j = 0; j < M; ++j)
-      for (int i = 0; i < M; ++i) a(i, j) = i >= j ? v_[index(i, j)] : 0.0;
+      for (int i = 0; i < M; ++i) a(i, j) = i >= j ? v_[index(i, j)] : Scalar(0);
   }
 
  private:
