@@ -262,7 +262,8 @@ class MheSolver {
   // if the newest node has no measurement; kNotPrepared without preparation().
   // A QP stopped at its iteration limit is applied (kQpMaxIterations) only if
   // its iterate is primal feasible within the interior-point tolerance
-  // (primal_feasible(), ocp_qp.hpp), else kQpFailure and nothing applied.
+  // (primal_feasible(), ocp_qp.hpp), else kQpFailure and nothing applied;
+  // kNumericalError, nothing applied, if the step would overflow the window.
   // Every outcome, the rejections included, becomes status().
   SolverStatus feedback() {
     if (!prepared_) return status_ = SolverStatus::kNotPrepared;

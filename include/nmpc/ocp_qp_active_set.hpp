@@ -442,7 +442,8 @@ class OcpQpActiveSetRiccati {
   // The next active set from sol (state_ is the current one): free controls
   // outside their bounds join the bound, bound ones with a wrong-signed
   // multiplier are released; fills the multipliers. Returns the number of
-  // controls that changed state, or -1 if a state bound is violated.
+  // controls that changed state, or -1 if a state bound is violated or the
+  // solution is not finite (a NaN passes every comparison below).
   int update_active_set(const Qp& qp, Solution& sol) {
     if (!states_within_bounds(qp, sol)) return -1;
     const Scalar tp = options_.primal_tolerance, td = options_.dual_tolerance;
@@ -450,6 +451,7 @@ class OcpQpActiveSetRiccati {
     for (int k = 0; k < N; ++k) {
       sol.lam_lbu[k].setZero();
       sol.lam_ubu[k].setZero();
+      if (!sol.u[k].allFinite() || !sol.pi[k].allFinite()) return -1;
       const VecU grad = control_gradient(qp, sol, k);
       for (int i = 0; i < NU; ++i) {
         const signed char side = ws_.first().state_[k][i];

@@ -29,7 +29,7 @@ namespace nmpc {
 // The QP of one MHE Gauss-Newton step: the OcpQp<NX, NU + NX, N> (ocp_qp.hpp)
 // with stage "controls" [du_k; dw_k], dw_k the additive process noise, and
 //
-//   B_k = [Bu_k, I],  R_k = [Ru_k 0; 0 diag(W_k)],  S_k = [Su_k 0],
+//   B_k = [Bu_k, I],  R_k = [Ru_k 0; 0 diag(W_k)],  S_k = [Su_k; 0],
 //   r_k = [ru_k; rw_k],  x_0 free (Q_0 holds the arrival cost),  no control bounds,
 //
 // stored by its non-trivial blocks only: the identity noise columns of B, the
@@ -1040,6 +1040,7 @@ class OcpQpForwardRiccati {
           // The net multiplier lam_lb - lam_ub: the gradient of the
           // Lagrangian without the bounds, in this component.
           const double net = lagrangian_gradient(qp, sol, k, i);
+          if (!std::isfinite(net)) return false;  // a NaN would pass the sign test
           if (ub - lb < 2.0 * delta_) {  // an equality: either sign
             sol.lam_lbx[k](i) = std::max(net, 0.0);
             sol.lam_ubx[k](i) = std::max(-net, 0.0);

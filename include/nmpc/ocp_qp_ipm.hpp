@@ -177,7 +177,7 @@ class OcpQpIpm {
   // (tol = 0: nmpc-bench's forced iteration cap), where the factorisation
   // would otherwise fail before the cap. A step may end on the boundary
   // (tau -> 1).
-  static constexpr MehrotraPolicy kMehrotra{0.1, Precision<Scalar>::kCentringFloor, 1.0};
+  static constexpr MehrotraPolicy kMehrotra{0.1, Precision<Scalar>::kCentringFloor, Precision<Scalar>::kMaxStepFraction};
 
   // The bounds of one x_k or u_k and their slacks and multipliers. An absent
   // side keeps slack 1 and multiplier 0, so it drops out of the barrier

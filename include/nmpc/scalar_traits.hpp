@@ -49,6 +49,10 @@ struct Precision {
   // A step shorter than this ends the interior point (kMaxIterations).
   // Float: ~10 eps, a shorter step changes no float iterate.
   static constexpr double kMinStepLength = kSingle ? 1e-6 : 1e-12;
+  // The largest fraction to the boundary of an interior-point step. Float:
+  // 1 - mu rounds to 1.0f for mu < 3e-8, and a step onto the boundary leaves
+  // a zero (or 1-ulp negative) slack; 1 - 1e-6 is ~8 eps below 1.
+  static constexpr double kMaxStepFraction = kSingle ? 1.0 - 1e-6 : 1.0;
   // OcpQpActiveSetOptions: a bound active in the guess. Float: a bound left
   // active by the previous step sits at it within a few ulps (U + (lb - U)
   // rounded); 1e-5 is ~100 eps.

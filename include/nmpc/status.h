@@ -9,7 +9,7 @@ enum nmpc_status {
   NMPC_QP_FAILURE = 2,         /* QP failed (or infeasible at its limit): nothing applied */
   NMPC_INVALID_INPUT = 3,      /* input rejected (NaN/inf, range, bounds): nothing changed */
   NMPC_NOT_PREPARED = 4,       /* feedback without preparation */
-  NMPC_NUMERICAL_ERROR = 5     /* NaN/inf in integration or linearisation: nothing applied */
+  NMPC_NUMERICAL_ERROR = 5     /* NaN/inf in integration, linearisation or a step: nothing applied */
 };
 
 #endif /* NMPC_STATUS_H */

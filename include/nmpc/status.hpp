@@ -18,7 +18,8 @@ enum class SolverStatus : int {
   kInvalidInput = 3,     // an input was rejected (NaN/inf, index out of range, a lower
                          // bound above its upper bound); the solver is unchanged
   kNotPrepared = 4,      // feedback() without preparation() since the last feedback
-  kNumericalError = 5,   // NaN/inf while integrating or linearising; nothing applied
+  kNumericalError = 5,   // NaN/inf while integrating, linearising or applying a step;
+                         // nothing applied
 };
 
 inline const char* to_string(SolverStatus s) {

@@ -164,10 +164,12 @@ TEST(FloatControllers, InteriorPointPathMatchesDouble) {
   const auto h = high_loop(true);
   report("H-NMPC (interior point)", h, nmpc_generated::h_nmpc::Model::kControlNames.data());
   EXPECT_EQ(h.float_fallbacks, h.steps);
+  EXPECT_EQ(h.double_fallbacks, h.steps);
   expect_matches(h, kHighBound);
   const auto l = low_loop(true);
   report("L-NMPC (interior point)", l, nmpc_generated::l_nmpc::Model::kControlNames.data());
   EXPECT_EQ(l.float_fallbacks, l.steps);
+  EXPECT_EQ(l.double_fallbacks, l.steps);
   expect_matches(l, kLowBound);
 }
 
