@@ -160,6 +160,25 @@ struct OcpQpSolution {
   }
 };
 
+namespace detail {
+// primal_feasible()'s pieces, shared with the MHE's QP (ocp_qp_forward_riccati.hpp).
+// scale := max(scale, |v_i|) over the finite v_i.
+template <class V>
+void grow_bound_scale(const V& v, double& scale) {
+  for (int i = 0; i < v.size(); ++i) {
+    if (std::isfinite(v(i))) scale = std::max(scale, double(std::abs(v(i))));
+  }
+}
+// lb - t <= z <= ub + t and z finite, written as !(a <= b) so that NaN fails.
+template <class V, class Z>
+bool within_bounds(const V& lb, const Z& z, const V& ub, double t) {
+  for (int i = 0; i < z.size(); ++i) {
+    if (!(lb(i) - z(i) <= t) || !(z(i) - ub(i) <= t) || !std::isfinite(z(i))) return false;
+  }
+  return true;
+}
+}  // namespace detail
+
 // Primal feasibility of a QP iterate within tolerance `tol`, the test that
 // makes an iterate returned with kMaxIterations usable (status.hpp): every value
 // finite, the dynamics residual within tol max(1, |b|, |x0|) and every bound met
@@ -174,11 +193,7 @@ template <int NX, int NU, int N, bool SH, bool SB, class Scalar>
 bool primal_feasible(const OcpQp<NX, NU, N, SH, SB, Scalar>& qp, const OcpQpSolution<NX, NU, N, SB, Scalar>& sol,
                      double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
-  const auto bound_scale = [&bnd_scale](const auto& v) {
-    for (int i = 0; i < v.size(); ++i) {
-      if (std::isfinite(v(i))) bnd_scale = std::max(bnd_scale, double(std::abs(v(i))));
-    }
-  };
+  const auto bound_scale = [&bnd_scale](const auto& v) { detail::grow_bound_scale(v, bnd_scale); };
   for (int k = 0; k < N; ++k) {
     eq_scale = std::max(eq_scale, double(qp.b[k].cwiseAbs().maxCoeff()));
     bound_scale(qp.lbu[k]);
@@ -192,22 +207,15 @@ bool primal_feasible(const OcpQp<NX, NU, N, SH, SB, Scalar>& qp, const OcpQpSolu
   }
   if (qp.x0_fixed) eq_scale = std::max(eq_scale, double(qp.x0.cwiseAbs().maxCoeff()));
   const double eq_tol = tol * eq_scale, bnd_tol = tol * bnd_scale;
-  // Written as !(a <= b) so that NaN fails.
-  const auto within = [](const auto& lb, const auto& z, const auto& ub, double t) {
-    for (int i = 0; i < z.size(); ++i) {
-      if (!(lb(i) - z(i) <= t) || !(z(i) - ub(i) <= t) || !std::isfinite(z(i))) return false;
-    }
-    return true;
-  };
   if (qp.x0_fixed && !((sol.x[0] - qp.x0).cwiseAbs().maxCoeff() <= eq_tol)) return false;
   for (int k = 0; k < N; ++k) {
     const typename OcpQp<NX, NU, N, SH, SB, Scalar>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
     if (!(e.cwiseAbs().maxCoeff() <= eq_tol)) return false;
-    if (!within(qp.lbu[k], sol.u[k], qp.ubu[k], bnd_tol)) return false;
+    if (!detail::within_bounds(qp.lbu[k], sol.u[k], qp.ubu[k], bnd_tol)) return false;
   }
   if constexpr (SB) {
     for (int k = qp.x0_fixed ? 1 : 0; k <= N; ++k) {
-      if (!within(qp.lbx[k], sol.x[k], qp.ubx[k], bnd_tol)) return false;
+      if (!detail::within_bounds(qp.lbx[k], sol.x[k], qp.ubx[k], bnd_tol)) return false;
     }
   }
   return true;

@@ -121,10 +121,8 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
-    for (int i = 0; i < NX; ++i) {
-      if (std::isfinite(qp.lbx[k](i))) bnd_scale = std::max(bnd_scale, std::fabs(qp.lbx[k](i)));
-      if (std::isfinite(qp.ubx[k](i))) bnd_scale = std::max(bnd_scale, std::fabs(qp.ubx[k](i)));
-    }
+    detail::grow_bound_scale(qp.lbx[k], bnd_scale);
+    detail::grow_bound_scale(qp.ubx[k], bnd_scale);
   }
   for (int k = 0; k < N; ++k) {
     Eigen::Matrix<double, NX, 1> e = qp.b[k] - sol.x[k + 1] + sol.u[k].template tail<NX>();
@@ -133,11 +131,7 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
     if (!(e.cwiseAbs().maxCoeff() <= tol * eq_scale)) return false;  // NaN fails
   }
   for (int k = 0; k <= N; ++k) {
-    for (int i = 0; i < NX; ++i) {
-      const double x = sol.x[k](i);
-      if (!(qp.lbx[k](i) - x <= tol * bnd_scale) || !(x - qp.ubx[k](i) <= tol * bnd_scale) || !std::isfinite(x))
-        return false;
-    }
+    if (!detail::within_bounds(qp.lbx[k], sol.x[k], qp.ubx[k], tol * bnd_scale)) return false;
   }
   return true;
 }
