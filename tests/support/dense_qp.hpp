@@ -1,8 +1,11 @@
 // Dense reference for the stage-structured QP (nmpc/ocp_qp.hpp), for tests of
 // the structured solvers: it stacks all decision variables, treats a given
-// active set as equalities and solves the KKT system by LU, and checks the KKT
-// conditions of a solution from dense matrices that share no code with the
-// Riccati recursions. Variables w = [x_0 (if free), u_0, x_1, u_1, ..., x_N].
+// active set as equalities and solves the stacked KKT system by Eigen's sparse
+// LU, and checks the KKT conditions of a solution from dense matrices that
+// share no code with the Riccati recursions. Variables w = [x_0 (if free), u_0,
+// x_1, u_1, ..., x_N]. (Sparse, not dense, LU: the stacked system is banded,
+// and at the estimator's size, ~1 800 rows, a dense LU took most of the QP
+// tests' time, 4-5 minutes of them under qemu-aarch64.)
 #pragma once
 
 #include "nmpc/ocp_qp.hpp"
@@ -10,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <Eigen/SparseLU>
 
 #include <cmath>
 #include <limits>
@@ -117,19 +121,33 @@ DenseResult denseSolve(const D& dq, const VectorXd& lb, const VectorXd& ub,
     if (active_ub[i]) rows.push_back({i, -1});
   }
   const int ma = static_cast<int>(rows.size()), m = me + ma;
-  MatrixXd K = MatrixXd::Zero(n + m, n + m);
+  std::vector<Eigen::Triplet<double>> entries;
   VectorXd rhs = VectorXd::Zero(n + m);
-  K.topLeftCorner(n, n) = dq.H;
-  K.block(0, n, n, me) = dq.C.transpose();
-  K.block(n, 0, me, n) = dq.C;
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i)
+      if (dq.H(i, j) != 0.0) entries.emplace_back(i, j, dq.H(i, j));
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < me; ++i)
+      if (dq.C(i, j) != 0.0) {
+        entries.emplace_back(n + i, j, dq.C(i, j));
+        entries.emplace_back(j, n + i, dq.C(i, j));
+      }
   rhs.head(n) = -dq.g;
   rhs.segment(n, me) = dq.d;
   for (int j = 0; j < ma; ++j) {
     const int i = rows[j].first;
-    K(i, n + me + j) = K(n + me + j, i) = 1.0;
+    entries.emplace_back(i, n + me + j, 1.0);
+    entries.emplace_back(n + me + j, i, 1.0);
     rhs(n + me + j) = rows[j].second >= 0 ? lb(i) : ub(i);
   }
-  const VectorXd sol = K.partialPivLu().solve(rhs);
+  Eigen::SparseMatrix<double> K(n + m, n + m);
+  K.setFromTriplets(entries.begin(), entries.end());
+  Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
+  lu.compute(K);
+  EXPECT_EQ(lu.info(), Eigen::Success) << "dense reference: singular KKT matrix";
+  const VectorXd sol = lu.solve(rhs);
+  // The reference is only as good as its residual (the tests compare to 1e-8).
+  EXPECT_LE(infNorm(K * sol - rhs), 1e-10 * (1.0 + infNorm(rhs))) << "dense reference: residual";
   DenseResult r;
   r.w = sol.head(n);
   r.pi = sol.segment(n, me);
