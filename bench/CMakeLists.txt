@@ -30,9 +30,9 @@ if(CMAKE_CROSSCOMPILING)
   # stack, host instructions and replay latencies, then a check that every
   # figure is there, positive and finite. Needs the host build (build/, built
   # before the cross build by scripts/test.sh; the script builds what it lacks).
-  # Alone: it times replays and may build.
+  # Not run alone: its quick timings are checked for presence, not reported.
   add_test(NAME FirmwareReport.Quick
     COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/firmware-report.sh --quick --check
       --json ${CMAKE_CURRENT_BINARY_DIR}/firmware-report.json)
-  set_tests_properties(FirmwareReport.Quick PROPERTIES TIMEOUT 900 RUN_SERIAL TRUE)
+  set_tests_properties(FirmwareReport.Quick PROPERTIES TIMEOUT 900)
 endif()

@@ -3,6 +3,7 @@
 #include "printer.hpp"
 
 #include <algorithm>
+#include <cfloat>
 #include <charconv>
 #include <cmath>
 #include <functional>
@@ -350,8 +351,14 @@ std::string format_double(double value) {
 
 std::string format_literal(double value, Scalar scalar) {
   if (scalar == Scalar::kDouble) return format_double(value);
+  // The front end refuses the model's own constants outside float's normal
+  // range (symbolic.cpp); one the algebra derives (a product of such
+  // constants in a Jacobian) is the user's model too, so an InputError.
   const float f = static_cast<float>(value);
-  if (!std::isfinite(f)) throw std::logic_error("format_literal: " + format_double(value) + " is not a finite float");
+  if (!std::isfinite(f) || (value != 0.0 && std::fabs(f) < FLT_MIN)) {
+    throw InputError("the generated code needs the constant " + format_double(value) +
+                     ", outside the range of a normal float (scalar: float): rescale the model's units");
+  }
   char buf[64];
   const auto result = std::to_chars(buf, buf + sizeof buf, f);  // shortest float round trip
   std::string s(buf, result.ptr);

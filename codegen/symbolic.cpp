@@ -1,5 +1,6 @@
 #include "symbolic.hpp"
 
+#include <cfloat>
 #include <cmath>
 #include <map>
 #include <sstream>
@@ -27,7 +28,9 @@ GiNaC::symtab constant_table(const std::vector<Constant>& constants) {
 // (sqrt(-1)*x became 0.0) and "nan" or "inf" for the others ((-8)^(1/3),
 // 1e400), code that means nothing or does not compile (found with hand-made
 // inputs replayed through tests/fuzz/fuzz_ocp; regressions there).
-void check_constants(const Expression& e, const GiNaC::ex& value) {
+// With scalar: float the printer writes float literals, so a constant must also
+// be a normal float: 1e-50 would print as 0.0f and 1e300 as inf.
+void check_constants(const Expression& e, const GiNaC::ex& value, Scalar scalar) {
   for (auto it = value.preorder_begin(); it != value.preorder_end(); ++it) {
     if (GiNaC::is_a<GiNaC::symbol>(*it)) continue;
     const GiNaC::ex v = it->evalf();
@@ -37,10 +40,15 @@ void check_constants(const Expression& e, const GiNaC::ex& value) {
       throw InputError(e.where.str() + ": expression '" + e.text + "' has the constant " + to_string(*it) +
                        ", which is not a finite real number");
     }
+    const double d = std::fabs(n.to_double());
+    if (scalar == Scalar::kFloat && d != 0.0 && (d < FLT_MIN || d > FLT_MAX)) {
+      throw InputError(e.where.str() + ": expression '" + e.text + "' has the constant " + to_string(*it) +
+                       ", outside the range of a normal float (scalar: float)");
+    }
   }
 }
 
-GiNaC::ex parse(const Expression& e, const GiNaC::symtab& table) {
+GiNaC::ex parse(const Expression& e, const GiNaC::symtab& table, Scalar scalar = Scalar::kDouble) {
   GiNaC::ex value;
   try {
     GiNaC::parser reader(table, /*strict=*/true);
@@ -48,7 +56,7 @@ GiNaC::ex parse(const Expression& e, const GiNaC::symtab& table) {
   } catch (const std::exception& error) {
     throw InputError(e.where.str() + ": cannot use expression '" + e.text + "': " + error.what());
   }
-  check_constants(e, value);
+  check_constants(e, value, scalar);
   return value;
 }
 
@@ -110,13 +118,13 @@ SymbolicProblem build_symbolic(const OcpDescription& ocp) {
   add(ocp.controls, sp.u);
   add(ocp.parameters, sp.p);
   add(ocp.online_data, sp.od);
-  for (const NamedExpression& d : ocp.definitions) table[d.name] = parse(d.expr, table);
+  for (const NamedExpression& d : ocp.definitions) table[d.name] = parse(d.expr, table, ocp.scalar);
 
   for (size_t i = 0; i < ocp.states.size(); ++i) {
-    sp.f.push_back(parse(ocp.dynamics[i], table) / GiNaC::numeric(ocp.states[i].scale));
+    sp.f.push_back(parse(ocp.dynamics[i], table, ocp.scalar) / GiNaC::numeric(ocp.states[i].scale));
   }
-  for (const Expression& e : ocp.stage_cost.outputs) sp.y.push_back(parse(e, table));
-  for (const Expression& e : ocp.terminal_cost.outputs) sp.y_terminal.push_back(parse(e, table));
+  for (const Expression& e : ocp.stage_cost.outputs) sp.y.push_back(parse(e, table, ocp.scalar));
+  for (const Expression& e : ocp.terminal_cost.outputs) sp.y_terminal.push_back(parse(e, table, ocp.scalar));
 
   sp.f_x = jacobian(sp.f, sp.x.symbols);
   sp.f_u = jacobian(sp.f, sp.u.symbols);

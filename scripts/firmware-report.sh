@@ -104,8 +104,8 @@ if [ ! -f "$log" ] || [ "$sim" -nt "$log" ] || [ config/square.yaml -nt "$log" ]
 fi
 t_log=$(python3 -c "print(round($(stamp) - $t0, 1))")
 
-# Three lanes side by side (2 CPUs): A, the runs under qemu-aarch64; C, the
-# -fstack-usage compile; this shell, callgrind. Their timings are not figures;
+# Two lanes side by side (2 CPUs): A, the runs under qemu-aarch64; this shell,
+# callgrind. Their timings are not figures;
 # the host's native runs come after, alone.
 # --- lane A (background): everything under qemu-aarch64 -------------------------
 max_samples=()
@@ -124,59 +124,11 @@ max_samples=()
 ) >"$work/lane-a.log" 2>&1 &
 lane_a=$!
 
-# --- lane C (background): gcc -fstack-usage of src/flight_loop.cpp for aarch64 ---
-# The cross build's own compile command plus -fstack-usage, into
-# out/firmware-report/stack-usage/; reused while the command and every file it
-# read (its -MMD dependencies) are unchanged.
-su_dir=$out/stack-usage
-mkdir -p "$su_dir"
-python3 - "$root/build-aarch64/compile_commands.json" "$root/$work" >"$work/su.cmd" <<'EOF'
-import json, shlex, sys
-commands, work = sys.argv[1], sys.argv[2]
-for e in json.load(open(commands)):
-    if e["file"].endswith("/src/flight_loop.cpp"):
-        keep, skip = [], False
-        for a in shlex.split(e["command"]):
-            if skip:
-                skip = False
-            elif a in ("-o", "-MF", "-MT", "-MQ"):
-                skip = True
-            elif a not in ("-MD", "-MMD"):
-                keep.append(a)
-        keep += ["-fstack-usage", "-MMD", "-MF", work + "/flight_loop.d", "-o", work + "/flight_loop.o"]
-        print(e["directory"])
-        print(" ".join(shlex.quote(a) for a in keep))
-        print(e["command"])  # what the cached result depends on
-        break
-EOF
-[ -s "$work/su.cmd" ] || { say "no src/flight_loop.cpp in build-aarch64/compile_commands.json"; exit 1; }
-(
-  t0=$(stamp)
-  fresh=$(python3 - "$su_dir" "$work/su.cmd" <<'EOF'
-import os, sys
-su_dir, cmd = sys.argv[1], sys.argv[2]
-su, dep, stamp = (os.path.join(su_dir, n) for n in ("flight_loop.su", "flight_loop.d", "command"))
-try:
-    if open(stamp).read() != open(cmd).read().split("\n")[2]:
-        raise OSError
-    deps = open(dep).read().replace("\\\n", " ").split(":", 1)[1].split()
-    print("yes" if all(os.path.getmtime(d) < os.path.getmtime(su) for d in deps) else "no")
-except (OSError, IndexError):
-    print("no")
-EOF
-)
-  if [ "$fresh" = yes ]; then
-    cp "$su_dir/flight_loop.su" "$work/flight_loop.su"
-  else
-    (cd "$(sed -n 1p "$work/su.cmd")" && eval "$(sed -n 2p "$root/$work/su.cmd")")
-    rm -f "$su_dir/command"
-    cp "$work/flight_loop.su" "$work/flight_loop.d" "$su_dir/"
-    sed -n 3p "$work/su.cmd" | tr -d '\n' >"$su_dir/command"
-    rm -f "$work/flight_loop.o"
-  fi
-  echo "stack_usage_compile $(python3 -c "print(round($(stamp) - $t0, 1))") $fresh" >"$work/lane-c.times"
-) >"$work/lane-c.log" 2>&1 &
-lane_c=$!
+# --- the flight loop's frames: the cross build compiles src/flight_loop.cpp with
+# -fstack-usage (src/CMakeLists.txt), so the .su file is the shipped object's own.
+su_file=build-aarch64/src/CMakeFiles/tricopter_flight_loop.dir/flight_loop.cpp.su
+[ -s "$su_file" ] || { say "no $su_file: build-aarch64/ predates its -fstack-usage (rebuild it)"; exit 1; }
+cp "$su_file" "$work/flight_loop.su"
 
 # --- this shell: callgrind, on a host build valgrind can run ----------------------
 t0=$(stamp)
@@ -206,7 +158,6 @@ valgrind --tool=callgrind --instr-atstart=no --collect-atstart=no \
 t_cg=$(python3 -c "print(round($(stamp) - $t0, 1))")
 
 wait "$lane_a" || { cat "$work/lane-a.log" >&2; say "the qemu-aarch64 runs failed"; exit 1; }
-wait "$lane_c" || { cat "$work/lane-c.log" >&2; say "the -fstack-usage compile failed"; exit 1; }
 
 # --- host, natively (alone: these are timings) ---------------------------------
 t0=$(stamp)
@@ -276,7 +227,7 @@ stack = {
     "host_bytes": ph["stack"]["peak_bytes"],
     "host_run": "fc-probe of build/ (x86-64), native",
     "stack_usage": {
-        "what": "gcc -fstack-usage of src/flight_loop.cpp for aarch64 (flags of build-aarch64/): frames of the "
+        "what": "gcc -fstack-usage of src/flight_loop.cpp in build-aarch64/ (its own compile): frames of the "
                 "functions in the flight loop's translation unit (FlightLoop and the solver templates it "
                 "instantiates); one frame each, not a call chain",
         "largest_bytes": su_entries[0]["bytes"],
@@ -371,12 +322,9 @@ report = {
                  "callgrind_build": float(env["FR_T_BUILD_CG"]), "callgrind_run": float(env["FR_T_CG"]),
                  "host_runs": float(env["FR_T_HOST"]), "total": float(env["FR_T_TOTAL"])},
 }
-for name in ("lane-a.times", "lane-c.times"):
-    for line in open(os.path.join(work, name)):
-        fields = line.split()
-        report["timing_s"][fields[0]] = float(fields[1])
-        if fields[0] == "stack_usage_compile":
-            stack["stack_usage"]["reused"] = fields[2] == "yes"
+for line in open(os.path.join(work, "lane-a.times")):
+    fields = line.split()
+    report["timing_s"][fields[0]] = float(fields[1])
 
 path = env["FR_JSON"]
 doc = {}

@@ -10,3 +10,8 @@ target_link_libraries(tricopter_flight_loop PUBLIC tricopter_allocation h_nmpc_m
   nmhe_reduced_sensors_model h_nmpc_float_model l_nmpc_float_model
   nmpc_engine)
 target_compile_options(tricopter_flight_loop PRIVATE -fno-exceptions -fno-rtti)
+# scripts/firmware-report.sh reads the flight loop's frame sizes from the cross
+# build's own compile: GCC writes flight_loop.cpp.su beside the object.
+if(CMAKE_CROSSCOMPILING AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(flight_loop.cpp PROPERTIES COMPILE_OPTIONS -fstack-usage)
+endif()

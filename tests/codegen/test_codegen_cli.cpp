@@ -4,6 +4,7 @@
 // none, codegen/output_set.hpp), also when the generator fails or dies midway.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cctype>
 #include <csignal>
 #include <cstdlib>
@@ -266,6 +267,18 @@ TEST_F(CodegenCli, ScalarRefused) {
   EXPECT_NE(r.out.find("--scalar must be 'double' or 'float'"), std::string::npos) << r.out;
 }
 
+// A float model's constants must be normal floats (1e-50 printed as 0.0f, 1e300
+// as inf before); the same model in double generates.
+TEST_F(CodegenCli, ConstantOutsideFloatRangeRefused) {
+  for (const char* constant : {"1e-50", "1e300"}) {
+    const std::string model = replace(base(), "  a: -k*a + b/m\n", std::string("  a: -k*a + ") + constant + "*b/m\n");
+    expect_refused(model + "scalar: float\n", "outside the range of a normal float (scalar: float)", 9);
+    write(dir_ / "double.yaml", model);
+    EXPECT_EQ(run_codegen((dir_ / "double.yaml").string() + " -o " + (dir_ / "double").string()).exit_code, 0)
+        << constant;
+  }
+}
+
 TEST_F(CodegenCli, TwoRunsGiveIdenticalBytes) {
   for (const char* problem : {"h_nmpc", "l_nmpc", "nmhe"}) {
     const std::string cfg = std::string(NMPC_CONFIG_DIR) + "/" + problem + ".yaml";
@@ -509,6 +522,14 @@ TEST_F(CodegenCli, EstimatorOutputsDescribeTheMeasurement) {
 TEST_F(CodegenCli, EstimatorOutputLayoutChecked) {
   expect_refused(replace(toy_estimator(), "outputs: [a*b, b], weights: [1, 1]", "outputs: [a*b], weights: [1]"),
                  "expected 1 + 1 stage outputs, got 1", 13);
+}
+
+// The estimator (MheSolver) is double only: scalar: float is refused where it is written.
+TEST_F(CodegenCli, FloatEstimatorRefused) {
+  const std::string text = toy_estimator();
+  const int line = static_cast<int>(std::count(text.begin(), text.end(), '\n')) + 1;
+  expect_refused(text + "scalar: float\n", "scalar: float is for controllers; the estimator (MheSolver) is double only",
+                 line);
 }
 
 TEST_F(CodegenCli, EstimatorSectionChecked) {
