@@ -15,3 +15,7 @@ target_compile_options(tricopter_flight_loop PRIVATE -fno-exceptions -fno-rtti)
 if(CMAKE_CROSSCOMPILING AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set_source_files_properties(flight_loop.cpp PROPERTIES COMPILE_OPTIONS -fstack-usage)
 endif()
+# The float controllers compute in float: a double literal or option mixed into
+# their arithmetic promotes it to double (software double on a single-precision
+# FPU such as the STM32F7's). -Werror builds (CI) fail on one.
+set_source_files_properties(flight_loop_float.cpp PROPERTIES COMPILE_OPTIONS -Wdouble-promotion)

@@ -171,7 +171,7 @@ void grow_bound_scale(const V& v, double& scale) {
 }
 // lb - t <= z <= ub + t and z finite, written as !(a <= b) so that NaN fails.
 template <class V, class Z>
-bool within_bounds(const V& lb, const Z& z, const V& ub, double t) {
+bool within_bounds(const V& lb, const Z& z, const V& ub, typename V::Scalar t) {
   for (int i = 0; i < z.size(); ++i) {
     if (!(lb(i) - z(i) <= t) || !(z(i) - ub(i) <= t) || !std::isfinite(z(i))) return false;
   }
@@ -207,10 +207,10 @@ bool primal_feasible(const OcpQp<NX, NU, N, SH, SB, Scalar>& qp, const OcpQpSolu
   }
   if (qp.x0_fixed) eq_scale = std::max(eq_scale, double(qp.x0.cwiseAbs().maxCoeff()));
   const double eq_tol = tol * eq_scale, bnd_tol = tol * bnd_scale;
-  if (qp.x0_fixed && !((sol.x[0] - qp.x0).cwiseAbs().maxCoeff() <= eq_tol)) return false;
+  if (qp.x0_fixed && !(double((sol.x[0] - qp.x0).cwiseAbs().maxCoeff()) <= eq_tol)) return false;
   for (int k = 0; k < N; ++k) {
     const typename OcpQp<NX, NU, N, SH, SB, Scalar>::VecX e = qp.A[k] * sol.x[k] + qp.B[k] * sol.u[k] + qp.b[k] - sol.x[k + 1];
-    if (!(e.cwiseAbs().maxCoeff() <= eq_tol)) return false;
+    if (!(double(e.cwiseAbs().maxCoeff()) <= eq_tol)) return false;
     if (!detail::within_bounds(qp.lbu[k], sol.u[k], qp.ubu[k], bnd_tol)) return false;
   }
   if constexpr (SB) {

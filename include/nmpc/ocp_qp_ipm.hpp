@@ -196,8 +196,8 @@ class OcpQpIpm {
     // The bounds the barrier uses: an interval narrower than 2 delta (lb == ub
     // in particular) is widened to that about its middle, so that it has an
     // interior; delta is a tenth of the bound tolerance.
-    Scalar lo(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) - delta : lb(i); }
-    Scalar hi(int i) const { return ub(i) - lb(i) < 2.0 * delta ? 0.5 * (lb(i) + ub(i)) + delta : ub(i); }
+    Scalar lo(int i) const { return ub(i) - lb(i) < Scalar(2) * delta ? Scalar(0.5) * (lb(i) + ub(i)) - delta : lb(i); }
+    Scalar hi(int i) const { return ub(i) - lb(i) < Scalar(2) * delta ? Scalar(0.5) * (lb(i) + ub(i)) + delta : ub(i); }
   };
 
   // Right-hand side of a condensed solve: predictor (r_m = lam t), corrector
@@ -283,7 +283,7 @@ class OcpQpIpm {
   // alpha := largest step <= alpha with v + alpha dv >= 0 (a division only
   // when the side actually limits the step).
   static void limit_step(Scalar v, Scalar dv, Scalar& alpha) {
-    if (v + alpha * dv < 0.0) alpha = -v / dv;
+    if (v + alpha * dv < Scalar(0)) alpha = -v / dv;
   }
 
   // Small dense kernels on whole fixed-size columns. Eigen's blocked products
@@ -299,7 +299,7 @@ class OcpQpIpm {
   static void add_product(C& c, const A& a, const B& b, Scalar s) {
     constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::ColsAtCompileTime;
     if constexpr (kRows + kCols + kDepth < 20) {
-      if (s > 0.0) {
+      if (s > Scalar(0)) {
         c.noalias() += a.lazyProduct(b);
       } else {
         c.noalias() -= a.lazyProduct(b);
@@ -330,7 +330,7 @@ class OcpQpIpm {
   static void add_product_t(C& c, const A& a, const B& b, Scalar s) {
     constexpr int kRows = C::RowsAtCompileTime, kCols = C::ColsAtCompileTime, kDepth = A::RowsAtCompileTime;
     if constexpr (kRows + kCols + kDepth < 20) {
-      if (s > 0.0) {
+      if (s > Scalar(0)) {
         c.noalias() += a.transpose().lazyProduct(b);
       } else {
         c.noalias() -= a.transpose().lazyProduct(b);
@@ -350,8 +350,8 @@ class OcpQpIpm {
   static bool cholesky(Eigen::Matrix<Scalar, M, M>& a) {
     for (int j = 0; j < M; ++j) {
       const Scalar d = a(j, j);
-      if (!(d > 0.0 && d < kInf)) return false;
-      const Scalar inv = 1.0 / std::sqrt(d);
+      if (!(d > Scalar(0) && d < kInf)) return false;
+      const Scalar inv = Scalar(1) / std::sqrt(d);
       a.col(j) *= inv;  // rows above j are scratch until zeroed below
       a(j, j) = inv;
       for (int c = j + 1; c < M; ++c) a.col(c) -= a(c, j) * a.col(j);
@@ -473,7 +473,7 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::check_data(const Qp& qp) {
   scale_stat_ = stat;
   scale_eq_ = eq;
   scale_bnd_ = bnd;
-  delta_ = 0.1 * options_.tol * bnd;
+  delta_ = Scalar(0.1 * options_.tol) * bnd;
   return QpStatus::kSuccess;
 }
 
@@ -509,9 +509,9 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::initialize(const Qp& qp, Solution& so
       const bool hl = lb > -kInf, hu = ub < kInf;
       Scalar& z = b.z(i);
       if (hl && hu) {
-        if (ub - lb <= 2.0 * s) {
-          z = 0.5 * (lb + ub);
-          b.t_lb(i) = b.t_ub(i) = std::max<Scalar>(0.5 * (ub - lb), 1e-2 * s);
+        if (ub - lb <= Scalar(2) * s) {
+          z = Scalar(0.5) * (lb + ub);
+          b.t_lb(i) = b.t_ub(i) = std::max<Scalar>(Scalar(0.5) * (ub - lb), Scalar(1e-2) * s);
         } else {
           z = std::min(std::max(z, lb + s), ub - s);
           b.t_lb(i) = z - lb;
@@ -545,7 +545,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::initialize(const Qp& qp, Solution& so
     g = std::max(g, gx.cwiseAbs().maxCoeff());
   }
   if (!(g < kInf)) g = 1.0;  // NaN data: caught by the first residual
-  const Scalar mu0 = options_.mu0 * std::sqrt(g);
+  const Scalar mu0 = Scalar(options_.mu0) * std::sqrt(g);
   for_each_bounded_block(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
       if (b.lb(i) > -kInf) b.lam_lb(i) = mu0 / b.t_lb(i);
@@ -608,7 +608,7 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::compute_residuals(const Qp& qp, Solut
   stats_.dynamics = re;
   stats_.bounds = rd_max;
   stats_.complementarity = comp_max;
-  mu_ = num_bounds_ > 0 ? comp / num_bounds_ : 0.0;
+  mu_ = num_bounds_ > 0 ? comp / Scalar(num_bounds_) : Scalar(0);
   // max() drops NaN, so test the sums, which propagate it.
   Scalar sum = 0.0;
   for (int k = 0; k < N; ++k) sum += rgu_[k].sum() + rb_[k].sum() + rgx_[k].sum();
@@ -661,7 +661,7 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::factorize(const Qp& qp, Solution& sol
     }
     // Keep P exactly symmetric so rounding does not build up over the horizon.
     for (int j = 0; j < NX; ++j) {
-      for (int i = j + 1; i < NX; ++i) Pk(i, j) = Pk(j, i) = 0.5 * (Pk(i, j) + Pk(j, i));
+      for (int i = j + 1; i < NX; ++i) Pk(i, j) = Pk(j, i) = Scalar(0.5) * (Pk(i, j) + Pk(j, i));
     }
     P_[k].pack(Pk);
   }
@@ -679,7 +679,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::add_bound_gradient(const Block<M>& b,
   // Eliminating dt = sgn dz + rd and dlam = -(r_m + lam dt)/t from the Newton
   // system adds lam/t to the Hessian and sgn (r_m + lam rd)/t to the gradient.
   for_each_side(b, [&](int i, Scalar sgn, Scalar rd, Scalar& t, Scalar& lam) {
-    const Scalar inv_t = 1.0 / t;
+    const Scalar inv_t = Scalar(1) / t;
     const Scalar rm = rhs == Rhs::kAffine ? lam * t : corrector(sgn, rd, t, inv_t, lam, dz_aff(i));
     g(i) += sgn * (rm + lam * rd) * inv_t;
   });
@@ -831,13 +831,13 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::for_each_component_step(const Block<M
     Scalar dtl = 0.0, dll = 0.0, dtu = 0.0, dlu = 0.0;
     if (hl) {
       const Scalar t = b.t_lb(i), lam = b.lam_lb(i), rd = b.z(i) - b.lo(i) - t;
-      const Scalar inv_t = 1.0 / t;
+      const Scalar inv_t = Scalar(1) / t;
       dtl = dz(i) + rd;
       dll = -(corrector(1.0, rd, t, inv_t, lam, dz_aff(i)) + lam * dtl) * inv_t;
     }
     if (hu) {
       const Scalar t = b.t_ub(i), lam = b.lam_ub(i), rd = b.hi(i) - b.z(i) - t;
-      const Scalar inv_t = 1.0 / t;
+      const Scalar inv_t = Scalar(1) / t;
       dtu = -dz(i) + rd;
       dlu = -(corrector(-1.0, rd, t, inv_t, lam, dz_aff(i)) + lam * dtu) * inv_t;
     }
@@ -906,7 +906,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::net_equality_multipliers(const Qp& qp
   // only lam_lb - lam_ub is determined; report the net value on one side.
   for_each_bounded_block(qp, sol, [&](auto b, const auto&, const auto&) {
     for (int i = 0; i < b.z.size(); ++i) {
-      if (!(b.ub(i) - b.lb(i) < 2.0 * b.delta)) continue;
+      if (!(b.ub(i) - b.lb(i) < Scalar(2) * b.delta)) continue;
       const Scalar net = b.lam_lb(i) - b.lam_ub(i);
       b.lam_lb(i) = std::max<Scalar>(net, 0);
       b.lam_ub(i) = std::max<Scalar>(-net, 0);
@@ -925,8 +925,8 @@ QpStatus OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::solve(const Qp& qp, Solution& sol
     stats_.iterations = it;
     if (!compute_residuals(qp, sol)) return QpStatus::kNumericalError;
     const Scalar mu = mu_;
-    if (stats_.stationarity <= tol * scale_stat_ && stats_.dynamics <= tol * scale_eq_ &&
-        stats_.bounds <= tol * scale_bnd_ && stats_.complementarity <= tol * scale_stat_) {
+    if (stats_.stationarity <= double(tol * scale_stat_) && stats_.dynamics <= double(tol * scale_eq_) &&
+        stats_.bounds <= double(tol * scale_bnd_) && stats_.complementarity <= double(tol * scale_stat_)) {
       net_equality_multipliers(qp, sol);
       return QpStatus::kSuccess;
     }
