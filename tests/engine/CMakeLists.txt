@@ -16,6 +16,8 @@ target_link_libraries(test_c_api_instances PRIVATE l_nmpc_solver nmhe_solver m)
 set_target_properties(test_c_api_instances PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON LINKER_LANGUAGE CXX)
 add_test(NAME CApiInstances COMMAND test_c_api_instances)
 nmpc_add_test(test_packed_lower SOURCES test_packed_lower.cpp LIBS nmpc_engine)
+nmpc_add_test(test_shared_workspace SOURCES test_shared_workspace.cpp LIBS nmpc_engine)
+nmpc_add_test(test_mehrotra SOURCES test_mehrotra.cpp LIBS nmpc_engine)
 nmpc_add_test(test_ocp_qp_ipm SOURCES test_ocp_qp_ipm.cpp LIBS nmpc_engine nmpc_test_support)
 nmpc_add_test(test_ocp_qp_active_set SOURCES test_ocp_qp_active_set.cpp LIBS nmpc_engine nmpc_test_support)
 nmpc_add_test(test_ocp_qp_forward_riccati SOURCES test_ocp_qp_forward_riccati.cpp
