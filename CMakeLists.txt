@@ -98,6 +98,14 @@ install(TARGETS nmpc_engine EXPORT nmpc-targets)
 install(DIRECTORY include/nmpc DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 
 enable_testing()
+# Bare metal (the cortex-m7 preset): only the L-NMPC and the images' own
+# sources (firmware/mcu/), generated with the host build's nmpc-codegen.
+if(CMAKE_SYSTEM_NAME STREQUAL "Generic")
+  include(cmake/NmpcGenerate.cmake)
+  add_subdirectory(config)
+  add_subdirectory(firmware/mcu)
+  return()
+endif()
 # The generator runs on the build machine: built here in host builds; a cross
 # build builds its own host copy (nmpc_host_codegen, cmake/NmpcGenerate.cmake).
 if(NOT CMAKE_CROSSCOMPILING)

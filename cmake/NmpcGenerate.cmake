@@ -23,9 +23,19 @@ include(GNUInstallDirs)
 # build step runs on every build (a no-op when nothing changed) and declares the
 # executable as its byproduct: the generation commands depend on both the step
 # (ordering) and the file (an edited generator regenerates every problem).
+# NMPC_HOST_CODEGEN (the cortex-m7 preset: the host build's): a host
+# nmpc-codegen built elsewhere, used as it is (that build keeps it current).
+set(NMPC_HOST_CODEGEN "" CACHE FILEPATH "A host nmpc-codegen to use instead of building one (cross builds)")
 if(TARGET nmpc-codegen)
   set(NMPC_CODEGEN_COMMAND $<TARGET_FILE:nmpc-codegen>)
   set(NMPC_CODEGEN_DEPENDS nmpc-codegen)
+elseif(NMPC_HOST_CODEGEN)
+  if(NOT EXISTS "${NMPC_HOST_CODEGEN}")
+    message(FATAL_ERROR "NMPC_HOST_CODEGEN '${NMPC_HOST_CODEGEN}' does not exist: build the host first "
+                        "(cmake --preset default && cmake --build build --target nmpc-codegen)")
+  endif()
+  set(NMPC_CODEGEN_COMMAND ${NMPC_HOST_CODEGEN})
+  set(NMPC_CODEGEN_DEPENDS ${NMPC_HOST_CODEGEN})
 elseif(NOT TARGET nmpc_host_codegen)
   include(ExternalProject)
   set(NMPC_HOST_CXX_COMPILER c++ CACHE STRING "Host C++ compiler of the cross build's nmpc-codegen")

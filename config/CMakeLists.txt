@@ -1,6 +1,12 @@
 # The shipped problems: one generated model library and one solver with its C
 # API (RTI for the controllers, MHE for the estimator) per OCP file.
 set(model ${CMAKE_CURRENT_SOURCE_DIR}/tricopter.yaml)
+# Bare metal (firmware/mcu/): the L-NMPC's models only, double and float.
+if(CMAKE_SYSTEM_NAME STREQUAL "Generic")
+  nmpc_generate(NAME l_nmpc CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/l_nmpc.yaml DEPENDS ${model})
+  nmpc_generate(NAME l_nmpc_float CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/l_nmpc.yaml SCALAR float DEPENDS ${model})
+  return()
+endif()
 foreach(problem h_nmpc l_nmpc nmhe)
   nmpc_generate(NAME ${problem} CONFIG ${CMAKE_CURRENT_SOURCE_DIR}/${problem}.yaml SOLVER DEPENDS ${model})
 endforeach()

@@ -2,6 +2,9 @@
 # protocol. Built on the host and cross-compiled for the vehicle
 # (cmake --workflow --preset aarch64).
 add_subdirectory(protocol)
+if(NOT CMAKE_CROSSCOMPILING)
+  add_subdirectory(mcu)  # the host's reference of the Cortex-M7 images (firmware/mcu/)
+endif()
 
 find_package(Threads REQUIRED)
 

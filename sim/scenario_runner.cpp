@@ -244,6 +244,41 @@ void check_acceptance(const Scenario& s, RunSummary& r) {
   r.passed = f.empty();
 }
 
+namespace {
+
+// RunOptions::l_nmpc_record_path: one row per sample (names from the
+// generated problem), every value with 17 significant digits (exact).
+void record_l_nmpc_header(std::ostream& os) {
+  using LM = nmpc_generated::l_nmpc::Model;
+  os << "sample";
+  for (const char* n : LM::kParameterNames) os << ",p_" << n;
+  for (const char* n : LM::kOnlineDataNames) os << ",od_" << n;
+  for (int i = 0; i < LM::kNy; ++i) os << ",y_" << i;
+  for (int i = 0; i < LM::kNyN; ++i) os << ",yN_" << i;
+  for (const char* n : LM::kStateNames) os << ",x0_" << n;
+  for (const char* n : LM::kControlNames) os << ",u_" << n;
+  os << ",status\n";
+}
+
+void record_l_nmpc(std::ostream& os, int k, const tricopter::LoopOutput& out, const tricopter::FlightLoop::LowSolver& low) {
+  char buf[32];
+  auto put = [&](double v) {
+    std::snprintf(buf, sizeof buf, ",%.17g", v);
+    os << buf;
+  };
+  os << k;
+  for (int i = 0; i < low.NP; ++i) put(low.parameters()(i));
+  for (int i = 0; i < low.NOD; ++i) put(low.online_data(0)(i));
+  for (int i = 0; i < low.NY; ++i) put(low.reference(0)(i));
+  for (int i = 0; i < low.NYN; ++i) put(low.terminal_reference()(i));
+  for (int i = 0; i < low.NX; ++i) put(out.state_estimate[6 + i]);
+  for (int i = 0; i < 3; ++i) put(out.low_share[i]);
+  put(out.low_tilt_rad);
+  os << ',' << static_cast<int>(out.l_nmpc_status) << '\n';
+}
+
+}  // namespace
+
 RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
   const TricopterParams params = load_tricopter_params(s.model_file);
   const PlantMismatch& mismatch = s.plant_mismatch;
@@ -324,6 +359,14 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     Log().header(*log);
   }
 
+  std::unique_ptr<std::ofstream> record;
+  if (!options.l_nmpc_record_path.empty()) {
+    if (!loop) throw std::runtime_error(s.name + ": the L-NMPC's inputs are recorded from the in-process double loop");
+    record = std::make_unique<std::ofstream>(options.l_nmpc_record_path);
+    if (!*record) throw std::runtime_error("cannot write " + options.l_nmpc_record_path);
+    record_l_nmpc_header(*record);
+  }
+
   RunSummary r;
   const int steps = static_cast<int>(std::lround(s.duration_s / s.sample_s));
   std::vector<double> t_nmhe, t_high, t_low, t_loop;
@@ -388,7 +431,12 @@ RunSummary run_scenario(const Scenario& s, const RunOptions& options) {
     // Real time: commands are taken until shortly before the sample ends (the plant's own step needs ~1 ms).
     const std::uint64_t collect_until = start_ns + static_cast<std::uint64_t>(k + 1) * sample_ns - sample_ns / 8;
     const tricopter::Measurement* delivered = dropped ? nullptr : &m;
+    if (record && loop) {  // step() split, so that the L-NMPC's inputs are this sample's
+      record_l_nmpc(*record, k, loop->feedback(delivered, preview), loop->low());
+      loop->prepare();
+    }
     const tricopter::LoopOutput& out = sitl   ? sitl->step(m, preview, t, collect_until)
+                                       : record && loop ? loop->output()
                                        : loop ? loop->step(delivered, preview)
                                        : float_loop ? float_loop->step(delivered, preview)
                                                     : reduced_loop->step(delivered, preview);

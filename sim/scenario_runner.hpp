@@ -78,6 +78,11 @@ struct RunOptions {
   // Polled once per sample: non-zero ends the run after the current sample, with a
   // partial summary (a SIGINT handler sets it).
   const volatile std::sig_atomic_t* stop_requested = nullptr;
+  // The L-NMPC's inputs of every sample, as the in-process double loop passes
+  // them (after its feedback(): parameters, online data, stage and terminal
+  // references, x0), then the loop's controls and the L-NMPC's status, as CSV
+  // (firmware/mcu/: the Cortex-M7 replay). Empty: none.
+  std::string l_nmpc_record_path;
 };
 
 // Throws std::runtime_error if the plant fails, the output cannot be written or

@@ -95,6 +95,8 @@ int main(int argc, char** argv) {
   app.add_option("--sitl-timeout", options.sitl_timeout_s, "seconds without a command before the run is ended")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  app.add_option("--record-l-nmpc", options.l_nmpc_record_path,
+                 "write the L-NMPC's inputs and controls of every sample to this CSV (firmware/mcu/)");
   CLI11_PARSE(app, argc, argv);
   try {
     nmpc::sim::Scenario scenario = nmpc::sim::load_scenario(scenario_path);

@@ -6,6 +6,7 @@
 #pragma once
 
 #include "tricopter/flight_loop.hpp"
+#include "tricopter/settle_trajectory.hpp"
 
 #include "nmpc/clock.hpp"
 #include "nmpc/rk4.hpp"
@@ -149,31 +150,9 @@ nmpc::SolverStatus first_failure(std::initializer_list<nmpc::SolverStatus> statu
   return nmpc::SolverStatus::kSuccess;
 }
 
-// A failure after which the solver's trajectory is still a sensible guess
-// (the previous plan, or a feasible iterate): shift it; otherwise start over.
-bool trajectory_kept(nmpc::SolverStatus st) {
-  return st == nmpc::SolverStatus::kSuccess || st == nmpc::SolverStatus::kQpMaxIterations ||
-         st == nmpc::SolverStatus::kQpFailure;
-}
-
 // dz/dt in F_E of a state (ZYX Euler angles, body velocities).
 double vertical_speed(const State& x) {
   return -std::sin(x[7]) * x[3] + std::sin(x[6]) * std::cos(x[7]) * x[4] + std::cos(x[6]) * std::cos(x[7]) * x[5];
-}
-
-// After a feedback: a trajectory that is still a guess is shifted to the next
-// sample (here, or in prepare() when feeding back first); one that is not
-// starts over from the state x0.
-// An x0 the solver refuses as a guess (not finite) leaves the failed
-// trajectory in place: then it starts over from the config's defaults (the
-// references and data are set again before every preparation).
-template <class Solver>
-void settle_trajectory(Solver& solver, nmpc::SolverStatus st, const typename Solver::VecX& x0, bool shift_now) {
-  if (!trajectory_kept(st)) {
-    if (solver.initialize_state(x0) != nmpc::SolverStatus::kSuccess) solver.reset();
-  } else if (shift_now) {
-    solver.shift();
-  }
 }
 
 bool finite(const Measurement& z) {
