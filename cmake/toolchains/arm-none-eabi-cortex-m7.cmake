@@ -35,7 +35,7 @@ set(CMAKE_C_FLAGS_INIT "${NMPC_CORTEX_M7_FLAGS} -ffunction-sections -fdata-secti
 set(CMAKE_CXX_FLAGS_INIT
   "${NMPC_CORTEX_M7_FLAGS} -ffunction-sections -fdata-sections -fno-exceptions -fno-rtti -fno-threadsafe-statics -DEIGEN_NO_MALLOC")
 set(CMAKE_ASM_FLAGS_INIT "${NMPC_CORTEX_M7_FLAGS}")
-# Semihosting (rdimon: printf reaches the host through the debugger, here
-# QEMU), the images' own start-up code and linker scripts, unused sections
-# dropped.
-set(CMAKE_EXE_LINKER_FLAGS_INIT "--specs=nano.specs --specs=rdimon.specs -nostartfiles -Wl,--gc-sections")
+# newlib-nano's libc and libm for memcpy and the maths; no libgloss (the
+# images' own semihosting, firmware/targets/cortex_m7/: no stdio, no heap),
+# their own start-up code and linker scripts, unused sections dropped.
+set(CMAKE_EXE_LINKER_FLAGS_INIT "--specs=nano.specs -nostartfiles -Wl,--gc-sections")

@@ -39,7 +39,7 @@ add_custom_command(OUTPUT ${inputs}
 # The FPU of each scalar's images: double on the double-precision FPU
 # (STM32H7, mps2-an500), float on a single-precision one (STM32F7's
 # fpv5-sp-d16: double arithmetic there would be software, so it must not be
-# used; McuImage.float_no_double checks the disassembly).
+# used: McuReplay.float counts the software double routines the replay calls).
 set(fpu_double "")
 set(fpu_float -mfpu=fpv5-sp-d16)
 target_compile_options(l_nmpc_float_model PRIVATE ${fpu_float})
@@ -66,6 +66,11 @@ foreach(scalar double float)
   target_include_directories(mcu_replay_${scalar} PRIVATE ${data} ${CMAKE_CURRENT_SOURCE_DIR})
   if(scalar STREQUAL "float")
     target_compile_definitions(mcu_replay_${scalar} PRIVATE MCU_L_NMPC_FLOAT)
+    # Every software double routine counted (count_double_calls.cpp, the same list).
+    target_sources(mcu_replay_${scalar} PRIVATE count_double_calls.cpp)
+    set(routines __aeabi_dadd __aeabi_dsub __aeabi_drsub __aeabi_dmul __aeabi_ddiv __aeabi_dcmpeq __aeabi_dcmplt __aeabi_dcmple __aeabi_dcmpge __aeabi_dcmpgt __aeabi_dcmpun __aeabi_f2d __aeabi_d2f __aeabi_i2d __aeabi_ui2d __aeabi_l2d __aeabi_ul2d __aeabi_d2iz __aeabi_d2uiz __aeabi_d2lz __aeabi_d2ulz __adddf3 __subdf3 __muldf3 __divdf3 __extendsfdf2 __truncdfsf2)
+    list(TRANSFORM routines PREPEND "LINKER:--wrap=")
+    target_link_options(mcu_replay_${scalar} INTERFACE ${routines})
     target_link_libraries(mcu_replay_${scalar} PUBLIC l_nmpc_float_model nmpc_engine mcu_runtime_${scalar})
   else()
     target_link_libraries(mcu_replay_${scalar} PUBLIC l_nmpc_model nmpc_engine mcu_runtime_${scalar})
@@ -102,9 +107,6 @@ foreach(image hello l_nmpc_double l_nmpc_float l_nmpc_double_stm32h743)
   add_test(NAME McuImage.${image}_no_heap
     COMMAND ${NMPC_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_map.py $<TARGET_FILE_DIR:${image}>/${image}.map)
 endforeach()
-add_test(NAME McuImage.float_no_double
-  COMMAND ${NMPC_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_map.py --no-double ${CMAKE_OBJDUMP} $<TARGET_FILE:l_nmpc_float>
-          $<TARGET_FILE_DIR:l_nmpc_float>/l_nmpc_float.map)
 add_test(NAME McuImage.stm32h743_overflow_fails
   COMMAND ${CMAKE_COMMAND} --build ${CMAKE_BINARY_DIR} --target l_nmpc_double_stm32h743_too_small)
 set_tests_properties(McuImage.stm32h743_overflow_fails PROPERTIES
@@ -113,11 +115,12 @@ set_tests_properties(McuImage.stm32h743_overflow_fails PROPERTIES
 # The short replay of the test: 100 samples from 950 (the step at 1000).
 set(NMPC_REPLAY_TEST_FIRST 950 CACHE STRING "first sample of the replay test")
 set(NMPC_REPLAY_TEST_SAMPLES 100 CACHE STRING "samples of the replay test")
+string(JOIN " " qemu_line ${qemu})
 foreach(scalar double float)
   add_test(NAME McuReplay.${scalar}
     COMMAND ${NMPC_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/replay_test.py --scalar ${scalar}
             --image $<TARGET_FILE:l_nmpc_${scalar}> --host-replay ${NMPC_HOST_L_NMPC_REPLAY} --inputs ${inputs}
             --image-first ${NMPC_REPLAY_FIRST} --first ${NMPC_REPLAY_TEST_FIRST} --count ${NMPC_REPLAY_TEST_SAMPLES}
-            --qemu "${qemu}")
+            --qemu "${qemu_line}")
   set_tests_properties(McuReplay.${scalar} PROPERTIES TIMEOUT 300)
 endforeach()

@@ -6,7 +6,9 @@
 //   c <sample> <prep> <feedback> <shift>         SysTick ticks of each phase
 // then `calib <instructions> <ticks>` (a loop of known length: the ticks per
 // instruction under qemu -icount), `stack <bytes>` (painted: the most any
-// sample used below main's frame), `solver <sizeof>` and `end`.
+// sample used below main's frame), `solver <sizeof>` and `end`; the float
+// image first prints `double_calls <arithmetic> <conversions>`: the calls of
+// software double-precision routines in the replay (count_double_calls.cpp).
 // Command line (qemu -append): [offset count]: rows offset.. of the data.
 #include "l_nmpc_replay.hpp"
 #include "replay_data.hpp"
@@ -32,6 +34,9 @@ static_assert(mcu::kReplayWidth == mcu::replay_row_width<Solver>() && mcu::kRepl
               "the recording's columns are this problem's");
 
 extern "C" std::uint32_t _sstack[];
+#ifdef MCU_L_NMPC_FLOAT
+extern "C" volatile std::uint32_t g_double_calls, g_double_conversions;  // count_double_calls.cpp
+#endif
 
 namespace {
 
@@ -101,6 +106,9 @@ int main() {
   std::uint32_t* const paint_end = sp - 64;
   for (std::uint32_t* w = _sstack; w < paint_end; ++w) *w = kPaint;
 
+#ifdef MCU_L_NMPC_FLOAT
+  const std::uint32_t double_calls_before = g_double_calls, double_conversions_before = g_double_conversions;
+#endif
   std::uint32_t t[4];
   auto lap = [&t](int k) { t[k] = *kSystCvr; };
   for (int i = offset; i < offset + count; ++i) {
@@ -122,6 +130,13 @@ int main() {
     }
     mcu::write("\n");
   }
+#ifdef MCU_L_NMPC_FLOAT
+  mcu::write("double_calls ");
+  mcu::write_uint(g_double_calls - double_calls_before);
+  mcu::write(" ");
+  mcu::write_uint(g_double_conversions - double_conversions_before);
+  mcu::write("\n");
+#endif
   const std::uint32_t* lowest = _sstack;
   while (lowest < paint_end && *lowest == kPaint) ++lowest;
   constexpr std::uint32_t kLoop = 1000000;

@@ -110,6 +110,16 @@ def main():
             stack = int(f[1])
         elif f and f[0] == "solver":
             solver = int(f[1])
+        elif f and f[0] == "double_calls":
+            figures["software_double_calls"] = {"arithmetic": int(f[1]), "conversions": int(f[2])}
+    if a.scalar == "float":
+        # No double arithmetic at all; conversions only of the QP solver's
+        # double options (3 a sample, count_double_calls.cpp) and a few more
+        # in the first sample (a cold start).
+        n = figures.get("software_double_calls", {"arithmetic": -1, "conversions": -1})
+        print(f"replay_test: software double-precision routines called by the float replay: "
+              f"{n['arithmetic']} arithmetic, {n['conversions']} conversions ({a.count} samples)")
+        ok &= n["arithmetic"] == 0 and 0 <= n["conversions"] <= 3 * a.count + 8
     per_tick = calib[0] / calib[1]
     if abs(per_tick - 40.0) > 0.01:
         print(f"replay_test: {per_tick} instructions per SysTick tick, not 40 (qemu -icount shift=0, 25 MHz)")

@@ -205,12 +205,15 @@ class OcpQpActiveSetRiccati {
   static Scalar scale(Scalar v) { return std::isfinite(v) ? std::max(Scalar(1), std::fabs(v)) : Scalar(1); }
 
   void predict_active_set(const Qp& qp) {
+    // In the solver's scalar: a double tolerance would make every test a
+    // software double operation on a single-precision FPU (Cortex-M7 fpv5-sp).
+    const Scalar ta = static_cast<Scalar>(options_.active_tolerance);
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
         const Scalar lb = qp.lbu[k](i), ub = qp.ubu[k](i);
         signed char f = 0;
-        if (std::fabs(lb) <= options_.active_tolerance * scale(lb)) f = -1;
-        if (std::fabs(ub) <= options_.active_tolerance * scale(ub)) f = 1;
+        if (std::fabs(lb) <= ta * scale(lb)) f = -1;
+        if (std::fabs(ub) <= ta * scale(ub)) f = 1;
         fix(k, i, f);
       }
     }
@@ -221,7 +224,7 @@ class OcpQpActiveSetRiccati {
   // 0: free, 0). From the bounds, not stored: prepare() and solve() see the
   // same bounds.
   static Scalar fixed_value(const Qp& qp, int k, int i, signed char side) {
-    return side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : 0.0);
+    return side < 0 ? qp.lbu[k](i) : (side > 0 ? qp.ubu[k](i) : Scalar(0));
   }
 
   // Backward Riccati recursion of the LQ problem with the controls in fixed_
@@ -344,20 +347,20 @@ class OcpQpActiveSetRiccati {
   }
 
   void clear_perturbation() {
-    ws_.first().dtheta_.fill(0.0);
+    ws_.first().dtheta_.fill(Scalar(0));
     ws_.first().kmax_ = -1;
   }
 
   // The perturbation of control (k, i).
   Scalar perturbation(int k, int i) const {
     const int s = ws_.first().slot_[k][i];
-    return s < 0 ? 0.0 : ws_.first().dtheta_[s];
+    return s < 0 ? Scalar(0) : ws_.first().dtheta_[s];
   }
 
   // The fixed controls' part of stage k's perturbation (the free ones' zero).
   VecU fixed_part(int k) const {
     VecU f;
-    for (int i = 0; i < NU; ++i) f(i) = ws_.first().fixed_[k][i] == 0 ? 0.0 : perturbation(k, i);
+    for (int i = 0; i < NU; ++i) f(i) = ws_.first().fixed_[k][i] == 0 ? Scalar(0) : perturbation(k, i);
     return f;
   }
 
@@ -543,18 +546,18 @@ class OcpQpActiveSetRiccati {
             }
           }
         });
-        Scalar v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.first().fixed_[k][i] ? qp.r[k](i) : 0.0);
+        Scalar v0 = dual_value(qp, sol.x[k], sol.u[k], sol.pi[k], k, i) + (ws_.first().fixed_[k][i] ? qp.r[k](i) : Scalar(0));
         for (int t = 0; t < old; ++t) v0 -= ws_.first().M_(s, t) * ws_.first().theta_[t];
         ws_.first().value0_[s] = v0;
       }
     }
-    for (int s = 0; s < ws_.first().nslots_; ++s) ws_.first().theta_old_[s] = s < old ? ws_.first().theta_[s] : 0.0;
+    for (int s = 0; s < ws_.first().nslots_; ++s) ws_.first().theta_old_[s] = s < old ? ws_.first().theta_[s] : Scalar(0);
     if (!solve_changes(qp)) return false;
     // The solution for theta: sol plus one sweep for the change of theta.
     clear_perturbation();
     for (int s = 0; s < ws_.first().nslots_; ++s) {
       const Scalar d = ws_.first().theta_[s] - ws_.first().theta_old_[s];
-      if (d != 0.0) add_perturbation(ws_.first().where_[s][0], ws_.first().where_[s][1], d);
+      if (d != Scalar(0)) add_perturbation(ws_.first().where_[s][0], ws_.first().where_[s][1], d);
     }
     if (ws_.first().kmax_ < 0) return true;  // theta unchanged
     sweep(qp, [&](int k, const VecX& dx, const VecU& du, const VecX& dx_next) {
@@ -576,7 +579,7 @@ class OcpQpActiveSetRiccati {
     for (int s = 0; s < ws_.first().nslots_; ++s) {
       const int k = ws_.first().where_[s][0], i = ws_.first().where_[s][1];
       const signed char f = ws_.first().fixed_[k][i], side = ws_.first().state_[k][i];
-      ws_.first().theta_[s] = 0.0;
+      ws_.first().theta_[s] = Scalar(0);
       if (side == f) continue;
       if (f != 0 && side != 0) ws_.first().theta_[s] = fixed_value(qp, k, i, side) - fixed_value(qp, k, i, f);
       else ws_.first().unknown_[nu++] = s;
@@ -584,7 +587,7 @@ class OcpQpActiveSetRiccati {
     if (nu == 0) return true;
     for (int a = 0; a < nu; ++a) {
       const int s = ws_.first().unknown_[a], k = ws_.first().where_[s][0], i = ws_.first().where_[s][1];
-      Scalar target = 0.0;  // released: multiplier 0
+      Scalar target = Scalar(0);  // released: multiplier 0
       if (ws_.first().fixed_[k][i] == 0) target = ws_.first().state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
       Scalar rhs = target - ws_.first().value0_[s];
       for (int t = 0; t < ws_.first().nslots_; ++t) rhs -= ws_.first().M_(s, t) * ws_.first().theta_[t];
@@ -595,7 +598,7 @@ class OcpQpActiveSetRiccati {
       int piv = j;
       for (int i = j + 1; i < nu; ++i)
         if (std::fabs(ws_.first().lu_(i, j)) > std::fabs(ws_.first().lu_(piv, j))) piv = i;
-      if (!(std::fabs(ws_.first().lu_(piv, j)) > 0.0)) return false;
+      if (!(std::fabs(ws_.first().lu_(piv, j)) > Scalar(0))) return false;
       if (piv != j) {
         ws_.first().lu_.row(piv).swap(ws_.first().lu_.row(j));
         std::swap(ws_.first().rhs_[piv], ws_.first().rhs_[j]);
@@ -622,7 +625,7 @@ class OcpQpActiveSetRiccati {
     for (int k = 0; k < int(Qp::kStateBoundNodes); ++k) {
       if (k == 0 && qp.x0_fixed) continue;
       for (int i = 0; i < NX; ++i)
-        if (sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0) {
+        if (sol.lam_lbx[k](i) > Scalar(0) || sol.lam_ubx[k](i) > Scalar(0)) {
           const Scalar xl = sol.x[k](i) - qp.lbx[k](i), xu = qp.ubx[k](i) - sol.x[k](i);
           if (sol.lam_lbx[k](i) > xl || sol.lam_ubx[k](i) > xu) return false;  // an active state bound
         }

@@ -283,7 +283,7 @@ class RtiSolver {
                           w.Ju.data());
       w.residual = w.y - yref_[k];
       w.Wr = W_.cwiseProduct(w.residual);
-      objective_ += 0.5 * w.residual.dot(w.Wr);
+      objective_ += Scalar(0.5) * w.residual.dot(w.Wr);
       // Gauss-Newton blocks, once where the QP stores one for all stages.
       // lazyProduct: Eigen would route these small fixed sizes through its
       // general (GEMM) kernel.
@@ -306,7 +306,7 @@ class RtiSolver {
     Model::terminal_output(X_[N].data(), p_.data(), od_[N].data(), w.yN.data(), w.JNx.data());
     w.residualN = w.yN - yrefN_;
     w.WrN = WN_.cwiseProduct(w.residualN);
-    objective_ += 0.5 * w.residualN.dot(w.WrN);
+    objective_ += Scalar(0.5) * w.residualN.dot(w.WrN);
     w.WJNx = WN_.asDiagonal() * w.JNx;
     qp_.Q[N] = w.JNx.transpose().lazyProduct(w.WJNx);
     qp_.q[N].noalias() = w.JNx.transpose() * w.WrN;
