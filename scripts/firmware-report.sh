@@ -25,17 +25,28 @@
 # compiled for such a CPU (-march=native), callgrind runs an x86-64-v3 build of
 # fc-probe (AVX2 + FMA) in build-callgrind/ instead, and the report says so.
 #
+# Then the Cortex-M7 images (issue 12), under the key "cortex_m7"
+# (firmware/mcu/report.py): per image, l_nmpc_double and l_nmpc_float, text,
+# data, bss, the painted stack of one step and the instructions per RTI step
+# (preparation, feedback, total: median, max) over the recorded replay under
+# qemu-system-arm -icount, with a 480 MHz estimate; the STM32H743 link's ITCM,
+# DTCM and flash. Builds build-cortex-m7/ (preset cortex-m7) where missing.
+#
 # --json FILE  where the JSON goes (default out/firmware-report/firmware-report.json);
 #              other top-level keys already in FILE are kept
 # --quick      fewer samples everywhere (for a test), the same keys
 # --check      afterwards, check that every figure is present, positive and finite
+# --only T     only T: aarch64 or cortex-m7 (default both)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD
 
-json=out/firmware-report/firmware-report.json quick=0 check=0
+json=out/firmware-report/firmware-report.json quick=0 check=0 only=
 while [ $# -gt 0 ]; do
   case "$1" in
+    --only) [ $# -ge 2 ] && { [ "$2" = aarch64 ] || [ "$2" = cortex-m7 ]; } ||
+              { echo "firmware-report.sh: --only aarch64 or cortex-m7" >&2; exit 2; }
+            only="$2"; shift 2 ;;
     --json) [ $# -ge 2 ] || { echo "firmware-report.sh: --json needs a file" >&2; exit 2; }
             json="$2"; shift 2 ;;
     --quick) quick=1; shift ;;
@@ -45,6 +56,29 @@ while [ $# -gt 0 ]; do
   esac
 done
 case "$json" in /*) ;; *) json="$root/$json" ;; esac
+
+# The Cortex-M7 part: the host tools it takes from build/, then build-cortex-m7/.
+cortex_m7_report() {
+  local log=out/firmware-report/cortex-m7-build.log
+  mkdir -p out/firmware-report "$(dirname "$json")"
+  for tool in arm-none-eabi-g++ qemu-system-arm; do
+    command -v "$tool" >/dev/null || { echo "firmware-report: needs $tool (scripts/setup.sh --firmware)" >&2; return 1; }
+  done
+  {
+    [ -f build/build.ninja ] || cmake --preset default
+    cmake --build build --target nmpc-codegen tricopter-sim l-nmpc-replay
+    [ -f build-cortex-m7/build.ninja ] || cmake --preset cortex-m7
+    cmake --build build-cortex-m7
+  } >"$log" 2>&1 || { cat "$log" >&2; return 1; }
+  local args=(--json "$json")
+  [ "$quick" = 1 ] && args+=(--quick)
+  [ "$check" = 1 ] && args+=(--check)
+  python3 firmware/mcu/report.py "${args[@]}"
+}
+if [ "$only" = cortex-m7 ]; then
+  cortex_m7_report
+  exit
+fi
 
 # The log: config/square.yaml at 100 Hz, 6001 rows over 60 s, lift-off within the
 # first ~0.3 s. Full: the whole log for the replays and the stack, its first 1200
@@ -483,3 +517,4 @@ print(f"firmware-report check: {len(positive)} figures present, positive and fin
 EOF
 fi
 
+[ "$only" = aarch64 ] || cortex_m7_report

@@ -7,9 +7,12 @@
 #              campaign's test starts a single-node Slurm on localhost)
 #   reports:   python3-matplotlib (plots of the scenario runner)
 # With --firmware, also what the aarch64 Linux firmware build needs
-# (cmake --workflow --preset aarch64):
+# (cmake --workflow --preset aarch64) and the bare-metal Cortex-M7 images
+# (cmake --workflow --preset cortex-m7):
 #   firmware:  the aarch64-linux-gnu cross compiler, qemu-aarch64 (runs its tests),
-#              valgrind (callgrind instruction counts of scripts/firmware-report.sh)
+#              valgrind (callgrind instruction counts of scripts/firmware-report.sh),
+#              arm-none-eabi-gcc with newlib and its libstdc++, qemu-system-arm
+#              (runs the images on its mps2-an500 board)
 # With --fuzz, also what the fuzz targets need (cmake --workflow --preset fuzz):
 #   fuzz:      clang and its compiler-rt (libFuzzer, the sanitizers' runtimes and
 #              FuzzedDataProvider.h; a Recommends of clang, so named here, as
@@ -23,7 +26,8 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev slurm-wlm munge
   python3 python3-matplotlib python3-numpy
 )
-FIRMWARE_PACKAGES=(crossbuild-essential-arm64 qemu-user valgrind)
+FIRMWARE_PACKAGES=(crossbuild-essential-arm64 qemu-user valgrind
+  gcc-arm-none-eabi libnewlib-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm)
 FUZZ_PACKAGES=(clang libclang-rt-14-dev)
 list=0
 for arg in "$@"; do

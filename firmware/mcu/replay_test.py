@@ -125,9 +125,9 @@ def main():
         print(f"replay_test: {per_tick} instructions per SysTick tick, not 40 (qemu -icount shift=0, 25 MHz)")
         ok = False
 
-    def stats(values):
+    def stats(values):  # max_from_step_1: without the cold start (no trajectory to warm-start from)
         v = [round(x * 40) for x in values]
-        return {"median": statistics.median(v), "max": max(v)}
+        return {"median": statistics.median(v), "max": max(v), "max_from_step_1": max(v[1:], default=v[0])}
 
     prep = [ticks[k][0] + ticks[k][2] for k in want]
     fb = [ticks[k][1] for k in want]
