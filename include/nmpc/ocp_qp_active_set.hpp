@@ -205,12 +205,15 @@ class OcpQpActiveSetRiccati {
   static Scalar scale(Scalar v) { return std::isfinite(v) ? std::max(Scalar(1), std::fabs(v)) : Scalar(1); }
 
   void predict_active_set(const Qp& qp) {
+    // In the solver's scalar: a double tolerance would make every test a
+    // software double operation on a single-precision FPU (Cortex-M7 fpv5-sp).
+    const Scalar ta = static_cast<Scalar>(options_.active_tolerance);
     for (int k = 0; k < N; ++k) {
       for (int i = 0; i < NU; ++i) {
         const Scalar lb = qp.lbu[k](i), ub = qp.ubu[k](i);
         signed char f = 0;
-        if (std::fabs(lb) <= Scalar(options_.active_tolerance) * scale(lb)) f = -1;
-        if (std::fabs(ub) <= Scalar(options_.active_tolerance) * scale(ub)) f = 1;
+        if (std::fabs(lb) <= ta * scale(lb)) f = -1;
+        if (std::fabs(ub) <= ta * scale(ub)) f = 1;
         fix(k, i, f);
       }
     }
@@ -344,7 +347,7 @@ class OcpQpActiveSetRiccati {
   }
 
   void clear_perturbation() {
-    ws_.first().dtheta_.fill(0.0);
+    ws_.first().dtheta_.fill(Scalar(0));
     ws_.first().kmax_ = -1;
   }
 
@@ -576,7 +579,7 @@ class OcpQpActiveSetRiccati {
     for (int s = 0; s < ws_.first().nslots_; ++s) {
       const int k = ws_.first().where_[s][0], i = ws_.first().where_[s][1];
       const signed char f = ws_.first().fixed_[k][i], side = ws_.first().state_[k][i];
-      ws_.first().theta_[s] = 0.0;
+      ws_.first().theta_[s] = Scalar(0);
       if (side == f) continue;
       if (f != 0 && side != 0) ws_.first().theta_[s] = fixed_value(qp, k, i, side) - fixed_value(qp, k, i, f);
       else ws_.first().unknown_[nu++] = s;
@@ -584,7 +587,7 @@ class OcpQpActiveSetRiccati {
     if (nu == 0) return true;
     for (int a = 0; a < nu; ++a) {
       const int s = ws_.first().unknown_[a], k = ws_.first().where_[s][0], i = ws_.first().where_[s][1];
-      Scalar target = 0.0;  // released: multiplier 0
+      Scalar target = Scalar(0);  // released: multiplier 0
       if (ws_.first().fixed_[k][i] == 0) target = ws_.first().state_[k][i] < 0 ? qp.lbu[k](i) : qp.ubu[k](i);
       Scalar rhs = target - ws_.first().value0_[s];
       for (int t = 0; t < ws_.first().nslots_; ++t) rhs -= ws_.first().M_(s, t) * ws_.first().theta_[t];
