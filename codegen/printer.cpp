@@ -376,12 +376,22 @@ std::string locals_for(const std::set<std::string>& used, const std::vector<cons
   return locals;
 }
 
+// tan(a) is printed as sin(a)/cos(a): a model with tan(a) has sin(a) or cos(a)
+// in its Jacobian (d tan/da = 1/cos^2), and the compiler evaluates sin and cos of
+// one argument in one sincos call, so tan would be a second libm call on the
+// same argument (the L-NMPC's tan(theta): 240 calls per preparation).
+GiNaC::ex without_tan(GiNaC::ex e) {
+  const GiNaC::ex a = GiNaC::wild(0);
+  while (e.has(GiNaC::tan(a))) e = e.subs(GiNaC::tan(a) == GiNaC::sin(a) / GiNaC::cos(a));
+  return e;
+}
+
 // Converts the assignments into one Dag. Expanded sums of products are
 // canonical up to the order of their operands, which Dag sorts; GiNaC's
 // unexpanded forms depend on its run-dependent order.
 std::vector<std::pair<double, int>> convert_all(Dag& dag, const std::vector<Assignment>& assignments) {
   std::vector<std::pair<double, int>> values;
-  for (const Assignment& a : assignments) values.push_back(dag.convert(a.value.expand()));
+  for (const Assignment& a : assignments) values.push_back(dag.convert(without_tan(a.value).expand()));
   return values;
 }
 

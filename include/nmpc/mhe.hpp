@@ -121,7 +121,11 @@ enum class MheArrival {
 // Units: the solver works in solver units (SI / Model::kStateScale); state(),
 // x(k), bounds and the arrival prior are in solver units, state_si() and
 // parameters_si() in SI. Measurements are SI (the outputs are).
-template <class Model>
+//
+// Integrator: the discretisation x_{k+1} = F(x_k, u_k) and its Jacobians, a
+// policy like RtiSolver's (rti.hpp; Rk4Integrator by default, or any class
+// with its simulate()/integrate() interface).
+template <class Model, class Integrator = Rk4Integrator<Model>>
 class MheSolver {
  public:
   static constexpr int NX = Model::kNx;
@@ -327,7 +331,7 @@ class MheSolver {
   // Process noise of interval k of the estimate, w_k = x_{k+1} - F(x_k, u_k).
   VecX w(int k) const {
     VecX next;
-    Rk4Integrator<Model>::simulate(X_[k], U_[k], kNoP, kNoOd, next);
+    Integrator::simulate(X_[k], U_[k], kNoP, kNoOd, next);
     return X_[k + 1] - next;
   }
   // Intervals in the window (grows 0..N at start-up).
@@ -409,9 +413,8 @@ class MheSolver {
   }
 
  private:
-  using Integrator = Rk4Integrator<Model>;
-  using VecP = typename Integrator::VecP;
-  using VecOd = typename Integrator::VecOd;
+  using VecP = Eigen::Matrix<double, Model::kNp, 1>;
+  using VecOd = Eigen::Matrix<double, Model::kNod, 1>;
   inline static const VecP kNoP = VecP::Zero();
   inline static const VecOd kNoOd = VecOd::Zero();
 

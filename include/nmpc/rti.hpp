@@ -6,7 +6,8 @@
 // The NLP, with the model, weights and bounds of the generated Model:
 //
 //   min  1/2 sum_{k<N} |y(x_k,u_k,p,od_k) - yref_k|^2_W + 1/2 |yN(x_N,p,od_N) - yNref|^2_WN
-//   s.t. x_0 = x0,  x_{k+1} = F(x_k, u_k, p, od_k)   (RK4, Model::kIntegratorSteps per interval)
+//   s.t. x_0 = x0,  x_{k+1} = F(x_k, u_k, p, od_k)   (the Integrator policy; by default
+//        RK4 with Model::kIntegratorSteps per interval)
 //        umin <= u_k <= umax,  xmin <= x_k <= xmax (k >= 1)
 //
 // Units are those of the Model (SI; scaled states in solver units). The solver
@@ -117,15 +118,26 @@ struct ConstantOutputJacobians<Model, std::void_t<decltype(Model::kConstantOutpu
     : std::bool_constant<Model::kConstantOutputJacobians> {};
 }  // namespace detail
 
-// QpSolver: OcpQpActiveSetRiccati (default; fast when the active set persists)
+// QpSolver: OcpQpActiveSetRiccati (default, RtiDefaultQpSolver<Model>; fast when the active set persists)
 // or OcpQpIpm, or any class with the same solve()/iterations() interface. Its
 // Qp type is the QP the solver builds; by default the stage Hessian is stored
 // once where the Model's output Jacobians are constant (OcpQp's SharedHessian),
 // and state bounds are stored only where the Model has one (OcpQp's
 // StateBounds; a QpSolver with StateBounds may be named for run-time ones).
-template <class Model, class QpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN, 16,
-                                                               detail::ConstantOutputJacobians<Model>::value,
-                                                               detail::has_state_bounds<Model>(), ModelScalar<Model>>>
+//
+// Integrator: the discretisation x_{k+1} = F(x_k, u_k, p, od_k) and its
+// Jacobians, Rk4Integrator (rk4.hpp) by default. Any class with its interface
+// may be plugged in without editing the solver:
+//   static void simulate(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next);
+//   void integrate(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next,
+//                  MatXX& A, MatXU& B);   // A = dF/dx, B = dF/du
+// with the solver's Eigen types (Model's sizes and scalar); layout() optional
+// (memory_layout.hpp). No allocation, no exceptions, like the rest of the engine.
+template <class Model>
+using RtiDefaultQpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::kN, 16,
+                                                 detail::ConstantOutputJacobians<Model>::value,
+                                                 detail::has_state_bounds<Model>(), ModelScalar<Model>>;
+template <class Model, class QpSolver = RtiDefaultQpSolver<Model>, class Integrator = Rk4Integrator<Model>>
 class RtiSolver {
  public:
   using Scalar = ModelScalar<Model>;
@@ -149,6 +161,7 @@ class RtiSolver {
   // Whether set_state_bounds() may bound a state.
   static constexpr bool kStateBounds = Qp::kStateBounds;
   using QpSolverType = QpSolver;
+  using IntegratorType = Integrator;
   static_assert(!Qp::kSharedHessian || detail::ConstantOutputJacobians<Model>::value,
                 "a QP with one stage Hessian needs a Model with constant output Jacobians");
 
@@ -368,7 +381,7 @@ class RtiSolver {
     for (int k = 0; k < N; ++k) X_[k] = X_[k + 1];
     for (int k = 0; k + 1 < N; ++k) U_[k] = U_[k + 1];
     VecX x_next;
-    Rk4Integrator<Model>::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next);
+    Integrator::simulate(X_[N - 1], U_[N - 1], p_, od_[N], x_next);
     X_[N] = x_next.allFinite() ? x_next : X_[N - 1];
     prepared_ = false;
   }
@@ -426,7 +439,7 @@ class RtiSolver {
       Ju.setZero();
       JNx.setZero();
     }
-    Rk4Integrator<Model> integrator;
+    Integrator integrator;
     VecX x_next;
     VecY y, residual, Wr;
     VecYN yN, residualN, WrN;

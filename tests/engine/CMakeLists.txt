@@ -32,4 +32,7 @@ if(NMPC_BUILD_HOST_TOOLS)
   nmpc_add_test(test_mhe SOURCES test_mhe.cpp
     LIBS nmhe_model nmhe_reduced_sensors_model pendulum_mhe_model nmpc_engine nmpc_test_support
     nmpc_ipopt_mhe_reference tricopter_plant)
+  # A second integrator (explicit Euler) plugged into RtiSolver and MheSolver.
+  nmpc_add_test(test_integrator_policy SOURCES test_integrator_policy.cpp
+    LIBS h_nmpc_model l_nmpc_model pendulum_mhe_model nmpc_engine nmpc_test_support)
 endif()
