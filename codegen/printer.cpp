@@ -44,6 +44,14 @@ struct Node {
 
 class Dag {
  public:
+  Dag() = default;
+  // Sums that depend on `varying` keep their terms free of it together, as one
+  // sub-sum node (when there are two or more, a constant counting as one):
+  // hoisted out of the integrator's stages, that sub-sum is one constant
+  // instead of one per term (the L-NMPC's angular accelerations: 12 rotor
+  // terms each).
+  explicit Dag(std::set<std::string> varying) : varying_(std::move(varying)) {}
+
   // value = first * node(second)
   std::pair<double, int> convert(const ex& e) {
     if (GiNaC::is_a<GiNaC::numeric>(e) || GiNaC::is_a<GiNaC::constant>(e)) return {to_double(e), kNone};
@@ -99,6 +107,20 @@ class Dag {
       if (n == kNone) constant += c;
       else by_node[n] += c;
     }
+    if (!varying_.empty()) {
+      std::map<int, double> varying_terms, free_terms;
+      for (const auto& [n, c] : by_node) (depends(n) ? varying_terms : free_terms)[n] += c;
+      if (!varying_terms.empty() && free_terms.size() + (constant != 0.0 ? 1 : 0) >= 2) {
+        const auto [c, n] = make_sum(free_terms, constant);
+        varying_terms[n] += c;
+        return make_sum(varying_terms, 0.0);
+      }
+    }
+    return make_sum(by_node, constant);
+  }
+
+  // sum_n c_n node(n) + constant, as (sign, node) with the first term positive.
+  std::pair<double, int> make_sum(const std::map<int, double>& by_node, double constant) {
     Node s{Node::Kind::kSum, {}, 0, {}, {}, {}};
     for (const auto& [n, c] : by_node) {
       if (c != 0.0) s.terms.emplace_back(c, n);
@@ -162,6 +184,17 @@ class Dag {
     return {outer, intern(std::move(p))};
   }
 
+  // Whether node id depends on a symbol of varying_ (memoised).
+  bool depends(int id) {
+    auto it = depends_.find(id);
+    if (it != depends_.end()) return it->second;
+    const Node& n = nodes_[id];
+    bool d = n.kind == Node::Kind::kSymbol && varying_.count(n.name);
+    for (const auto& t : n.terms) d = d || depends(t.second);
+    for (int a : n.args) d = d || depends(a);
+    return depends_[id] = d;
+  }
+
   int intern(Node&& n) {
     auto it = ids_.find(n.key);
     if (it != ids_.end()) return it->second;
@@ -173,6 +206,8 @@ class Dag {
 
   std::vector<Node> nodes_;
   std::map<std::string, int> ids_;
+  std::set<std::string> varying_;
+  std::map<int, bool> depends_;
 };
 
 // Prints nodes of a Dag, sharing every node used more than once as a temporary.
@@ -420,9 +455,9 @@ std::string print_function_body(const std::vector<Assignment>& assignments,
 HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
                                    const std::vector<const SymbolVector*>& inputs,
                                    const SymbolVector& varying, Scalar scalar) {
-  Dag dag;
-  const auto values = convert_all(dag, assignments);
   std::set<std::string> varying_names(varying.local_names.begin(), varying.local_names.end());
+  Dag dag(varying_names);
+  const auto values = convert_all(dag, assignments);
   Dependence depends(dag, varying_names);
   // The largest non-trivial subexpressions free of the varying inputs, in the
   // (canonical) order the printer meets them.
