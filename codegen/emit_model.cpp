@@ -290,6 +290,7 @@ std::vector<GeneratedFile> emit_model(const OcpDescription& ocp, const SymbolicP
   std::ostringstream c;
   c << banner << "#include \"" << ocp.name << "_model.hpp\"\n\n#include <cmath>\n\n"
     << "namespace " << ns << " {\n\n"
+    << (single ? "" : double_sin_cos())
     << function("dynamics(" + params({"in_x", "in_u", "in_p", "in_od", "out_f"}, scalar) + ")", f, all, scalar)
     << "void Model::dynamics_jacobian(" +
            params({"in_x", "in_u", "in_p", "in_od", "out_f", "out_f_x", "out_f_u", "out_f_p"}, scalar) + ") {\n"

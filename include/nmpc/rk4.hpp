@@ -138,22 +138,27 @@ class Rk4Integrator {
     Model::dynamics(x.data(), u.data(), p.data(), od.data(), out.data());
   }
 
-  // The control and parameter sensitivities are kept row-major with their
-  // columns padded to whole SIMD packets (zero columns): their rows are dense
-  // (every control reaches every driven state), so f_x * S is best a sum of
-  // scaled contiguous rows, f_x(R, C) * S.row(C), one vector operation each.
-  // The state sensitivity is half zeros (its pattern is the transitive
-  // closure of f_x's): column-major, scalar code on its pattern only.
+  // The sensitivities are kept row-major with their columns padded to whole
+  // SIMD packets (zero columns), so f_x * S is a sum of scaled contiguous rows,
+  // f_x(R, C) * S.row(C), one vector operation each, over f_x's structural
+  // non-zeros and the rows of S that can be non-zero. The state sensitivity
+  // too, although part of it is structurally zero (its pattern is the
+  // transitive closure of f_x's): scalar code on that pattern was slower
+  // (nmpc-bench preparation with this layout and stage() inlined: H-NMPC
+  // 20.9 -> 18.4 us, L-NMPC 22.0 -> 20.1 us).
   static constexpr int padded(int c) { return c <= 1 ? c : c <= 2 ? 2 : c <= 4 ? 4 : (c + 7) / 8 * 8; }
   template <int C>
   using Sens = Eigen::Matrix<Scalar, NX, padded(C), (padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
-  using SensX = MatXX;
+  using SensX = Sens<NX>;
   using SensU = Sens<NU>;
   using SensP = Sens<NP>;
 
   // One stage: k = f(x), K = d k / d(x0, u[, p]) given S = d x / d(x0, u[, p]).
+  // Always inlined: out of line (GCC's choice for the L-NMPC's 20 f_x
+  // non-zeros) its K and S are references that may alias, so every product
+  // row is stored and reloaded (the L-NMPC's preparation: +2 us).
   template <bool kParams>
-  void stage(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, const SensX& Sx,
+  EIGEN_ALWAYS_INLINE void stage(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, const SensX& Sx,
              const SensU& Su, const SensP& Sp, VecX& k, SensX& Kx, SensU& Ku, SensP& Kp) {
     Model::dynamics_jacobian(x.data(), u.data(), p.data(), od.data(), c_.data(), k.data(),
                              fx_.data(), fu_.data(), fp_.data());
@@ -249,7 +254,7 @@ class Rk4Integrator {
       if constexpr (kParams && NP > 0) Sp_ += (h / Scalar(6)) * (Kp1_ + Kp2_);
     }
     x_next = xi;
-    A = Sx_;
+    A = Sx_.template leftCols<NX>();
     B = Su_.template leftCols<NU>();
     if constexpr (kParams && NP > 0) *P = Sp_.template leftCols<NP>();
   }
