@@ -17,6 +17,7 @@
 
 #include <array>
 #include <cstdint>
+#include <type_traits>
 #include <utility>
 
 #include "nmpc/memory_layout.hpp"
@@ -149,7 +150,10 @@ class Rk4Integrator {
   static constexpr int padded(int c) { return c <= 1 ? c : c <= 2 ? 2 : c <= 4 ? 4 : (c + 7) / 8 * 8; }
   template <int C>
   using Sens = Eigen::Matrix<Scalar, NX, padded(C), (padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
-  using SensX = Sens<NX>;
+  // Row-major up to 8 states (one packet per row); the NMHE's 14 (padded to
+  // 16) was slower so (preparation 218 -> 233 us): column-major, scalar code
+  // on the pattern.
+  using SensX = std::conditional_t<(NX <= 8), Sens<NX>, MatXX>;
   using SensU = Sens<NU>;
   using SensP = Sens<NP>;
 
