@@ -45,6 +45,14 @@ struct Node {
 
 class Dag {
  public:
+  Dag() = default;
+  // Sums that depend on `varying` keep their terms free of it together, as one
+  // sub-sum node (when there are two or more, a constant counting as one):
+  // hoisted out of the integrator's stages, that sub-sum is one constant
+  // instead of one per term (the L-NMPC's angular accelerations: 12 rotor
+  // terms each).
+  explicit Dag(std::set<std::string> varying) : varying_(std::move(varying)) {}
+
   // value = first * node(second)
   std::pair<double, int> convert(const ex& e) {
     if (GiNaC::is_a<GiNaC::numeric>(e) || GiNaC::is_a<GiNaC::constant>(e)) return {to_double(e), kNone};
@@ -100,6 +108,20 @@ class Dag {
       if (n == kNone) constant += c;
       else by_node[n] += c;
     }
+    if (!varying_.empty()) {
+      std::map<int, double> varying_terms, free_terms;
+      for (const auto& [n, c] : by_node) (depends(n) ? varying_terms : free_terms)[n] += c;
+      if (!varying_terms.empty() && free_terms.size() + (constant != 0.0 ? 1 : 0) >= 2) {
+        const auto [c, n] = make_sum(free_terms, constant);
+        varying_terms[n] += c;
+        return make_sum(varying_terms, 0.0);
+      }
+    }
+    return make_sum(by_node, constant);
+  }
+
+  // sum_n c_n node(n) + constant, as (sign, node) with the first term positive.
+  std::pair<double, int> make_sum(const std::map<int, double>& by_node, double constant) {
     Node s{Node::Kind::kSum, {}, 0, {}, {}, {}};
     for (const auto& [n, c] : by_node) {
       if (c != 0.0) s.terms.emplace_back(c, n);
@@ -163,6 +185,17 @@ class Dag {
     return {outer, intern(std::move(p))};
   }
 
+  // Whether node id depends on a symbol of varying_ (memoised).
+  bool depends(int id) {
+    auto it = depends_.find(id);
+    if (it != depends_.end()) return it->second;
+    const Node& n = nodes_[id];
+    bool d = n.kind == Node::Kind::kSymbol && varying_.count(n.name);
+    for (const auto& t : n.terms) d = d || depends(t.second);
+    for (int a : n.args) d = d || depends(a);
+    return depends_[id] = d;
+  }
+
   int intern(Node&& n) {
     auto it = ids_.find(n.key);
     if (it != ids_.end()) return it->second;
@@ -174,6 +207,8 @@ class Dag {
 
   std::vector<Node> nodes_;
   std::map<std::string, int> ids_;
+  std::set<std::string> varying_;
+  std::map<int, bool> depends_;
 };
 
 // Prints nodes of a Dag, sharing every node used more than once as a temporary.
@@ -249,7 +284,9 @@ class CsePrinter {
             {"tanh", "std::tanh"}};
         auto it = names.find(n.name);
         if (it == names.end()) throw std::runtime_error("no C++ function for " + n.name);
-        std::string s = it->second + "(";
+        // Double models evaluate sin and cos inline (kDoubleSinCos).
+        const bool inline_trig = scalar_ == Scalar::kDouble && (n.name == "sin" || n.name == "cos");
+        std::string s = (inline_trig ? "model_" + n.name : it->second) + "(";
         for (size_t i = 0; i < n.args.size(); ++i) s += (i ? ", " : "") + print(n.args[i]).text;
         return {s + ")", false};
       }
@@ -368,6 +405,65 @@ std::string format_literal(double value, Scalar scalar) {
 
 const char* scalar_name(Scalar scalar) { return scalar == Scalar::kFloat ? "float" : "double"; }
 
+// fdlibm's (FreeBSD msun) reduction by pi/2 in three 33-bit parts and its
+// kernels __kernel_sin/__kernel_cos on [-pi/4, pi/4] (without the remainder's
+// tail: within 2.5 ulp, test_generated_model), inline:
+// libm's sin/cos cost a call and a rounding-mode save and restore each
+// (~7 ns per sincos, 480 per L-NMPC preparation), and the two functions of one
+// argument share the reduction once inlined. Arguments beyond 1e4 (rare in a
+// model: angles), NaN and infinities go to libm.
+const char* const kDoubleSinCos = R"(namespace {
+
+// Quadrant q and remainder r of x = q pi/2 + r, |r| <= pi/4 (|x| <= 1e4).
+inline double model_reduce(double x, int& q) {
+  constexpr double kTwoOverPi = 6.36619772367581382433e-01;
+  // 1.5 2^52: adding it rounds to the nearest integer in IEEE double
+  // arithmetic (no -ffast-math, no x87 excess precision).
+  constexpr double kRound = 6755399441055744.0;
+  // pi/2 = kPio2_1 + kPio2_2 + kPio2_3 + kPio2_3t: k times each of the first
+  // three (33 bits) is exact, so next to a multiple of pi/2 r keeps its digits.
+  constexpr double kPio2_1 = 1.57079632673412561417e+00, kPio2_2 = 6.07710050630396597660e-11,
+                   kPio2_3 = 2.02226624871116645580e-21, kPio2_3t = 8.47842766036889956997e-32;
+  const double k = (x * kTwoOverPi + kRound) - kRound;
+  q = static_cast<int>(k) & 3;
+  return (((x - k * kPio2_1) - k * kPio2_2) - k * kPio2_3) - k * kPio2_3t;
+}
+inline double model_kernel_sin(double x) {
+  const double z = x * x, w = z * z;
+  const double r = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) +
+                   z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10);
+  return x + z * x * (-1.66666666666666324348e-01 + z * r);
+}
+inline double model_kernel_cos(double x) {
+  const double z = x * x, w = z * z;
+  const double r = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) +
+                   w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+  const double hz = 0.5 * z, one_minus_hz = 1.0 - hz;
+  return one_minus_hz + (((1.0 - one_minus_hz) - hz) + z * r);
+}
+inline double model_sin(double x) {
+  if (std::fabs(x) <= 0.785398163397448279) return model_kernel_sin(x);  // pi/4: no reduction
+  if (!(std::fabs(x) <= 1e4)) return std::sin(x);
+  int q;
+  const double r = model_reduce(x, q);
+  const double v = (q & 1) ? model_kernel_cos(r) : model_kernel_sin(r);
+  return (q & 2) ? -v : v;
+}
+inline double model_cos(double x) {
+  if (std::fabs(x) <= 0.785398163397448279) return model_kernel_cos(x);
+  if (!(std::fabs(x) <= 1e4)) return std::cos(x);
+  int q;
+  const double r = model_reduce(x, q);
+  const double v = (q & 1) ? model_kernel_sin(r) : model_kernel_cos(r);
+  return ((q + 1) & 2) ? -v : v;
+}
+
+}  // namespace
+
+)";
+
+const char* double_sin_cos() { return kDoubleSinCos; }
+
 namespace {
 
 std::string locals_for(const std::set<std::string>& used, const std::vector<const SymbolVector*>& inputs,
@@ -383,12 +479,22 @@ std::string locals_for(const std::set<std::string>& used, const std::vector<cons
   return locals;
 }
 
+// tan(a) is printed as sin(a)/cos(a): a model with tan(a) has sin(a) or cos(a)
+// in its Jacobian (d tan/da = 1/cos^2), and the compiler evaluates sin and cos of
+// one argument in one sincos call, so tan would be a second libm call on the
+// same argument (the L-NMPC's tan(theta): 240 calls per preparation).
+GiNaC::ex without_tan(GiNaC::ex e) {
+  const GiNaC::ex a = GiNaC::wild(0);
+  while (e.has(GiNaC::tan(a))) e = e.subs(GiNaC::tan(a) == GiNaC::sin(a) / GiNaC::cos(a));
+  return e;
+}
+
 // Converts the assignments into one Dag. Expanded sums of products are
 // canonical up to the order of their operands, which Dag sorts; GiNaC's
 // unexpanded forms depend on its run-dependent order.
 std::vector<std::pair<double, int>> convert_all(Dag& dag, const std::vector<Assignment>& assignments) {
   std::vector<std::pair<double, int>> values;
-  for (const Assignment& a : assignments) values.push_back(dag.convert(a.value.expand()));
+  for (const Assignment& a : assignments) values.push_back(dag.convert(without_tan(a.value).expand()));
   return values;
 }
 
@@ -417,9 +523,9 @@ std::string print_function_body(const std::vector<Assignment>& assignments,
 HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
                                    const std::vector<const SymbolVector*>& inputs,
                                    const SymbolVector& varying, Scalar scalar) {
-  Dag dag;
-  const auto values = convert_all(dag, assignments);
   std::set<std::string> varying_names(varying.local_names.begin(), varying.local_names.end());
+  Dag dag(varying_names);
+  const auto values = convert_all(dag, assignments);
   Dependence depends(dag, varying_names);
   // The largest non-trivial subexpressions free of the varying inputs, in the
   // (canonical) order the printer meets them.
