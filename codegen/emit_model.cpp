@@ -292,7 +292,6 @@ std::vector<GeneratedFile> model_files(const OcpDescription& ocp, const Symbolic
   std::ostringstream c;
   c << banner << "#include \"" << ocp.name << "_model.hpp\"\n\n#include <cmath>\n\n"
     << "namespace " << ns << " {\n\n"
-    << (single ? "" : double_sin_cos())
     << function("dynamics(" + params({"in_x", "in_u", "in_p", "in_od", "out_f"}, scalar) + ")", f, all, scalar)
     << "void Model::dynamics_jacobian(" +
            params({"in_x", "in_u", "in_p", "in_od", "out_f", "out_f_x", "out_f_u", "out_f_p"}, scalar) + ") {\n"

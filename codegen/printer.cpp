@@ -284,9 +284,7 @@ class CsePrinter {
             {"tanh", "std::tanh"}};
         auto it = names.find(n.name);
         if (it == names.end()) throw std::runtime_error("no C++ function for " + n.name);
-        // Double models evaluate sin and cos inline (kDoubleSinCos).
-        const bool inline_trig = scalar_ == Scalar::kDouble && (n.name == "sin" || n.name == "cos");
-        std::string s = (inline_trig ? "model_" + n.name : it->second) + "(";
+        std::string s = it->second + "(";
         for (size_t i = 0; i < n.args.size(); ++i) s += (i ? ", " : "") + print(n.args[i]).text;
         return {s + ")", false};
       }
@@ -404,65 +402,6 @@ std::string format_literal(double value, Scalar scalar) {
 }
 
 const char* scalar_name(Scalar scalar) { return scalar == Scalar::kFloat ? "float" : "double"; }
-
-// fdlibm's (FreeBSD msun) reduction by pi/2 in three 33-bit parts and its
-// kernels __kernel_sin/__kernel_cos on [-pi/4, pi/4] (without the remainder's
-// tail: within 2.5 ulp, test_generated_model), inline:
-// libm's sin/cos cost a call and a rounding-mode save and restore each
-// (~7 ns per sincos, 480 per L-NMPC preparation), and the two functions of one
-// argument share the reduction once inlined. Arguments beyond 1e4 (rare in a
-// model: angles), NaN and infinities go to libm.
-const char* const kDoubleSinCos = R"(namespace {
-
-// Quadrant q and remainder r of x = q pi/2 + r, |r| <= pi/4 (|x| <= 1e4).
-inline double model_reduce(double x, int& q) {
-  constexpr double kTwoOverPi = 6.36619772367581382433e-01;
-  // 1.5 2^52: adding it rounds to the nearest integer in IEEE double
-  // arithmetic (no -ffast-math, no x87 excess precision).
-  constexpr double kRound = 6755399441055744.0;
-  // pi/2 = kPio2_1 + kPio2_2 + kPio2_3 + kPio2_3t: k times each of the first
-  // three (33 bits) is exact, so next to a multiple of pi/2 r keeps its digits.
-  constexpr double kPio2_1 = 1.57079632673412561417e+00, kPio2_2 = 6.07710050630396597660e-11,
-                   kPio2_3 = 2.02226624871116645580e-21, kPio2_3t = 8.47842766036889956997e-32;
-  const double k = (x * kTwoOverPi + kRound) - kRound;
-  q = static_cast<int>(k) & 3;
-  return (((x - k * kPio2_1) - k * kPio2_2) - k * kPio2_3) - k * kPio2_3t;
-}
-inline double model_kernel_sin(double x) {
-  const double z = x * x, w = z * z;
-  const double r = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06) +
-                   z * w * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10);
-  return x + z * x * (-1.66666666666666324348e-01 + z * r);
-}
-inline double model_kernel_cos(double x) {
-  const double z = x * x, w = z * z;
-  const double r = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05)) +
-                   w * w * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
-  const double hz = 0.5 * z, one_minus_hz = 1.0 - hz;
-  return one_minus_hz + (((1.0 - one_minus_hz) - hz) + z * r);
-}
-inline double model_sin(double x) {
-  if (std::fabs(x) <= 0.785398163397448279) return model_kernel_sin(x);  // pi/4: no reduction
-  if (!(std::fabs(x) <= 1e4)) return std::sin(x);
-  int q;
-  const double r = model_reduce(x, q);
-  const double v = (q & 1) ? model_kernel_cos(r) : model_kernel_sin(r);
-  return (q & 2) ? -v : v;
-}
-inline double model_cos(double x) {
-  if (std::fabs(x) <= 0.785398163397448279) return model_kernel_cos(x);
-  if (!(std::fabs(x) <= 1e4)) return std::cos(x);
-  int q;
-  const double r = model_reduce(x, q);
-  const double v = (q & 1) ? model_kernel_sin(r) : model_kernel_cos(r);
-  return ((q + 1) & 2) ? -v : v;
-}
-
-}  // namespace
-
-)";
-
-const char* double_sin_cos() { return kDoubleSinCos; }
 
 namespace {
 

@@ -53,10 +53,4 @@ std::string format_literal(double value, Scalar scalar);
 // The C++ name of the scalar type: "double" or "float".
 const char* scalar_name(Scalar scalar);
 
-// The inline model_sin(x)/model_cos(x) that the printed double bodies call for
-// sin and cos (fdlibm's kernels; libm beyond |x| = 1e4, for NaN and inf): a
-// source file of double model functions defines them before its functions.
-// Float bodies call std::sin/std::cos.
-const char* double_sin_cos();
-
 }  // namespace codegen

@@ -12,7 +12,6 @@
 
 #include <array>
 #include <cmath>
-#include <cstdio>
 #include <random>
 #include <vector>
 
@@ -335,52 +334,6 @@ TEST(GeneratedModel, HeaderConstantsFollowConfig) {
   EXPECT_DOUBLE_EQ(Full::kStageWeight[15], 1 / (0.002 * 0.002));
   EXPECT_STREQ(Low::kControlNames[3], "mu");
   EXPECT_STREQ(High::kControlUnits[3], "N");
-}
-
-
-// The double models' inline sin and cos (printer.cpp's kDoubleSinCos) against
-// the x87 long double sinl/cosl, through the L-NMPC's theta-dot =
-// cos(phi) q - sin(phi) r: q = 1, r = 0 gives cos(phi), q = 0, r = -1
-// sin(phi), exactly. Within 2.5 ulp of the double result (libm: 1; fdlibm with
-// its remainder's tail, which the inline one drops: 1; measured 1.96 near
-// 6800, 1.39 below 120),
-// on both sides of the kernel-only range (pi/4), near multiples of pi/2 up to
-// the reduction's limit (1e4) and beyond it (libm), and NaN for NaN and inf.
-TEST(GeneratedModel, InlineSinCosWithinOneUlp) {
-  const auto trig = [](double phi, bool sine) {
-    std::array<double, Low::kNx> x{phi, 0, 0, 0, sine ? 0.0 : 1.0, sine ? -1.0 : 0.0}, f{};
-    const std::array<double, Low::kNu> u{};
-    const std::array<double, Low::kNp> p{};
-    const std::array<double, Low::kNod> od{};
-    Low::dynamics(x.data(), u.data(), p.data(), od.data(), f.data());
-    return f[1];
-  };
-  std::vector<double> args = {0.0, -0.0, 1e-300, 5e-324, -1e-8, 0.785398163397448279, 0.7853981633974484,
-                              -0.7853981633974482, 1e4, -1e4, 10000.000000000002, 1e5, 1e300};
-  std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> small(-4.0, 4.0), large(-1.2e4, 1.2e4);
-  for (int i = 0; i < 200000; ++i) args.push_back(i % 2 ? small(rng) : large(rng));
-  for (int k = -6000; k <= 6000; k += 7) {  // next to multiples of pi/2 (and of pi/4)
-    const double m = k * 1.5707963267948966192313216916397514L;
-    for (double d : {0.0, 1e-9, -1e-9}) args.push_back(std::nextafter(m + d, 0.0));
-    args.push_back(static_cast<double>(k * 0.78539816339744830961566084581987572L));
-  }
-  double worst = 0;
-  for (double a : args) {
-    for (bool sine : {true, false}) {
-      const long double ref = sine ? sinl(static_cast<long double>(a)) : cosl(static_cast<long double>(a));
-      const double got = trig(a, sine);
-      const double ulp = std::nextafter(std::fabs(static_cast<double>(ref)), INFINITY) - std::fabs(static_cast<double>(ref));
-      const double err = static_cast<double>(std::fabs(static_cast<long double>(got) - ref) / ulp);
-      worst = std::max(worst, err);
-      ASSERT_LE(err, 2.5) << (sine ? "sin(" : "cos(") << a << ") = " << got << " vs " << static_cast<double>(ref);
-    }
-  }
-  std::printf("inline sin/cos over %zu arguments: worst %.3f ulp\n", args.size(), worst);
-  for (double a : {std::nan(""), HUGE_VAL, -HUGE_VAL}) {
-    EXPECT_TRUE(std::isnan(trig(a, true))) << a;
-    EXPECT_TRUE(std::isnan(trig(a, false))) << a;
-  }
 }
 
 }  // namespace
