@@ -22,6 +22,7 @@
 #include "nmpc/mehrotra.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"  // OcpQpIpmOptions: the interior point's parameters
+#include "nmpc/shared_workspace.hpp"
 #include "nmpc/small_cholesky.hpp"
 
 namespace nmpc {
@@ -332,18 +333,18 @@ class OcpQpForwardRiccati {
   }
 
   // The matrices of the recursion over the first n_ stages (with the barrier
-  // diagonal dQ_ added to Q_k when barrier_), the offsets e_k and
+  // diagonal ipm().dQ added to Q_k when barrier_), the offsets e_k and
   // pte_k = (W - Y'Y) e_k of the stages before the last, Pt_last_ of the last.
   // With fixing_ (the polish), the components fix_ of each node are held at
   // their bound: their columns of C and rows and columns of M are taken out
   // (M gets a unit diagonal there), what the held values contribute to the
-  // cost goes into the linear data step_ (q_k, ru_k) as it is formed (lin is
-  // then step_), their share of the dynamics into e_k (noise_offset()).
+  // cost goes into the linear data ipm().step (q_k, ru_k) as it is formed (lin
+  // is then ipm().step), their share of the dynamics into e_k (noise_offset()).
   template <class Lin>
   bool factorise(const Qp& qp, const Lin& lin) {
     const int n = n_;
     MatXX P = qp.Q[0];
-    if (barrier_) P.diagonal() += dQ_[0];
+    if (barrier_) P.diagonal() += ipm().dQ[0];
     for (int k = 0; k < n; ++k) {
       const VecX& wd = qp.W[k];
       if (!(wd.minCoeff() > 0.0)) return false;
@@ -368,7 +369,7 @@ class OcpQpForwardRiccati {
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
       L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
-      if (fixing_) hold_fixed(qp, k, L, step_.q[k], &step_.ru[k]);
+      if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
       if (!cholesky_in_place(L)) return false;
       MatZZ& Li = Linv_[k];
       lower_triangular_inverse(L, Li);
@@ -396,10 +397,10 @@ class OcpQpForwardRiccati {
       }
       if (k == 0) Pt0_ = Pt_;
       P = Pt_ + qp.Q[k + 1];
-      if (barrier_) P.diagonal() += dQ_[k + 1];
+      if (barrier_) P.diagonal() += ipm().dQ[k + 1];
     }
     Pn_ = P;
-    if (fixing_) hold_fixed(qp, n, Pn_, step_.q[n], nullptr);
+    if (fixing_) hold_fixed(qp, n, Pn_, ipm().step.q[n], nullptr);
     return cholesky_in_place(Pn_);
   }
 
@@ -435,7 +436,7 @@ class OcpQpForwardRiccati {
   VecXi stage_gradient(const Lin& lin, int k, const VecX& pt_prev) const {
     VecXi g;
     g.template head<NX>() = pt_prev + lin.q[k];
-    if (barrier_) g.template head<NX>() += dq_[k];
+    if (barrier_) g.template head<NX>() += ipm().dq[k];
     g.template tail<NU>() = lin.ru[k];
     return g;
   }
@@ -471,7 +472,7 @@ class OcpQpForwardRiccati {
   bool riccati(const Qp& qp, const Lin& lin, Solution& sol) {
     const int n = n_;
     VecX pn = lin.q[n];
-    if (barrier_) pn += dq_[n];
+    if (barrier_) pn += ipm().dq[n];
     if (n > 0) {
       const int k = n - 1;
       e_[k] = noise_offset(qp, lin, k);
@@ -538,6 +539,7 @@ class OcpQpForwardRiccati {
   // those the linearisation point sits on (delta bound ~ 0, as after a step
   // that ended on them). Their responses need no measurement: computed here.
   void predict_active_set(const Qp& qp) {
+    ws_.use_first();
     m_ = 0;
     columns_ = 0;
     bounded_fit_ = true;
@@ -568,7 +570,7 @@ class OcpQpForwardRiccati {
     for (auto& g : gx_) g.setZero();
     gx_[node_[c]](comp_[c]) = -1.0;
     response(gx_, node_[c]);
-    for (int r = 0; r < m_; ++r) R_(r, columns_) = dx_[node_[r]](comp_[r]);
+    for (int r = 0; r < m_; ++r) R_()(r, columns_) = dx_[node_[r]](comp_[r]);
     column_[c] = columns_++;
   }
 
@@ -591,7 +593,7 @@ class OcpQpForwardRiccati {
       for (int c = 0; c < m; ++c) {
         z_[c] = xu_[c];
         for (int a = 0; a < m; ++a)
-          if (side_[a] != 0) z_[c] += R_(c, column_[a]) * nu_[a];
+          if (side_[a] != 0) z_[c] += R_()(c, column_[a]) * nu_[a];
       }
       bool changed = false;
       for (int c = 0; c < m; ++c) {
@@ -616,10 +618,10 @@ class OcpQpForwardRiccati {
       }
       for (int c = 0; c < m; ++c) nu_[c] = 0.0;
       if (na == 0) continue;  // all dropped: the violated ones come back next
-      auto& G = Gram_;
+      auto& G = Gram_();
       auto& rhs = rhs_;
       for (int a = 0; a < na; ++a) {
-        for (int b = 0; b < na; ++b) G(a, b) = R_(active_[a], column_[active_[b]]);
+        for (int b = 0; b < na; ++b) G(a, b) = R_()(active_[a], column_[active_[b]]);
         rhs[a] = bound(active_[a]) - xu_[active_[a]];
       }
       if (!cholesky_in_place_dynamic(G, na)) return false;
@@ -712,9 +714,9 @@ class OcpQpForwardRiccati {
   // primal residual rp = s (x - bound) - t. For a step dx of x:
   //   dt = s dx + rp,  dlam = -(rc + lam dt) / t,  rc = lam t + c dt_aff dlam_aff - sigma_mu,
   // which eliminated from the Newton system adds lam / t to Q's diagonal and
-  // s (rc + lam rp) / t to the gradient: the barrier terms dQ_, dq_. The
+  // s (rc + lam rp) / t to the gradient: the barrier terms ipm().dQ, ipm().dq. The
   // Newton step (dz, dpi) is then the solution of the QP with those and the
-  // residuals of the iterate as its linear data (step_: the gradient of the
+  // residuals of the iterate as its linear data (ipm().step: the gradient of the
   // Lagrangian and the dynamics residual), by factorise() and riccati(). In
   // this form the data scale with the residuals, so the rounding of the
   // barrier's large lam / t near the solution stays small against the step.
@@ -739,8 +741,8 @@ class OcpQpForwardRiccati {
       for (int i = 0; i < NX; ++i) {
         double lb, ub;
         ipm_bounds(qp, k, i, lb, ub);
-        if (lb > -kInf) f(k, i, 1.0, lb, tl_[k](i), ll_[k](i));
-        if (ub < kInf) f(k, i, -1.0, ub, tu_[k](i), lu_[k](i));
+        if (lb > -kInf) f(k, i, 1.0, lb, ipm().tl[k](i), ipm().ll[k](i));
+        if (ub < kInf) f(k, i, -1.0, ub, ipm().tu[k](i), ipm().lu[k](i));
       }
     }
   }
@@ -756,17 +758,17 @@ class OcpQpForwardRiccati {
     return rc;
   }
 
-  // Barrier terms of the Newton system at the iterate (xc_, t, lam).
+  // Barrier terms of the Newton system at the iterate (ipm().xc, t, lam).
   void barrier_terms(const Qp& qp, bool corrector) {
     for (int k = 0; k <= n_; ++k) {
-      dQ_[k].setZero();
-      dq_[k].setZero();
+      ipm().dQ[k].setZero();
+      ipm().dq[k].setZero();
     }
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
-      const double x = xc_[k](i), rp = s * (x - bnd) - t;
+      const double x = ipm().xc[k](i), rp = s * (x - bnd) - t;
       const double rc = complementarity_rhs(k, i, s, rp, t, lam, corrector);
-      dQ_[k](i) += lam / t;
-      dq_[k](i) += s * (rc + lam * rp) / t;
+      ipm().dQ[k](i) += lam / t;
+      ipm().dq[k](i) += s * (rc + lam * rp) / t;
     });
   }
 
@@ -775,7 +777,7 @@ class OcpQpForwardRiccati {
   double max_step(const Qp& qp, const Solution& sol, bool corrector) {
     double alpha = 1.0;
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
-      const double x = xc_[k](i), rp = s * (x - bnd) - t, dx = sol.x[k](i);
+      const double x = ipm().xc[k](i), rp = s * (x - bnd) - t, dx = sol.x[k](i);
       const double rc = complementarity_rhs(k, i, s, rp, t, lam, corrector);
       const double dt = s * dx + rp, dlam = -(rc + lam * dt) / t;
       if (dt < 0.0) alpha = std::min(alpha, -t / dt);
@@ -788,7 +790,7 @@ class OcpQpForwardRiccati {
   double affine_complementarity(const Qp& qp, double alpha) {
     double comp = 0.0;
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
-      const double x = xc_[k](i), rp = s * (x - bnd) - t;
+      const double x = ipm().xc[k](i), rp = s * (x - bnd) - t;
       const double dt = s * dx_[k](i) + rp, dlam = -lam * (t + dt) / t;
       comp += (t + alpha * dt) * (lam + alpha * dlam);
     });
@@ -798,54 +800,54 @@ class OcpQpForwardRiccati {
   // The iterate moves by alpha along the corrector's Newton step in sol.
   void take_step(const Qp& qp, const Solution& sol, double alpha) {
     for_each_side(qp, [&](int k, int i, double s, double bnd, double& t, double& lam) {
-      const double x = xc_[k](i), rp = s * (x - bnd) - t, dx = sol.x[k](i);
+      const double x = ipm().xc[k](i), rp = s * (x - bnd) - t, dx = sol.x[k](i);
       const double rc = complementarity_rhs(k, i, s, rp, t, lam, true);
       const double dt = s * dx + rp, dlam = -(rc + lam * dt) / t;
       t += alpha * dt;
       lam += alpha * dlam;
     });
-    for (int k = 0; k <= n_; ++k) xc_[k] += alpha * sol.x[k];
+    for (int k = 0; k <= n_; ++k) ipm().xc[k] += alpha * sol.x[k];
     for (int k = 0; k < n_; ++k) {
-      uc_[k] += alpha * sol.u[k];
-      pic_[k] += alpha * sol.pi[k];
+      ipm().uc[k] += alpha * sol.u[k];
+      ipm().pic[k] += alpha * sol.pi[k];
     }
   }
 
-  // Residuals of the iterate into step_ and their norms (OcpQpIpm's
+  // Residuals of the iterate into ipm().step and their norms (OcpQpIpm's
   // convergence test); false if one is not finite. Sets mu_ (mean
   // complementarity) and the maxima.
   bool residuals(const Qp& qp) {
     const int n = n_;
     double rs = 0.0, re = 0.0, rb = 0.0, rcm = 0.0, sum = 0.0;
     for (int k = 0; k <= n; ++k) {
-      VecX& gx = step_.q[k];
-      gx = qp.q[k] - ll_[k] + lu_[k];
-      gx.noalias() += qp.Q[k] * xc_[k];
+      VecX& gx = ipm().step.q[k];
+      gx = qp.q[k] - ipm().ll[k] + ipm().lu[k];
+      gx.noalias() += qp.Q[k] * ipm().xc[k];
       if (k < n) {
-        const auto du = uc_[k].template head<NU>();
-        const auto dw = uc_[k].template tail<NX>();
+        const auto du = ipm().uc[k].template head<NU>();
+        const auto dw = ipm().uc[k].template tail<NX>();
         gx.noalias() += qp.Su[k].transpose() * du;
-        gx.noalias() += qp.A[k].transpose() * pic_[k];
+        gx.noalias() += qp.A[k].transpose() * ipm().pic[k];
         // Stationarity in u and w (B = [Bu, I], R = blkdiag(Ru, diag(W))).
-        VecU& gu = step_.ru[k];
+        VecU& gu = ipm().step.ru[k];
         gu = qp.ru[k];
         gu.noalias() += qp.Ru[k] * du;
-        gu.noalias() += qp.Su[k] * xc_[k];
-        gu.noalias() += qp.Bu[k].transpose() * pic_[k];
-        VecX& gw = step_.rw[k];
-        gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + pic_[k];
+        gu.noalias() += qp.Su[k] * ipm().xc[k];
+        gu.noalias() += qp.Bu[k].transpose() * ipm().pic[k];
+        VecX& gw = ipm().step.rw[k];
+        gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + ipm().pic[k];
         rs = std::max({rs, gu.cwiseAbs().maxCoeff(), gw.cwiseAbs().maxCoeff()});
-        VecX& e = step_.b[k];
-        e = qp.b[k] - xc_[k + 1] + dw;
-        e.noalias() += qp.A[k] * xc_[k];
+        VecX& e = ipm().step.b[k];
+        e = qp.b[k] - ipm().xc[k + 1] + dw;
+        e.noalias() += qp.A[k] * ipm().xc[k];
         e.noalias() += qp.Bu[k] * du;
         re = std::max(re, e.cwiseAbs().maxCoeff());
       }
-      if (k > 0) gx -= pic_[k - 1];
+      if (k > 0) gx -= ipm().pic[k - 1];
       rs = std::max(rs, gx.cwiseAbs().maxCoeff());
     }
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
-      rb = std::max(rb, std::fabs(s * (xc_[k](i) - bnd) - t));
+      rb = std::max(rb, std::fabs(s * (ipm().xc[k](i) - bnd) - t));
       rcm = std::max(rcm, lam * t);
       sum += lam * t;
     });
@@ -862,39 +864,39 @@ class OcpQpForwardRiccati {
   void ipm_start(const Qp& qp) {
     const double s0 = ipm_options_.init_slack;
     for (int k = 0; k <= n_; ++k) {
-      xc_[k].setZero();
-      tl_[k].setOnes();
-      tu_[k].setOnes();
-      ll_[k].setZero();
-      lu_[k].setZero();
+      ipm().xc[k].setZero();
+      ipm().tl[k].setOnes();
+      ipm().tu[k].setOnes();
+      ipm().ll[k].setZero();
+      ipm().lu[k].setZero();
       for (int i = 0; i < NX; ++i) {
         double lb, ub;
         ipm_bounds(qp, k, i, lb, ub);
         const bool hl = lb > -kInf, hu = ub < kInf;
-        double& x = xc_[k](i);
+        double& x = ipm().xc[k](i);
         if (hl && hu && ub - lb <= 2.0 * s0) {
           x = 0.5 * (lb + ub);
-          tl_[k](i) = tu_[k](i) = std::max(0.5 * (ub - lb), 1e-2 * s0);
+          ipm().tl[k](i) = ipm().tu[k](i) = std::max(0.5 * (ub - lb), 1e-2 * s0);
           continue;
         }
         if (hl) x = std::max(x, lb + s0);
         if (hu) x = std::min(x, ub - s0);
-        if (hl) tl_[k](i) = x - lb;
-        if (hu) tu_[k](i) = ub - x;
+        if (hl) ipm().tl[k](i) = x - lb;
+        if (hu) ipm().tu[k](i) = ub - x;
       }
     }
     for (int k = 0; k < n_; ++k) {
-      uc_[k].setZero();
-      pic_[k].setZero();
+      ipm().uc[k].setZero();
+      ipm().pic[k].setZero();
     }
     double g = 1.0;
     for (int k = 0; k <= n_; ++k) {
       VecX gx = qp.q[k];
-      gx.noalias() += qp.Q[k] * xc_[k];
+      gx.noalias() += qp.Q[k] * ipm().xc[k];
       g = std::max(g, gx.cwiseAbs().maxCoeff());
       if (k < n_) {
         VecU gu = qp.ru[k];
-        gu.noalias() += qp.Su[k] * xc_[k];
+        gu.noalias() += qp.Su[k] * ipm().xc[k];
         g = std::max({g, gu.cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
       }
     }
@@ -928,6 +930,7 @@ class OcpQpForwardRiccati {
     delta_ = 0.1 * tol * scale_bnd_;
     num_sides_ = 0;
     for_each_side(qp, [&](int, int, double, double, double, double) { ++num_sides_; });
+    ws_.use_second();
     ipm_start(qp);
     barrier_ = true;
     for (int it = 0;; ++it) {
@@ -943,9 +946,9 @@ class OcpQpForwardRiccati {
       }
       // Predictor: the affine-scaling direction, into dx_ (x only).
       barrier_terms(qp, false);
-      if (!factorise(qp, step_)) return QpStatus::kNumericalError;
-      pbase_ = linear_sweep(step_);
-      if (!riccati(qp, step_, sol)) return QpStatus::kNumericalError;
+      if (!factorise(qp, ipm().step)) return QpStatus::kNumericalError;
+      pbase_ = linear_sweep(ipm().step);
+      if (!riccati(qp, ipm().step, sol)) return QpStatus::kNumericalError;
       if (num_sides_ == 0) {  // an equality-constrained QP: one Newton step is exact
         take_step(qp, sol, 1.0);
         continue;
@@ -962,8 +965,8 @@ class OcpQpForwardRiccati {
       corr_scale_ = MehrotraPolicy::corrector_weight(alpha_aff);
       // Corrector: the same factors, new barrier gradients.
       barrier_terms(qp, true);
-      pbase_ = linear_sweep(step_);
-      if (!riccati(qp, step_, sol)) return QpStatus::kNumericalError;
+      pbase_ = linear_sweep(ipm().step);
+      if (!riccati(qp, ipm().step, sol)) return QpStatus::kNumericalError;
       // The fraction to the boundary never reaches 1 here: a zero slack would
       // divide by zero.
       const double tau = kMehrotra.fraction_to_boundary(ipm_options_.step_fraction, mu);
@@ -997,23 +1000,23 @@ class OcpQpForwardRiccati {
     for_each_side(qp, [&](int k, int i, double s, double, double t, double lam) {
       if (!(lam > t)) return;
       // A widened interval's two sides: the larger multiplier's.
-      if (s < 0 && fix_[k][i] < 0 && ll_[k](i) >= lam) return;
+      if (s < 0 && fix_[k][i] < 0 && ipm().ll[k](i) >= lam) return;
       fix_[k][i] = s > 0 ? -1 : 1;
     });
     const double tol = bound_tolerance_, lam_tol = bound_tolerance_ * scale_stat_;
     barrier_ = false;
     for (int it = 0; it < max_polish_iterations_; ++it) {
-      for (int k = 0; k <= n_; ++k) step_.q[k] = qp.q[k];
+      for (int k = 0; k <= n_; ++k) ipm().step.q[k] = qp.q[k];
       for (int k = 0; k < n_; ++k) {
-        step_.ru[k] = qp.ru[k];
-        step_.rw[k] = qp.rw[k];
-        step_.b[k] = qp.b[k];
+        ipm().step.ru[k] = qp.ru[k];
+        ipm().step.rw[k] = qp.rw[k];
+        ipm().step.b[k] = qp.b[k];
       }
       fixing_ = true;
-      bool ok = factorise(qp, step_);
+      bool ok = factorise(qp, ipm().step);
       if (ok) {
-        pbase_ = linear_sweep(step_);
-        ok = riccati(qp, step_, sol);
+        pbase_ = linear_sweep(ipm().step);
+        ok = riccati(qp, ipm().step, sol);
       }
       fixing_ = false;
       if (!ok) return false;
@@ -1074,14 +1077,14 @@ class OcpQpForwardRiccati {
   void ipm_solution(const Qp& qp, Solution& sol) {
     const int n = n_;
     for (int k = 0; k <= N; ++k) {
-      sol.x[k] = xc_[std::min(k, n)];
+      sol.x[k] = ipm().xc[std::min(k, n)];
       sol.lam_lbx[k].setZero();
       sol.lam_ubx[k].setZero();
     }
     for (int k = 0; k < N; ++k) {
       if (k < n) {
-        sol.u[k] = uc_[k];
-        sol.pi[k] = pic_[k];
+        sol.u[k] = ipm().uc[k];
+        sol.pi[k] = ipm().pic[k];
       } else {
         sol.u[k].setZero();
         sol.pi[k].setZero();
@@ -1129,7 +1132,6 @@ class OcpQpForwardRiccati {
   // column of their response in R_ (values at every bounded component).
   std::array<int, MaxBounded> node_{}, comp_{}, side_{}, column_{}, active_{};
   std::array<double, MaxBounded> xu_{}, nu_{}, z_{}, rhs_{};
-  Eigen::Matrix<double, MaxBounded, MaxBounded> R_, Gram_;
   std::array<VecX, N + 1> gx_, dx_;  // dx_: also the interior point's affine step
   std::array<VecXi, N> dh_, dxi_;
   int m_ = 0, columns_ = 0;
@@ -1143,14 +1145,38 @@ class OcpQpForwardRiccati {
   // slacks t and multipliers lam of the lower and upper state bounds.
   OcpQpIpmOptions ipm_options_;
   bool barrier_ = false;
-  std::array<VecX, N + 1> dQ_, dq_, xc_, tl_, tu_, ll_, lu_;
-  std::array<VecV, N> uc_;
-  std::array<VecX, N> pic_;
   struct StepData {  // the Newton system's linear data, as MheQp's q, ru, rw, b
     std::array<VecX, N + 1> q;
     std::array<VecU, N> ru;
     std::array<VecX, N> rw, b;
-  } step_;
+  };
+  // The active set's response and Gram matrices (R_ and Gram_: values at
+  // every bounded component), and the interior point's iterate and Newton
+  // data: never needed at the same time (prepare() and the active set before
+  // the interior point in one solve(), which starts cold), so they share
+  // storage (shared_workspace.hpp): predict_active_set() and
+  // interior_point() switch.
+  struct ActiveSetMatrices {
+    Eigen::Matrix<double, MaxBounded, MaxBounded> R, Gram;
+  };
+  struct InteriorPointData {
+    std::array<VecX, N + 1> dQ, dq, xc, tl, tu, ll, lu;
+    std::array<VecV, N> uc;
+    std::array<VecX, N> pic;
+    StepData step;
+  };
+  struct WorkspaceNames {
+    static constexpr const char* kFirst = "active set: R, Gram";
+    static constexpr const char* kSecond = "interior point: iterate, barrier, Newton data";
+  };
+  SharedWorkspace<ActiveSetMatrices, InteriorPointData, WorkspaceNames> ws_;
+
+  // The shared workspace's two sides (see ws_); reading the one not in use
+  // is a precondition violation.
+  Eigen::Matrix<double, MaxBounded, MaxBounded>& R_() { return ws_.first().R; }
+  Eigen::Matrix<double, MaxBounded, MaxBounded>& Gram_() { return ws_.first().Gram; }
+  InteriorPointData& ipm() { return ws_.second(); }
+  const InteriorPointData& ipm() const { return ws_.second(); }
   // Polish: the components held at a bound (-1 lower, +1 upper, 0 free).
   std::array<std::array<signed char, NX>, N + 1> fix_{};
   bool fixing_ = false, polished_ = false;
