@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <string>
@@ -129,7 +130,18 @@ TEST(RtiSolver, BenchClosedLoopQpsAreExactOnEveryPath) {
 
 // The stage Hessian stored once (the default for the generated controllers,
 // whose output Jacobians are constant) is the Gauss-Newton Hessian of every
-// stage: the same QPs and steps as a solver that builds one per stage.
+// stage: the same QPs and steps as a solver that builds one per stage. Equal to
+// rounding, not bit for bit: the two instantiations are compiled apart, and
+// where the compiler contracts a*b + c into a fused multiply-add (aarch64 GCC
+// does by default) it may do so in one and not the other (the gradients
+// differed in their last bits there). A wrong shared Hessian is off by O(1).
+template <class A, class B>
+::testing::AssertionResult near(const A& a, const B& b) {
+  const double err = (a - b).cwiseAbs().maxCoeff(), scale = 1.0 + std::max(a.cwiseAbs().maxCoeff(), b.cwiseAbs().maxCoeff());
+  if (err <= 1e-12 * scale) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "differ by " << err << " (scale " << scale << ")";
+}
+
 TEST(RtiSolver, SharedStageHessianIsEveryStagesHessian) {
   static_assert(HSolver::Qp::kSharedHessian && LSolver::Qp::kSharedHessian, "the controllers share it");
   using PerStage = nmpc::RtiSolver<HModel, nmpc::OcpQpActiveSetRiccati<HModel::kNx, HModel::kNu, HModel::kN>>;
@@ -154,15 +166,15 @@ TEST(RtiSolver, SharedStageHessianIsEveryStagesHessian) {
     ASSERT_EQ(shared.preparation(), nmpc::SolverStatus::kSuccess);
     ASSERT_EQ(per_stage.preparation(), nmpc::SolverStatus::kSuccess);
     for (int k = 0; k <= HModel::kN; ++k) {
-      ASSERT_EQ(shared.qp().Q[k], per_stage.qp().Q[k]) << "step " << step << " stage " << k;
+      ASSERT_TRUE(near(shared.qp().Q[k], per_stage.qp().Q[k])) << "step " << step << " stage " << k;
       if (k == HModel::kN) break;
-      ASSERT_EQ(shared.qp().S[k], per_stage.qp().S[k]) << "step " << step << " stage " << k;
-      ASSERT_EQ(shared.qp().R[k], per_stage.qp().R[k]) << "step " << step << " stage " << k;
-      ASSERT_EQ(shared.qp().q[k], per_stage.qp().q[k]) << "step " << step << " stage " << k;
+      ASSERT_TRUE(near(shared.qp().S[k], per_stage.qp().S[k])) << "step " << step << " stage " << k;
+      ASSERT_TRUE(near(shared.qp().R[k], per_stage.qp().R[k])) << "step " << step << " stage " << k;
+      ASSERT_TRUE(near(shared.qp().q[k], per_stage.qp().q[k])) << "step " << step << " stage " << k;
     }
     ASSERT_EQ(shared.feedback(x), nmpc::SolverStatus::kSuccess);
     ASSERT_EQ(per_stage.feedback(x), nmpc::SolverStatus::kSuccess);
-    ASSERT_EQ(shared.u(0), per_stage.u(0)) << "step " << step;
+    ASSERT_TRUE(near(shared.u(0), per_stage.u(0))) << "step " << step;
     nmpc::Rk4Integrator<HModel>::simulate(x, shared.u(0), p, od, x);
     shared.shift();
     per_stage.shift();
