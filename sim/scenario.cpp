@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <system_error>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -305,10 +306,14 @@ Scenario read_scenario(const YAML::Node& root, const std::string& path) {
   const std::string model = root["model"] ? root["model"].Scalar() : "tricopter.yaml";
   const std::filesystem::path folder = std::filesystem::path(path).parent_path();
   s.model_file = (folder / model).string();
-  if (!std::filesystem::exists(s.model_file)) {
+  // The error_code overload: a name the file system refuses (too long, say)
+  // is a scenario error at the `model:` key, not a filesystem_error.
+  std::error_code fs_error;
+  if (!std::filesystem::exists(s.model_file, fs_error)) {
     const std::string where = folder.empty() ? "the current folder" : "the scenario file's folder '" + folder.string() + "'";
     r.fail(root["model"] ? root["model"] : root,
            "model file not found: tried '" + s.model_file + "' ('" + model + "' relative to " + where + ")" +
+               (fs_error ? " (" + fs_error.message() + ")" : std::string()) +
                (root["model"] ? "" : "; without a `model:` key the default 'tricopter.yaml' beside the scenario is used") +
                "; set `model:` to the model file's path relative to the scenario file, e.g. `model: ../tricopter.yaml`");
   }
