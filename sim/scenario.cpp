@@ -6,12 +6,12 @@
 
 #include <cmath>
 #include <filesystem>
-#include <system_error>
 #include <fstream>
 #include <limits>
 #include <sstream>
 #include <set>
 #include <stdexcept>
+#include <system_error>
 
 namespace nmpc::sim {
 
