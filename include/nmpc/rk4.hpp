@@ -147,13 +147,20 @@ class Rk4Integrator {
   // transitive closure of f_x's): scalar code on that pattern was slower
   // (nmpc-bench preparation with this layout and stage() inlined: H-NMPC
   // 20.9 -> 18.4 us, L-NMPC 22.0 -> 20.1 us).
-  static constexpr int padded(int c) { return c <= 1 ? c : c <= 2 ? 2 : c <= 4 ? 4 : (c + 7) / 8 * 8; }
+  // Without SIMD (Eigen does not vectorise this Scalar: a Cortex-M7) a row
+  // operation is scalar code over padding and structural zeros alike, so the
+  // column-major layout and the pattern are kept (the Cortex-M7 L-NMPC:
+  // 1 097 640 -> 733 120 instructions a step, median of the replay).
+  static constexpr bool kSimd = Eigen::internal::packet_traits<Scalar>::Vectorizable;
+  static constexpr int padded(int c) {
+    return !kSimd ? c : c <= 1 ? c : c <= 2 ? 2 : c <= 4 ? 4 : (c + 7) / 8 * 8;
+  }
   template <int C>
-  using Sens = Eigen::Matrix<Scalar, NX, padded(C), (padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
+  using Sens = Eigen::Matrix<Scalar, NX, padded(C), (kSimd && padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
   // Row-major up to 8 states (one packet per row); the NMHE's 14 (padded to
   // 16) was slower so (preparation 218 -> 233 us): column-major, scalar code
   // on the pattern.
-  using SensX = std::conditional_t<(NX <= 8), Sens<NX>, MatXX>;
+  using SensX = std::conditional_t<(kSimd && NX <= 8), Sens<NX>, MatXX>;
   using SensU = Sens<NU>;
   using SensP = Sens<NP>;
 

@@ -1,6 +1,13 @@
 # Engine tests (include/nmpc): QP, integrator, RTI.
 nmpc_add_test(test_rk4 SOURCES test_rk4.cpp
   LIBS h_nmpc_model l_nmpc_model nmhe_model nmpc_engine nmpc_test_support)
+# The same checks without SIMD (EIGEN_DONT_VECTORIZE), the Cortex-M7's layout:
+# column-major sensitivities on the pattern (rk4.hpp).
+add_executable(test_rk4_scalar test_rk4.cpp)
+target_compile_definitions(test_rk4_scalar PRIVATE EIGEN_DONT_VECTORIZE)
+target_link_libraries(test_rk4_scalar PRIVATE h_nmpc_model l_nmpc_model nmhe_model nmpc_engine
+  nmpc_test_support GTest::gtest_main)
+gtest_discover_tests(test_rk4_scalar TEST_PREFIX "Scalar." DISCOVERY_TIMEOUT 60)
 nmpc_add_test(test_rti SOURCES test_rti.cpp LIBS h_nmpc_model l_nmpc_model nmpc_engine nmpc_test_support)
 # The float controllers against the double ones on nmpc-bench's closed loops.
 nmpc_add_test(test_float_controllers SOURCES test_float_controllers.cpp
