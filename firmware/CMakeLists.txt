@@ -22,10 +22,11 @@ else()
   target_include_directories(tricopter_fc_cli11 SYSTEM INTERFACE ${NMPC_CLI11_INCLUDE_DIR})
 endif()
 
-# tricopter_fc_hal: the HAL interfaces and backends (sitl over UDP, replay of a log.csv).
-add_library(tricopter_fc_hal STATIC hal/clock.cpp hal/sitl_link.cpp hal/replay_source.cpp)
+# tricopter_fc_hal: the HAL interfaces and backends (sitl over UDP, replay of a log.csv),
+# and the split cascade's link to the microcontroller (mcu_link).
+add_library(tricopter_fc_hal STATIC hal/clock.cpp hal/sitl_link.cpp hal/replay_source.cpp hal/mcu_link.cpp)
 target_include_directories(tricopter_fc_hal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(tricopter_fc_hal PUBLIC tricopter_flight_loop tricopter_sitl_transport)
+target_link_libraries(tricopter_fc_hal PUBLIC tricopter_flight_loop tricopter_sitl_transport tricopter_serial_link)
 
 # tricopter_fc_app: the loop around FlightLoop (boundary guard, flight log, real-time setup).
 add_library(tricopter_fc_app STATIC

@@ -10,7 +10,6 @@
 
 #include "nmpc/clock.hpp"
 #include "nmpc/rk4.hpp"
-#include "nmpc/steady_state.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -58,37 +57,6 @@ static_assert(index_of(LModel::kOnlineDataNames, "Md_x") == 3 && index_of(LModel
 static_assert(HModel::kNy == HModel::kNx + HModel::kNu && LModel::kNy == LModel::kNx + LModel::kNu,
               "the controllers' stage outputs are their states, then their controls");
 
-// The stage cost's input reference, offset-free (nmpc/steady_state.hpp): the
-// nominal one (config/) moved by what the disturbance changes in the input that
-// holds `x_rest` at rest, u_ref + u_ss(od) - u_ss(od_undisturbed). The rows that
-// must vanish are the velocity (H-NMPC) or rate (L-NMPC) derivatives, states 3-5
-// of both. Without it the H-NMPC flew a steady 1 N wind 0.18 m downwind and the
-// L-NMPC held a weak rotor's roll 0.07 rad short of its command.
-// The arguments in the controller's scalar (a float controller's are
-// widened), the result double.
-template <class Model, class X, class P, class Od>
-Eigen::Matrix<double, Model::kNu, 1> offset_free_input_reference(const X& x_rest_s, const P& p_s, const Od& od_s,
-                                                                 const Od& od_undisturbed_s,
-                                                                 const std::array<bool, Model::kNu>& free) {
-  const Eigen::Matrix<double, Model::kNx, 1> x_rest = x_rest_s.template cast<double>();
-  const Eigen::Matrix<double, Model::kNp, 1> p = p_s.template cast<double>();
-  const Eigen::Matrix<double, Model::kNod, 1> od = od_s.template cast<double>(),
-                                              od_undisturbed = od_undisturbed_s.template cast<double>();
-  using Target = nmpc::SteadyStateTarget<Model, 3>;
-  typename Target::VecU nominal, weight;
-  for (int i = 0; i < Model::kNu; ++i) {
-    nominal(i) = Model::kStageReference[Model::kNx + i];
-    weight(i) = Model::kStageWeight[Model::kNx + i];
-  }
-  const Target target({3, 4, 5}, free, weight);
-  typename Target::VecU with, without;
-  target.solve(x_rest, nominal, p, od, with);
-  target.solve(x_rest, nominal, p, od_undisturbed, without);
-  const typename Target::VecU u_ref = nominal + (with - without);
-  // An iterate that left the finite numbers: the nominal reference.
-  return u_ref.allFinite() ? u_ref : nominal;
-}
-
 // An estimator the loop can run: the NMHE's states (names, scales, interval),
 // sensors that measure states themselves (the Measurement is the full state),
 // then the measured controls.
@@ -133,14 +101,6 @@ Eigen::Matrix<double, M::kNx, 1> estimator_state(const State& x_si, double KF, d
 
 // One sample is one NMHE interval (validate() holds nmhe_every at 1).
 constexpr double kSampleS = NmheModel::kIntervalS;
-
-template <class V>
-bool all_finite(const V& v) {
-  for (double x : v) {
-    if (!std::isfinite(x)) return false;
-  }
-  return true;
-}
 
 // The first failure of a chain of calls (setters, then the solver).
 nmpc::SolverStatus first_failure(std::initializer_list<nmpc::SolverStatus> statuses) {
@@ -194,7 +154,10 @@ void BasicFlightLoop<EModel, HM, LM>::reset() {
   samples_above_ = 0;
   setpoint_supervisor_ = SetpointSupervisor{};
   innovation_.reset();
-  high_plan_ = low_plan_ = StoredPlan{};
+  high_plan_ = {};
+  low_in_ = {};
+  low_local_ = low_stale_ = false;
+  low_reset_pending_ = true;
   have_measurement_ = gate_ready_ = false;
   consecutive_outliers_ = at_bound_samples_ = 0;
   failing_samples_ = healthy_samples_ = 0;
@@ -447,7 +410,7 @@ nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::prepare_high(int ahead) {
     od_undisturbed.template segment<2>(kHighFdX).setZero();
     typename HighSolver::VecX x_rest = HighSolver::VecX::Zero();
     // The attitude is commanded (phi, theta, Fz move; yaw is the user's).
-    const auto u_ref = offset_free_input_reference<HM>(x_rest, typename HighSolver::VecP(out_.KF_estimate), od_rest,
+    const auto u_ref = detail::offset_free_input_reference<HM>(x_rest, typename HighSolver::VecP(out_.KF_estimate), od_rest,
                                                            od_undisturbed, {true, true, false, true});
     y.template tail<HModel::kNu>() = u_ref.template cast<typename HighSolver::Scalar>();
   }
@@ -475,7 +438,7 @@ void BasicFlightLoop<EModel, HM, LM>::feedback_high() {
   std::array<double, 4> u0{};
   for (int i = 0; i < 4; ++i) u0[i] = high_.u(0)(i);
   if (nmpc::usable(st) && injected(InjectedFault::kHighNonFinite)) u0[0] = std::nan("");
-  if (nmpc::usable(st) && !all_finite(u0)) {
+  if (nmpc::usable(st) && !detail::all_finite(u0)) {
     out_.health |= kHealthNonFiniteOutput;
     st = nmpc::SolverStatus::kNumericalError;
   }
@@ -501,78 +464,32 @@ void BasicFlightLoop<EModel, HM, LM>::feedback_high() {
   settle_trajectory(high_, st, x0, !feedback_first());
 }
 
+// The L-NMPC's input of this sample (tricopter/low_level_data.hpp): roll and
+// pitch of the H-NMPC's command held inside the attitude envelope, away from
+// the Euler singularity; the allocation's Omega*; the NMHE's estimates.
 template <class EModel, class HM, class LM>
-nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::prepare_low() {
-  // References: the H-NMPC's attitude command on every stage (spec section 3).
-  // Its planned attitude stage by stage decays over the horizon as the H-NMPC
-  // expects the vehicle to respond at once; the L-NMPC then rolled to a third
-  // of the command and the position steps took 40 % longer (y RMSE 0.250 vs
-  // 0.186 m on the square scenario). Roll and pitch are held inside the
-  // attitude envelope, away from the Euler singularity.
-  std::array<double, 3> attitude{out_.high_command[0], out_.high_command[1], out_.high_command[2]};
+void BasicFlightLoop<EModel, HM, LM>::make_low_level_input() {
+  LowLevelInput& in = low_in_;
   const double lim = settings_.supervisor.max_attitude_rad;
+  for (int i = 0; i < 3; ++i) in.attitude_rad[i] = out_.high_command[i];
   for (int i = 0; i < 2; ++i) {
-    const double c = std::clamp(attitude[i], -lim, lim);
-    if (c != attitude[i]) out_.health |= kHealthAttitudeLimited;
-    attitude[i] = c;
+    const double c = std::clamp(in.attitude_rad[i], -lim, lim);
+    if (c != in.attitude_rad[i]) out_.health |= kHealthAttitudeLimited;
+    in.attitude_rad[i] = c;
   }
-  const typename LowSolver::VecP p(out_.KF_estimate, out_.Ktau_estimate);
-  typename LowSolver::VecOd od;
-  od << out_.high_share[0], out_.high_share[1], out_.high_share[2], out_.disturbance_estimate[2],
-      out_.disturbance_estimate[3];
-  typename LowSolver::VecY y;
-  for (int i = 0; i < LModel::kNy; ++i) y(i) = LModel::kStageReference[i];
-  for (int i = 0; i < 3; ++i) y(i) = attitude[i];
-  {
-    typename LowSolver::VecOd od_undisturbed = od;
-    od_undisturbed.template tail<2>().setZero();
-    typename LowSolver::VecX x_rest = LowSolver::VecX::Zero();
-    for (int i = 0; i < 3; ++i) x_rest(i) = attitude[i];
-    y.template tail<LM::kNu>() = offset_free_input_reference<LM>(x_rest, p, od, od_undisturbed, {true, true, true, true})
-                                     .template cast<typename LowSolver::Scalar>();
-  }
-  typename LowSolver::VecYN yN = LowSolver::VecYN::Zero();
-  for (int i = 0; i < 3; ++i) yN(i) = attitude[i];
-  const nmpc::SolverStatus st = first_failure(
-      {low_.set_parameters(p), low_.set_online_data(od), low_.set_reference(y), low_.set_terminal_reference(yN)});
-  return st == nmpc::SolverStatus::kSuccess ? low_.preparation() : st;
-}
-
-template <class EModel, class HM, class LM>
-void BasicFlightLoop<EModel, HM, LM>::feedback_low() {
-  const typename LowSolver::VecX x0 = Eigen::Map<const Eigen::Matrix<double, LM::kNx, 1>>(out_.state_estimate.data() + 6)
-                                          .template cast<typename LowSolver::Scalar>();
-  nmpc::SolverStatus st = feedback_first() && low_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_low();
-  if (st == nmpc::SolverStatus::kSuccess) st = low_.feedback(x0);
-  if (injected(InjectedFault::kLowFailure)) st = nmpc::SolverStatus::kQpFailure;
-  std::array<double, 4> u0{};
-  for (int i = 0; i < 4; ++i) u0[i] = low_.u(0)(i);
-  if (nmpc::usable(st) && injected(InjectedFault::kLowNonFinite)) u0[1] = std::nan("");
-  if (nmpc::usable(st) && !all_finite(u0)) {
-    out_.health |= kHealthNonFiniteOutput;
-    st = nmpc::SolverStatus::kNumericalError;
-  }
-  out_.l_nmpc_status = st;
-  out_.l_nmpc_qp_iterations = low_.qp_iterations();
-  if (st == nmpc::SolverStatus::kSuccess) {
-    for (int k = 0; k < LModel::kN; ++k) {
-      for (int i = 0; i < 4; ++i) low_plan_.u[k][i] = low_.u(k)(i);
-    }
-    low_plan_.age = 0;
-    low_plan_.valid = true;
-  } else {
-    out_.health |= kHealthLowFallback;
-    ++low_plan_.age;
-    if (low_plan_.valid && low_plan_.age < LModel::kN) {
-      u0 = low_plan_.u[low_plan_.age];
-    } else {
-      // No plan left: the high level's share alone, no differential thrust.
-      u0 = {0.0, 0.0, 0.0, 0.0};
-    }
-  }
-  for (int i = 0; i < 3; ++i) out_.low_share[i] = u0[i];
-  out_.low_tilt_rad = u0[3];
-  settle_trajectory(low_, st, x0, !feedback_first());
+  in.high_share_rad_s = out_.high_share;
+  in.KF = out_.KF_estimate;
+  in.Ktau = out_.Ktau_estimate;
+  in.moment_disturbance_Nm = {out_.disturbance_estimate[2], out_.disturbance_estimate[3]};
+  for (int i = 0; i < 6; ++i) in.attitude_state[i] = out_.state_estimate[6 + i];
+  std::uint8_t f = 0;
+  if (low_ran_) f |= kLowRun;
+  if (feedback_first()) f |= kLowFeedbackFirst;
+  if (feedback_first() && runs(settings_.l_nmpc_every, tick_ + 1)) f |= kLowPrepareNext;
+  if (low_reset_pending_) f |= kLowReset;
+  if (injected(InjectedFault::kLowFailure)) f |= kLowInjectFailure;
+  if (injected(InjectedFault::kLowNonFinite)) f |= kLowInjectNonFinite;
+  in.flags = f;
 }
 
 // The safe mode's attitude and thrust when the H-NMPC has no plan left: near
@@ -601,7 +518,8 @@ std::array<double, 4> BasicFlightLoop<EModel, HM, LM>::safe_hold_command() const
 template <class EModel, class HM, class LM>
 void BasicFlightLoop<EModel, HM, LM>::update_mode() {
   const bool failed = !nmpc::usable(out_.nmhe_status) && !out_.measurement_missing && airborne_;
-  const bool sample_failed = failed || (out_.health & (kHealthHighFallback | kHealthLowFallback)) != 0;
+  const bool sample_failed =
+      failed || (out_.health & (kHealthHighFallback | kHealthLowFallback | kHealthLowLinkLost)) != 0;
   failing_samples_ = sample_failed ? failing_samples_ + 1 : 0;
   // Healthy: every solver usable on a measured (not predicted) sample.
   healthy_samples_ = sample_failed || out_.measurement_missing ? 0 : healthy_samples_ + 1;
@@ -643,14 +561,18 @@ void BasicFlightLoop<EModel, HM, LM>::update_mode() {
 }
 
 template <class EModel, class HM, class LM>
-const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback(const Measurement* z, const PositionPreview& setpoints_m, SetpointOrigin origin) {
+const LowLevelInput* BasicFlightLoop<EModel, HM, LM>::feedback_to_low_level(const Measurement* z,
+                                                                           const PositionPreview& setpoints_m,
+                                                                           SetpointOrigin origin) {
   const std::uint64_t t0 = nmpc::now_ns();
+  feedback_t0_ns_ = t0;
   out_.health = 0;
+  low_local_ = false;
   if (settings_error_ != nullptr) {  // refusing: idle
     out_.command = {};
     out_.nmhe_status = out_.h_nmpc_status = out_.l_nmpc_status = nmpc::SolverStatus::kInvalidInput;
     ++tick_;
-    return out_;
+    return nullptr;
   }
   setpoints_m_ = setpoints_m;
   estimate(z);
@@ -669,7 +591,7 @@ const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback(const Measurement* z
     high_ran_ = low_ran_ = false;
     for (int& n : injected_) n = std::max(0, n - 1);
     ++tick_;
-    return out_;
+    return nullptr;
   }
   high_ran_ = runs(settings_.h_nmpc_every, tick_);
   if (high_ran_) feedback_high();
@@ -677,11 +599,55 @@ const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback(const Measurement* z
   out_.h_nmpc_us = 1e-3 * static_cast<double>(t2 - t1);
   // Allocation with the estimated K_F and the current tilt (the last command's).
   out_.high_share = allocate_thrust(out_.high_command[3], out_.KF_estimate, out_.command[3]);
-  const std::uint64_t t3 = nmpc::now_ns();
-  out_.allocation_us = 1e-3 * static_cast<double>(t3 - t2);
   low_ran_ = runs(settings_.l_nmpc_every, tick_);
-  if (low_ran_) feedback_low();
-  out_.l_nmpc_us = elapsed_us(t3);
+  make_low_level_input();
+  low_t0_ns_ = nmpc::now_ns();
+  out_.allocation_us = 1e-3 * static_cast<double>(low_t0_ns_ - t2);
+  return &low_in_;
+}
+
+template <class EModel, class HM, class LM>
+const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback(const Measurement* z, const PositionPreview& setpoints_m,
+                                                            SetpointOrigin origin) {
+  const LowLevelInput* in = feedback_to_low_level(z, setpoints_m, origin);
+  if (in == nullptr) return out_;
+  LowLevelOutput low;
+  if (low_ran_) low = low_.feedback(*in);
+  low_local_ = true;
+  low_reset_pending_ = false;
+  return complete_feedback(low);
+}
+
+template <class EModel, class HM, class LM>
+const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback_from_low_level(const LowLevelOutput* low) {
+  LowLevelOutput own;
+  if (low == nullptr) {
+    // The remote L-NMPC is silent: this loop's own flies the sample, from a
+    // fresh start the first time (its last preparation is of long ago).
+    if (!low_stale_) low_.reset();
+    low_stale_ = true;
+    if (low_ran_) own = low_.feedback(low_in_);
+    low_local_ = true;
+    low = &own;
+    out_.health |= kHealthLowLinkLost;
+  } else {
+    low_stale_ = false;
+    low_reset_pending_ = false;
+  }
+  return complete_feedback(*low);
+}
+
+// The rest of a sample after the L-NMPC: its result, the combined command, the mode.
+template <class EModel, class HM, class LM>
+const LoopOutput& BasicFlightLoop<EModel, HM, LM>::complete_feedback(const LowLevelOutput& low) {
+  if (low_ran_) {
+    out_.l_nmpc_status = low.status;
+    out_.l_nmpc_qp_iterations = low.qp_iterations;
+    out_.health |= low.health;
+    out_.low_share = low.low_share_rad_s;
+    out_.low_tilt_rad = low.tilt_rad;
+  }
+  out_.l_nmpc_us = elapsed_us(low_t0_ns_);
   const RotorSpeeds omega = combine_shares(out_.high_share, out_.low_share, settings_.rotor_speed_max_rad_s);
   for (int i = 0; i < 3; ++i) {
     const double wanted = std::sqrt(out_.high_share[i] * out_.high_share[i] + out_.low_share[i] * out_.low_share[i]);
@@ -689,7 +655,7 @@ const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback(const Measurement* z
   }
   Input command{omega[0], omega[1], omega[2], std::clamp(out_.low_tilt_rad, -settings_.tilt_max_rad, settings_.tilt_max_rad)};
   if (command[3] != out_.low_tilt_rad) out_.health |= kHealthCommandSaturated;
-  if (all_finite(command)) {
+  if (detail::all_finite(command)) {
     out_.command = command;
   } else {
     out_.health |= kHealthNonFiniteOutput;  // the last command is held
@@ -697,7 +663,7 @@ const LoopOutput& BasicFlightLoop<EModel, HM, LM>::feedback(const Measurement* z
   update_mode();
   if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) out_.health |= kHealthSafeMode;
   out_.mode = mode_;
-  out_.feedback_us = elapsed_us(t0);
+  out_.feedback_us = elapsed_us(feedback_t0_ns_);
   out_.prepare_us = 0.0;
   out_.loop_us = out_.feedback_us;
   for (int& n : injected_) n = std::max(0, n - 1);
@@ -718,9 +684,12 @@ void BasicFlightLoop<EModel, HM, LM>::prepare() {
   high_ran_ = false;
   if (!landed_ && runs(settings_.h_nmpc_every, tick_)) (void)prepare_high(1);
   const std::uint64_t t2 = nmpc::now_ns();
-  if (low_ran_ && trajectory_kept(out_.l_nmpc_status)) low_.shift();
-  low_ran_ = false;
-  if (!landed_ && runs(settings_.l_nmpc_every, tick_)) (void)prepare_low();
+  if (low_local_) {
+    LowLevelInput in = low_in_;
+    if (landed_) in.flags &= static_cast<std::uint8_t>(~kLowPrepareNext);
+    low_.prepare(in);
+  }
+  low_ran_ = low_local_ = false;
   const std::uint64_t t3 = nmpc::now_ns();
   out_.nmhe_us += 1e-3 * static_cast<double>(t1 - t0);
   out_.h_nmpc_us += 1e-3 * static_cast<double>(t2 - t1);

@@ -18,8 +18,8 @@ const char* to_string(Exit e) {
 }
 
 FlightComputer::FlightComputer(FlightLoop& loop, MeasurementSource& source, CommandSink& sink, LogSink* log,
-                               const FlightComputerSettings& settings)
-    : loop_(loop), source_(source), sink_(sink), log_(log), s_(settings), guard_(settings.boundary) {
+                               const FlightComputerSettings& settings, McuLink* mcu)
+    : loop_(loop), source_(source), sink_(sink), log_(log), mcu_(mcu), s_(settings), guard_(settings.boundary) {
   latency_us_.reserve(s_.stats_capacity);
   step_us_.reserve(s_.stats_capacity);
 }
@@ -36,6 +36,7 @@ Exit FlightComputer::run(const std::atomic<bool>& stop) {
   const auto period_ns = static_cast<std::uint64_t>(std::llround(1e9 / s_.rate_hz));
   const auto wait_ns = static_cast<std::uint64_t>(std::llround(s_.measurement_wait_s * 1e9));
   const auto lockstep_ns = static_cast<std::uint64_t>(std::llround(s_.lockstep_timeout_s * 1e9));
+  const auto mcu_timeout_ns = static_cast<std::uint64_t>(std::llround(s_.mcu_timeout_s * 1e9));
   std::uint64_t tick = Clock::now_ns() + period_ns;
   std::uint32_t last_sequence = 0;
   double last_latency_us = 0.0;
@@ -78,9 +79,36 @@ Exit FlightComputer::run(const std::atomic<bool>& stop) {
       c.command = {0.0, 0.0, 0.0, 0.0};  // motors idle, tilt centred
       c.measurement_missing = use == nullptr ? 1 : 0;
     } else {
-      const LoopOutput& out = loop_.feedback(
-          use, setpoints, mode == sitl::Mode::kFailsafeDescent ? SetpointOrigin::kFailsafe : SetpointOrigin::kMission);
+      const SetpointOrigin origin =
+          mode == sitl::Mode::kFailsafeDescent ? SetpointOrigin::kFailsafe : SetpointOrigin::kMission;
+      const LoopOutput* split_out = nullptr;
+      bool mcu_answered = false;
+      serial::McuReply reply;
+      if (mcu_ != nullptr) {
+        const LowLevelInput* in = loop_.feedback_to_low_level(use, setpoints, origin);
+        if (in == nullptr) {
+          split_out = &loop_.output();
+        } else {
+          mcu_answered = mcu_->exchange(*in, Clock::now_ns() + mcu_timeout_ns, reply);
+          split_out = &loop_.feedback_from_low_level(mcu_answered ? &reply.low : nullptr);
+        }
+      }
+      const LoopOutput& out = split_out != nullptr ? *split_out : loop_.feedback(use, setpoints, origin);
       sitl::pack(out, c);
+      if (mcu_ != nullptr) {
+        if (mcu_answered) {
+          // The MCU drives the actuators: its command, which it computed from
+          // the same shares with the same function as the loop.
+          for (int i = 0; i < 4; ++i) {
+            split_.max_command_difference = std::fmax(split_.max_command_difference, std::fabs(reply.command[i] - out.command[i]));
+          }
+          c.command = reply.command;
+        }
+        if (out.health & kHealthLowLinkLost) ++split_.link_lost_samples;
+        if (out.mode == FlightMode::kSafeHold || out.mode == FlightMode::kSafeDescent) ++split_.safe_mode_samples;
+        if (out.mode == FlightMode::kNormal) flew_ = true;
+        if (out.mode == FlightMode::kOnGround && flew_) ++split_.landed_samples;
+      }
       if (!nmpc::usable(out.h_nmpc_status) || !nmpc::usable(out.l_nmpc_status) ||
           (!out.measurement_missing && !nmpc::usable(out.nmhe_status))) {
         ++solver_failures_;

@@ -15,6 +15,13 @@
 //
 // Per sample, with FlightLoop's kFeedbackFirst scheme: feedback -> command out
 // -> prepare; the latency is measurement received -> command sent.
+//
+// Split cascade (an McuLink given): the loop runs to the L-NMPC's input
+// (FlightLoop::feedback_to_low_level), the microcontroller's L-NMPC answers
+// over the link within `mcu_timeout_s`, the loop completes the sample with
+// its answer (or, without one, with its own L-NMPC and the supervisor told:
+// feedback_from_low_level(nullptr)), and the command sent on is the MCU's,
+// which drives the actuators.
 #pragma once
 
 #include <atomic>
@@ -23,6 +30,7 @@
 
 #include "app/boundary_guard.hpp"
 #include "hal/hal.hpp"
+#include "hal/mcu_link.hpp"
 
 namespace tricopter::fc {
 
@@ -36,6 +44,15 @@ struct FlightComputerSettings {
   std::uint64_t max_samples = 0;      // 0: until the source ends
   std::size_t stats_capacity = 360000;  // samples whose latency is kept for the summary (1 h at 100 Hz)
   BoundarySettings boundary;
+  double mcu_timeout_s = 0.05;        // split cascade: the MCU's answer is due within this [s]
+};
+
+// The split cascade's figures (FlightComputer with an McuLink).
+struct SplitCounts {
+  std::uint64_t link_lost_samples = 0;  // samples the loop's own L-NMPC flew (kHealthLowLinkLost)
+  std::uint64_t safe_mode_samples = 0;  // samples in kSafeHold / kSafeDescent
+  std::uint64_t landed_samples = 0;     // samples on the ground after having flown
+  double max_command_difference = 0.0;  // max |MCU's command - the loop's| over the answered samples
 };
 
 enum class Exit { kSourceEnded, kMaxSamples, kTimeout, kStopped };
@@ -44,8 +61,9 @@ const char* to_string(Exit e);
 class FlightComputer {
  public:
   // Allocates the statistics buffers here, never in run().
+  // mcu: the split cascade's link (nullptr: the whole cascade here).
   FlightComputer(FlightLoop& loop, MeasurementSource& source, CommandSink& sink, LogSink* log,
-                 const FlightComputerSettings& settings);
+                 const FlightComputerSettings& settings, McuLink* mcu = nullptr);
 
   // The loop; returns why it stopped. `stop` is polled once per sample (SIGINT).
   Exit run(const std::atomic<bool>& stop);
@@ -56,6 +74,7 @@ class FlightComputer {
   const BoundaryCounts& boundary() const { return guard_.counts(); }
   std::uint64_t send_failures() const { return send_failures_; }
   std::uint64_t latency_samples_dropped() const { return stats_dropped_; }
+  const SplitCounts& split() const { return split_; }
 
  private:
   void record(std::vector<double>& v, double x);
@@ -64,6 +83,9 @@ class FlightComputer {
   MeasurementSource& source_;
   CommandSink& sink_;
   LogSink* log_;
+  McuLink* mcu_;
+  SplitCounts split_;
+  bool flew_ = false;
   FlightComputerSettings s_;
   BoundaryGuard guard_;
   FlightLoop::PositionPreview setpoints_m_{};

@@ -3,6 +3,8 @@
 // fed by one HAL backend:
 //   tricopter-fc --sitl 14560            UDP to tricopter-sim --sitl 127.0.0.1:14560
 //   tricopter-fc --replay out/square/log.csv   a recorded flight, for benchmarks
+//   ... --mcu tcp:127.0.0.1:PORT         split cascade: the L-NMPC on the microcontroller
+//                                        (scripts/split_sitl.sh; firmware/README.md)
 // Prints a summary at exit: samples, deadline misses, latency, solver failures,
 // fallbacks, rejected packets (and --summary-json FILE writes it).
 #include <CLI/CLI.hpp>
@@ -39,7 +41,8 @@ int main(int argc, char** argv) {
   using namespace tricopter;
   CLI::App app{"tricopter-fc: the tricopter's on-board NMHE/NMPC cascade (flight computer program)"};
   int sitl_port = 0;
-  std::string replay_path, log_path, summary_path, scheme = "prepare_then_feedback", pace;
+  std::string replay_path, log_path, summary_path, scheme = "prepare_then_feedback", pace, mcu_spec;
+  double mcu_connect_s = 30.0;
   fc::FlightComputerSettings fcs;
   fc::RealtimeSettings rts;
   FlightLoopSettings loop_settings;
@@ -94,6 +97,15 @@ int main(int argc, char** argv) {
   app.add_option("--rotor-speed-max", loop_settings.rotor_speed_max_rad_s, "rotor speed limit [rad/s]")
       ->capture_default_str();
   app.add_option("--tilt-max", loop_settings.tilt_max_rad, "tilt servo limit [rad]")->capture_default_str();
+  app.add_option("--mcu", mcu_spec,
+                 "split cascade: the L-NMPC runs on the microcontroller at tcp:HOST:PORT (its UART, served by "
+                 "QEMU); this program runs the NMHE, the H-NMPC and the allocation");
+  app.add_option("--mcu-timeout", fcs.mcu_timeout_s,
+                 "split cascade: the MCU's answer is due within this [s]; none is a lost sample (supervisor)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_option("--mcu-connect-timeout", mcu_connect_s, "split cascade: how long to retry connecting [s]")
+      ->capture_default_str();
   app.add_option("--max-samples", fcs.max_samples, "stop after this many samples (0: none)")->capture_default_str();
   app.add_option("--log", log_path, "flight log (CSV), written by a low-priority thread");
   app.add_option("--summary-json", summary_path, "write the exit summary as JSON here");
@@ -140,8 +152,17 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "tricopter-fc: %s\n", error.c_str());
     return 1;
   }
+  static fc::McuLink mcu;
+  if (!mcu_spec.empty()) {
+    if (!mcu.open(mcu_spec, mcu_connect_s, fcs.stats_capacity, &error)) {
+      std::fprintf(stderr, "tricopter-fc: %s\n", error.c_str());
+      return 1;
+    }
+    std::fprintf(stderr, "tricopter-fc: split cascade, the L-NMPC on the MCU at %s\n", mcu_spec.c_str());
+  }
   static FlightLoop loop(loop_settings);  // ~1.1 MB of solvers in static storage
-  fc::FlightComputer computer(loop, *source, *sink, log.is_open() ? &log : nullptr, fcs);
+  fc::FlightComputer computer(loop, *source, *sink, log.is_open() ? &log : nullptr, fcs,
+                              mcu_spec.empty() ? nullptr : &mcu);
 
   rts.enabled = !no_realtime;
   const fc::RealtimeResult rt = fc::setup_realtime(rts);
@@ -180,6 +201,31 @@ int main(int argc, char** argv) {
     }
     std::printf(", %llu superseded\n", static_cast<unsigned long long>(link.superseded()));
   }
+  const fc::McuLinkCounts& mc = mcu.counts();
+  const serial::DeframerCounts& mr = mcu.receive_counts();
+  const serial::McuReply& ml = mcu.last_reply();
+  const sitl::Stats rtt = nmpc::sample_stats(mcu.round_trip_us());
+  const fc::SplitCounts& sc = computer.split();
+  if (!mcu_spec.empty()) {
+    std::printf("  mcu link (fc)         %llu frames sent, %llu answered, %llu timeouts, %llu crc losses, %llu disconnected, "
+                "%llu late, %llu crc rejects, %llu header rejects, %llu bytes skipped\n",
+                static_cast<unsigned long long>(mc.sent), static_cast<unsigned long long>(mc.answered),
+                static_cast<unsigned long long>(mc.timeouts), static_cast<unsigned long long>(mc.crc_losses),
+                static_cast<unsigned long long>(mc.disconnected), static_cast<unsigned long long>(mc.late),
+                static_cast<unsigned long long>(mr.crc_rejects), static_cast<unsigned long long>(mr.header_rejects),
+                static_cast<unsigned long long>(mr.skipped_bytes));
+    std::printf("  mcu link (mcu)        %lu frames received, %lu crc rejects, %lu header rejects, %lu timeouts, "
+                "%lu sequence gaps, %llu link-lost frames\n",
+                static_cast<unsigned long>(ml.frames_received), static_cast<unsigned long>(ml.crc_rejects),
+                static_cast<unsigned long>(ml.header_rejects), static_cast<unsigned long>(ml.timeouts),
+                static_cast<unsigned long>(ml.sequence_missed), static_cast<unsigned long long>(mc.mcu_link_lost_frames));
+    std::printf("  mcu round trip [us]   median %.1f  p99 %.1f  max %.1f  (input sent -> answer decoded)\n", rtt.median,
+                rtt.p99, rtt.max);
+    std::printf("  split supervisor      %llu link-lost samples, %llu safe-mode samples, %llu landed samples; "
+                "max |mcu command - loop command| %.3g\n",
+                static_cast<unsigned long long>(sc.link_lost_samples), static_cast<unsigned long long>(sc.safe_mode_samples),
+                static_cast<unsigned long long>(sc.landed_samples), sc.max_command_difference);
+  }
   if (replay_check) {
     const auto& d = replay_check->max_difference();
     std::printf("  replay                %llu commands compared; max |command - recorded|: %.3g %.3g %.3g rad/s, %.3g rad\n",
@@ -199,6 +245,17 @@ int main(int argc, char** argv) {
         << b.failsafe_entries << ",\n  \"idle_entries\": " << b.idle_entries << ",\n  \"packets_received\": "
         << report.packets_received << ",\n  \"packets_rejected\": " << report.packets_rejected
         << ",\n  \"send_failures\": " << computer.send_failures();
+    if (!mcu_spec.empty()) {
+      out << ",\n  \"mcu_link\": {\"sent\": " << mc.sent << ", \"answered\": " << mc.answered << ", \"timeouts\": "
+          << mc.timeouts << ", \"crc_losses\": " << mc.crc_losses << ", \"disconnected\": " << mc.disconnected
+          << ", \"late\": " << mc.late << ", \"crc_rejects\": " << mr.crc_rejects << ", \"header_rejects\": "
+          << mr.header_rejects << ", \"mcu_frames_received\": " << ml.frames_received << ", \"mcu_crc_rejects\": "
+          << ml.crc_rejects << ", \"mcu_timeouts\": " << ml.timeouts << ", \"mcu_sequence_missed\": "
+          << ml.sequence_missed << ", \"mcu_link_lost_frames\": " << mc.mcu_link_lost_frames
+          << ", \"round_trip_us\": " << json_stats(rtt) << ", \"link_lost_samples\": " << sc.link_lost_samples
+          << ", \"safe_mode_samples\": " << sc.safe_mode_samples << ", \"landed_samples\": " << sc.landed_samples
+          << ", \"max_command_difference\": " << sc.max_command_difference << "}";
+    }
     if (replay_check) {
       const auto& d = replay_check->max_difference();
       out << ",\n  \"replay\": {\"compared\": " << replay_check->compared() << ", \"max_command_difference\": [" << d[0]

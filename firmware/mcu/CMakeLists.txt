@@ -97,13 +97,25 @@ mcu_image(l_nmpc_double_stm32h743 stm32h743 stm32h743.ld double)
 mcu_image(l_nmpc_double_stm32h743_too_small stm32h743 stm32h743_too_small.ld double)
 set_target_properties(l_nmpc_double_stm32h743_too_small PROPERTIES EXCLUDE_FROM_ALL ON)
 
+# The split cascade's microcontroller program (link_image.cpp): the flight
+# loop's L-NMPC behind UART0, framed serial protocol (firmware/protocol/).
+set(fw ${PROJECT_SOURCE_DIR}/firmware)
+add_executable(l-nmpc-link link_image.cpp ${targets}/mps2_an500/cmsdk_uart.cpp ${fw}/protocol/serial_frame.cpp
+  ${fw}/protocol/low_level_messages.cpp ${fw}/protocol/sitl_protocol.cpp ${PROJECT_SOURCE_DIR}/src/allocation.cpp)
+target_include_directories(l-nmpc-link PRIVATE ${targets}/mps2_an500 ${fw} ${PROJECT_SOURCE_DIR}/include)
+target_link_libraries(l-nmpc-link PRIVATE l_nmpc_model nmpc_engine mcu_runtime_double)
+set_target_properties(l-nmpc-link PROPERTIES SUFFIX .elf LINK_DEPENDS
+  "${targets}/mps2_an500/mps2_an500.ld;${targets}/mps2_an500/tcm_sections.ld;${targets}/cortex_m7/sections.ld")
+target_link_options(l-nmpc-link PRIVATE -L${targets}/mps2_an500 -Tmps2_an500.ld
+  -Wl,-Map=$<TARGET_FILE_DIR:l-nmpc-link>/l-nmpc-link.map)
+
 # --- tests (ctest under qemu-system-arm) -------------------------------------
 set(qemu ${NMPC_QEMU_SYSTEM_ARM} -M mps2-an500 -nographic -monitor none -serial none
          -semihosting-config enable=on,target=native)
 add_test(NAME McuImage.hello COMMAND ${qemu} -kernel $<TARGET_FILE:hello>)
 set_tests_properties(McuImage.hello PROPERTIES PASS_REGULAR_EXPRESSION "hello from the Cortex-M7: 0.5\\*3\\+0.25 = 175/100"
                      TIMEOUT 60)
-foreach(image hello l_nmpc_double l_nmpc_float l_nmpc_double_stm32h743)
+foreach(image hello l_nmpc_double l_nmpc_float l_nmpc_double_stm32h743 l-nmpc-link)
   add_test(NAME McuImage.${image}_no_heap
     COMMAND ${NMPC_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_map.py $<TARGET_FILE_DIR:${image}>/${image}.map)
 endforeach()
@@ -124,3 +136,22 @@ foreach(scalar double float)
             --qemu "${qemu_line}")
   set_tests_properties(McuReplay.${scalar} PROPERTIES TIMEOUT 300)
 endforeach()
+
+# The split cascade in the loop (tests/firmware/split_sitl_test.py): the host's
+# tricopter-fc (NMHE + H-NMPC) and tricopter-sim's plant, this image's L-NMPC
+# under qemu-system-arm behind its UART: a short flight, and the MCU killed in
+# flight (the supervisor's answer). The full square: scripts/split_sitl.sh.
+get_filename_component(_host_build ${NMPC_HOST_SIM} DIRECTORY)
+set(NMPC_HOST_FC "${_host_build}/../firmware/tricopter-fc" CACHE FILEPATH "host tricopter-fc (the split cascade's test)")
+if(EXISTS "${NMPC_HOST_FC}")
+  foreach(check short mcu_killed)
+    add_test(NAME McuSplit.${check}
+      COMMAND ${NMPC_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/firmware/split_sitl_test.py ${check}
+              --sim ${NMPC_HOST_SIM} --fc ${NMPC_HOST_FC} --mcu-image $<TARGET_FILE:l-nmpc-link>
+              --qemu ${NMPC_QEMU_SYSTEM_ARM} --config ${PROJECT_SOURCE_DIR}/config
+              --work ${CMAKE_CURRENT_BINARY_DIR}/split-${check})
+    set_tests_properties(McuSplit.${check} PROPERTIES TIMEOUT 300)
+  endforeach()
+else()
+  message(STATUS "McuSplit tests: off (no host tricopter-fc at '${NMPC_HOST_FC}')")
+endif()

@@ -10,3 +10,9 @@ target_compile_options(tricopter_sitl_protocol PRIVATE -fno-exceptions -fno-rtti
 # The loopback UDP socket both ends of the SITL link use (POSIX).
 add_library(tricopter_sitl_transport STATIC udp_socket.cpp)
 target_link_libraries(tricopter_sitl_transport PUBLIC tricopter_sitl_protocol)
+
+# The split cascade's serial link (serial_frame.hpp, low_level_messages.hpp):
+# framing and the two messages, shared with the Cortex-M7 image (firmware/mcu/).
+add_library(tricopter_serial_link STATIC serial_frame.cpp low_level_messages.cpp)
+target_link_libraries(tricopter_serial_link PUBLIC tricopter_sitl_protocol)
+target_compile_options(tricopter_serial_link PRIVATE -fno-exceptions -fno-rtti)

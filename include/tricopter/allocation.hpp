@@ -21,6 +21,11 @@ namespace tricopter {
 
 using RotorSpeeds = std::array<double, 3>;  // [rad/s], rotors 1 (right), 2 (left), 3 (back)
 
+// The actuators' limits (FlightLoopSettings' defaults; the split cascade's
+// microcontroller, which drives the actuators, clips to them).
+inline constexpr double kRotorSpeedMaxRadS = 1100.0;
+inline constexpr double kTiltMaxRad = 0.5236;
+
 // Preconditions: KF_N_s2 > 0, |tilt_rad| < pi/2. A negative thrust is treated as 0.
 RotorSpeeds allocate_thrust(double thrust_N, double KF_N_s2, double tilt_rad);
 

@@ -82,6 +82,7 @@
 #include "nmpc/status.hpp"
 #include "tricopter/allocation.hpp"
 #include "tricopter/health.hpp"
+#include "tricopter/low_level.hpp"
 #include "tricopter/rti_scheme.hpp"
 #include "tricopter/supervisor.hpp"
 
@@ -101,8 +102,8 @@ struct FlightLoopSettings {
   double liftoff_altitude_m = 0.15;
   int liftoff_samples = 3;
   // Actuator limits the combined command is clipped to.
-  double rotor_speed_max_rad_s = 1100.0;
-  double tilt_max_rad = 0.5236;
+  double rotor_speed_max_rad_s = kRotorSpeedMaxRadS;
+  double tilt_max_rad = kTiltMaxRad;
   // Vehicle mass [kg]: the safe mode's altitude hold when the H-NMPC is down.
   double mass_kg = 1.412;
   // The NMHE's prior of K_F and K_tau at lift-off, relative to the generated
@@ -173,7 +174,8 @@ template <class EstimatorModel, class HighModel = nmpc_generated::h_nmpc::Model,
 class BasicFlightLoop {
  public:
   using HighSolver = nmpc::RtiSolver<HighModel>;
-  using LowSolver = nmpc::RtiSolver<LowModel>;
+  using LowLevel = LowLevelController<LowModel>;
+  using LowSolver = typename LowLevel::Solver;
   using Estimator = nmpc::MheSolver<EstimatorModel>;
 
   // Invalid settings (validate()) leave the loop refusing: every sample then
@@ -206,6 +208,25 @@ class BasicFlightLoop {
   const LoopOutput& step(const Measurement* z, const PositionPreview& setpoints_m);
   const LoopOutput& step(const Measurement& z, const PositionPreview& setpoints_m) { return step(&z, setpoints_m); }
 
+  // The split at the L-NMPC's input, for a deployment that runs the L-NMPC on
+  // another processor (firmware/README.md, "Split cascade"). feedback() is
+  // feedback_to_low_level(), this loop's own LowLevelController on the input it
+  // returns, then the rest of the sample; a split caller instead sends the
+  // input, has the remote LowLevelController (the same class) answer, and
+  // completes the sample with feedback_from_low_level(). prepare() then
+  // prepares the NMHE and the H-NMPC (the remote side prepares its L-NMPC
+  // itself after answering).
+  // nullptr: no L-NMPC this sample (landed by the safe mode, or refusing
+  // settings): the sample is complete, output() is final.
+  const LowLevelInput* feedback_to_low_level(const Measurement* z, const PositionPreview& setpoints_m,
+                                             SetpointOrigin origin = SetpointOrigin::kMission);
+  // Completes the sample with the remote L-NMPC's answer to the input
+  // feedback_to_low_level() returned. low == nullptr: no answer (the link is
+  // lost): this loop's own L-NMPC flies the sample (from a fresh start the
+  // first time) and the sample is flagged kHealthLowLinkLost, a failing sample
+  // for the supervisor (safe mode after safe_mode_after_failures of them).
+  const LoopOutput& feedback_from_low_level(const LowLevelOutput* low);
+
   // See InjectedFault; `samples` >= 0 from the next feedback() on.
   void inject(InjectedFault fault, int samples, double magnitude = 0.0);
 
@@ -213,7 +234,7 @@ class BasicFlightLoop {
   const char* settings_error() const { return settings_error_; }
   const FlightLoopSettings& settings() const { return settings_; }
   const HighSolver& high() const { return high_; }
-  const LowSolver& low() const { return low_; }
+  const LowSolver& low() const { return low_.solver(); }
   const Estimator& estimator() const { return nmhe_; }
 
  private:
@@ -227,28 +248,26 @@ class BasicFlightLoop {
   nmpc::SolverStatus restart_estimator(const Measurement& z);
   void forget_estimates();  // K_F, K_tau and the disturbances back to the prior
   nmpc::SolverStatus prepare_high(int ahead);
-  nmpc::SolverStatus prepare_low();
   void feedback_high();
-  void feedback_low();
+  void make_low_level_input();
+  const LoopOutput& complete_feedback(const LowLevelOutput& low);
   void supervise_setpoints(SetpointOrigin origin);
   void update_mode();
   std::array<double, 4> safe_hold_command() const;
   bool injected(InjectedFault f) const { return injected_[static_cast<int>(f)] > 0; }
 
-  using Plan = std::array<std::array<double, 4>, HModel::kN>;
   static_assert(HModel::kN == LowModel::kN, "one plan length for both levels");
-  // A solver's last usable plan and how many samples old it is.
-  struct StoredPlan {
-    Plan u{};
-    int age = 0;
-    bool valid = false;
-  };
 
   FlightLoopSettings settings_;
   const char* settings_error_ = nullptr;
   Estimator nmhe_;
   HighSolver high_;
-  LowSolver low_;
+  LowLevel low_;
+  LowLevelInput low_in_{};          // this sample's input to the L-NMPC
+  bool low_local_ = false;          // this loop's own L-NMPC fed back this sample (prepare() prepares it)
+  bool low_stale_ = false;          // ... it flew a sample while the remote one was down: reset before reuse
+  bool low_reset_pending_ = false;  // reset() since the last input: the remote L-NMPC starts over too
+  std::uint64_t feedback_t0_ns_ = 0, low_t0_ns_ = 0;
   LoopOutput out_;
   PositionPreview setpoints_m_{};  // the latest set-points (prepare() uses them)
   std::int64_t tick_ = 0;           // samples fed back so far
@@ -259,7 +278,7 @@ class BasicFlightLoop {
   // Supervisor state.
   SetpointSupervisor setpoint_supervisor_;
   InnovationMonitor innovation_;
-  StoredPlan high_plan_, low_plan_;
+  StoredPlan<HModel::kN> high_plan_;
   bool have_measurement_ = false;  // a valid one since reset()
   bool gate_ready_ = false;        // the last sample was an accepted NMHE sample
   int consecutive_outliers_ = 0, at_bound_samples_ = 0;

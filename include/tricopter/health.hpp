@@ -50,8 +50,10 @@ enum HealthBit : std::uint32_t {
   kHealthCommandSaturated = 1u << 13,    // the combined rotor/tilt command was clipped to the actuators
   kHealthAttitudeLimited = 1u << 14,     // the attitude command was clipped to the attitude envelope
   kHealthNonFiniteOutput = 1u << 15,     // a solver returned a non-finite value (treated as a failure)
+  kHealthLowLinkLost = 1u << 16,         // split cascade: the microcontroller's L-NMPC did not answer (a failure;
+                                         // the loop's own L-NMPC flew the sample)
 };
-inline constexpr int kHealthBitCount = 16;
+inline constexpr int kHealthBitCount = 17;
 
 // "measurement_missing", ... (bit index 0 .. kHealthBitCount - 1); nullptr outside.
 inline const char* health_bit_name(int bit) {
@@ -59,7 +61,8 @@ inline const char* health_bit_name(int bit) {
       "measurement_missing", "measurement_outlier", "setpoint_refused",    "setpoint_clamped",
       "setpoint_shaped",     "nmhe_failed",         "h_nmpc_fallback",     "l_nmpc_fallback",
       "innovation_high",     "parameter_at_bound",  "estimator_restarted", "estimator_diverged",
-      "safe_mode",           "command_saturated",   "attitude_limited",    "nonfinite_output"};
+      "safe_mode",           "command_saturated",   "attitude_limited",    "nonfinite_output",
+      "l_nmpc_link_lost"};
   return bit >= 0 && bit < kHealthBitCount ? names[bit] : nullptr;
 }
 

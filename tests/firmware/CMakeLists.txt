@@ -1,6 +1,7 @@
 # Firmware tests (firmware/): the SITL protocol, the boundary guard, the loop
 # with the CVODE plant, and tricopter-fc in the loop with tricopter-sim.
 nmpc_add_test(test_sitl_protocol SOURCES test_sitl_protocol.cpp LIBS tricopter_sitl_protocol nmpc_test_support)
+nmpc_add_test(test_serial_link SOURCES test_serial_link.cpp LIBS tricopter_serial_link nmpc_test_support)
 nmpc_add_test(test_boundary_guard SOURCES test_boundary_guard.cpp LIBS tricopter_fc_app)
 
 # sitl_test.py CHECK: tricopter-fc against tricopter-sim over UDP (see its docstring).
