@@ -100,6 +100,9 @@ bool McuLink::exchange(const LowLevelInput& in, std::uint64_t deadline_ns, seria
       ++counts_.disconnected;
       return false;
     }
+    // The whole chunk: frames after the answer (the MCU's link-loss frames)
+    // are counted now, not lost with the chunk.
+    bool answered = false;
     for (ssize_t i = 0; i < n; ++i) {
       deframer_.push(buf[i]);
       serial::Frame f;
@@ -109,17 +112,18 @@ bool McuLink::exchange(const LowLevelInput& in, std::uint64_t deadline_ns, seria
         last_ = r;
         if (r.mcu_flags & serial::kMcuLinkLost) {
           ++counts_.mcu_link_lost_frames;
-        } else if (f.sequence == seq) {
+        } else if (f.sequence == seq && !answered) {
           reply = r;
+          answered = true;
           ++counts_.answered;
           const double rtt = 1e-3 * static_cast<double>(nmpc::now_ns() - t0);
           if (rtt_us_.size() < rtt_us_.capacity()) rtt_us_.push_back(rtt);
-          return true;
         } else {
           ++counts_.late;
         }
       }
     }
+    if (answered) return true;
     if (deframer_.crc_rejects_in_row() >= crc_before + static_cast<std::uint32_t>(crc_limit)) {
       ++counts_.crc_losses;
       return false;
