@@ -1,68 +1,15 @@
 // The split cascade's messages (low_level_messages.hpp).
 #include "protocol/low_level_messages.hpp"
 
+#include "protocol/byte_io.hpp"
+
 #include <cstring>
 
 namespace tricopter::serial {
 namespace {
 
-class Writer {
- public:
-  explicit Writer(std::uint8_t* p) : p_(p) {}
-  void u8(std::uint8_t v) { p_[n_++] = v; }
-  void u16(std::uint16_t v) {
-    for (int i = 0; i < 2; ++i) u8(static_cast<std::uint8_t>(v >> (8 * i)));
-  }
-  void u32(std::uint32_t v) {
-    for (int i = 0; i < 4; ++i) u8(static_cast<std::uint8_t>(v >> (8 * i)));
-  }
-  void f64(double v) {
-    std::uint64_t b = 0;
-    static_assert(sizeof b == sizeof v, "IEEE 754 binary64 double");
-    std::memcpy(&b, &v, sizeof b);
-    for (int i = 0; i < 8; ++i) u8(static_cast<std::uint8_t>(b >> (8 * i)));
-  }
-  template <std::size_t N>
-  void f64s(const std::array<double, N>& a) {
-    for (double v : a) f64(v);
-  }
-  std::size_t size() const { return n_; }
-
- private:
-  std::uint8_t* p_;
-  std::size_t n_ = 0;
-};
-
-class Reader {
- public:
-  explicit Reader(const std::uint8_t* p) : p_(p) {}
-  std::uint8_t u8() { return p_[n_++]; }
-  std::uint16_t u16() {
-    std::uint16_t v = 0;
-    for (int i = 0; i < 2; ++i) v = static_cast<std::uint16_t>(v | u8() << (8 * i));
-    return v;
-  }
-  std::uint32_t u32() {
-    std::uint32_t v = 0;
-    for (int i = 0; i < 4; ++i) v |= static_cast<std::uint32_t>(u8()) << (8 * i);
-    return v;
-  }
-  double f64() {
-    std::uint64_t b = 0;
-    for (int i = 0; i < 8; ++i) b |= static_cast<std::uint64_t>(u8()) << (8 * i);
-    double v;
-    std::memcpy(&v, &b, sizeof v);
-    return v;
-  }
-  template <std::size_t N>
-  void f64s(std::array<double, N>& a) {
-    for (double& v : a) v = f64();
-  }
-
- private:
-  const std::uint8_t* p_;
-  std::size_t n_ = 0;
-};
+using byte_io::Reader;
+using byte_io::Writer;
 
 }  // namespace
 

@@ -8,10 +8,10 @@ usage: split_sitl_test.py CHECK --sim SIM --fc FC --mcu-image ELF --qemu QEMU --
   CHECK: short       4 s (take-off, hover): the link clean (every sample answered, no CRC
                      reject, no timeout), the MCU's command the loop's, the position RMSE
                      within 5 % of the in-process run's
-         mcu_killed  the MCU killed 4 s into an 9 s flight: the flight computer sees the
+         mcu_killed  the MCU killed 4 s into a 9 s flight: the flight computer sees the
                      link go, its own L-NMPC flies on, the supervisor enters the safe mode
                      and descends; the plant never leaves its bounds
-         fc_stalled  the flight computer stopped (SIGSTOP) for 1.5 s: the MCU times out
+         fc_stalled  the flight computer stopped (SIGSTOP) for 3 s: the MCU times out
                      (its link-loss frames, counted), the flight goes on
          square      config/square.yaml (the full flight; scripts/split_sitl.sh): the
                      acceptance figures, RMSE vs the in-process run's (within 5 %),
@@ -31,22 +31,14 @@ import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from sitl_test import Firmware, check_acceptance, fail, run_sim, summary  # noqa: E402
-
-
-def free_tcp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from sitl_test import Firmware, check_acceptance, fail, free_port, run_sim, summary  # noqa: E402
 
 
 class Mcu:
     """l-nmpc-link under qemu-system-arm, UART0 served on 127.0.0.1:port."""
 
     def __init__(self, a, name):
-        self.port = free_tcp_port()
+        self.port = free_port(socket.SOCK_STREAM)
         self.out_path = os.path.join(a.work, name + ".mcu.txt")
         self.out = open(self.out_path, "w")
         cmd = [a.qemu, "-M", "mps2-an500", "-nographic", "-monitor", "none",
@@ -216,11 +208,12 @@ def mcu_killed(a):
 
 def fc_stalled(a):
     scenario = short_scenario(a, "stalled", 6.0)
+    a.mcu_link_timeout_ms = 1000  # the stall (3 s) is three of the MCU's timeouts, well inside the fc's
 
     def stall(fw, mcu):
         time.sleep(a.stall_after)
         fw.proc.send_signal(signal.SIGSTOP)
-        time.sleep(1.5)
+        time.sleep(3.0)
         fw.proc.send_signal(signal.SIGCONT)
         return {}
 
@@ -233,12 +226,12 @@ def fc_stalled(a):
         fail("fc_stalled: the flight computer saw none of the MCU's link-loss frames")
     if s["bound_violations"]:
         fail("fc_stalled: %d bound violations" % s["bound_violations"])
-    print("PASS: flight computer stalled 1.5 s: the MCU timed out %d times (safe command, flagged), came back"
+    print("PASS: flight computer stalled 3 s: the MCU timed out %d times (safe command, flagged), came back"
           % l["mcu_timeouts"])
 
 
 def square(a):
-    scenario = os.path.join(a.config, "square.yaml")
+    scenario = a.scenario or os.path.join(a.config, "square.yaml")
     ref = in_process(a, "square-in-process", scenario)
     s, fc, _ = fly_split(a, "square-split", scenario)
     check_acceptance(s, "split")
@@ -258,10 +251,14 @@ def main():
     p.add_argument("--config", required=True)
     p.add_argument("--work", required=True)
     p.add_argument("--rti-scheme", default="prepare_then_feedback")
-    p.add_argument("--mcu-timeout", type=float, default=1.0,
-                   help="the flight computer's deadline for the MCU's answer [s] (emulated: generous)")
-    p.add_argument("--mcu-link-timeout-ms", type=int, default=1000, help="the MCU's link timeout [ms]")
+    # Lock-step SITL on a shared machine: the plant waits, so the wall-clock
+    # deadlines only have to catch a dead peer, not a slow one (emulated round
+    # trips reached 1 s under load; a vehicle's would be ~3 samples).
+    p.add_argument("--mcu-timeout", type=float, default=5.0,
+                   help="the flight computer's deadline for the MCU's answer [s]")
+    p.add_argument("--mcu-link-timeout-ms", type=int, default=10000, help="the MCU's link timeout [ms]")
     p.add_argument("--stall-after", type=float, default=2.0)
+    p.add_argument("--scenario", help="square: the scenario file (default config/square.yaml)")
     a = p.parse_args()
     a.fc = shlex.split(a.fc)
     os.makedirs(a.work, exist_ok=True)

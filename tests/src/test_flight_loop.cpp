@@ -182,4 +182,74 @@ TEST(FlightLoop, RunsEachLevelAtItsRate) {
   EXPECT_NEAR(f.plant.state()[2], 1.5, 0.15);
 }
 
+// The loop split at the L-NMPC's input (feedback_to_low_level, a second
+// LowLevelController standing for the microcontroller's, feedback_from_low_level)
+// flies exactly as the loop in one piece: the same commands, bit for bit, in
+// both schemes, without allocating.
+void expect_split_flies_as_one(tricopter::RtiScheme scheme) {
+  FlightLoopSettings s;
+  s.rti_scheme = scheme;
+  Flight whole(s), split(s);
+  auto remote = std::make_unique<tricopter::LowLevelController<nmpc_generated::l_nmpc::Model>>();
+  for (int k = 0; k < 300; ++k) {
+    const Measurement m = whole.measure(), ms = split.measure();
+    const tricopter::Input expected = whole.loop->step(m, whole.preview).command;
+    nmpc::test::AllocationScope scope;
+    const tricopter::LowLevelInput* in = split.loop->feedback_to_low_level(&ms, split.preview);
+    ASSERT_NE(in, nullptr) << k;
+    if (in->flags & tricopter::kLowReset) remote->reset();
+    const tricopter::LowLevelInput sent = *in;
+    const tricopter::LowLevelOutput answer = remote->feedback(sent);
+    const LoopOutput& out = split.loop->feedback_from_low_level(&answer);
+    remote->prepare(sent);
+    split.loop->prepare();
+    EXPECT_EQ(scope.count(), 0u) << "sample " << k;
+    ASSERT_EQ(out.command, expected) << "sample " << k;
+    EXPECT_FALSE(out.health & tricopter::kHealthLowLinkLost);
+    ASSERT_EQ(whole.plant.step(expected, 0.01), nmpc::sim::PlantStatus::kOk) << k;
+    ASSERT_EQ(split.plant.step(out.command, 0.01), nmpc::sim::PlantStatus::kOk) << k;
+  }
+  EXPECT_NEAR(split.plant.state()[2], 1.5, 0.15);
+}
+
+TEST(FlightLoop, SplitAtTheLowLevelFliesAsOnePiece) {
+  expect_split_flies_as_one(tricopter::RtiScheme::kPrepareThenFeedback);
+  expect_split_flies_as_one(tricopter::RtiScheme::kFeedbackFirst);
+}
+
+// The remote L-NMPC silent (the link lost): the loop's own flies each sample,
+// flagged, and the supervisor takes the samples as failures: the safe mode
+// after safe_mode_after_failures of them, the vehicle held in the air.
+TEST(FlightLoop, LostLowLevelLinkFliesOnTheOwnLNmpcIntoTheSafeMode) {
+  FlightLoopSettings s;
+  s.rti_scheme = tricopter::RtiScheme::kFeedbackFirst;
+  Flight f(s);
+  auto remote = std::make_unique<tricopter::LowLevelController<nmpc_generated::l_nmpc::Model>>();
+  auto split_step = [&](bool answered) -> const LoopOutput& {
+    const Measurement m = f.measure();
+    const tricopter::LowLevelInput in = *f.loop->feedback_to_low_level(&m, f.preview);
+    tricopter::LowLevelOutput answer;
+    if (answered) answer = remote->feedback(in);
+    const LoopOutput& out = f.loop->feedback_from_low_level(answered ? &answer : nullptr);
+    if (answered) remote->prepare(in);
+    f.loop->prepare();
+    EXPECT_EQ(f.plant.step(out.command, 0.01), nmpc::sim::PlantStatus::kOk);
+    return out;
+  };
+  for (int k = 0; k < 250; ++k) split_step(true);
+  ASSERT_EQ(f.loop->output().mode, tricopter::FlightMode::kNormal);
+  const int after = s.supervisor.safe_mode_after_failures;
+  for (int k = 0; k < 100; ++k) {
+    const LoopOutput& out = split_step(false);
+    EXPECT_TRUE(out.health & tricopter::kHealthLowLinkLost) << k;
+    EXPECT_TRUE(nmpc::usable(out.l_nmpc_status)) << k;  // the own L-NMPC flies
+    EXPECT_EQ(out.mode, k + 1 < after ? tricopter::FlightMode::kNormal : tricopter::FlightMode::kSafeHold) << k;
+    expect_command_within_limits(out, f.loop->settings());
+  }
+  EXPECT_GT(f.plant.state()[2], 1.0);  // held, not dropped (1 s into the 2 s hold)
+  // The link back: healthy samples end the safe mode.
+  for (int k = 0; k < s.supervisor.recovery_samples + 5; ++k) split_step(true);
+  EXPECT_EQ(f.loop->output().mode, tricopter::FlightMode::kNormal);
+}
+
 }  // namespace
