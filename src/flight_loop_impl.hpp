@@ -446,17 +446,12 @@ void BasicFlightLoop<EModel, HM, LM>::feedback_high() {
   out_.h_nmpc_qp_iterations = high_.qp_iterations();
   if (st == nmpc::SolverStatus::kSuccess) {
     out_.high_command = u0;
-    for (int k = 0; k < HModel::kN; ++k) {
-      for (int i = 0; i < 4; ++i) high_plan_.u[k][i] = high_.u(k)(i);
-    }
-    high_plan_.age = 0;
-    high_plan_.valid = true;
+    high_plan_.keep(high_);
   } else {
     // Not converged or failed: the previous plan, shifted to now.
     out_.health |= kHealthHighFallback;
-    ++high_plan_.age;
-    if (high_plan_.valid && high_plan_.age < HModel::kN) {
-      out_.high_command = high_plan_.u[high_plan_.age];
+    if (const std::array<double, 4>* planned = high_plan_.shifted()) {
+      out_.high_command = *planned;
     } else if (mode_ == FlightMode::kSafeHold || mode_ == FlightMode::kSafeDescent) {
       out_.high_command = safe_hold_command();
     }  // else: hold the last command

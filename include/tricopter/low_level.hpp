@@ -71,6 +71,22 @@ struct StoredPlan {
   std::array<std::array<double, 4>, N> u{};
   int age = 0;
   bool valid = false;
+
+  // The solver's plan after a successful feedback (an nmpc::RtiSolver).
+  template <class Solver>
+  void keep(const Solver& solver) {
+    for (int k = 0; k < N; ++k) {
+      for (int i = 0; i < 4; ++i) u[k][i] = solver.u(k)(i);
+    }
+    age = 0;
+    valid = true;
+  }
+  // A sample without one: the plan one sample older, shifted to now; nullptr
+  // when none is left.
+  const std::array<double, 4>* shifted() {
+    ++age;
+    return valid && age < N ? &u[age] : nullptr;
+  }
 };
 
 template <class LowModel>
@@ -117,19 +133,12 @@ class LowLevelController {
     out.status = st;
     out.qp_iterations = solver_.qp_iterations();
     if (st == nmpc::SolverStatus::kSuccess) {
-      for (int k = 0; k < LowModel::kN; ++k) {
-        for (int i = 0; i < 4; ++i) plan_.u[k][i] = solver_.u(k)(i);
-      }
-      plan_.age = 0;
-      plan_.valid = true;
+      plan_.keep(solver_);
     } else {
       out.health |= kHealthLowFallback;
-      ++plan_.age;
-      if (plan_.valid && plan_.age < LowModel::kN) {
-        u0 = plan_.u[plan_.age];
-      } else {
-        u0 = {0.0, 0.0, 0.0, 0.0};  // no plan left: the high level's share alone, no differential thrust
-      }
+      const std::array<double, 4>* planned = plan_.shifted();
+      // No plan left: the high level's share alone, no differential thrust.
+      u0 = planned != nullptr ? *planned : std::array<double, 4>{0.0, 0.0, 0.0, 0.0};
     }
     for (int i = 0; i < 3; ++i) out.low_share_rad_s[i] = u0[i];
     out.tilt_rad = u0[3];
