@@ -79,6 +79,12 @@ if(NMPC_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
+if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  # Clang before 17 leaves C++14's sized deallocation off (GCC has it on): the
+  # same operator delete overloads, and so the same allocation counter, in both.
+  add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-fsized-deallocation>)
+endif()
+
 if(CMAKE_CROSSCOMPILING)
   # Header-only: the host's Eigen serves every target, but the toolchain's package
   # search sees the target's sysroot only.
