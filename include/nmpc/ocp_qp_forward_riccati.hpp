@@ -20,8 +20,10 @@
 #include <limits>
 
 #include "nmpc/mehrotra.hpp"
+#include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"  // OcpQpIpmOptions: the interior point's parameters
+#include "nmpc/packed_lower.hpp"
 #include "nmpc/shared_workspace.hpp"
 #include "nmpc/small_cholesky.hpp"
 
@@ -159,12 +161,19 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
 //   P_{k+1} = W - Y_k'Y_k + Q_{k+1},   p_{k+1} = G_k'g_k - (W - Y_k'Y_k) e_k + q_{k+1};
 //   then dx_n = -P_n^{-1} p_n and, backwards,
 //   [dx_k; du_k] = G_k (dx_{k+1} - e_k) - M_k^{-1} g_k.
-// The matrices depend on A, B, Q, R, S only. prepare() computes them (L^{-1}
-// explicitly, so that solves are matrix-vector products) and every
+// The matrices depend on A, B, Q, R, S only. prepare() computes them and every
 // linear term that does not involve the last stage's q_{n-1}, r_{n-1}, b_{n-1}
 // or the newest node's q_n; solve() takes those as they are then (the newest
 // measurement), which costs O(n (NX + NU)^2). Its result is the exact QP
 // solution whenever it satisfies the state bounds.
+//
+// Storage. Per stage only L_k^{-1}, packed (PackedLower: (NX+NU)(NX+NU+1)/2
+// values; explicit, so that applying M_k^{-1} is two triangular products
+// without a substitution's dependency chain), and the linear terms. G_k is
+// not stored: it is applied as G_k d = M_k^{-1} C_k'(W_k d) and G_k'g =
+// W_k C_k M_k^{-1} g with the QP's own A_k, Bu_k (for the NMHE 95 KB less,
+// at two triangular products and one product with C_k' more per stage of
+// the backward sweep).
 //
 // State bounds, active set. When it does not (an estimated parameter at its
 // bound), a primal-dual active-set iteration (Hintermueller, Ito & Kunisch,
@@ -228,7 +237,7 @@ class OcpQpForwardRiccati {
     if (n < 0 || n > N) return false;
     n_ = n;
     if (!factorise(qp, qp)) return false;
-    pbase_ = linear_sweep(qp);
+    pbase_ = linear_sweep(qp, qp);
     predict_active_set(qp);
     prepared_ = true;
     return true;
@@ -289,6 +298,21 @@ class OcpQpForwardRiccati {
   // Bound violation accepted on the Riccati path, relative to max(1, |bound|).
   double& bound_tolerance() { return bound_tolerance_; }
 
+  // Bytes per data member (memory_layout.hpp), the small ones grouped.
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(Linv_)>(v, "Linv_ (packed)");
+    layout_group(v, "h_, e_, pte_", sizeof(h_) + sizeof(e_) + sizeof(pte_));
+    layout_group(v, "stage workspace (M_, Li_, C_, WC_, Yt_, Ct_, MM_, YY_, wd_)",
+                 2 * sizeof(M_) + 2 * sizeof(C_) + sizeof(Yt_) + sizeof(Ct_) + sizeof(MM_) + sizeof(YY_) +
+                     sizeof(wd_));
+    layout_group(v, "Pn_, Pt_, Pt_last_, Pt0_", 4 * sizeof(Pn_));
+    layout_group(v, "active set: indices, values", 5 * sizeof(node_) + 4 * sizeof(xu_));
+    layout_group(v, "gx_, dx_, dh_, dxi_", 2 * sizeof(gx_) + 2 * sizeof(dh_));
+    layout_member<decltype(ws_)>(v, "ws_");
+    layout_member<decltype(fix_)>(v, "fix_");
+  }
+
  private:
   using VecX = typename Qp::VecX;
   using VecU = typename Qp::VecU;
@@ -296,7 +320,6 @@ class OcpQpForwardRiccati {
   using MatXX = typename Qp::MatXX;
   using VecXi = Eigen::Matrix<double, NXI, 1>;
   using MatZZ = Eigen::Matrix<double, NXI, NXI>;
-  using MatXZ = Eigen::Matrix<double, NX, NXI>;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
   static constexpr MehrotraPolicy kMehrotra{1e-3, 1e-12, 1.0 - 1e-10};
 
@@ -371,8 +394,9 @@ class OcpQpForwardRiccati {
       L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
       if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
       if (!cholesky_in_place(L)) return false;
-      MatZZ& Li = Linv_[k];
+      MatZZ& Li = Li_;
       lower_triangular_inverse(L, Li);
+      Linv_[k].pack(Li);
       // Y' = W C L^{-T}: column j combines the columns r <= j of WC (L^{-1} is
       // lower triangular).
       for (int j = 0; j < NXI; ++j) {
@@ -383,12 +407,6 @@ class OcpQpForwardRiccati {
       YY_.noalias() = Yt_.lazyProduct(Yt_.template topRows<NX>().transpose());
       Pt_ = -YY_.template topRows<NX>();
       Pt_.diagonal() += wd;
-      // G' = Y' L^{-1}: column j combines the columns r >= j of Y'.
-      for (int j = 0; j < NXI; ++j) {
-        GtP_.col(j) = Li(NXI - 1, j) * Yt_.col(NXI - 1);
-        for (int r = j; r < NXI - 1; ++r) GtP_.col(j) += Li(r, j) * Yt_.col(r);
-      }
-      Gt_[k] = GtP_.template topRows<NX>();
       if (k + 1 < n) {
         e_[k] = noise_offset(qp, lin, k);
         pte_[k].noalias() = Pt_ * e_[k];
@@ -441,26 +459,51 @@ class OcpQpForwardRiccati {
     return g;
   }
 
+  // M_k^{-1} g by the packed factor: L^{-T} (L^{-1} g).
+  VecXi stage_solve(int k, const VecXi& g) const {
+    return Linv_[k].lower_transpose_times(Linv_[k].lower_times(g));
+  }
+
+  // C_k xi = A_k x + Bu_k u for xi = [x; u], with C_k's held columns (fix_,
+  // the polish) taken out as factorise() takes them out.
+  VecX stage_map(const Qp& qp, int k, VecXi xi) const {
+    if (fixing_) {
+      for (int i = 0; i < NX; ++i)
+        if (fix_[k][i] != 0) xi(i) = 0.0;
+    }
+    VecX y;
+    y.noalias() = qp.A[k] * xi.template head<NX>();
+    y.noalias() += qp.Bu[k] * xi.template tail<NU>();
+    return y;
+  }
+
+  // G_k d = M_k^{-1} C_k'W_k d. With held components (the polish) C_k's
+  // columns i are out of G_k; M_k's row and column i are e_i then, so they
+  // change component i of the result only, which set_fixed() overwrites.
+  VecXi gain_times(const Qp& qp, int k, const VecX& d) const {
+    const VecX wd = qp.W[k].cwiseProduct(d);
+    VecXi c;
+    c.template head<NX>().noalias() = qp.A[k].transpose() * wd;
+    c.template tail<NU>().noalias() = qp.Bu[k].transpose() * wd;
+    return stage_solve(k, c);
+  }
+
   // For P_k's linear term p_k = pt_prev + q_k: h_k = M_k^{-1} g_k and
-  // p~_k = G'g - (W - Y'Y) e; returns p~_k. Needs e_[k] and pte_[k].
+  // p~_k = G'g - (W - Y'Y) e = W C h_k - pte_k; returns p~_k. Needs e_[k]
+  // and pte_[k].
   template <class Lin>
-  VecX pt_next(const Lin& lin, int k, const VecX& pt_prev) {
-    const VecXi g = stage_gradient(lin, k, pt_prev);
-    const VecXi v = Linv_[k] * g;
-    h_[k].noalias() = Linv_[k].transpose() * v;
-    VecX pt;
-    pt.noalias() = Gt_[k] * g;
-    pt -= pte_[k];
-    return pt;
+  VecX pt_next(const Qp& qp, const Lin& lin, int k, const VecX& pt_prev) {
+    h_[k] = stage_solve(k, stage_gradient(lin, k, pt_prev));
+    return qp.W[k].cwiseProduct(stage_map(qp, k, h_[k])) - pte_[k];
   }
 
   // The linear terms of the stages before the last (prepare()'s part of the
   // forward sweep); returns p~_{n-2}, the part of p_{n-1} without q_{n-1}.
   template <class Lin>
-  VecX linear_sweep(const Lin& lin) {
+  VecX linear_sweep(const Qp& qp, const Lin& lin) {
     VecX pt = VecX::Zero();
     for (int k = 0; k + 1 < n_; ++k) {
-      pt = pt_next(lin, k, pt);
+      pt = pt_next(qp, lin, k, pt);
       if (k == 0) pt0_ = pt;
     }
     return pt;
@@ -477,7 +520,7 @@ class OcpQpForwardRiccati {
       const int k = n - 1;
       e_[k] = noise_offset(qp, lin, k);
       pte_[k].noalias() = Pt_last_ * e_[k];
-      const VecX pt = pt_next(lin, k, pbase_);
+      const VecX pt = pt_next(qp, lin, k, pbase_);
       if (k == 0) pt0_ = pt;
       pn += pt;
     }
@@ -485,8 +528,7 @@ class OcpQpForwardRiccati {
     cholesky_solve_in_place(Pn_, sol.x[n]);
     if (fixing_) set_fixed(qp, n, sol.x[n]);
     for (int k = n - 1; k >= 0; --k) {
-      VecXi xi = -h_[k];
-      xi.noalias() += Gt_[k].transpose() * (sol.x[k + 1] - e_[k]);
+      const VecXi xi = gain_times(qp, k, sol.x[k + 1] - e_[k]) - h_[k];
       sol.x[k] = xi.template head<NX>();
       if (fixing_) set_fixed(qp, k, sol.x[k]);
       auto du = sol.u[k].template head<NU>();
@@ -516,20 +558,21 @@ class OcpQpForwardRiccati {
   // The change of the solution when gx_k (k >= k0) is added to q_k, all other
   // data zero: the forward sweep from k0 and the backward one, with the
   // prepared factors. Into dx_, dxi_ (nodes and stages 0..n).
-  void response(const std::array<VecX, N + 1>& gx, int k0) {
+  void response(const Qp& qp, const std::array<VecX, N + 1>& gx, int k0) {
     const int n = n_;
     VecX p = VecX::Zero();
     for (int k = k0; k < n; ++k) {  // g_k = [p_k; 0]
       p += gx[k];
-      const VecXi v = Linv_[k].template leftCols<NX>() * p;
-      dh_[k].noalias() = Linv_[k].transpose() * v;
-      p = Gt_[k].template leftCols<NX>() * p;
+      VecXi g;
+      g << p, VecU::Zero();
+      dh_[k] = stage_solve(k, g);
+      p = qp.W[k].cwiseProduct(stage_map(qp, k, dh_[k]));
     }
     dx_[n] = -(p + gx[n]);
     cholesky_solve_in_place(Pn_, dx_[n]);
     for (int k = n - 1; k >= 0; --k) {
       VecXi& xi = dxi_[k];
-      xi.noalias() = Gt_[k].transpose() * dx_[k + 1];
+      xi = gain_times(qp, k, dx_[k + 1]);
       if (k >= k0) xi -= dh_[k];
       dx_[k] = xi.template head<NX>();
     }
@@ -561,15 +604,15 @@ class OcpQpForwardRiccati {
       }
     }
     for (int c = 0; c < m_; ++c)
-      if (side_[c] != 0) add_column(c);
+      if (side_[c] != 0) add_column(qp, c);
   }
 
   // The response to bound c's multiplier, at every bounded component: column
   // column_[c] of R_.
-  void add_column(int c) {
+  void add_column(const Qp& qp, int c) {
     for (auto& g : gx_) g.setZero();
     gx_[node_[c]](comp_[c]) = -1.0;
-    response(gx_, node_[c]);
+    response(qp, gx_, node_[c]);
     for (int r = 0; r < m_; ++r) R_()(r, columns_) = dx_[node_[r]](comp_[r]);
     column_[c] = columns_++;
   }
@@ -613,7 +656,7 @@ class OcpQpForwardRiccati {
       int na = 0;
       for (int c = 0; c < m; ++c) {
         if (side_[c] == 0) continue;
-        if (column_[c] < 0) add_column(c);
+        if (column_[c] < 0) add_column(qp, c);
         active_[na++] = c;
       }
       for (int c = 0; c < m; ++c) nu_[c] = 0.0;
@@ -650,7 +693,7 @@ class OcpQpForwardRiccati {
       k0 = std::min(k0, node_[c]);
     }
     if (k0 > n_) return false;
-    response(gx_, k0);
+    response(qp, gx_, k0);
     for (int k = 0; k <= n_; ++k) sol.x[k] += dx_[k];
     for (int k = 0; k < n_; ++k) {
       const auto du = dxi_[k].template tail<NU>();
@@ -947,7 +990,7 @@ class OcpQpForwardRiccati {
       // Predictor: the affine-scaling direction, into dx_ (x only).
       barrier_terms(qp, false);
       if (!factorise(qp, ipm().step)) return QpStatus::kNumericalError;
-      pbase_ = linear_sweep(ipm().step);
+      pbase_ = linear_sweep(qp, ipm().step);
       if (!riccati(qp, ipm().step, sol)) return QpStatus::kNumericalError;
       if (num_sides_ == 0) {  // an equality-constrained QP: one Newton step is exact
         take_step(qp, sol, 1.0);
@@ -965,7 +1008,7 @@ class OcpQpForwardRiccati {
       corr_scale_ = MehrotraPolicy::corrector_weight(alpha_aff);
       // Corrector: the same factors, new barrier gradients.
       barrier_terms(qp, true);
-      pbase_ = linear_sweep(ipm().step);
+      pbase_ = linear_sweep(qp, ipm().step);
       if (!riccati(qp, ipm().step, sol)) return QpStatus::kNumericalError;
       // The fraction to the boundary never reaches 1 here: a zero slack would
       // divide by zero.
@@ -1015,7 +1058,7 @@ class OcpQpForwardRiccati {
       fixing_ = true;
       bool ok = factorise(qp, ipm().step);
       if (ok) {
-        pbase_ = linear_sweep(ipm().step);
+        pbase_ = linear_sweep(qp, ipm().step);
         ok = riccati(qp, ipm().step, sol);
       }
       fixing_ = false;
@@ -1105,19 +1148,18 @@ class OcpQpForwardRiccati {
     }
   }
 
-  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular), Gt_[k] = G_k'; h_[k],
+  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular, packed); h_[k],
   // e_[k], pte_[k] its linear terms; Pn_ the Cholesky factor of P_n.
-  std::array<MatZZ, N> Linv_;
-  std::array<MatXZ, N> Gt_;
+  std::array<PackedLower<NXI, double>, N> Linv_;
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_, pte_;
-  MatZZ M_;
+  MatZZ M_, Li_;  // L_k and L_k^{-1} of the stage being factorised
   // Stage workspace, NX rows padded to NXP (zero rows).
   static constexpr int NXP = (NX + 7) / 8 * 8;
   static constexpr int NXIP = (NXI + 7) / 8 * 8;
   using MatPZ = Eigen::Matrix<double, NXP, NXI>;
   Eigen::Matrix<double, NXP, NXIP> C_, WC_;  // [A B], W [A B], also padded to NXIP columns
-  MatPZ Yt_, GtP_;  // Y_k', G_k'
+  MatPZ Yt_;  // Y_k'
   Eigen::Matrix<double, NXIP, NXP> Ct_;
   Eigen::Matrix<double, NXIP, NXIP> MM_;  // M_k, padded
   Eigen::Matrix<double, NXP, NX> YY_;

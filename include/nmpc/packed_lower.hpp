@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <utility>
 
 namespace nmpc {
 
@@ -33,7 +34,8 @@ class PackedLower {
   // with run-time trip counts, which costs more than the copy at these sizes).
 
   // The lower triangle of a (its strict upper part is not read).
-  void pack(const Matrix& a) {
+  template <class Derived>
+  void pack(const Eigen::MatrixBase<Derived>& a) {
     for (int j = 0; j < M; ++j)
       for (int i = 0; i < M; ++i)
         if (i >= j) v_[index(i, j)] = a(i, j);
@@ -49,7 +51,40 @@ class PackedLower {
       for (int i = 0; i < M; ++i) a(i, j) = i >= j ? v_[index(i, j)] : Scalar(0);
   }
 
+  // T b and T' b for T the stored lower-triangular matrix (e.g. the inverse
+  // of a Cholesky factor, so that a solve with the factored matrix is
+  // T'(T b), without the dependency chain of a substitution). Loops of
+  // constant trip count, unrolled completely: T b as M independent
+  // accumulators in registers (as column updates along the packed columns it
+  // stores and reloads overlapping unaligned segments of the result, ~3x
+  // slower at M = 22), T' b as dots along the contiguous packed columns.
+  Eigen::Matrix<Scalar, M, 1> lower_times(const Eigen::Matrix<Scalar, M, 1>& b) const {
+    Scalar y[M] = {};
+#pragma GCC unroll 64
+    for (int j = 0; j < M; ++j) {
+#pragma GCC unroll 64
+      for (int i = 0; i < M; ++i)
+        if (i >= j) y[i] += v_[index(i, j)] * b(j);
+    }
+    return Eigen::Map<const Eigen::Matrix<Scalar, M, 1>>(y);
+  }
+  Eigen::Matrix<Scalar, M, 1> lower_transpose_times(const Eigen::Matrix<Scalar, M, 1>& b) const {
+    Eigen::Matrix<Scalar, M, 1> y;
+    lower_transpose_times_columns(b, y, std::make_integer_sequence<int, M>{});
+    return y;
+  }
+
  private:
+  // Column J below the diagonal (and on it), M - J values.
+  template <int J>
+  Eigen::Map<const Eigen::Matrix<Scalar, M - J, 1>> column() const {
+    return Eigen::Map<const Eigen::Matrix<Scalar, M - J, 1>>(&v_[index(J, J)]);
+  }
+  template <int... J>
+  void lower_transpose_times_columns(const Eigen::Matrix<Scalar, M, 1>& b, Eigen::Matrix<Scalar, M, 1>& y,
+                                     std::integer_sequence<int, J...>) const {
+    ((y(J) = column<J>().dot(b.template tail<M - J>())), ...);
+  }
   // Column j starts after the M + (M - 1) + ... + (M - j + 1) values before it.
   static constexpr int index(int i, int j) {
     return i >= j ? j * M - j * (j - 1) / 2 + (i - j) : i * M - i * (i - 1) / 2 + (j - i);

@@ -2,6 +2,8 @@
 // element is stored once (kSize distinct slots, LAPACK 'L' order), pack()
 // reads only the lower triangle, and unpack_symmetric / unpack_lower give the
 // mirrored and the lower-triangular matrix; double and float, sizes 1..16.
+// lower_times() and lower_transpose_times() against the dense triangular
+// products (sizes 1..24, double).
 #include <gtest/gtest.h>
 
 #include <Eigen/Core>
@@ -53,5 +55,29 @@ TEST(PackedLower, RoundTripsEverySizeUpTo16) {
   check_sizes<double>(std::make_integer_sequence<int, 16>{});
   check_sizes<float>(std::make_integer_sequence<int, 16>{});
 }
+
+template <int M>
+void check_triangular_products() {
+  using P = nmpc::PackedLower<M, double>;
+  using Mat = typename P::Matrix;
+  using Vec = Eigen::Matrix<double, M, 1>;
+  Mat a = Mat::Random();
+  const Mat t = a.template triangularView<Eigen::Lower>();
+  // The strict upper part of the input is garbage: pack() must not read it.
+  a.template triangularView<Eigen::StrictlyUpper>().setConstant(1e6);
+  P p;
+  p.pack(a);
+  const Vec b = Vec::Random();
+  const Vec tb = t * b, ttb = t.transpose() * b;
+  EXPECT_LE((p.lower_times(b) - tb).cwiseAbs().maxCoeff(), 1e-13) << "M = " << M;
+  EXPECT_LE((p.lower_transpose_times(b) - ttb).cwiseAbs().maxCoeff(), 1e-13) << "M = " << M;
+}
+
+template <int... Ms>
+void check_product_sizes(std::integer_sequence<int, Ms...>) {
+  (check_triangular_products<Ms + 1>(), ...);
+}
+
+TEST(PackedLower, TriangularProductsMatchDense) { check_product_sizes(std::make_integer_sequence<int, 24>{}); }
 
 }  // namespace
