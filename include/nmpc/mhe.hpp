@@ -41,6 +41,7 @@
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_forward_riccati.hpp"
 #include "nmpc/rk4.hpp"
+#include "nmpc/shared_workspace.hpp"
 #include "nmpc/small_cholesky.hpp"
 #include "nmpc/status.hpp"
 
@@ -191,11 +192,9 @@ class MheSolver {
     xbar_filter_ = xbar_;
     PL_filter_ = PL_;
     filter_ready_ = false;
-    Jx_.setZero();
-    Ju_.setZero();
     JNx_.setZero();
     clear_qp();
-    sol_.setZero();
+    use_solution().setZero();
     n_ = 0;
     measurements_ = 0;
     z_pending_.setZero();
@@ -281,6 +280,7 @@ class MheSolver {
       newest_measured_ = true;
     }
     newest_gradients();
+    QpSolution& sol_ = use_solution();
     const QpStatus qs = qp_solver_.solve(qp_, sol_);
     prepared_ = false;
     if (qs == QpStatus::kNumericalError || qs == QpStatus::kInfeasible ||
@@ -392,12 +392,11 @@ class MheSolver {
     layout_group(v, "window and arrival vectors, weights, bounds",
                  sizeof(u_last_) + 2 * sizeof(xbar_) + 2 * sizeof(PL_) + sizeof(V_) + sizeof(VN_) + sizeof(Wp_) +
                      2 * sizeof(lbx_) + 3 * sizeof(zmin_));
-    layout_member<decltype(integrator_)>(v, "integrator_");
-    layout_group(v, "linearisation workspace",
-                 2 * sizeof(x_next_) + 2 * sizeof(y_) + sizeof(yN_) + 2 * sizeof(Jx_) + 2 * sizeof(Ju_) +
+    layout_group(v, "newest stage's and node's linearisation",
+                 sizeof(arrival_q_) + sizeof(y_last_) + sizeof(yN_) + sizeof(Jx_last_) + sizeof(Ju_last_) +
                      sizeof(JNx_));
     layout_member<decltype(qp_)>(v, "qp_");
-    layout_member<decltype(sol_)>(v, "sol_");
+    layout_member<decltype(ws_)>(v, "ws_");
     layout_member<decltype(qp_solver_)>(v, "qp_solver_");
   }
 
@@ -510,8 +509,9 @@ class MheSolver {
     // model's overflow as kNumericalError.
     U_[n_ - 1] = u_last_;
     zu_[n_ - 1] = u_last_;
-    Integrator::simulate(X_[n_ - 1], U_[n_ - 1], kNoP, kNoOd, x_next_);
-    X_[n_] = x_next_.allFinite() ? x_next_ : X_[n_ - 1];
+    VecX next;
+    Integrator::simulate(X_[n_ - 1], U_[n_ - 1], kNoP, kNoOd, next);
+    X_[n_] = next.allFinite() ? next : X_[n_ - 1];
     zy_[n_].setZero();
     newest_measured_ = false;
   }
@@ -521,23 +521,28 @@ class MheSolver {
   bool linearise() {
     const int n = n_;
     bool finite = true;
+    Linearisation& lin = use_linearisation();
+    auto& x_next = lin.x_next;
+    auto& y = lin.y;
+    auto& Jx = lin.Jx;
+    auto& Ju = lin.Ju;
     for (int k = 0; k < n; ++k) {
-      integrator_.integrate(X_[k], U_[k], kNoP, kNoOd, x_next_, qp_.A[k], qp_.Bu[k]);
+      lin.integrator.integrate(X_[k], U_[k], kNoP, kNoOd, x_next, qp_.A[k], qp_.Bu[k]);
       qp_.b[k].setZero();
       // The noise w_k = x_{k+1} - F(x_k, u_k) is linearised where it is
       // consistent, so b_k = 0 and its gradient W w_k sits in rw_k.
-      qp_.rw[k] = Wp_.cwiseProduct(X_[k + 1] - x_next_);
-      Model::stage_output(X_[k].data(), U_[k].data(), nullptr, nullptr, y_.data(), Jx_.data(), Ju_.data());
-      stage_hessian(k, Jx_, Ju_);
+      qp_.rw[k] = Wp_.cwiseProduct(X_[k + 1] - x_next);
+      Model::stage_output(X_[k].data(), U_[k].data(), nullptr, nullptr, y.data(), Jx.data(), Ju.data());
+      stage_hessian(k, Jx, Ju);
       if (k + 1 < n) {
-        const VecY res = y_ - stage_measurement(k);
-        stage_gradients(k, Jx_, Ju_, res);
+        const VecY res = y - stage_measurement(k);
+        stage_gradients(k, Jx, Ju, res);
       } else {
-        y_last_ = y_;
-        Jx_last_ = Jx_;
-        Ju_last_ = Ju_;
+        y_last_ = y;
+        Jx_last_ = Jx;
+        Ju_last_ = Ju;
       }
-      finite = finite && qp_.A[k].allFinite() && qp_.Bu[k].allFinite() && x_next_.allFinite() && y_.allFinite();
+      finite = finite && qp_.A[k].allFinite() && qp_.Bu[k].allFinite() && x_next.allFinite() && y.allFinite();
     }
     Model::terminal_output(X_[n].data(), nullptr, nullptr, yN_.data(), JNx_.data());
     qp_.Q[n].setZero();
@@ -662,16 +667,46 @@ class MheSolver {
   int n_ = 0;
   long measurements_ = 0;
 
-  // Workspace.
-  Integrator integrator_;
-  VecX x_next_, arrival_q_;
-  VecY y_, y_last_;
+  // Workspace. The newest stage's and node's outputs and Jacobians stay from
+  // preparation() to feedback() (its gradients take the newest measurement).
+  VecX arrival_q_;
+  VecY y_last_;
   VecYN yN_;
-  Eigen::Matrix<double, NY, NX> Jx_, Jx_last_;
-  Eigen::Matrix<double, NY, NU> Ju_, Ju_last_;
+  Eigen::Matrix<double, NY, NX> Jx_last_;
+  Eigen::Matrix<double, NY, NU> Ju_last_;
   Eigen::Matrix<double, NYN, NX> JNx_;
   Qp qp_;
-  QpSolution sol_;
+  // The linearisation's workspace (preparation() only) and the QP solution
+  // (feedback() only: it is applied there and not read after) share one
+  // block of memory, as RtiSolver's do (rti.hpp).
+  struct Linearisation {
+    // The generated output Jacobians write their structural non-zeros only
+    // and the products read only those (the zeros keep the copies into
+    // Jx_last_, Ju_last_ free of stale values).
+    Linearisation() {
+      Jx.setZero();
+      Ju.setZero();
+    }
+    Integrator integrator;
+    VecX x_next;
+    VecY y;
+    Eigen::Matrix<double, NY, NX> Jx;
+    Eigen::Matrix<double, NY, NU> Ju;
+
+    template <class V>
+    static void layout(V& v) {
+      layout_member<decltype(integrator)>(v, "integrator");
+      layout_group(v, "x_next, y, Jx, Ju", sizeof(x_next) + sizeof(y) + sizeof(Jx) + sizeof(Ju));
+    }
+  };
+  struct WorkspaceNames {
+    static constexpr const char* kFirst = "sol: the QP solution (one of two)";
+    static constexpr const char* kSecond = "lin: linearisation workspace (one of two)";
+  };
+  SharedWorkspace<QpSolution, Linearisation, WorkspaceNames> ws_;
+  Linearisation& use_linearisation() { return ws_.use_second(); }
+  // Not zeroed: the QP solve overwrites it (reset() zeroes it).
+  QpSolution& use_solution() { return ws_.use_first(typename QpSolution::Uninitialized{}); }
   QpSolver qp_solver_;
 
   bool prepared_ = false;
