@@ -221,11 +221,7 @@ class OcpQpForwardRiccati {
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
 
-  OcpQpForwardRiccati() {
-    // The padding rows of the stage workspace stay zero.
-    C_.setZero();
-    wd_.setZero();
-  }
+  OcpQpForwardRiccati() = default;
 
   // Factorises the first n stages of qp (0 <= n <= N). Call when all data but
   // q[n-1], r[n-1], b[n-1], q[n] is final (the bounds included). Returns false
@@ -303,12 +299,9 @@ class OcpQpForwardRiccati {
   static void layout(V& v) {
     layout_member<decltype(Linv_)>(v, "Linv_ (packed)");
     layout_group(v, "h_, e_, pte_", sizeof(h_) + sizeof(e_) + sizeof(pte_));
-    layout_group(v, "stage workspace (M_, Li_, C_, WC_, Yt_, Ct_, MM_, YY_, wd_)",
-                 2 * sizeof(M_) + 2 * sizeof(C_) + sizeof(Yt_) + sizeof(Ct_) + sizeof(MM_) + sizeof(YY_) +
-                     sizeof(wd_));
-    layout_group(v, "Pn_, Pt_, Pt_last_, Pt0_", 4 * sizeof(Pn_));
+    layout_member<decltype(stage_ws_)>(v, "stage_ws_");
+    layout_group(v, "Pn_, Pt_last_, Pt0_", 3 * sizeof(Pn_));
     layout_group(v, "active set: indices, values", 5 * sizeof(node_) + 4 * sizeof(xu_));
-    layout_group(v, "gx_, dx_, dh_, dxi_", 2 * sizeof(gx_) + 2 * sizeof(dh_));
     layout_member<decltype(ws_)>(v, "ws_");
     layout_member<decltype(fix_)>(v, "fix_");
   }
@@ -366,6 +359,7 @@ class OcpQpForwardRiccati {
   template <class Lin>
   bool factorise(const Qp& qp, const Lin& lin) {
     const int n = n_;
+    StageScratch& f = stage_ws_.use_first();
     MatXX P = qp.Q[0];
     if (barrier_) P.diagonal() += ipm().dQ[0];
     for (int k = 0; k < n; ++k) {
@@ -376,45 +370,45 @@ class OcpQpForwardRiccati {
       // columns, which vectorises (a transposed left operand would make each
       // entry a strided dot product); the NX-row operands are padded to NXP
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
-      C_.template topLeftCorner<NX, NX>() = qp.A[k];
-      C_.template block<NX, NU>(0, NX) = qp.Bu[k];
+      f.C.template topLeftCorner<NX, NX>() = qp.A[k];
+      f.C.template block<NX, NU>(0, NX) = qp.Bu[k];
       if (fixing_) {
         for (int i = 0; i < NX; ++i)
-          if (fix_[k][i] != 0) C_.col(i).setZero();
+          if (fix_[k][i] != 0) f.C.col(i).setZero();
       }
-      wd_.template head<NX>() = wd;
-      WC_ = wd_.asDiagonal() * C_;
-      Ct_ = C_.transpose();
+      f.wd.template head<NX>() = wd;
+      f.WC = f.wd.asDiagonal() * f.C;
+      f.Ct = f.C.transpose();
       // The padding rows of C are zero: the inner dimension is NX.
-      MM_.noalias() = Ct_.template leftCols<NX>().lazyProduct(WC_.template topRows<NX>());
-      MatZZ& L = M_;
-      L = MM_.template topLeftCorner<NXI, NXI>();
+      f.MM.noalias() = f.Ct.template leftCols<NX>().lazyProduct(f.WC.template topRows<NX>());
+      MatZZ& L = f.M;
+      L = f.MM.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
       L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
       if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
       if (!cholesky_in_place(L)) return false;
-      MatZZ& Li = Li_;
+      MatZZ& Li = f.Li;
       lower_triangular_inverse(L, Li);
       Linv_[k].pack(Li);
       // Y' = W C L^{-T}: column j combines the columns r <= j of WC (L^{-1} is
       // lower triangular).
       for (int j = 0; j < NXI; ++j) {
-        Yt_.col(j) = Li(j, 0) * WC_.col(0);
-        for (int r = 1; r <= j; ++r) Yt_.col(j) += Li(j, r) * WC_.col(r);
+        f.Yt.col(j) = Li(j, 0) * f.WC.col(0);
+        for (int r = 1; r <= j; ++r) f.Yt.col(j) += Li(j, r) * f.WC.col(r);
       }
       // Only the NX x NX block of Y'Y enters P (its padded rows vectorise).
-      YY_.noalias() = Yt_.lazyProduct(Yt_.template topRows<NX>().transpose());
-      Pt_ = -YY_.template topRows<NX>();
-      Pt_.diagonal() += wd;
+      f.YY.noalias() = f.Yt.lazyProduct(f.Yt.template topRows<NX>().transpose());
+      f.Pt = -f.YY.template topRows<NX>();
+      f.Pt.diagonal() += wd;
       if (k + 1 < n) {
         e_[k] = noise_offset(qp, lin, k);
-        pte_[k].noalias() = Pt_ * e_[k];
+        pte_[k].noalias() = f.Pt * e_[k];
       } else {
-        Pt_last_ = Pt_;
+        Pt_last_ = f.Pt;
       }
-      if (k == 0) Pt0_ = Pt_;
-      P = Pt_ + qp.Q[k + 1];
+      if (k == 0) Pt0_ = f.Pt;
+      P = f.Pt + qp.Q[k + 1];
       if (barrier_) P.diagonal() += ipm().dQ[k + 1];
     }
     Pn_ = P;
@@ -557,24 +551,25 @@ class OcpQpForwardRiccati {
 
   // The change of the solution when gx_k (k >= k0) is added to q_k, all other
   // data zero: the forward sweep from k0 and the backward one, with the
-  // prepared factors. Into dx_, dxi_ (nodes and stages 0..n).
+  // prepared factors. Into resp().dx, dxi (nodes and stages 0..n).
   void response(const Qp& qp, const std::array<VecX, N + 1>& gx, int k0) {
     const int n = n_;
+    Responses& r = resp();
     VecX p = VecX::Zero();
     for (int k = k0; k < n; ++k) {  // g_k = [p_k; 0]
       p += gx[k];
       VecXi g;
       g << p, VecU::Zero();
-      dh_[k] = stage_solve(k, g);
-      p = qp.W[k].cwiseProduct(stage_map(qp, k, dh_[k]));
+      r.dh[k] = stage_solve(k, g);
+      p = qp.W[k].cwiseProduct(stage_map(qp, k, r.dh[k]));
     }
-    dx_[n] = -(p + gx[n]);
-    cholesky_solve_in_place(Pn_, dx_[n]);
+    r.dx[n] = -(p + gx[n]);
+    cholesky_solve_in_place(Pn_, r.dx[n]);
     for (int k = n - 1; k >= 0; --k) {
-      VecXi& xi = dxi_[k];
-      xi = gain_times(qp, k, dx_[k + 1]);
-      if (k >= k0) xi -= dh_[k];
-      dx_[k] = xi.template head<NX>();
+      VecXi& xi = r.dxi[k];
+      xi = gain_times(qp, k, r.dx[k + 1]);
+      if (k >= k0) xi -= r.dh[k];
+      r.dx[k] = xi.template head<NX>();
     }
   }
 
@@ -610,10 +605,10 @@ class OcpQpForwardRiccati {
   // The response to bound c's multiplier, at every bounded component: column
   // column_[c] of R_.
   void add_column(const Qp& qp, int c) {
-    for (auto& g : gx_) g.setZero();
-    gx_[node_[c]](comp_[c]) = -1.0;
-    response(qp, gx_, node_[c]);
-    for (int r = 0; r < m_; ++r) R_()(r, columns_) = dx_[node_[r]](comp_[r]);
+    for (auto& g : resp().gx) g.setZero();
+    resp().gx[node_[c]](comp_[c]) = -1.0;
+    response(qp, resp().gx, node_[c]);
+    for (int r = 0; r < m_; ++r) R_()(r, columns_) = resp().dx[node_[r]](comp_[r]);
     column_[c] = columns_++;
   }
 
@@ -685,20 +680,20 @@ class OcpQpForwardRiccati {
 
   // Adds the response to the multipliers nu_ to the Riccati solution in sol.
   bool finish(const Qp& qp, Solution& sol, int m) {
-    for (auto& g : gx_) g.setZero();
+    for (auto& g : resp().gx) g.setZero();
     int k0 = n_ + 1;
     for (int c = 0; c < m; ++c) {
       if (side_[c] == 0) continue;
-      gx_[node_[c]](comp_[c]) = -nu_[c];
+      resp().gx[node_[c]](comp_[c]) = -nu_[c];
       k0 = std::min(k0, node_[c]);
     }
     if (k0 > n_) return false;
-    response(qp, gx_, k0);
-    for (int k = 0; k <= n_; ++k) sol.x[k] += dx_[k];
+    response(qp, resp().gx, k0);
+    for (int k = 0; k <= n_; ++k) sol.x[k] += resp().dx[k];
     for (int k = 0; k < n_; ++k) {
-      const auto du = dxi_[k].template tail<NU>();
-      VecX dw = dx_[k + 1];
-      dw.noalias() -= qp.A[k] * dx_[k];
+      const auto du = resp().dxi[k].template tail<NU>();
+      VecX dw = resp().dx[k + 1];
+      dw.noalias() -= qp.A[k] * resp().dx[k];
       dw.noalias() -= qp.Bu[k] * du;
       sol.u[k].template head<NU>() += du;
       sol.u[k].template tail<NX>() += dw;
@@ -791,11 +786,11 @@ class OcpQpForwardRiccati {
   }
 
   // rc of one side: lam t for the predictor, plus Mehrotra's second-order
-  // term and the centring for the corrector (the affine step of x in dx_).
+  // term and the centring for the corrector (the affine step of x in resp().dx).
   double complementarity_rhs(int k, int i, double s, double rp, double t, double lam, bool corrector) const {
     double rc = lam * t;
     if (corrector) {
-      const double dta = s * dx_[k](i) + rp, dla = -lam * (t + dta) / t;
+      const double dta = s * resp().dx[k](i) + rp, dla = -lam * (t + dta) / t;
       rc += corr_scale_ * dta * dla - sigma_mu_;
     }
     return rc;
@@ -829,12 +824,12 @@ class OcpQpForwardRiccati {
     return alpha;
   }
 
-  // Mean complementarity after the affine step alpha (direction in dx_).
+  // Mean complementarity after the affine step alpha (direction in resp().dx).
   double affine_complementarity(const Qp& qp, double alpha) {
     double comp = 0.0;
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
       const double x = ipm().xc[k](i), rp = s * (x - bnd) - t;
-      const double dt = s * dx_[k](i) + rp, dlam = -lam * (t + dt) / t;
+      const double dt = s * resp().dx[k](i) + rp, dlam = -lam * (t + dt) / t;
       comp += (t + alpha * dt) * (lam + alpha * dlam);
     });
     return comp / num_sides_;
@@ -987,7 +982,7 @@ class OcpQpForwardRiccati {
         ipm_solution(qp, sol);
         return converged ? QpStatus::kSuccess : QpStatus::kMaxIterations;
       }
-      // Predictor: the affine-scaling direction, into dx_ (x only).
+      // Predictor: the affine-scaling direction, into resp().dx (x only).
       barrier_terms(qp, false);
       if (!factorise(qp, ipm().step)) return QpStatus::kNumericalError;
       pbase_ = linear_sweep(qp, ipm().step);
@@ -996,7 +991,7 @@ class OcpQpForwardRiccati {
         take_step(qp, sol, 1.0);
         continue;
       }
-      for (int k = 0; k <= n; ++k) dx_[k] = sol.x[k];
+      for (int k = 0; k <= n; ++k) resp().dx[k] = sol.x[k];
       const double alpha_aff = max_step(qp, sol, false);
       const double mu_aff = affine_complementarity(qp, alpha_aff);
       // The centring target never goes below 1e-3 tol (OcpQpIpm: 0.1 tol): in
@@ -1153,19 +1148,46 @@ class OcpQpForwardRiccati {
   std::array<PackedLower<NXI, double>, N> Linv_;
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_, pte_;
-  MatZZ M_, Li_;  // L_k and L_k^{-1} of the stage being factorised
-  // Stage workspace, NX rows padded to NXP (zero rows).
+  // Stage workspace of factorise(), NX rows padded to NXP (zero rows, set
+  // when it is constructed in the shared block).
   static constexpr int NXP = (NX + 7) / 8 * 8;
   static constexpr int NXIP = (NXI + 7) / 8 * 8;
-  using MatPZ = Eigen::Matrix<double, NXP, NXI>;
-  Eigen::Matrix<double, NXP, NXIP> C_, WC_;  // [A B], W [A B], also padded to NXIP columns
-  MatPZ Yt_;  // Y_k'
-  Eigen::Matrix<double, NXIP, NXP> Ct_;
-  Eigen::Matrix<double, NXIP, NXIP> MM_;  // M_k, padded
-  Eigen::Matrix<double, NXP, NX> YY_;
-  Eigen::Matrix<double, NXP, 1> wd_;
+  struct StageScratch {
+    StageScratch() {
+      C.setZero();
+      wd.setZero();
+    }
+    MatZZ M, Li;  // L_k and L_k^{-1} of the stage being factorised
+    Eigen::Matrix<double, NXP, NXIP> C, WC;  // [A B], W [A B], also padded to NXIP columns
+    Eigen::Matrix<double, NXP, NXI> Yt;  // Y_k'
+    Eigen::Matrix<double, NXIP, NXP> Ct;
+    Eigen::Matrix<double, NXIP, NXIP> MM;  // M_k, padded
+    Eigen::Matrix<double, NXP, NX> YY;
+    Eigen::Matrix<double, NXP, 1> wd;
+    MatXX Pt;  // W - Y'Y of the stage
+  };
+  // The responses' workspace (active set; dx also the interior point's
+  // affine step): right-hand sides gx, nodes dx, stages dh, dxi.
+  struct Responses {
+    std::array<VecX, N + 1> gx, dx;
+    std::array<VecXi, N> dh, dxi;
+  };
+  // factorise() runs before and between their uses, never during one: the
+  // responses are formed from finished factors (prepare(), the active set),
+  // and the interior point's affine step lives from its predictor's sweep to
+  // its step, after the iteration's factorisation. So they share storage
+  // (shared_workspace.hpp): factorise() switches to its scratch, resp() to
+  // the responses.
+  struct StageWorkspaceNames {
+    static constexpr const char* kFirst = "factorise() scratch: M, Li, C, WC, Yt, Ct, MM, YY, wd, Pt";
+    static constexpr const char* kSecond = "responses: gx, dx, dh, dxi";
+  };
+  SharedWorkspace<StageScratch, Responses, StageWorkspaceNames> stage_ws_;
+  Responses& resp() { return stage_ws_.use_second(); }
+  // In const members, after resp() in the same phase.
+  const Responses& resp() const { return stage_ws_.second(); }
   MatXX Pn_ = MatXX::Identity();
-  MatXX Pt_, Pt_last_;
+  MatXX Pt_last_;
   MatXX Pt0_ = MatXX::Zero();
   VecX pt0_ = VecX::Zero();
   VecX pbase_ = VecX::Zero();
@@ -1174,8 +1196,6 @@ class OcpQpForwardRiccati {
   // column of their response in R_ (values at every bounded component).
   std::array<int, MaxBounded> node_{}, comp_{}, side_{}, column_{}, active_{};
   std::array<double, MaxBounded> xu_{}, nu_{}, z_{}, rhs_{};
-  std::array<VecX, N + 1> gx_, dx_;  // dx_: also the interior point's affine step
-  std::array<VecXi, N> dh_, dxi_;
   int m_ = 0, columns_ = 0;
   bool bounded_fit_ = true;
   int max_active_set_iterations_ = 20;
