@@ -147,7 +147,9 @@ class MheSolver {
   using VecYN = Eigen::Matrix<double, NYN, 1>;
   using VecPar = Eigen::Matrix<double, NPAR, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
-  using QpSolver = OcpQpForwardRiccati<NX, NU, N>;
+  // The parameter states' dynamics (identity) are implicit in the QP.
+  static constexpr int NXD = NX - NPAR;
+  using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD>;
   using Qp = typename QpSolver::Qp;
   using QpSolution = typename QpSolver::Solution;
 
@@ -446,6 +448,15 @@ class MheSolver {
     return true;
   }
   static_assert(every_control_measured(), "MheSolver: every control must be measured (enter a stage output)");
+  // The parameter states have zero dynamics: no entry of f_x or f_u in their rows.
+  static constexpr bool parameters_are_constant() {
+    for (int e = 0; e < Model::kFxNnz; ++e)
+      if (Model::kFxRows[e] >= NXD) return false;
+    for (int e = 0; e < Model::kFuNnz; ++e)
+      if (Model::kFuRows[e] >= NXD) return false;
+    return true;
+  }
+  static_assert(parameters_are_constant(), "MheSolver: the last kNumParameterStates states must have zero dynamics");
 
   static MatXX diagonal_arrival_weight() {
     MatXX P = MatXX::Zero();
@@ -527,7 +538,9 @@ class MheSolver {
     auto& Jx = lin.Jx;
     auto& Ju = lin.Ju;
     for (int k = 0; k < n; ++k) {
-      lin.integrator.integrate(X_[k], U_[k], kNoP, kNoOd, x_next, qp_.A[k], qp_.Bu[k]);
+      lin.integrator.integrate(X_[k], U_[k], kNoP, kNoOd, x_next, lin.A, lin.Bu);
+      qp_.A[k] = lin.A.template topRows<NXD>();
+      qp_.Bu[k] = lin.Bu.template topRows<NXD>();
       qp_.b[k].setZero();
       // The noise w_k = x_{k+1} - F(x_k, u_k) is linearised where it is
       // consistent, so b_k = 0 and its gradient W w_k sits in rw_k.
@@ -692,11 +705,15 @@ class MheSolver {
     VecY y;
     Eigen::Matrix<double, NY, NX> Jx;
     Eigen::Matrix<double, NY, NU> Ju;
+    // The discretisation's Jacobians (the QP keeps their first NXD rows).
+    MatXX A;
+    Eigen::Matrix<double, NX, NU> Bu;
 
     template <class V>
     static void layout(V& v) {
       layout_member<decltype(integrator)>(v, "integrator");
-      layout_group(v, "x_next, y, Jx, Ju", sizeof(x_next) + sizeof(y) + sizeof(Jx) + sizeof(Ju));
+      layout_group(v, "x_next, y, Jx, Ju, A, Bu",
+                   sizeof(x_next) + sizeof(y) + sizeof(Jx) + sizeof(Ju) + sizeof(A) + sizeof(Bu));
     }
   };
   struct WorkspaceNames {

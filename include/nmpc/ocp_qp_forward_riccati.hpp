@@ -40,11 +40,20 @@ namespace nmpc {
 // (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 223 872 B here). Units are the
 // caller's; W_k > 0 elementwise. to_ocp_qp() writes the general form (for
 // checks against a general solver or a dense KKT solve).
-template <int NX_, int NU_, int N_>
+//
+// NXD: the states whose dynamics are stored, the leading ones; the others
+// (an estimator's parameter states) have identity dynamics, x_{k+1,i} =
+// x_{k,i} + w_{k,i}: their rows of A_k are those of the identity and of Bu_k
+// zero, implicit (A and Bu hold the first NXD rows; the NMHE's 6 parameter
+// states: 31 680 B). The products below apply the full A_k and Bu_k.
+template <int NX_, int NU_, int N_, int NXD_ = NX_>
 struct MheQp {
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
+  static constexpr int NXD = NXD_;
+  static constexpr int NXC = NX - NXD;  // states with identity dynamics
+  static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
@@ -52,8 +61,8 @@ struct MheQp {
   using MatUX = Eigen::Matrix<double, NU, NX>;
   using MatUU = Eigen::Matrix<double, NU, NU>;
 
-  std::array<MatXX, N> A;
-  std::array<MatXU, N> Bu;
+  std::array<Eigen::Matrix<double, NXD, NX>, N> A;  // rows 0..NXD-1 of A_k
+  std::array<Eigen::Matrix<double, NXD, NU>, N> Bu;  // rows 0..NXD-1 of Bu_k
   std::array<VecX, N> b;
   std::array<MatXX, N + 1> Q;  // Q[N] is the newest node's
   std::array<MatUX, N> Su;
@@ -65,6 +74,47 @@ struct MheQp {
   std::array<VecX, N + 1> lbx, ubx;
 
   MheQp() { clear(); }
+
+  // A_k x, A_k'y, Bu_k u, Bu_k'y with the implicit rows.
+  VecX A_times(int k, const VecX& x) const {
+    VecX y;
+    y.template head<NXD>().noalias() = A[k] * x;
+    y.template tail<NXC>() = x.template tail<NXC>();
+    return y;
+  }
+  VecX At_times(int k, const VecX& y) const {
+    VecX r;
+    r.noalias() = A[k].transpose() * y.template head<NXD>();
+    r.template tail<NXC>() += y.template tail<NXC>();
+    return r;
+  }
+  VecX Bu_times(int k, const VecU& u) const {
+    VecX y;
+    y.template head<NXD>().noalias() = Bu[k] * u;
+    y.template tail<NXC>().setZero();
+    return y;
+  }
+  VecU But_times(int k, const VecX& y) const {
+    VecU r;
+    r.noalias() = Bu[k].transpose() * y.template head<NXD>();
+    return r;
+  }
+  // Column i of A_k, times c, added to e.
+  void add_A_column(int k, int i, double c, VecX& e) const {
+    e.template head<NXD>() += c * A[k].col(i);
+    if (i >= NXD) e(i) += c;
+  }
+  // The full A_k and Bu_k.
+  MatXX dense_A(int k) const {
+    MatXX a = MatXX::Identity();
+    a.template topRows<NXD>() = A[k];
+    return a;
+  }
+  MatXU dense_Bu(int k) const {
+    MatXU b = MatXU::Zero();
+    b.template topRows<NXD>() = Bu[k];
+    return b;
+  }
 
   // Zero data, unit noise weights, no bounds.
   void clear() {
@@ -96,13 +146,13 @@ struct MheQp {
 };
 
 // The general form of an MheQp (x0_fixed false, no control bounds).
-template <int NX, int NU, int N>
-void to_ocp_qp(const MheQp<NX, NU, N>& m, OcpQp<NX, NU + NX, N>& qp) {
+template <int NX, int NU, int N, int NXD>
+void to_ocp_qp(const MheQp<NX, NU, N, NXD>& m, OcpQp<NX, NU + NX, N>& qp) {
   qp.clear();
   qp.x0_fixed = false;
   for (int k = 0; k < N; ++k) {
-    qp.A[k] = m.A[k];
-    qp.B[k] << m.Bu[k], Eigen::Matrix<double, NX, NX>::Identity();
+    qp.A[k] = m.dense_A(k);
+    qp.B[k] << m.dense_Bu(k), Eigen::Matrix<double, NX, NX>::Identity();
     qp.b[k] = m.b[k];
     qp.S[k].template topRows<NU>() = m.Su[k];
     qp.R[k].template topLeftCorner<NU, NU>() = m.Ru[k];
@@ -119,8 +169,8 @@ void to_ocp_qp(const MheQp<NX, NU, N>& m, OcpQp<NX, NU + NX, N>& qp) {
 
 // primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
 // max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
-template <int NX, int NU, int N>
-bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+template <int NX, int NU, int N, int NXD>
+bool primal_feasible(const MheQp<NX, NU, N, NXD>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
@@ -129,8 +179,8 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
   }
   for (int k = 0; k < N; ++k) {
     Eigen::Matrix<double, NX, 1> e = qp.b[k] - sol.x[k + 1] + sol.u[k].template tail<NX>();
-    e.noalias() += qp.A[k] * sol.x[k];
-    e.noalias() += qp.Bu[k] * sol.u[k].template head<NU>();
+    e += qp.A_times(k, sol.x[k]);
+    e += qp.Bu_times(k, sol.u[k].template head<NU>());
     if (!(e.cwiseAbs().maxCoeff() <= tol * eq_scale)) return false;  // NaN fails
   }
   for (int k = 0; k <= N; ++k) {
@@ -208,7 +258,7 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
 // beyond.
-template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1)>
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_>
 class OcpQpForwardRiccati {
  public:
   static constexpr int NX = NX_;   // states (incl. appended parameters)
@@ -216,7 +266,7 @@ class OcpQpForwardRiccati {
   static constexpr int N = N_;     // intervals of a full window
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
-  using Qp = MheQp<NX, NU, N>;
+  using Qp = MheQp<NX, NU, N, NXD>;
   using Solution = OcpQpSolution<NX, NV, N>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
@@ -343,7 +393,7 @@ class OcpQpForwardRiccati {
     VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
     if (fixing_) {
       for (int i = 0; i < NX; ++i)
-        if (fix_[k][i] != 0) e += fix_value(qp, k, i) * qp.A[k].col(i);
+        if (fix_[k][i] != 0) qp.add_A_column(k, i, fix_value(qp, k, i), e);
     }
     return e;
   }
@@ -370,8 +420,10 @@ class OcpQpForwardRiccati {
       // columns, which vectorises (a transposed left operand would make each
       // entry a strided dot product); the NX-row operands are padded to NXP
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
-      f.C.template topLeftCorner<NX, NX>() = qp.A[k];
-      f.C.template block<NX, NU>(0, NX) = qp.Bu[k];
+      f.C.template topLeftCorner<NXD, NX>() = qp.A[k];
+      f.C.template block<NXD, NU>(0, NX) = qp.Bu[k];
+      f.C.template block<NX - NXD, NXI>(NXD, 0).setZero();
+      for (int i = NXD; i < NX; ++i) f.C(i, i) = 1.0;
       if (fixing_) {
         for (int i = 0; i < NX; ++i)
           if (fix_[k][i] != 0) f.C.col(i).setZero();
@@ -465,10 +517,7 @@ class OcpQpForwardRiccati {
       for (int i = 0; i < NX; ++i)
         if (fix_[k][i] != 0) xi(i) = 0.0;
     }
-    VecX y;
-    y.noalias() = qp.A[k] * xi.template head<NX>();
-    y.noalias() += qp.Bu[k] * xi.template tail<NU>();
-    return y;
+    return qp.A_times(k, xi.template head<NX>()) + qp.Bu_times(k, xi.template tail<NU>());
   }
 
   // G_k d = M_k^{-1} C_k'W_k d. With held components (the polish) C_k's
@@ -477,8 +526,8 @@ class OcpQpForwardRiccati {
   VecXi gain_times(const Qp& qp, int k, const VecX& d) const {
     const VecX wd = qp.W[k].cwiseProduct(d);
     VecXi c;
-    c.template head<NX>().noalias() = qp.A[k].transpose() * wd;
-    c.template tail<NU>().noalias() = qp.Bu[k].transpose() * wd;
+    c.template head<NX>() = qp.At_times(k, wd);
+    c.template tail<NU>() = qp.But_times(k, wd);
     return stage_solve(k, c);
   }
 
@@ -528,9 +577,7 @@ class OcpQpForwardRiccati {
       auto du = sol.u[k].template head<NU>();
       auto dw = sol.u[k].template tail<NX>();
       du = xi.template tail<NU>();
-      dw = sol.x[k + 1] - lin.b[k];
-      dw.noalias() -= qp.A[k] * sol.x[k];
-      dw.noalias() -= qp.Bu[k] * du;
+      dw = sol.x[k + 1] - lin.b[k] - qp.A_times(k, sol.x[k]) - qp.Bu_times(k, du);
       // Stationarity in w: rw + W dw + pi = 0.
       sol.pi[k] = -(lin.rw[k] + qp.W[k].cwiseProduct(dw));
     }
@@ -692,9 +739,7 @@ class OcpQpForwardRiccati {
     for (int k = 0; k <= n_; ++k) sol.x[k] += resp().dx[k];
     for (int k = 0; k < n_; ++k) {
       const auto du = resp().dxi[k].template tail<NU>();
-      VecX dw = resp().dx[k + 1];
-      dw.noalias() -= qp.A[k] * resp().dx[k];
-      dw.noalias() -= qp.Bu[k] * du;
+      const VecX dw = resp().dx[k + 1] - qp.A_times(k, resp().dx[k]) - qp.Bu_times(k, du);
       sol.u[k].template head<NU>() += du;
       sol.u[k].template tail<NX>() += dw;
       sol.pi[k] -= qp.W[k].cwiseProduct(dw);
@@ -865,20 +910,18 @@ class OcpQpForwardRiccati {
         const auto du = ipm().uc[k].template head<NU>();
         const auto dw = ipm().uc[k].template tail<NX>();
         gx.noalias() += qp.Su[k].transpose() * du;
-        gx.noalias() += qp.A[k].transpose() * ipm().pic[k];
+        gx += qp.At_times(k, ipm().pic[k]);
         // Stationarity in u and w (B = [Bu, I], R = blkdiag(Ru, diag(W))).
         VecU& gu = ipm().step.ru[k];
         gu = qp.ru[k];
         gu.noalias() += qp.Ru[k] * du;
         gu.noalias() += qp.Su[k] * ipm().xc[k];
-        gu.noalias() += qp.Bu[k].transpose() * ipm().pic[k];
+        gu += qp.But_times(k, ipm().pic[k]);
         VecX& gw = ipm().step.rw[k];
         gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + ipm().pic[k];
         rs = std::max({rs, gu.cwiseAbs().maxCoeff(), gw.cwiseAbs().maxCoeff()});
         VecX& e = ipm().step.b[k];
-        e = qp.b[k] - ipm().xc[k + 1] + dw;
-        e.noalias() += qp.A[k] * ipm().xc[k];
-        e.noalias() += qp.Bu[k] * du;
+        e = qp.b[k] - ipm().xc[k + 1] + dw + qp.A_times(k, ipm().xc[k]) + qp.Bu_times(k, du);
         re = std::max(re, e.cwiseAbs().maxCoeff());
       }
       if (k > 0) gx -= ipm().pic[k - 1];
@@ -1104,7 +1147,8 @@ class OcpQpForwardRiccati {
     double g = qp.q[k](i) + qp.Q[k].row(i).dot(sol.x[k]);
     if (k < n_) {
       g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
-      g += qp.A[k].col(i).dot(sol.pi[k]);
+      g += qp.A[k].col(i).dot(sol.pi[k].template head<NXD>());
+      if (i >= NXD) g += sol.pi[k](i);
     }
     if (k > 0) g -= sol.pi[k - 1](i);
     return g;

@@ -228,8 +228,8 @@ TEST(IntegratorPolicy, MheSolverLinearisesWithThePluggedIntegrator) {
     Euler::MatXX A;
     Euler::MatXU B;
     finite_differences<Euler>(mhe.x(k), mhe.u(k), {}, {}, A, B);
-    worst_ab = std::max({worst_ab, (mhe.qp().A[k] - A).norm() / A.norm(),
-                         (mhe.qp().Bu[k] - B).norm() / (B.norm() + 1e-300)});
+    worst_ab = std::max({worst_ab, (mhe.qp().dense_A(k) - A).norm() / A.norm(),
+                         (mhe.qp().dense_Bu(k) - B).norm() / (B.norm() + 1e-300)});
     Euler::VecX next;
     Euler::simulate(mhe.x(k), mhe.u(k), {}, {}, next);
     worst_w = std::max(worst_w, (mhe.w(k) - (mhe.x(k + 1) - next)).lpNorm<Eigen::Infinity>());
