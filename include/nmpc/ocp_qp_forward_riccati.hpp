@@ -20,8 +20,10 @@
 #include <limits>
 
 #include "nmpc/mehrotra.hpp"
+#include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"  // OcpQpIpmOptions: the interior point's parameters
+#include "nmpc/packed_lower.hpp"
 #include "nmpc/shared_workspace.hpp"
 #include "nmpc/small_cholesky.hpp"
 
@@ -38,11 +40,20 @@ namespace nmpc {
 // (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 223 872 B here). Units are the
 // caller's; W_k > 0 elementwise. to_ocp_qp() writes the general form (for
 // checks against a general solver or a dense KKT solve).
-template <int NX_, int NU_, int N_>
+//
+// NXD: the states whose dynamics are stored, the leading ones; the others
+// (an estimator's parameter states) have identity dynamics, x_{k+1,i} =
+// x_{k,i} + w_{k,i}: their rows of A_k are those of the identity and of Bu_k
+// zero, implicit (A and Bu hold the first NXD rows; the NMHE's 6 parameter
+// states: 31 680 B). The products below apply the full A_k and Bu_k.
+template <int NX_, int NU_, int N_, int NXD_ = NX_>
 struct MheQp {
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
+  static constexpr int NXD = NXD_;
+  static constexpr int NXC = NX - NXD;  // states with identity dynamics
+  static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
@@ -50,8 +61,8 @@ struct MheQp {
   using MatUX = Eigen::Matrix<double, NU, NX>;
   using MatUU = Eigen::Matrix<double, NU, NU>;
 
-  std::array<MatXX, N> A;
-  std::array<MatXU, N> Bu;
+  std::array<Eigen::Matrix<double, NXD, NX>, N> A;  // rows 0..NXD-1 of A_k
+  std::array<Eigen::Matrix<double, NXD, NU>, N> Bu;  // rows 0..NXD-1 of Bu_k
   std::array<VecX, N> b;
   std::array<MatXX, N + 1> Q;  // Q[N] is the newest node's
   std::array<MatUX, N> Su;
@@ -63,6 +74,47 @@ struct MheQp {
   std::array<VecX, N + 1> lbx, ubx;
 
   MheQp() { clear(); }
+
+  // A_k x, A_k'y, Bu_k u, Bu_k'y with the implicit rows.
+  VecX A_times(int k, const VecX& x) const {
+    VecX y;
+    y.template head<NXD>().noalias() = A[k] * x;
+    y.template tail<NXC>() = x.template tail<NXC>();
+    return y;
+  }
+  VecX At_times(int k, const VecX& y) const {
+    VecX r;
+    r.noalias() = A[k].transpose() * y.template head<NXD>();
+    r.template tail<NXC>() += y.template tail<NXC>();
+    return r;
+  }
+  VecX Bu_times(int k, const VecU& u) const {
+    VecX y;
+    y.template head<NXD>().noalias() = Bu[k] * u;
+    y.template tail<NXC>().setZero();
+    return y;
+  }
+  VecU But_times(int k, const VecX& y) const {
+    VecU r;
+    r.noalias() = Bu[k].transpose() * y.template head<NXD>();
+    return r;
+  }
+  // Column i of A_k, times c, added to e.
+  void add_A_column(int k, int i, double c, VecX& e) const {
+    e.template head<NXD>() += c * A[k].col(i);
+    if (i >= NXD) e(i) += c;
+  }
+  // The full A_k and Bu_k.
+  MatXX dense_A(int k) const {
+    MatXX a = MatXX::Identity();
+    a.template topRows<NXD>() = A[k];
+    return a;
+  }
+  MatXU dense_Bu(int k) const {
+    MatXU b = MatXU::Zero();
+    b.template topRows<NXD>() = Bu[k];
+    return b;
+  }
 
   // Zero data, unit noise weights, no bounds.
   void clear() {
@@ -94,13 +146,13 @@ struct MheQp {
 };
 
 // The general form of an MheQp (x0_fixed false, no control bounds).
-template <int NX, int NU, int N>
-void to_ocp_qp(const MheQp<NX, NU, N>& m, OcpQp<NX, NU + NX, N>& qp) {
+template <int NX, int NU, int N, int NXD>
+void to_ocp_qp(const MheQp<NX, NU, N, NXD>& m, OcpQp<NX, NU + NX, N>& qp) {
   qp.clear();
   qp.x0_fixed = false;
   for (int k = 0; k < N; ++k) {
-    qp.A[k] = m.A[k];
-    qp.B[k] << m.Bu[k], Eigen::Matrix<double, NX, NX>::Identity();
+    qp.A[k] = m.dense_A(k);
+    qp.B[k] << m.dense_Bu(k), Eigen::Matrix<double, NX, NX>::Identity();
     qp.b[k] = m.b[k];
     qp.S[k].template topRows<NU>() = m.Su[k];
     qp.R[k].template topLeftCorner<NU, NU>() = m.Ru[k];
@@ -117,8 +169,8 @@ void to_ocp_qp(const MheQp<NX, NU, N>& m, OcpQp<NX, NU + NX, N>& qp) {
 
 // primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
 // max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
-template <int NX, int NU, int N>
-bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+template <int NX, int NU, int N, int NXD>
+bool primal_feasible(const MheQp<NX, NU, N, NXD>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
@@ -127,8 +179,8 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
   }
   for (int k = 0; k < N; ++k) {
     Eigen::Matrix<double, NX, 1> e = qp.b[k] - sol.x[k + 1] + sol.u[k].template tail<NX>();
-    e.noalias() += qp.A[k] * sol.x[k];
-    e.noalias() += qp.Bu[k] * sol.u[k].template head<NU>();
+    e += qp.A_times(k, sol.x[k]);
+    e += qp.Bu_times(k, sol.u[k].template head<NU>());
     if (!(e.cwiseAbs().maxCoeff() <= tol * eq_scale)) return false;  // NaN fails
   }
   for (int k = 0; k <= N; ++k) {
@@ -159,12 +211,19 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
 //   P_{k+1} = W - Y_k'Y_k + Q_{k+1},   p_{k+1} = G_k'g_k - (W - Y_k'Y_k) e_k + q_{k+1};
 //   then dx_n = -P_n^{-1} p_n and, backwards,
 //   [dx_k; du_k] = G_k (dx_{k+1} - e_k) - M_k^{-1} g_k.
-// The matrices depend on A, B, Q, R, S only. prepare() computes them (L^{-1}
-// explicitly, so that solves are matrix-vector products) and every
+// The matrices depend on A, B, Q, R, S only. prepare() computes them and every
 // linear term that does not involve the last stage's q_{n-1}, r_{n-1}, b_{n-1}
 // or the newest node's q_n; solve() takes those as they are then (the newest
 // measurement), which costs O(n (NX + NU)^2). Its result is the exact QP
 // solution whenever it satisfies the state bounds.
+//
+// Storage. Per stage only L_k^{-1}, packed (PackedLower: (NX+NU)(NX+NU+1)/2
+// values; explicit, so that applying M_k^{-1} is two triangular products
+// without a substitution's dependency chain), and the linear terms. G_k is
+// not stored: it is applied as G_k d = M_k^{-1} C_k'(W_k d) and G_k'g =
+// W_k C_k M_k^{-1} g with the QP's own A_k, Bu_k (for the NMHE 95 KB less,
+// at two triangular products and one product with C_k' more per stage of
+// the backward sweep).
 //
 // State bounds, active set. When it does not (an estimated parameter at its
 // bound), a primal-dual active-set iteration (Hintermueller, Ito & Kunisch,
@@ -199,7 +258,7 @@ bool primal_feasible(const MheQp<NX, NU, N>& qp, const OcpQpSolution<NX, NU + NX
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
 // beyond.
-template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1)>
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_>
 class OcpQpForwardRiccati {
  public:
   static constexpr int NX = NX_;   // states (incl. appended parameters)
@@ -207,16 +266,12 @@ class OcpQpForwardRiccati {
   static constexpr int N = N_;     // intervals of a full window
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
-  using Qp = MheQp<NX, NU, N>;
+  using Qp = MheQp<NX, NU, N, NXD>;
   using Solution = OcpQpSolution<NX, NV, N>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
 
-  OcpQpForwardRiccati() {
-    // The padding rows of the stage workspace stay zero.
-    C_.setZero();
-    wd_.setZero();
-  }
+  OcpQpForwardRiccati() = default;
 
   // Factorises the first n stages of qp (0 <= n <= N). Call when all data but
   // q[n-1], r[n-1], b[n-1], q[n] is final (the bounds included). Returns false
@@ -228,7 +283,7 @@ class OcpQpForwardRiccati {
     if (n < 0 || n > N) return false;
     n_ = n;
     if (!factorise(qp, qp)) return false;
-    pbase_ = linear_sweep(qp);
+    pbase_ = linear_sweep(qp, qp);
     predict_active_set(qp);
     prepared_ = true;
     return true;
@@ -289,6 +344,18 @@ class OcpQpForwardRiccati {
   // Bound violation accepted on the Riccati path, relative to max(1, |bound|).
   double& bound_tolerance() { return bound_tolerance_; }
 
+  // Bytes per data member (memory_layout.hpp), the small ones grouped.
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(Linv_)>(v, "Linv_ (packed)");
+    layout_group(v, "h_, e_, pte_", sizeof(h_) + sizeof(e_) + sizeof(pte_));
+    layout_member<decltype(stage_ws_)>(v, "stage_ws_");
+    layout_group(v, "Pn_, Pt_last_, Pt0_", 3 * sizeof(Pn_));
+    layout_group(v, "active set: indices, values", 5 * sizeof(node_) + 4 * sizeof(xu_));
+    layout_member<decltype(ws_)>(v, "ws_");
+    layout_member<decltype(fix_)>(v, "fix_");
+  }
+
  private:
   using VecX = typename Qp::VecX;
   using VecU = typename Qp::VecU;
@@ -296,7 +363,6 @@ class OcpQpForwardRiccati {
   using MatXX = typename Qp::MatXX;
   using VecXi = Eigen::Matrix<double, NXI, 1>;
   using MatZZ = Eigen::Matrix<double, NXI, NXI>;
-  using MatXZ = Eigen::Matrix<double, NX, NXI>;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
   static constexpr MehrotraPolicy kMehrotra{1e-3, 1e-12, 1.0 - 1e-10};
 
@@ -327,7 +393,7 @@ class OcpQpForwardRiccati {
     VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
     if (fixing_) {
       for (int i = 0; i < NX; ++i)
-        if (fix_[k][i] != 0) e += fix_value(qp, k, i) * qp.A[k].col(i);
+        if (fix_[k][i] != 0) qp.add_A_column(k, i, fix_value(qp, k, i), e);
     }
     return e;
   }
@@ -343,6 +409,7 @@ class OcpQpForwardRiccati {
   template <class Lin>
   bool factorise(const Qp& qp, const Lin& lin) {
     const int n = n_;
+    StageScratch& f = stage_ws_.use_first();
     MatXX P = qp.Q[0];
     if (barrier_) P.diagonal() += ipm().dQ[0];
     for (int k = 0; k < n; ++k) {
@@ -353,50 +420,47 @@ class OcpQpForwardRiccati {
       // columns, which vectorises (a transposed left operand would make each
       // entry a strided dot product); the NX-row operands are padded to NXP
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
-      C_.template topLeftCorner<NX, NX>() = qp.A[k];
-      C_.template block<NX, NU>(0, NX) = qp.Bu[k];
+      f.C.template topLeftCorner<NXD, NX>() = qp.A[k];
+      f.C.template block<NXD, NU>(0, NX) = qp.Bu[k];
+      f.C.template block<NX - NXD, NXI>(NXD, 0).setZero();
+      for (int i = NXD; i < NX; ++i) f.C(i, i) = 1.0;
       if (fixing_) {
         for (int i = 0; i < NX; ++i)
-          if (fix_[k][i] != 0) C_.col(i).setZero();
+          if (fix_[k][i] != 0) f.C.col(i).setZero();
       }
-      wd_.template head<NX>() = wd;
-      WC_ = wd_.asDiagonal() * C_;
-      Ct_ = C_.transpose();
+      f.wd.template head<NX>() = wd;
+      f.WC = f.wd.asDiagonal() * f.C;
+      f.Ct = f.C.transpose();
       // The padding rows of C are zero: the inner dimension is NX.
-      MM_.noalias() = Ct_.template leftCols<NX>().lazyProduct(WC_.template topRows<NX>());
-      MatZZ& L = M_;
-      L = MM_.template topLeftCorner<NXI, NXI>();
+      f.MM.noalias() = f.Ct.template leftCols<NX>().lazyProduct(f.WC.template topRows<NX>());
+      MatZZ& L = f.M;
+      L = f.MM.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
       L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
       if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
       if (!cholesky_in_place(L)) return false;
-      MatZZ& Li = Linv_[k];
+      MatZZ& Li = f.Li;
       lower_triangular_inverse(L, Li);
+      Linv_[k].pack(Li);
       // Y' = W C L^{-T}: column j combines the columns r <= j of WC (L^{-1} is
       // lower triangular).
       for (int j = 0; j < NXI; ++j) {
-        Yt_.col(j) = Li(j, 0) * WC_.col(0);
-        for (int r = 1; r <= j; ++r) Yt_.col(j) += Li(j, r) * WC_.col(r);
+        f.Yt.col(j) = Li(j, 0) * f.WC.col(0);
+        for (int r = 1; r <= j; ++r) f.Yt.col(j) += Li(j, r) * f.WC.col(r);
       }
       // Only the NX x NX block of Y'Y enters P (its padded rows vectorise).
-      YY_.noalias() = Yt_.lazyProduct(Yt_.template topRows<NX>().transpose());
-      Pt_ = -YY_.template topRows<NX>();
-      Pt_.diagonal() += wd;
-      // G' = Y' L^{-1}: column j combines the columns r >= j of Y'.
-      for (int j = 0; j < NXI; ++j) {
-        GtP_.col(j) = Li(NXI - 1, j) * Yt_.col(NXI - 1);
-        for (int r = j; r < NXI - 1; ++r) GtP_.col(j) += Li(r, j) * Yt_.col(r);
-      }
-      Gt_[k] = GtP_.template topRows<NX>();
+      f.YY.noalias() = f.Yt.lazyProduct(f.Yt.template topRows<NX>().transpose());
+      f.Pt = -f.YY.template topRows<NX>();
+      f.Pt.diagonal() += wd;
       if (k + 1 < n) {
         e_[k] = noise_offset(qp, lin, k);
-        pte_[k].noalias() = Pt_ * e_[k];
+        pte_[k].noalias() = f.Pt * e_[k];
       } else {
-        Pt_last_ = Pt_;
+        Pt_last_ = f.Pt;
       }
-      if (k == 0) Pt0_ = Pt_;
-      P = Pt_ + qp.Q[k + 1];
+      if (k == 0) Pt0_ = f.Pt;
+      P = f.Pt + qp.Q[k + 1];
       if (barrier_) P.diagonal() += ipm().dQ[k + 1];
     }
     Pn_ = P;
@@ -441,26 +505,48 @@ class OcpQpForwardRiccati {
     return g;
   }
 
+  // M_k^{-1} g by the packed factor: L^{-T} (L^{-1} g).
+  VecXi stage_solve(int k, const VecXi& g) const {
+    return Linv_[k].lower_transpose_times(Linv_[k].lower_times(g));
+  }
+
+  // C_k xi = A_k x + Bu_k u for xi = [x; u], with C_k's held columns (fix_,
+  // the polish) taken out as factorise() takes them out.
+  VecX stage_map(const Qp& qp, int k, VecXi xi) const {
+    if (fixing_) {
+      for (int i = 0; i < NX; ++i)
+        if (fix_[k][i] != 0) xi(i) = 0.0;
+    }
+    return qp.A_times(k, xi.template head<NX>()) + qp.Bu_times(k, xi.template tail<NU>());
+  }
+
+  // G_k d = M_k^{-1} C_k'W_k d. With held components (the polish) C_k's
+  // columns i are out of G_k; M_k's row and column i are e_i then, so they
+  // change component i of the result only, which set_fixed() overwrites.
+  VecXi gain_times(const Qp& qp, int k, const VecX& d) const {
+    const VecX wd = qp.W[k].cwiseProduct(d);
+    VecXi c;
+    c.template head<NX>() = qp.At_times(k, wd);
+    c.template tail<NU>() = qp.But_times(k, wd);
+    return stage_solve(k, c);
+  }
+
   // For P_k's linear term p_k = pt_prev + q_k: h_k = M_k^{-1} g_k and
-  // p~_k = G'g - (W - Y'Y) e; returns p~_k. Needs e_[k] and pte_[k].
+  // p~_k = G'g - (W - Y'Y) e = W C h_k - pte_k; returns p~_k. Needs e_[k]
+  // and pte_[k].
   template <class Lin>
-  VecX pt_next(const Lin& lin, int k, const VecX& pt_prev) {
-    const VecXi g = stage_gradient(lin, k, pt_prev);
-    const VecXi v = Linv_[k] * g;
-    h_[k].noalias() = Linv_[k].transpose() * v;
-    VecX pt;
-    pt.noalias() = Gt_[k] * g;
-    pt -= pte_[k];
-    return pt;
+  VecX pt_next(const Qp& qp, const Lin& lin, int k, const VecX& pt_prev) {
+    h_[k] = stage_solve(k, stage_gradient(lin, k, pt_prev));
+    return qp.W[k].cwiseProduct(stage_map(qp, k, h_[k])) - pte_[k];
   }
 
   // The linear terms of the stages before the last (prepare()'s part of the
   // forward sweep); returns p~_{n-2}, the part of p_{n-1} without q_{n-1}.
   template <class Lin>
-  VecX linear_sweep(const Lin& lin) {
+  VecX linear_sweep(const Qp& qp, const Lin& lin) {
     VecX pt = VecX::Zero();
     for (int k = 0; k + 1 < n_; ++k) {
-      pt = pt_next(lin, k, pt);
+      pt = pt_next(qp, lin, k, pt);
       if (k == 0) pt0_ = pt;
     }
     return pt;
@@ -477,7 +563,7 @@ class OcpQpForwardRiccati {
       const int k = n - 1;
       e_[k] = noise_offset(qp, lin, k);
       pte_[k].noalias() = Pt_last_ * e_[k];
-      const VecX pt = pt_next(lin, k, pbase_);
+      const VecX pt = pt_next(qp, lin, k, pbase_);
       if (k == 0) pt0_ = pt;
       pn += pt;
     }
@@ -485,16 +571,13 @@ class OcpQpForwardRiccati {
     cholesky_solve_in_place(Pn_, sol.x[n]);
     if (fixing_) set_fixed(qp, n, sol.x[n]);
     for (int k = n - 1; k >= 0; --k) {
-      VecXi xi = -h_[k];
-      xi.noalias() += Gt_[k].transpose() * (sol.x[k + 1] - e_[k]);
+      const VecXi xi = gain_times(qp, k, sol.x[k + 1] - e_[k]) - h_[k];
       sol.x[k] = xi.template head<NX>();
       if (fixing_) set_fixed(qp, k, sol.x[k]);
       auto du = sol.u[k].template head<NU>();
       auto dw = sol.u[k].template tail<NX>();
       du = xi.template tail<NU>();
-      dw = sol.x[k + 1] - lin.b[k];
-      dw.noalias() -= qp.A[k] * sol.x[k];
-      dw.noalias() -= qp.Bu[k] * du;
+      dw = sol.x[k + 1] - lin.b[k] - qp.A_times(k, sol.x[k]) - qp.Bu_times(k, du);
       // Stationarity in w: rw + W dw + pi = 0.
       sol.pi[k] = -(lin.rw[k] + qp.W[k].cwiseProduct(dw));
     }
@@ -515,23 +598,25 @@ class OcpQpForwardRiccati {
 
   // The change of the solution when gx_k (k >= k0) is added to q_k, all other
   // data zero: the forward sweep from k0 and the backward one, with the
-  // prepared factors. Into dx_, dxi_ (nodes and stages 0..n).
-  void response(const std::array<VecX, N + 1>& gx, int k0) {
+  // prepared factors. Into resp().dx, dxi (nodes and stages 0..n).
+  void response(const Qp& qp, const std::array<VecX, N + 1>& gx, int k0) {
     const int n = n_;
+    Responses& r = resp();
     VecX p = VecX::Zero();
     for (int k = k0; k < n; ++k) {  // g_k = [p_k; 0]
       p += gx[k];
-      const VecXi v = Linv_[k].template leftCols<NX>() * p;
-      dh_[k].noalias() = Linv_[k].transpose() * v;
-      p = Gt_[k].template leftCols<NX>() * p;
+      VecXi g;
+      g << p, VecU::Zero();
+      r.dh[k] = stage_solve(k, g);
+      p = qp.W[k].cwiseProduct(stage_map(qp, k, r.dh[k]));
     }
-    dx_[n] = -(p + gx[n]);
-    cholesky_solve_in_place(Pn_, dx_[n]);
+    r.dx[n] = -(p + gx[n]);
+    cholesky_solve_in_place(Pn_, r.dx[n]);
     for (int k = n - 1; k >= 0; --k) {
-      VecXi& xi = dxi_[k];
-      xi.noalias() = Gt_[k].transpose() * dx_[k + 1];
-      if (k >= k0) xi -= dh_[k];
-      dx_[k] = xi.template head<NX>();
+      VecXi& xi = r.dxi[k];
+      xi = gain_times(qp, k, r.dx[k + 1]);
+      if (k >= k0) xi -= r.dh[k];
+      r.dx[k] = xi.template head<NX>();
     }
   }
 
@@ -561,16 +646,16 @@ class OcpQpForwardRiccati {
       }
     }
     for (int c = 0; c < m_; ++c)
-      if (side_[c] != 0) add_column(c);
+      if (side_[c] != 0) add_column(qp, c);
   }
 
   // The response to bound c's multiplier, at every bounded component: column
   // column_[c] of R_.
-  void add_column(int c) {
-    for (auto& g : gx_) g.setZero();
-    gx_[node_[c]](comp_[c]) = -1.0;
-    response(gx_, node_[c]);
-    for (int r = 0; r < m_; ++r) R_()(r, columns_) = dx_[node_[r]](comp_[r]);
+  void add_column(const Qp& qp, int c) {
+    for (auto& g : resp().gx) g.setZero();
+    resp().gx[node_[c]](comp_[c]) = -1.0;
+    response(qp, resp().gx, node_[c]);
+    for (int r = 0; r < m_; ++r) R_()(r, columns_) = resp().dx[node_[r]](comp_[r]);
     column_[c] = columns_++;
   }
 
@@ -613,7 +698,7 @@ class OcpQpForwardRiccati {
       int na = 0;
       for (int c = 0; c < m; ++c) {
         if (side_[c] == 0) continue;
-        if (column_[c] < 0) add_column(c);
+        if (column_[c] < 0) add_column(qp, c);
         active_[na++] = c;
       }
       for (int c = 0; c < m; ++c) nu_[c] = 0.0;
@@ -642,21 +727,19 @@ class OcpQpForwardRiccati {
 
   // Adds the response to the multipliers nu_ to the Riccati solution in sol.
   bool finish(const Qp& qp, Solution& sol, int m) {
-    for (auto& g : gx_) g.setZero();
+    for (auto& g : resp().gx) g.setZero();
     int k0 = n_ + 1;
     for (int c = 0; c < m; ++c) {
       if (side_[c] == 0) continue;
-      gx_[node_[c]](comp_[c]) = -nu_[c];
+      resp().gx[node_[c]](comp_[c]) = -nu_[c];
       k0 = std::min(k0, node_[c]);
     }
     if (k0 > n_) return false;
-    response(gx_, k0);
-    for (int k = 0; k <= n_; ++k) sol.x[k] += dx_[k];
+    response(qp, resp().gx, k0);
+    for (int k = 0; k <= n_; ++k) sol.x[k] += resp().dx[k];
     for (int k = 0; k < n_; ++k) {
-      const auto du = dxi_[k].template tail<NU>();
-      VecX dw = dx_[k + 1];
-      dw.noalias() -= qp.A[k] * dx_[k];
-      dw.noalias() -= qp.Bu[k] * du;
+      const auto du = resp().dxi[k].template tail<NU>();
+      const VecX dw = resp().dx[k + 1] - qp.A_times(k, resp().dx[k]) - qp.Bu_times(k, du);
       sol.u[k].template head<NU>() += du;
       sol.u[k].template tail<NX>() += dw;
       sol.pi[k] -= qp.W[k].cwiseProduct(dw);
@@ -748,11 +831,11 @@ class OcpQpForwardRiccati {
   }
 
   // rc of one side: lam t for the predictor, plus Mehrotra's second-order
-  // term and the centring for the corrector (the affine step of x in dx_).
+  // term and the centring for the corrector (the affine step of x in resp().dx).
   double complementarity_rhs(int k, int i, double s, double rp, double t, double lam, bool corrector) const {
     double rc = lam * t;
     if (corrector) {
-      const double dta = s * dx_[k](i) + rp, dla = -lam * (t + dta) / t;
+      const double dta = s * resp().dx[k](i) + rp, dla = -lam * (t + dta) / t;
       rc += corr_scale_ * dta * dla - sigma_mu_;
     }
     return rc;
@@ -786,12 +869,12 @@ class OcpQpForwardRiccati {
     return alpha;
   }
 
-  // Mean complementarity after the affine step alpha (direction in dx_).
+  // Mean complementarity after the affine step alpha (direction in resp().dx).
   double affine_complementarity(const Qp& qp, double alpha) {
     double comp = 0.0;
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
       const double x = ipm().xc[k](i), rp = s * (x - bnd) - t;
-      const double dt = s * dx_[k](i) + rp, dlam = -lam * (t + dt) / t;
+      const double dt = s * resp().dx[k](i) + rp, dlam = -lam * (t + dt) / t;
       comp += (t + alpha * dt) * (lam + alpha * dlam);
     });
     return comp / num_sides_;
@@ -827,20 +910,18 @@ class OcpQpForwardRiccati {
         const auto du = ipm().uc[k].template head<NU>();
         const auto dw = ipm().uc[k].template tail<NX>();
         gx.noalias() += qp.Su[k].transpose() * du;
-        gx.noalias() += qp.A[k].transpose() * ipm().pic[k];
+        gx += qp.At_times(k, ipm().pic[k]);
         // Stationarity in u and w (B = [Bu, I], R = blkdiag(Ru, diag(W))).
         VecU& gu = ipm().step.ru[k];
         gu = qp.ru[k];
         gu.noalias() += qp.Ru[k] * du;
         gu.noalias() += qp.Su[k] * ipm().xc[k];
-        gu.noalias() += qp.Bu[k].transpose() * ipm().pic[k];
+        gu += qp.But_times(k, ipm().pic[k]);
         VecX& gw = ipm().step.rw[k];
         gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + ipm().pic[k];
         rs = std::max({rs, gu.cwiseAbs().maxCoeff(), gw.cwiseAbs().maxCoeff()});
         VecX& e = ipm().step.b[k];
-        e = qp.b[k] - ipm().xc[k + 1] + dw;
-        e.noalias() += qp.A[k] * ipm().xc[k];
-        e.noalias() += qp.Bu[k] * du;
+        e = qp.b[k] - ipm().xc[k + 1] + dw + qp.A_times(k, ipm().xc[k]) + qp.Bu_times(k, du);
         re = std::max(re, e.cwiseAbs().maxCoeff());
       }
       if (k > 0) gx -= ipm().pic[k - 1];
@@ -944,16 +1025,16 @@ class OcpQpForwardRiccati {
         ipm_solution(qp, sol);
         return converged ? QpStatus::kSuccess : QpStatus::kMaxIterations;
       }
-      // Predictor: the affine-scaling direction, into dx_ (x only).
+      // Predictor: the affine-scaling direction, into resp().dx (x only).
       barrier_terms(qp, false);
       if (!factorise(qp, ipm().step)) return QpStatus::kNumericalError;
-      pbase_ = linear_sweep(ipm().step);
+      pbase_ = linear_sweep(qp, ipm().step);
       if (!riccati(qp, ipm().step, sol)) return QpStatus::kNumericalError;
       if (num_sides_ == 0) {  // an equality-constrained QP: one Newton step is exact
         take_step(qp, sol, 1.0);
         continue;
       }
-      for (int k = 0; k <= n; ++k) dx_[k] = sol.x[k];
+      for (int k = 0; k <= n; ++k) resp().dx[k] = sol.x[k];
       const double alpha_aff = max_step(qp, sol, false);
       const double mu_aff = affine_complementarity(qp, alpha_aff);
       // The centring target never goes below 1e-3 tol (OcpQpIpm: 0.1 tol): in
@@ -965,7 +1046,7 @@ class OcpQpForwardRiccati {
       corr_scale_ = MehrotraPolicy::corrector_weight(alpha_aff);
       // Corrector: the same factors, new barrier gradients.
       barrier_terms(qp, true);
-      pbase_ = linear_sweep(ipm().step);
+      pbase_ = linear_sweep(qp, ipm().step);
       if (!riccati(qp, ipm().step, sol)) return QpStatus::kNumericalError;
       // The fraction to the boundary never reaches 1 here: a zero slack would
       // divide by zero.
@@ -1015,7 +1096,7 @@ class OcpQpForwardRiccati {
       fixing_ = true;
       bool ok = factorise(qp, ipm().step);
       if (ok) {
-        pbase_ = linear_sweep(ipm().step);
+        pbase_ = linear_sweep(qp, ipm().step);
         ok = riccati(qp, ipm().step, sol);
       }
       fixing_ = false;
@@ -1066,7 +1147,8 @@ class OcpQpForwardRiccati {
     double g = qp.q[k](i) + qp.Q[k].row(i).dot(sol.x[k]);
     if (k < n_) {
       g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
-      g += qp.A[k].col(i).dot(sol.pi[k]);
+      g += qp.A[k].col(i).dot(sol.pi[k].template head<NXD>());
+      if (i >= NXD) g += sol.pi[k](i);
     }
     if (k > 0) g -= sol.pi[k - 1](i);
     return g;
@@ -1105,25 +1187,51 @@ class OcpQpForwardRiccati {
     }
   }
 
-  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular), Gt_[k] = G_k'; h_[k],
+  // Factors of stage k: Linv_[k] = L^{-1} (lower triangular, packed); h_[k],
   // e_[k], pte_[k] its linear terms; Pn_ the Cholesky factor of P_n.
-  std::array<MatZZ, N> Linv_;
-  std::array<MatXZ, N> Gt_;
+  std::array<PackedLower<NXI, double>, N> Linv_;
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_, pte_;
-  MatZZ M_;
-  // Stage workspace, NX rows padded to NXP (zero rows).
+  // Stage workspace of factorise(), NX rows padded to NXP (zero rows, set
+  // when it is constructed in the shared block).
   static constexpr int NXP = (NX + 7) / 8 * 8;
   static constexpr int NXIP = (NXI + 7) / 8 * 8;
-  using MatPZ = Eigen::Matrix<double, NXP, NXI>;
-  Eigen::Matrix<double, NXP, NXIP> C_, WC_;  // [A B], W [A B], also padded to NXIP columns
-  MatPZ Yt_, GtP_;  // Y_k', G_k'
-  Eigen::Matrix<double, NXIP, NXP> Ct_;
-  Eigen::Matrix<double, NXIP, NXIP> MM_;  // M_k, padded
-  Eigen::Matrix<double, NXP, NX> YY_;
-  Eigen::Matrix<double, NXP, 1> wd_;
+  struct StageScratch {
+    StageScratch() {
+      C.setZero();
+      wd.setZero();
+    }
+    MatZZ M, Li;  // L_k and L_k^{-1} of the stage being factorised
+    Eigen::Matrix<double, NXP, NXIP> C, WC;  // [A B], W [A B], also padded to NXIP columns
+    Eigen::Matrix<double, NXP, NXI> Yt;  // Y_k'
+    Eigen::Matrix<double, NXIP, NXP> Ct;
+    Eigen::Matrix<double, NXIP, NXIP> MM;  // M_k, padded
+    Eigen::Matrix<double, NXP, NX> YY;
+    Eigen::Matrix<double, NXP, 1> wd;
+    MatXX Pt;  // W - Y'Y of the stage
+  };
+  // The responses' workspace (active set; dx also the interior point's
+  // affine step): right-hand sides gx, nodes dx, stages dh, dxi.
+  struct Responses {
+    std::array<VecX, N + 1> gx, dx;
+    std::array<VecXi, N> dh, dxi;
+  };
+  // factorise() runs before and between their uses, never during one: the
+  // responses are formed from finished factors (prepare(), the active set),
+  // and the interior point's affine step lives from its predictor's sweep to
+  // its step, after the iteration's factorisation. So they share storage
+  // (shared_workspace.hpp): factorise() switches to its scratch, resp() to
+  // the responses.
+  struct StageWorkspaceNames {
+    static constexpr const char* kFirst = "factorise() scratch: M, Li, C, WC, Yt, Ct, MM, YY, wd, Pt";
+    static constexpr const char* kSecond = "responses: gx, dx, dh, dxi";
+  };
+  SharedWorkspace<StageScratch, Responses, StageWorkspaceNames> stage_ws_;
+  Responses& resp() { return stage_ws_.use_second(); }
+  // In const members, after resp() in the same phase.
+  const Responses& resp() const { return stage_ws_.second(); }
   MatXX Pn_ = MatXX::Identity();
-  MatXX Pt_, Pt_last_;
+  MatXX Pt_last_;
   MatXX Pt0_ = MatXX::Zero();
   VecX pt0_ = VecX::Zero();
   VecX pbase_ = VecX::Zero();
@@ -1132,8 +1240,6 @@ class OcpQpForwardRiccati {
   // column of their response in R_ (values at every bounded component).
   std::array<int, MaxBounded> node_{}, comp_{}, side_{}, column_{}, active_{};
   std::array<double, MaxBounded> xu_{}, nu_{}, z_{}, rhs_{};
-  std::array<VecX, N + 1> gx_, dx_;  // dx_: also the interior point's affine step
-  std::array<VecXi, N> dh_, dxi_;
   int m_ = 0, columns_ = 0;
   bool bounded_fit_ = true;
   int max_active_set_iterations_ = 20;
