@@ -13,7 +13,7 @@
 #              valgrind (callgrind instruction counts of scripts/firmware-report.sh),
 #              arm-none-eabi-gcc with newlib and its libstdc++, qemu-system-arm
 #              (runs the images on its mps2-an500 board)
-# With --fuzz, also what the fuzz targets need (cmake --workflow --preset fuzz):
+# With --fuzz, also what the sanitized and fuzz builds need (cmake --workflow --preset asan, fuzz):
 #   fuzz:      clang and its compiler-rt (libFuzzer, the sanitizers' runtimes and
 #              FuzzedDataProvider.h; a Recommends of clang, so named here, as
 #              packages are installed without their Recommends)
