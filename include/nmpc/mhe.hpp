@@ -149,7 +149,41 @@ class MheSolver {
   using MatXX = Eigen::Matrix<double, NX, NX>;
   // The parameter states' dynamics (identity) are implicit in the QP.
   static constexpr int NXD = NX - NPAR;
-  using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD>;
+
+ private:
+  // The non-zeros of a generated Jacobian pattern (column-major rows/cols)
+  // grouped by output row: the columns of row i are col[start[i] .. start[i+1]).
+  template <int Rows, int Nnz>
+  struct RowPattern {
+    std::array<int, Rows + 1> start{};
+    std::array<int, (Nnz > 0 ? Nnz : 1)> col{};
+    // Whether each output depends on one variable at most (then J'VJ is diagonal).
+    constexpr bool one_per_row() const {
+      for (int i = 0; i < Rows; ++i)
+        if (start[i + 1] - start[i] > 1) return false;
+      return true;
+    }
+  };
+  template <int Rows, int Nnz, class Index>
+  static constexpr RowPattern<Rows, Nnz> row_pattern(const Index& rows, const Index& cols) {
+    RowPattern<Rows, Nnz> p{};
+    for (int e = 0; e < Nnz; ++e) ++p.start[rows[e] + 1];
+    for (int i = 0; i < Rows; ++i) p.start[i + 1] += p.start[i];
+    std::array<int, Rows + 1> next = p.start;
+    for (int e = 0; e < Nnz; ++e) p.col[next[rows[e]]++] = cols[e];  // columns ascending within a row
+    return p;
+  }
+  static constexpr auto kYx = row_pattern<NY, Model::kYxNnz>(Model::kYxRows, Model::kYxCols);
+  static constexpr auto kYu = row_pattern<NY, Model::kYuNnz>(Model::kYuRows, Model::kYuCols);
+  static constexpr auto kYNx = row_pattern<NYN, Model::kYNxNnz>(Model::kYNxRows, Model::kYNxCols);
+
+ public:
+  // The QP's structure from the generated output patterns: Q_k = Jx'VJx of
+  // nodes 1..N (QN = JNx'VN JNx of the newest) is diagonal when every stage
+  // and terminal output depends on one state at most (the NMHE's sensors
+  // each measure one state; the shipped pendulum's accelerometer does not).
+  using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row()>;
+  using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD, QpStructure>;
   using Qp = typename QpSolver::Qp;
   using QpSolution = typename QpSolver::Solution;
 
@@ -419,25 +453,6 @@ class MheSolver {
   inline static const VecP kNoP = VecP::Zero();
   inline static const VecOd kNoOd = VecOd::Zero();
 
-  // The non-zeros of a generated Jacobian pattern (column-major rows/cols)
-  // grouped by output row: the columns of row i are col[start[i] .. start[i+1]).
-  template <int Rows, int Nnz>
-  struct RowPattern {
-    std::array<int, Rows + 1> start{};
-    std::array<int, (Nnz > 0 ? Nnz : 1)> col{};
-  };
-  template <int Rows, int Nnz, class Index>
-  static constexpr RowPattern<Rows, Nnz> row_pattern(const Index& rows, const Index& cols) {
-    RowPattern<Rows, Nnz> p{};
-    for (int e = 0; e < Nnz; ++e) ++p.start[rows[e] + 1];
-    for (int i = 0; i < Rows; ++i) p.start[i + 1] += p.start[i];
-    std::array<int, Rows + 1> next = p.start;
-    for (int e = 0; e < Nnz; ++e) p.col[next[rows[e]]++] = cols[e];  // columns ascending within a row
-    return p;
-  }
-  static constexpr auto kYx = row_pattern<NY, Model::kYxNnz>(Model::kYxRows, Model::kYxCols);
-  static constexpr auto kYu = row_pattern<NY, Model::kYuNnz>(Model::kYuRows, Model::kYuCols);
-  static constexpr auto kYNx = row_pattern<NYN, Model::kYNxNnz>(Model::kYNxRows, Model::kYNxCols);
   // Every control enters a stage output: R_k = Ju'VJu can be positive definite.
   static constexpr bool every_control_measured() {
     for (int j = 0; j < NU; ++j) {
@@ -481,7 +496,7 @@ class MheSolver {
     qp_.A[k].setIdentity();
     qp_.Bu[k].setZero();
     qp_.b[k].setZero();
-    qp_.Q[k + 1].setZero();
+    qp_.clear_Q(k + 1);
     qp_.q[k + 1].setZero();
     qp_.Su[k].setZero();
     qp_.Ru[k].setIdentity();
@@ -558,8 +573,7 @@ class MheSolver {
       finite = finite && qp_.A[k].allFinite() && qp_.Bu[k].allFinite() && x_next.allFinite() && y.allFinite();
     }
     Model::terminal_output(X_[n].data(), nullptr, nullptr, yN_.data(), JNx_.data());
-    qp_.Q[n].setZero();
-    add_gauss_newton<NYN>(kYNx, JNx_, VN_, qp_.Q[n]);
+    node_hessian<NYN>(n, kYNx, JNx_, VN_);
     // Arrival cost on node 0.
     qp_.Q[0] += PL_;
     arrival_q_.noalias() = PL_ * (X_[0] - xbar_);
@@ -598,6 +612,26 @@ class MheSolver {
       }
     }
   }
+  // Q_k = J'diag(v)J of node k's outputs (J with pattern p): into Q_k's
+  // diagonal when the QP stores it so (every row of p has one non-zero at
+  // most, so add_gauss_newton writes entries (a, a) only), else into the
+  // dense Q_k.
+  template <int Rows, class Pattern, class J, class W>
+  void node_hessian(int k, const Pattern& p, const J& jac, const W& v) {
+    if constexpr (Qp::kDiagonalQ) {
+      if (k > 0) {
+        struct Diagonal {
+          VecX& d;
+          double& operator()(int a, int) { return d(a); }
+        } out{qp_.Q_diagonal(k)};
+        out.d.setZero();
+        add_gauss_newton<Rows>(p, jac, v, out);
+        return;
+      }
+    }
+    qp_.Q[k].setZero();
+    add_gauss_newton<Rows>(p, jac, v, qp_.Q[k]);
+  }
   // out += Jl'diag(v)Jr over the row patterns pl, pr (the cross block S = Ju'VJx).
   template <int Rows, class PL, class PR, class JL, class JR, class W, class Out>
   static void add_gauss_newton_cross(const PL& pl, const JL& jl, const PR& pr, const JR& jr, const W& v, Out& out) {
@@ -618,8 +652,7 @@ class MheSolver {
   }
   // Q_k = Jx'VJx, Su_k = Ju'VJx, Ru_k = Ju'VJu (the noise weight stays diag(W)).
   void stage_hessian(int k, const Eigen::Matrix<double, NY, NX>& jx, const Eigen::Matrix<double, NY, NU>& ju) {
-    qp_.Q[k].setZero();
-    add_gauss_newton<NY>(kYx, jx, V_, qp_.Q[k]);
+    node_hessian<NY>(k, kYx, jx, V_);
     qp_.Ru[k].setZero();
     add_gauss_newton<NY>(kYu, ju, V_, qp_.Ru[k]);
     if constexpr (has_cross_terms()) {

@@ -46,13 +46,28 @@ namespace nmpc {
 // x_{k,i} + w_{k,i}: their rows of A_k are those of the identity and of Bu_k
 // zero, implicit (A and Bu hold the first NXD rows; the NMHE's 6 parameter
 // states: 31 680 B). The products below apply the full A_k and Bu_k.
-template <int NX_, int NU_, int N_, int NXD_ = NX_>
+//
+// Structure (MheQpStructure): what else is known to vanish, so not stored.
+// With kDiagonalQ the Q_k of nodes 1..N are diagonal and stored as their
+// diagonals (Qd; the NMHE's sensors each measure one state: 73 440 B less);
+// Q_0, which holds the arrival cost, is always dense (Q[0]). Read Q_k
+// through add_Q(), Q_times(), Q_row_dot(), dense_Q(); write node k >= 1's
+// through Q_diagonal(k) then, Q[k] otherwise.
+template <bool DiagonalQ>
+struct MheQpStructure {
+  static constexpr bool kDiagonalQ = DiagonalQ;
+};
+using MheQpGeneral = MheQpStructure<false>;
+
+template <int NX_, int NU_, int N_, int NXD_ = NX_, class Structure_ = MheQpGeneral>
 struct MheQp {
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
   static constexpr int NXD = NXD_;
   static constexpr int NXC = NX - NXD;  // states with identity dynamics
+  using Structure = Structure_;
+  static constexpr bool kDiagonalQ = Structure::kDiagonalQ;
   static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
@@ -64,7 +79,9 @@ struct MheQp {
   std::array<Eigen::Matrix<double, NXD, NX>, N> A;  // rows 0..NXD-1 of A_k
   std::array<Eigen::Matrix<double, NXD, NU>, N> Bu;  // rows 0..NXD-1 of Bu_k
   std::array<VecX, N> b;
-  std::array<MatXX, N + 1> Q;  // Q[N] is the newest node's
+  // Dense Q_k: all nodes' (Q[N] the newest node's), or with kDiagonalQ node 0's only.
+  std::array<MatXX, kDiagonalQ ? 1 : N + 1> Q;
+  std::array<VecX, kDiagonalQ ? N : 0> Qd;  // kDiagonalQ: diagonal of Q_k in Qd[k - 1], k = 1..N
   std::array<MatUX, N> Su;
   std::array<MatUU, N> Ru;
   std::array<VecX, N> W;  // diagonal of the noise weight
@@ -116,6 +133,50 @@ struct MheQp {
     return b;
   }
 
+  // Q_k with its structure: P += Q_k, Q_k x, row i of Q_k times x, the dense Q_k,
+  // Q_k = 0, and (kDiagonalQ, k >= 1) the diagonal to write.
+  template <class M>
+  void add_Q(int k, M& P) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) {
+        P.diagonal() += Qd[k - 1];
+        return;
+      }
+    }
+    P += Q[k];
+  }
+  VecX Q_times(int k, const VecX& x) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) return Qd[k - 1].cwiseProduct(x);
+    }
+    return Q[k] * x;
+  }
+  double Q_row_dot(int k, int i, const VecX& x) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) return Qd[k - 1](i) * x(i);
+    }
+    return Q[k].row(i).dot(x);
+  }
+  MatXX dense_Q(int k) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) return Qd[k - 1].asDiagonal();
+    }
+    return Q[k];
+  }
+  void clear_Q(int k) {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) {
+        Qd[k - 1].setZero();
+        return;
+      }
+    }
+    Q[k].setZero();
+  }
+  VecX& Q_diagonal(int k) {
+    static_assert(kDiagonalQ, "MheQp::Q_diagonal: Q_k is dense");
+    return Qd[k - 1];
+  }
+
   // Zero data, unit noise weights, no bounds.
   void clear() {
     constexpr double inf = std::numeric_limits<double>::infinity();
@@ -125,7 +186,7 @@ struct MheQp {
       ru[k].setZero(); rw[k].setZero();
     }
     for (int k = 0; k <= N; ++k) {
-      Q[k].setZero(); q[k].setZero();
+      clear_Q(k); q[k].setZero();
       lbx[k].setConstant(-inf); ubx[k].setConstant(inf);
     }
   }
@@ -136,7 +197,8 @@ struct MheQp {
     layout_member<decltype(A)>(v, "A");
     layout_member<decltype(Bu)>(v, "Bu");
     layout_member<decltype(b)>(v, "b");
-    layout_member<decltype(Q)>(v, "Q");
+    layout_member<decltype(Q)>(v, kDiagonalQ ? "Q (node 0)" : "Q");
+    if constexpr (kDiagonalQ) layout_member<decltype(Qd)>(v, "Qd (diagonal, nodes 1..N)");
     layout_member<decltype(Su)>(v, "Su");
     layout_member<decltype(Ru)>(v, "Ru");
     layout_member<decltype(W)>(v, "W");
@@ -146,8 +208,8 @@ struct MheQp {
 };
 
 // The general form of an MheQp (x0_fixed false, no control bounds).
-template <int NX, int NU, int N, int NXD>
-void to_ocp_qp(const MheQp<NX, NU, N, NXD>& m, OcpQp<NX, NU + NX, N>& qp) {
+template <int NX, int NU, int N, int NXD, class S>
+void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
   qp.clear();
   qp.x0_fixed = false;
   for (int k = 0; k < N; ++k) {
@@ -160,7 +222,7 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD>& m, OcpQp<NX, NU + NX, N>& qp) {
     qp.r[k] << m.ru[k], m.rw[k];
   }
   for (int k = 0; k <= N; ++k) {
-    qp.Q[k] = m.Q[k];
+    qp.Q[k] = m.dense_Q(k);
     qp.q[k] = m.q[k];
     qp.lbx[k] = m.lbx[k];
     qp.ubx[k] = m.ubx[k];
@@ -169,8 +231,8 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD>& m, OcpQp<NX, NU + NX, N>& qp) {
 
 // primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
 // max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
-template <int NX, int NU, int N, int NXD>
-bool primal_feasible(const MheQp<NX, NU, N, NXD>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+template <int NX, int NU, int N, int NXD, class S>
+bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
@@ -258,7 +320,7 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD>& qp, const OcpQpSolution<NX, NU
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
 // beyond.
-template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_>
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_, class Structure = MheQpGeneral>
 class OcpQpForwardRiccati {
  public:
   static constexpr int NX = NX_;   // states (incl. appended parameters)
@@ -266,7 +328,7 @@ class OcpQpForwardRiccati {
   static constexpr int N = N_;     // intervals of a full window
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
-  using Qp = MheQp<NX, NU, N, NXD>;
+  using Qp = MheQp<NX, NU, N, NXD, Structure>;
   using Solution = OcpQpSolution<NX, NV, N>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
@@ -460,7 +522,8 @@ class OcpQpForwardRiccati {
         Pt_last_ = f.Pt;
       }
       if (k == 0) Pt0_ = f.Pt;
-      P = f.Pt + qp.Q[k + 1];
+      P = f.Pt;
+      qp.add_Q(k + 1, P);
       if (barrier_) P.diagonal() += ipm().dQ[k + 1];
     }
     Pn_ = P;
@@ -905,7 +968,7 @@ class OcpQpForwardRiccati {
     for (int k = 0; k <= n; ++k) {
       VecX& gx = ipm().step.q[k];
       gx = qp.q[k] - ipm().ll[k] + ipm().lu[k];
-      gx.noalias() += qp.Q[k] * ipm().xc[k];
+      gx += qp.Q_times(k, ipm().xc[k]);
       if (k < n) {
         const auto du = ipm().uc[k].template head<NU>();
         const auto dw = ipm().uc[k].template tail<NX>();
@@ -973,7 +1036,7 @@ class OcpQpForwardRiccati {
     double g = 1.0;
     for (int k = 0; k <= n_; ++k) {
       VecX gx = qp.q[k];
-      gx.noalias() += qp.Q[k] * ipm().xc[k];
+      gx += qp.Q_times(k, ipm().xc[k]);
       g = std::max(g, gx.cwiseAbs().maxCoeff());
       if (k < n_) {
         VecU gu = qp.ru[k];
@@ -1144,7 +1207,7 @@ class OcpQpForwardRiccati {
   // Component i of node k's gradient of the Lagrangian without the bound
   // terms: Q x + q + Su'du + A'pi_k - pi_{k-1}.
   double lagrangian_gradient(const Qp& qp, const Solution& sol, int k, int i) const {
-    double g = qp.q[k](i) + qp.Q[k].row(i).dot(sol.x[k]);
+    double g = qp.q[k](i) + qp.Q_row_dot(k, i, sol.x[k]);
     if (k < n_) {
       g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
       g += qp.A[k].col(i).dot(sol.pi[k].template head<NXD>());

@@ -318,6 +318,9 @@ TEST(MheSolver, ReducedSensorsIteratedRtiMatchesIpoptWithActiveParameterBound) {
 // the control b measured; the stiffness c (scale 10) estimated.
 using PendulumModel = nmpc_generated::pendulum_mhe::Model;
 using PendulumMhe = nmpc::MheSolver<PendulumModel>;
+// The QP's storage follows the output patterns: the tricopter's sensors each
+// measure one state (diagonal Q_k), the pendulum's do not (the general path).
+static_assert(Mhe::Qp::kDiagonalQ && ReducedMhe::Qp::kDiagonalQ && !PendulumMhe::Qp::kDiagonalQ);
 
 // 60 noisy samples of the pendulum (c = 13, driven by b = 2 sin(3t)) into the
 // estimator, then Gauss-Newton iterations on the last window to convergence.
@@ -371,7 +374,7 @@ TEST(MheSolver, NonlinearSensorsGaussNewtonBlocksAreDenseJtVJ) {
     const Eigen::RowVector3d S = ju.transpose() * V.asDiagonal() * jx;
     const double R = ju.dot(V.cwiseProduct(ju));
     const auto& qp = mhe.qp();
-    worst = std::max({worst, (qp.Q[k] - Q).norm() / Q.norm(), (qp.Su[k].row(0) - S).norm() / S.norm(),
+    worst = std::max({worst, (qp.dense_Q(k) - Q).norm() / Q.norm(), (qp.Su[k].row(0) - S).norm() / S.norm(),
                       std::fabs(qp.Ru[k](0, 0) - R) / R});
     cross = std::max(cross, S.norm());
   }

@@ -5,7 +5,8 @@
 // (tests/support/dense_qp.hpp) at 1e-8; growing windows, gradient-only
 // updates after prepare(), state bounds active on both sides and on x_0, the
 // iteration cap and empty bound intervals; implicit identity rows of the
-// dynamics (MheQp's NXD < NX, the NMHE's parameter states) on every path.
+// dynamics (MheQp's NXD < NX, the NMHE's parameter states) and diagonal
+// node Hessians (MheQpStructure's kDiagonalQ) on every path.
 #include "dense_qp.hpp"
 #include "nmpc/ocp_qp_forward_riccati.hpp"
 
@@ -90,8 +91,8 @@ void bound_components(Qp<NX, NU, N>& qp, const Solution<NX, NU, N>& unconstraine
   }
 }
 
-template <int NX, int NU, int N, int MB, int NXD>
-int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD>&, const Solution<NX, NU, N>& sol) {
+template <int NX, int NU, int N, int MB, int NXD, class S>
+int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>&, const Solution<NX, NU, N>& sol) {
   int active = 0;
   for (int k = 0; k <= N; ++k)
     for (int i = 0; i < NX; ++i) active += sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0;
@@ -99,8 +100,8 @@ int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD>&, const So
 }
 
 // The dense KKT check (tests/support/dense_qp.hpp) on the general form of qp.
-template <int NX, int NU, int N, int NXD>
-void expect_exact(const nmpc::MheQp<NX, NU, N, NXD>& qp, const nmpc::OcpQpSolution<NX, NU + NX, N>& sol,
+template <int NX, int NU, int N, int NXD, class S>
+void expect_exact(const nmpc::MheQp<NX, NU, N, NXD, S>& qp, const nmpc::OcpQpSolution<NX, NU + NX, N>& sol,
                   const std::string& what) {
   static nmpc::OcpQp<NX, NU + NX, N> general;
   nmpc::to_ocp_qp(qp, general);
@@ -225,66 +226,94 @@ TEST(OcpQpForwardRiccati, InteriorPointIsExact) {
   interior_point_is_exact<kNx, kNu, kN>(78, 12, 6, false);
 }
 
-// The last two states with identity dynamics, implicit in the QP (NXD = NX -
-// 2: A_k, Bu_k hold the other rows), and bounded as the NMHE's parameters:
-// the Riccati solution, then with bounds the active set, the cold interior
-// point and its polish (which holds components of the implicit rows), each
-// against the dense KKT solve of the QP's general form.
-TEST(OcpQpForwardRiccati, ImplicitIdentityRowsAreExactOnEveryPath) {
-  constexpr int kNxd = kSx - 2;
-  using Implicit = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, 2 * (kSn + 1), kNxd>;
+// A QP with MheQp's structure (implicit identity rows, NXD < NX; diagonal
+// Q_k of nodes 1..N with MheQpStructure's kDiagonalQ), from the general one
+// `full` that has it: A_k, Bu_k by their first NXD rows, Q_k by its diagonal.
+template <class StructuredQp>
+void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
+  constexpr int kNxd = StructuredQp::NXD;
+  for (int k = 0; k < kSn; ++k) {
+    qp.A[k] = full.A[k].template topRows<kNxd>();
+    qp.Bu[k] = full.Bu[k].template topRows<kNxd>();
+    qp.b[k] = full.b[k];
+    qp.Su[k] = full.Su[k];
+    qp.Ru[k] = full.Ru[k];
+    qp.W[k] = full.W[k];
+    qp.ru[k] = full.ru[k];
+    qp.rw[k] = full.rw[k];
+  }
+  for (int k = 0; k <= kSn; ++k) {
+    if constexpr (StructuredQp::kDiagonalQ) {
+      if (k == 0) qp.Q[0] = full.Q[0];
+      else qp.Q_diagonal(k) = full.Q[k].diagonal();
+    } else {
+      qp.Q[k] = full.Q[k];
+    }
+    qp.q[k] = full.q[k];
+    qp.lbx[k] = full.lbx[k];
+    qp.ubx[k] = full.ubx[k];
+  }
+}
+
+// Random QPs given the structure (the last kSx - NXD states with identity
+// dynamics, bounded as the NMHE's parameters; with kDiagonalQ diagonal Q_k
+// of nodes 1..N, Q_0 dense) and solved in the structured storage: the
+// Riccati solution, then with bounds the active set, the cold interior point
+// and its polish (which holds components of the implicit rows), each against
+// the dense KKT solve of the general QP (`full`: independent of the
+// structured storage and its products).
+template <int NXD, class Structure>
+void structured_qp_is_exact(std::uint64_t seed0, const char* what) {
+  using Structured = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, 2 * (kSn + 1), NXD, Structure>;
   static Qp<kSx, kSu, kSn> full;
-  static typename Implicit::Qp qp;
+  static typename Structured::Qp qp;
   static Solution<kSx, kSu, kSn> sol;
-  static Implicit solver;
+  static Structured solver;
   for (std::uint64_t seed = 1; seed <= 4; ++seed) {
     const int n = seed % 2 == 0 ? kSn - 2 : kSn;
-    random_mhe_qp<kSx, kSu, kSn>(full, 6100 + seed, n);
+    random_mhe_qp<kSx, kSu, kSn>(full, seed0 + seed, n);
     for (int k = 0; k < kSn; ++k) {
-      qp.A[k] = full.A[k].template topRows<kNxd>();
-      qp.Bu[k] = full.Bu[k].template topRows<kNxd>();
-      qp.b[k] = full.b[k];
-      qp.Su[k] = full.Su[k];
-      qp.Ru[k] = full.Ru[k];
-      qp.W[k] = full.W[k];
-      qp.ru[k] = full.ru[k];
-      qp.rw[k] = full.rw[k];
+      full.A[k].template bottomRows<kSx - NXD>().setZero();
+      for (int i = NXD; i < kSx; ++i) full.A[k](i, i) = 1.0;
+      full.Bu[k].template bottomRows<kSx - NXD>().setZero();
     }
-    for (int k = 0; k <= kSn; ++k) {
-      qp.Q[k] = full.Q[k];
-      qp.q[k] = full.q[k];
-      qp.lbx[k] = full.lbx[k];
-      qp.ubx[k] = full.ubx[k];
-    }
-    ASSERT_TRUE(solver.prepare(qp, n));
-    ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
-    EXPECT_EQ(solver.last_path(), Implicit::Path::kRiccati);
-    expect_exact(qp, sol, name("implicit rows, riccati", n, seed));
-    // Bounds on the two implicit states (both sides for even seeds).
-    for (int i = kNxd; i < kSx; ++i) {
-      double lo = INFINITY, hi = -INFINITY;
-      for (int k = 0; k <= n; ++k) {
-        lo = std::min(lo, sol.x[k](i));
-        hi = std::max(hi, sol.x[k](i));
-      }
-      for (int k = 0; k <= n; ++k) {
-        qp.lbx[k](i) = lo + 0.3 * (hi - lo);
-        if (seed % 2 == 0) qp.ubx[k](i) = hi - 0.15 * (hi - lo);
+    if constexpr (Structure::kDiagonalQ) {
+      for (int k = 1; k <= kSn; ++k) {
+        const Eigen::Matrix<double, kSx, 1> d = full.Q[k].diagonal();
+        full.Q[k] = d.asDiagonal();
       }
     }
+    copy_structured(full, qp);
     ASSERT_TRUE(solver.prepare(qp, n));
     ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
-    EXPECT_EQ(solver.last_path(), Implicit::Path::kActiveSet);
+    EXPECT_EQ(solver.last_path(), Structured::Path::kRiccati);
+    expect_exact(full, sol, name((std::string(what) + ", riccati").c_str(), n, seed));
+    // Bounds on the two last states (both sides for even seeds).
+    bound_components<kSx, kSu, kSn>(full, sol, n, 2, 0.3, seed % 2 == 0);
+    copy_structured(full, qp);
+    ASSERT_TRUE(solver.prepare(qp, n));
+    ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(solver.last_path(), Structured::Path::kActiveSet);
     EXPECT_GT(active_bounds(solver, sol), 0);
-    expect_exact(qp, sol, name("implicit rows, active set", n, seed));
+    expect_exact(full, sol, name((std::string(what) + ", active set").c_str(), n, seed));
     solver.use_prepared() = false;
     ASSERT_TRUE(solver.prepare(qp, n));
     ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
     solver.use_prepared() = true;
-    EXPECT_EQ(solver.last_path(), Implicit::Path::kInteriorPoint);
+    EXPECT_EQ(solver.last_path(), Structured::Path::kInteriorPoint);
     EXPECT_TRUE(solver.polished_last());
-    expect_exact(qp, sol, name("implicit rows, cold interior point", n, seed));
+    expect_exact(full, sol, name((std::string(what) + ", cold interior point").c_str(), n, seed));
   }
+}
+
+// The last two states with identity dynamics, implicit (NXD = NX - 2).
+TEST(OcpQpForwardRiccati, ImplicitIdentityRowsAreExactOnEveryPath) {
+  structured_qp_is_exact<kSx - 2, nmpc::MheQpGeneral>(6100, "implicit rows");
+}
+
+// And diagonal node Hessians stored as diagonals, as the NMHE's QP has them.
+TEST(OcpQpForwardRiccati, DiagonalNodeHessiansAreExactOnEveryPath) {
+  structured_qp_is_exact<kSx - 2, nmpc::MheQpStructure<true>>(6200, "diagonal Q");
 }
 
 TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
