@@ -176,13 +176,20 @@ class MheSolver {
   static constexpr auto kYx = row_pattern<NY, Model::kYxNnz>(Model::kYxRows, Model::kYxCols);
   static constexpr auto kYu = row_pattern<NY, Model::kYuNnz>(Model::kYuRows, Model::kYuCols);
   static constexpr auto kYNx = row_pattern<NYN, Model::kYNxNnz>(Model::kYNxRows, Model::kYNxCols);
+  // Whether some output depends on both states and controls (S_k != 0).
+  static constexpr bool has_cross_terms() {
+    for (int i = 0; i < NY; ++i)
+      if (kYx.start[i + 1] > kYx.start[i] && kYu.start[i + 1] > kYu.start[i]) return true;
+    return false;
+  }
 
  public:
   // The QP's structure from the generated output patterns: Q_k = Jx'VJx of
   // nodes 1..N (QN = JNx'VN JNx of the newest) is diagonal when every stage
   // and terminal output depends on one state at most (the NMHE's sensors
-  // each measure one state; the shipped pendulum's accelerometer does not).
-  using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row()>;
+  // each measure one state; the shipped pendulum's accelerometer does not),
+  // and Su_k is stored only if some output depends on both states and controls.
+  using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row(), has_cross_terms()>;
   using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD, QpStructure>;
   using Qp = typename QpSolver::Qp;
   using QpSolution = typename QpSolver::Solution;
@@ -498,7 +505,7 @@ class MheSolver {
     qp_.b[k].setZero();
     qp_.clear_Q(k + 1);
     qp_.q[k + 1].setZero();
-    qp_.Su[k].setZero();
+    if constexpr (Qp::kCrossTerms) qp_.Su[k].setZero();
     qp_.Ru[k].setIdentity();
     qp_.ru[k].setZero();
     qp_.rw[k].setZero();
@@ -655,16 +662,10 @@ class MheSolver {
     node_hessian<NY>(k, kYx, jx, V_);
     qp_.Ru[k].setZero();
     add_gauss_newton<NY>(kYu, ju, V_, qp_.Ru[k]);
-    if constexpr (has_cross_terms()) {
+    if constexpr (Qp::kCrossTerms) {
       qp_.Su[k].setZero();
       add_gauss_newton_cross<NY>(kYu, ju, kYx, jx, V_, qp_.Su[k]);
     }
-  }
-  // Whether some output depends on both states and controls (S_k != 0).
-  static constexpr bool has_cross_terms() {
-    for (int i = 0; i < NY; ++i)
-      if (kYx.start[i + 1] > kYx.start[i] && kYu.start[i + 1] > kYu.start[i]) return true;
-    return false;
   }
   // q_k = Jx'V res, ru_k = Ju'V res for the stage residual res = y - z.
   void stage_gradients(int k, const Eigen::Matrix<double, NY, NX>& jx, const Eigen::Matrix<double, NY, NU>& ju,

@@ -52,12 +52,15 @@ namespace nmpc {
 // diagonals (Qd; the NMHE's sensors each measure one state: 73 440 B less);
 // Q_0, which holds the arrival cost, is always dense (Q[0]). Read Q_k
 // through add_Q(), Q_times(), Q_row_dot(), dense_Q(); write node k >= 1's
-// through Q_diagonal(k) then, Q[k] otherwise.
-template <bool DiagonalQ>
+// through Q_diagonal(k) then, Q[k] otherwise. Without kCrossTerms Su_k = 0
+// and Su is not stored (no output depends on both states and controls, as
+// the NMHE's: 17 280 B less); read it through dense_Su().
+template <bool DiagonalQ, bool CrossTerms = true>
 struct MheQpStructure {
   static constexpr bool kDiagonalQ = DiagonalQ;
+  static constexpr bool kCrossTerms = CrossTerms;
 };
-using MheQpGeneral = MheQpStructure<false>;
+using MheQpGeneral = MheQpStructure<false, true>;
 
 template <int NX_, int NU_, int N_, int NXD_ = NX_, class Structure_ = MheQpGeneral>
 struct MheQp {
@@ -68,6 +71,7 @@ struct MheQp {
   static constexpr int NXC = NX - NXD;  // states with identity dynamics
   using Structure = Structure_;
   static constexpr bool kDiagonalQ = Structure::kDiagonalQ;
+  static constexpr bool kCrossTerms = Structure::kCrossTerms;
   static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
@@ -82,7 +86,7 @@ struct MheQp {
   // Dense Q_k: all nodes' (Q[N] the newest node's), or with kDiagonalQ node 0's only.
   std::array<MatXX, kDiagonalQ ? 1 : N + 1> Q;
   std::array<VecX, kDiagonalQ ? N : 0> Qd;  // kDiagonalQ: diagonal of Q_k in Qd[k - 1], k = 1..N
-  std::array<MatUX, N> Su;
+  std::array<MatUX, kCrossTerms ? N : 0> Su;  // kCrossTerms only
   std::array<MatUU, N> Ru;
   std::array<VecX, N> W;  // diagonal of the noise weight
   std::array<VecX, N + 1> q;
@@ -172,6 +176,10 @@ struct MheQp {
     }
     Q[k].setZero();
   }
+  MatUX dense_Su(int k) const {
+    if constexpr (kCrossTerms) return Su[k];
+    return MatUX::Zero();
+  }
   VecX& Q_diagonal(int k) {
     static_assert(kDiagonalQ, "MheQp::Q_diagonal: Q_k is dense");
     return Qd[k - 1];
@@ -182,7 +190,8 @@ struct MheQp {
     constexpr double inf = std::numeric_limits<double>::infinity();
     for (int k = 0; k < N; ++k) {
       A[k].setZero(); Bu[k].setZero(); b[k].setZero();
-      Su[k].setZero(); Ru[k].setZero(); W[k].setOnes();
+      if constexpr (kCrossTerms) Su[k].setZero();
+      Ru[k].setZero(); W[k].setOnes();
       ru[k].setZero(); rw[k].setZero();
     }
     for (int k = 0; k <= N; ++k) {
@@ -199,7 +208,7 @@ struct MheQp {
     layout_member<decltype(b)>(v, "b");
     layout_member<decltype(Q)>(v, kDiagonalQ ? "Q (node 0)" : "Q");
     if constexpr (kDiagonalQ) layout_member<decltype(Qd)>(v, "Qd (diagonal, nodes 1..N)");
-    layout_member<decltype(Su)>(v, "Su");
+    if constexpr (kCrossTerms) layout_member<decltype(Su)>(v, "Su");
     layout_member<decltype(Ru)>(v, "Ru");
     layout_member<decltype(W)>(v, "W");
     layout_group(v, "q, ru, rw", sizeof(q) + sizeof(ru) + sizeof(rw));
@@ -216,7 +225,7 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
     qp.A[k] = m.dense_A(k);
     qp.B[k] << m.dense_Bu(k), Eigen::Matrix<double, NX, NX>::Identity();
     qp.b[k] = m.b[k];
-    qp.S[k].template topRows<NU>() = m.Su[k];
+    qp.S[k].template topRows<NU>() = m.dense_Su(k);
     qp.R[k].template topLeftCorner<NU, NU>() = m.Ru[k];
     qp.R[k].diagonal().template tail<NX>() = m.W[k];
     qp.r[k] << m.ru[k], m.rw[k];
@@ -499,7 +508,7 @@ class OcpQpForwardRiccati {
       L = f.MM.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
-      L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
+      if constexpr (Qp::kCrossTerms) L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
       if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
       if (!cholesky_in_place(L)) return false;
       MatZZ& Li = f.Li;
@@ -972,13 +981,13 @@ class OcpQpForwardRiccati {
       if (k < n) {
         const auto du = ipm().uc[k].template head<NU>();
         const auto dw = ipm().uc[k].template tail<NX>();
-        gx.noalias() += qp.Su[k].transpose() * du;
+        if constexpr (Qp::kCrossTerms) gx.noalias() += qp.Su[k].transpose() * du;
         gx += qp.At_times(k, ipm().pic[k]);
         // Stationarity in u and w (B = [Bu, I], R = blkdiag(Ru, diag(W))).
         VecU& gu = ipm().step.ru[k];
         gu = qp.ru[k];
         gu.noalias() += qp.Ru[k] * du;
-        gu.noalias() += qp.Su[k] * ipm().xc[k];
+        if constexpr (Qp::kCrossTerms) gu.noalias() += qp.Su[k] * ipm().xc[k];
         gu += qp.But_times(k, ipm().pic[k]);
         VecX& gw = ipm().step.rw[k];
         gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + ipm().pic[k];
@@ -1040,7 +1049,7 @@ class OcpQpForwardRiccati {
       g = std::max(g, gx.cwiseAbs().maxCoeff());
       if (k < n_) {
         VecU gu = qp.ru[k];
-        gu.noalias() += qp.Su[k] * ipm().xc[k];
+        if constexpr (Qp::kCrossTerms) gu.noalias() += qp.Su[k] * ipm().xc[k];
         g = std::max({g, gu.cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
       }
     }
@@ -1209,7 +1218,7 @@ class OcpQpForwardRiccati {
   double lagrangian_gradient(const Qp& qp, const Solution& sol, int k, int i) const {
     double g = qp.q[k](i) + qp.Q_row_dot(k, i, sol.x[k]);
     if (k < n_) {
-      g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
+      if constexpr (Qp::kCrossTerms) g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
       g += qp.A[k].col(i).dot(sol.pi[k].template head<NXD>());
       if (i >= NXD) g += sol.pi[k](i);
     }

@@ -319,8 +319,10 @@ TEST(MheSolver, ReducedSensorsIteratedRtiMatchesIpoptWithActiveParameterBound) {
 using PendulumModel = nmpc_generated::pendulum_mhe::Model;
 using PendulumMhe = nmpc::MheSolver<PendulumModel>;
 // The QP's storage follows the output patterns: the tricopter's sensors each
-// measure one state (diagonal Q_k), the pendulum's do not (the general path).
+// measure one state (diagonal Q_k) and no output couples states and controls
+// (no Su_k); the pendulum's do (the general path).
 static_assert(Mhe::Qp::kDiagonalQ && ReducedMhe::Qp::kDiagonalQ && !PendulumMhe::Qp::kDiagonalQ);
+static_assert(!Mhe::Qp::kCrossTerms && !ReducedMhe::Qp::kCrossTerms && PendulumMhe::Qp::kCrossTerms);
 
 // 60 noisy samples of the pendulum (c = 13, driven by b = 2 sin(3t)) into the
 // estimator, then Gauss-Newton iterations on the last window to convergence.

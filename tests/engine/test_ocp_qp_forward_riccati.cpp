@@ -6,7 +6,7 @@
 // updates after prepare(), state bounds active on both sides and on x_0, the
 // iteration cap and empty bound intervals; implicit identity rows of the
 // dynamics (MheQp's NXD < NX, the NMHE's parameter states) and diagonal
-// node Hessians (MheQpStructure's kDiagonalQ) on every path.
+// node Hessians and no cross terms (MheQpStructure) on every path.
 #include "dense_qp.hpp"
 #include "nmpc/ocp_qp_forward_riccati.hpp"
 
@@ -228,7 +228,8 @@ TEST(OcpQpForwardRiccati, InteriorPointIsExact) {
 
 // A QP with MheQp's structure (implicit identity rows, NXD < NX; diagonal
 // Q_k of nodes 1..N with MheQpStructure's kDiagonalQ), from the general one
-// `full` that has it: A_k, Bu_k by their first NXD rows, Q_k by its diagonal.
+// `full` that has it: A_k, Bu_k by their first NXD rows, Q_k by its
+// diagonal, Su_k not at all without kCrossTerms.
 template <class StructuredQp>
 void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
   constexpr int kNxd = StructuredQp::NXD;
@@ -236,7 +237,7 @@ void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
     qp.A[k] = full.A[k].template topRows<kNxd>();
     qp.Bu[k] = full.Bu[k].template topRows<kNxd>();
     qp.b[k] = full.b[k];
-    qp.Su[k] = full.Su[k];
+    if constexpr (StructuredQp::kCrossTerms) qp.Su[k] = full.Su[k];
     qp.Ru[k] = full.Ru[k];
     qp.W[k] = full.W[k];
     qp.ru[k] = full.ru[k];
@@ -257,7 +258,7 @@ void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
 
 // Random QPs given the structure (the last kSx - NXD states with identity
 // dynamics, bounded as the NMHE's parameters; with kDiagonalQ diagonal Q_k
-// of nodes 1..N, Q_0 dense) and solved in the structured storage: the
+// of nodes 1..N, Q_0 dense; without kCrossTerms Su_k = 0) and solved in the structured storage: the
 // Riccati solution, then with bounds the active set, the cold interior point
 // and its polish (which holds components of the implicit rows), each against
 // the dense KKT solve of the general QP (`full`: independent of the
@@ -282,6 +283,9 @@ void structured_qp_is_exact(std::uint64_t seed0, const char* what) {
         const Eigen::Matrix<double, kSx, 1> d = full.Q[k].diagonal();
         full.Q[k] = d.asDiagonal();
       }
+    }
+    if constexpr (!Structure::kCrossTerms) {
+      for (auto& su : full.Su) su.setZero();
     }
     copy_structured(full, qp);
     ASSERT_TRUE(solver.prepare(qp, n));
@@ -314,6 +318,11 @@ TEST(OcpQpForwardRiccati, ImplicitIdentityRowsAreExactOnEveryPath) {
 // And diagonal node Hessians stored as diagonals, as the NMHE's QP has them.
 TEST(OcpQpForwardRiccati, DiagonalNodeHessiansAreExactOnEveryPath) {
   structured_qp_is_exact<kSx - 2, nmpc::MheQpStructure<true>>(6200, "diagonal Q");
+}
+
+// And without the cross terms Su_k (not stored), as the NMHE's QP.
+TEST(OcpQpForwardRiccati, WithoutCrossTermsIsExactOnEveryPath) {
+  structured_qp_is_exact<kSx - 2, nmpc::MheQpStructure<true, false>>(6300, "no Su");
 }
 
 TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
