@@ -189,7 +189,8 @@ class MheSolver {
   // and terminal output depends on one state at most (the NMHE's sensors
   // each measure one state; the shipped pendulum's accelerometer does not),
   // and Su_k is stored only if some output depends on both states and controls.
-  using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row(), has_cross_terms()>;
+  // The noise weight is every stage's (kProcessNoiseWeight): stored once.
+  using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row(), has_cross_terms(), true>;
   using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD, QpStructure>;
   using Qp = typename QpSolver::Qp;
   using QpSolution = typename QpSolver::Solution;
@@ -492,10 +493,8 @@ class MheSolver {
   // are neutral.
   void clear_qp() {
     qp_.clear();
-    for (int k = 0; k < N; ++k) {
-      qp_.W[k] = Wp_;
-      neutral_stage(k);
-    }
+    qp_.W[0] = Wp_;
+    for (int k = 0; k < N; ++k) neutral_stage(k);
   }
   // A stage after the newest node: x_{k+1} = x_k + w_k at no cost, so it
   // follows the newest node and leaves the solution of the window unchanged.

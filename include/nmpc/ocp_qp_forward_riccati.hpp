@@ -37,7 +37,7 @@ namespace nmpc {
 //
 // stored by its non-trivial blocks only: the identity noise columns of B, the
 // zero blocks of R and S and the noise weight's off-diagonal are implicit
-// (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 223 872 B here). Units are the
+// (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 97 280 B here). Units are the
 // caller's; W_k > 0 elementwise. to_ocp_qp() writes the general form (for
 // checks against a general solver or a dense KKT solve).
 //
@@ -54,13 +54,16 @@ namespace nmpc {
 // through add_Q(), Q_times(), Q_row_dot(), dense_Q(); write node k >= 1's
 // through Q_diagonal(k) then, Q[k] otherwise. Without kCrossTerms Su_k = 0
 // and Su is not stored (no output depends on both states and controls, as
-// the NMHE's: 17 280 B less); read it through dense_Su().
-template <bool DiagonalQ, bool CrossTerms = true>
+// the NMHE's: 17 280 B less); read it through dense_Su(). With kSharedW
+// the noise weight is the same at every stage and stored once, in W[0]
+// (4 176 B less); read it through noise_weight(k).
+template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false>
 struct MheQpStructure {
   static constexpr bool kDiagonalQ = DiagonalQ;
   static constexpr bool kCrossTerms = CrossTerms;
+  static constexpr bool kSharedW = SharedW;
 };
-using MheQpGeneral = MheQpStructure<false, true>;
+using MheQpGeneral = MheQpStructure<false, true, false>;
 
 template <int NX_, int NU_, int N_, int NXD_ = NX_, class Structure_ = MheQpGeneral>
 struct MheQp {
@@ -72,6 +75,7 @@ struct MheQp {
   using Structure = Structure_;
   static constexpr bool kDiagonalQ = Structure::kDiagonalQ;
   static constexpr bool kCrossTerms = Structure::kCrossTerms;
+  static constexpr bool kSharedW = Structure::kSharedW;
   static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
@@ -88,7 +92,7 @@ struct MheQp {
   std::array<VecX, kDiagonalQ ? N : 0> Qd;  // kDiagonalQ: diagonal of Q_k in Qd[k - 1], k = 1..N
   std::array<MatUX, kCrossTerms ? N : 0> Su;  // kCrossTerms only
   std::array<MatUU, N> Ru;
-  std::array<VecX, N> W;  // diagonal of the noise weight
+  std::array<VecX, kSharedW ? 1 : N> W;  // diagonal of the noise weight (kSharedW: every stage's)
   std::array<VecX, N + 1> q;
   std::array<VecU, N> ru;
   std::array<VecX, N> rw;
@@ -176,6 +180,7 @@ struct MheQp {
     }
     Q[k].setZero();
   }
+  const VecX& noise_weight(int k) const { return W[kSharedW ? 0 : k]; }
   MatUX dense_Su(int k) const {
     if constexpr (kCrossTerms) return Su[k];
     return MatUX::Zero();
@@ -191,7 +196,8 @@ struct MheQp {
     for (int k = 0; k < N; ++k) {
       A[k].setZero(); Bu[k].setZero(); b[k].setZero();
       if constexpr (kCrossTerms) Su[k].setZero();
-      Ru[k].setZero(); W[k].setOnes();
+      Ru[k].setZero();
+      if (!kSharedW || k == 0) W[k].setOnes();
       ru[k].setZero(); rw[k].setZero();
     }
     for (int k = 0; k <= N; ++k) {
@@ -227,7 +233,7 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
     qp.b[k] = m.b[k];
     qp.S[k].template topRows<NU>() = m.dense_Su(k);
     qp.R[k].template topLeftCorner<NU, NU>() = m.Ru[k];
-    qp.R[k].diagonal().template tail<NX>() = m.W[k];
+    qp.R[k].diagonal().template tail<NX>() = m.noise_weight(k);
     qp.r[k] << m.ru[k], m.rw[k];
   }
   for (int k = 0; k <= N; ++k) {
@@ -461,7 +467,7 @@ class OcpQpForwardRiccati {
   // With fixing_ it includes the held components' A_k(:, i) c_i.
   template <class Lin>
   VecX noise_offset(const Qp& qp, const Lin& lin, int k) const {
-    VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
+    VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.noise_weight(k));
     if (fixing_) {
       for (int i = 0; i < NX; ++i)
         if (fix_[k][i] != 0) qp.add_A_column(k, i, fix_value(qp, k, i), e);
@@ -484,7 +490,7 @@ class OcpQpForwardRiccati {
     MatXX P = qp.Q[0];
     if (barrier_) P.diagonal() += ipm().dQ[0];
     for (int k = 0; k < n; ++k) {
-      const VecX& wd = qp.W[k];
+      const VecX& wd = qp.noise_weight(k);
       if (!(wd.minCoeff() > 0.0)) return false;
       // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
       // left operand and is formed column by column as combinations of its
@@ -596,7 +602,7 @@ class OcpQpForwardRiccati {
   // columns i are out of G_k; M_k's row and column i are e_i then, so they
   // change component i of the result only, which set_fixed() overwrites.
   VecXi gain_times(const Qp& qp, int k, const VecX& d) const {
-    const VecX wd = qp.W[k].cwiseProduct(d);
+    const VecX wd = qp.noise_weight(k).cwiseProduct(d);
     VecXi c;
     c.template head<NX>() = qp.At_times(k, wd);
     c.template tail<NU>() = qp.But_times(k, wd);
@@ -609,7 +615,7 @@ class OcpQpForwardRiccati {
   template <class Lin>
   VecX pt_next(const Qp& qp, const Lin& lin, int k, const VecX& pt_prev) {
     h_[k] = stage_solve(k, stage_gradient(lin, k, pt_prev));
-    return qp.W[k].cwiseProduct(stage_map(qp, k, h_[k])) - pte_[k];
+    return qp.noise_weight(k).cwiseProduct(stage_map(qp, k, h_[k])) - pte_[k];
   }
 
   // The linear terms of the stages before the last (prepare()'s part of the
@@ -651,7 +657,7 @@ class OcpQpForwardRiccati {
       du = xi.template tail<NU>();
       dw = sol.x[k + 1] - lin.b[k] - qp.A_times(k, sol.x[k]) - qp.Bu_times(k, du);
       // Stationarity in w: rw + W dw + pi = 0.
-      sol.pi[k] = -(lin.rw[k] + qp.W[k].cwiseProduct(dw));
+      sol.pi[k] = -(lin.rw[k] + qp.noise_weight(k).cwiseProduct(dw));
     }
     for (int k = n + 1; k <= N; ++k) sol.x[k] = sol.x[n];
     for (int k = n; k < N; ++k) {
@@ -680,7 +686,7 @@ class OcpQpForwardRiccati {
       VecXi g;
       g << p, VecU::Zero();
       r.dh[k] = stage_solve(k, g);
-      p = qp.W[k].cwiseProduct(stage_map(qp, k, r.dh[k]));
+      p = qp.noise_weight(k).cwiseProduct(stage_map(qp, k, r.dh[k]));
     }
     r.dx[n] = -(p + gx[n]);
     cholesky_solve_in_place(Pn_, r.dx[n]);
@@ -814,7 +820,7 @@ class OcpQpForwardRiccati {
       const VecX dw = resp().dx[k + 1] - qp.A_times(k, resp().dx[k]) - qp.Bu_times(k, du);
       sol.u[k].template head<NU>() += du;
       sol.u[k].template tail<NX>() += dw;
-      sol.pi[k] -= qp.W[k].cwiseProduct(dw);
+      sol.pi[k] -= qp.noise_weight(k).cwiseProduct(dw);
     }
     for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
     if (!within_bounds(qp, sol)) return false;
@@ -990,7 +996,7 @@ class OcpQpForwardRiccati {
         if constexpr (Qp::kCrossTerms) gu.noalias() += qp.Su[k] * ipm().xc[k];
         gu += qp.But_times(k, ipm().pic[k]);
         VecX& gw = ipm().step.rw[k];
-        gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + ipm().pic[k];
+        gw = qp.rw[k] + qp.noise_weight(k).cwiseProduct(dw) + ipm().pic[k];
         rs = std::max({rs, gu.cwiseAbs().maxCoeff(), gw.cwiseAbs().maxCoeff()});
         VecX& e = ipm().step.b[k];
         e = qp.b[k] - ipm().xc[k + 1] + dw + qp.A_times(k, ipm().xc[k]) + qp.Bu_times(k, du);

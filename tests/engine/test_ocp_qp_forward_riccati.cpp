@@ -239,7 +239,7 @@ void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
     qp.b[k] = full.b[k];
     if constexpr (StructuredQp::kCrossTerms) qp.Su[k] = full.Su[k];
     qp.Ru[k] = full.Ru[k];
-    qp.W[k] = full.W[k];
+    if (!StructuredQp::kSharedW || k == 0) qp.W[k] = full.W[k];
     qp.ru[k] = full.ru[k];
     qp.rw[k] = full.rw[k];
   }
@@ -287,6 +287,9 @@ void structured_qp_is_exact(std::uint64_t seed0, const char* what) {
     if constexpr (!Structure::kCrossTerms) {
       for (auto& su : full.Su) su.setZero();
     }
+    if constexpr (Structure::kSharedW) {
+      for (auto& w : full.W) w = full.W[0];
+    }
     copy_structured(full, qp);
     ASSERT_TRUE(solver.prepare(qp, n));
     ASSERT_EQ(solver.solve(qp, sol), nmpc::QpStatus::kSuccess);
@@ -323,6 +326,11 @@ TEST(OcpQpForwardRiccati, DiagonalNodeHessiansAreExactOnEveryPath) {
 // And without the cross terms Su_k (not stored), as the NMHE's QP.
 TEST(OcpQpForwardRiccati, WithoutCrossTermsIsExactOnEveryPath) {
   structured_qp_is_exact<kSx - 2, nmpc::MheQpStructure<true, false>>(6300, "no Su");
+}
+
+// And one noise weight for every stage, stored once, as the NMHE's QP.
+TEST(OcpQpForwardRiccati, SharedNoiseWeightIsExactOnEveryPath) {
+  structured_qp_is_exact<kSx - 2, nmpc::MheQpStructure<true, false, true>>(6400, "shared W");
 }
 
 TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
