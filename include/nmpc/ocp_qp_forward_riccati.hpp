@@ -37,7 +37,7 @@ namespace nmpc {
 //
 // stored by its non-trivial blocks only: the identity noise columns of B, the
 // zero blocks of R and S and the noise weight's off-diagonal are implicit
-// (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 223 872 B here). Units are the
+// (the NMHE's: 498 080 B as a general OcpQp<18, 22, 30>, 97 280 B here). Units are the
 // caller's; W_k > 0 elementwise. to_ocp_qp() writes the general form (for
 // checks against a general solver or a dense KKT solve).
 //
@@ -46,13 +46,36 @@ namespace nmpc {
 // x_{k,i} + w_{k,i}: their rows of A_k are those of the identity and of Bu_k
 // zero, implicit (A and Bu hold the first NXD rows; the NMHE's 6 parameter
 // states: 31 680 B). The products below apply the full A_k and Bu_k.
-template <int NX_, int NU_, int N_, int NXD_ = NX_>
+//
+// Structure (MheQpStructure): what else is known to vanish, so not stored.
+// With kDiagonalQ the Q_k of nodes 1..N are diagonal and stored as their
+// diagonals (Qd; the NMHE's sensors each measure one state: 73 440 B less);
+// Q_0, which holds the arrival cost, is always dense (Q[0]). Read Q_k
+// through add_Q(), Q_times(), Q_row_dot(), dense_Q(); write node k >= 1's
+// through Q_diagonal(k) then, Q[k] otherwise. Without kCrossTerms Su_k = 0
+// and Su is not stored (no output depends on both states and controls, as
+// the NMHE's: 17 280 B less); read it through dense_Su(). With kSharedW
+// the noise weight is the same at every stage and stored once, in W[0]
+// (4 176 B less); read it through noise_weight(k).
+template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false>
+struct MheQpStructure {
+  static constexpr bool kDiagonalQ = DiagonalQ;
+  static constexpr bool kCrossTerms = CrossTerms;
+  static constexpr bool kSharedW = SharedW;
+};
+using MheQpGeneral = MheQpStructure<false, true, false>;
+
+template <int NX_, int NU_, int N_, int NXD_ = NX_, class Structure_ = MheQpGeneral>
 struct MheQp {
   static constexpr int NX = NX_;
   static constexpr int NU = NU_;
   static constexpr int N = N_;
   static constexpr int NXD = NXD_;
   static constexpr int NXC = NX - NXD;  // states with identity dynamics
+  using Structure = Structure_;
+  static constexpr bool kDiagonalQ = Structure::kDiagonalQ;
+  static constexpr bool kCrossTerms = Structure::kCrossTerms;
+  static constexpr bool kSharedW = Structure::kSharedW;
   static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
@@ -64,10 +87,12 @@ struct MheQp {
   std::array<Eigen::Matrix<double, NXD, NX>, N> A;  // rows 0..NXD-1 of A_k
   std::array<Eigen::Matrix<double, NXD, NU>, N> Bu;  // rows 0..NXD-1 of Bu_k
   std::array<VecX, N> b;
-  std::array<MatXX, N + 1> Q;  // Q[N] is the newest node's
-  std::array<MatUX, N> Su;
+  // Dense Q_k: all nodes' (Q[N] the newest node's), or with kDiagonalQ node 0's only.
+  std::array<MatXX, kDiagonalQ ? 1 : N + 1> Q;
+  std::array<VecX, kDiagonalQ ? N : 0> Qd;  // kDiagonalQ: diagonal of Q_k in Qd[k - 1], k = 1..N
+  std::array<MatUX, kCrossTerms ? N : 0> Su;  // kCrossTerms only
   std::array<MatUU, N> Ru;
-  std::array<VecX, N> W;  // diagonal of the noise weight
+  std::array<VecX, kSharedW ? 1 : N> W;  // diagonal of the noise weight (kSharedW: every stage's)
   std::array<VecX, N + 1> q;
   std::array<VecU, N> ru;
   std::array<VecX, N> rw;
@@ -116,16 +141,67 @@ struct MheQp {
     return b;
   }
 
+  // Q_k with its structure: P += Q_k, Q_k x, row i of Q_k times x, the dense Q_k,
+  // Q_k = 0, and (kDiagonalQ, k >= 1) the diagonal to write.
+  template <class M>
+  void add_Q(int k, M& P) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) {
+        P.diagonal() += Qd[k - 1];
+        return;
+      }
+    }
+    P += Q[k];
+  }
+  VecX Q_times(int k, const VecX& x) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) return Qd[k - 1].cwiseProduct(x);
+    }
+    return Q[k] * x;
+  }
+  double Q_row_dot(int k, int i, const VecX& x) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) return Qd[k - 1](i) * x(i);
+    }
+    return Q[k].row(i).dot(x);
+  }
+  MatXX dense_Q(int k) const {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) return Qd[k - 1].asDiagonal();
+    }
+    return Q[k];
+  }
+  void clear_Q(int k) {
+    if constexpr (kDiagonalQ) {
+      if (k > 0) {
+        Qd[k - 1].setZero();
+        return;
+      }
+    }
+    Q[k].setZero();
+  }
+  const VecX& noise_weight(int k) const { return W[kSharedW ? 0 : k]; }
+  MatUX dense_Su(int k) const {
+    if constexpr (kCrossTerms) return Su[k];
+    return MatUX::Zero();
+  }
+  VecX& Q_diagonal(int k) {
+    static_assert(kDiagonalQ, "MheQp::Q_diagonal: Q_k is dense");
+    return Qd[k - 1];
+  }
+
   // Zero data, unit noise weights, no bounds.
   void clear() {
     constexpr double inf = std::numeric_limits<double>::infinity();
     for (int k = 0; k < N; ++k) {
       A[k].setZero(); Bu[k].setZero(); b[k].setZero();
-      Su[k].setZero(); Ru[k].setZero(); W[k].setOnes();
+      if constexpr (kCrossTerms) Su[k].setZero();
+      Ru[k].setZero();
+      if (!kSharedW || k == 0) W[k].setOnes();
       ru[k].setZero(); rw[k].setZero();
     }
     for (int k = 0; k <= N; ++k) {
-      Q[k].setZero(); q[k].setZero();
+      clear_Q(k); q[k].setZero();
       lbx[k].setConstant(-inf); ubx[k].setConstant(inf);
     }
   }
@@ -136,8 +212,9 @@ struct MheQp {
     layout_member<decltype(A)>(v, "A");
     layout_member<decltype(Bu)>(v, "Bu");
     layout_member<decltype(b)>(v, "b");
-    layout_member<decltype(Q)>(v, "Q");
-    layout_member<decltype(Su)>(v, "Su");
+    layout_member<decltype(Q)>(v, kDiagonalQ ? "Q (node 0)" : "Q");
+    if constexpr (kDiagonalQ) layout_member<decltype(Qd)>(v, "Qd (diagonal, nodes 1..N)");
+    if constexpr (kCrossTerms) layout_member<decltype(Su)>(v, "Su");
     layout_member<decltype(Ru)>(v, "Ru");
     layout_member<decltype(W)>(v, "W");
     layout_group(v, "q, ru, rw", sizeof(q) + sizeof(ru) + sizeof(rw));
@@ -146,21 +223,21 @@ struct MheQp {
 };
 
 // The general form of an MheQp (x0_fixed false, no control bounds).
-template <int NX, int NU, int N, int NXD>
-void to_ocp_qp(const MheQp<NX, NU, N, NXD>& m, OcpQp<NX, NU + NX, N>& qp) {
+template <int NX, int NU, int N, int NXD, class S>
+void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
   qp.clear();
   qp.x0_fixed = false;
   for (int k = 0; k < N; ++k) {
     qp.A[k] = m.dense_A(k);
     qp.B[k] << m.dense_Bu(k), Eigen::Matrix<double, NX, NX>::Identity();
     qp.b[k] = m.b[k];
-    qp.S[k].template topRows<NU>() = m.Su[k];
+    qp.S[k].template topRows<NU>() = m.dense_Su(k);
     qp.R[k].template topLeftCorner<NU, NU>() = m.Ru[k];
-    qp.R[k].diagonal().template tail<NX>() = m.W[k];
+    qp.R[k].diagonal().template tail<NX>() = m.noise_weight(k);
     qp.r[k] << m.ru[k], m.rw[k];
   }
   for (int k = 0; k <= N; ++k) {
-    qp.Q[k] = m.Q[k];
+    qp.Q[k] = m.dense_Q(k);
     qp.q[k] = m.q[k];
     qp.lbx[k] = m.lbx[k];
     qp.ubx[k] = m.ubx[k];
@@ -169,8 +246,8 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD>& m, OcpQp<NX, NU + NX, N>& qp) {
 
 // primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
 // max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
-template <int NX, int NU, int N, int NXD>
-bool primal_feasible(const MheQp<NX, NU, N, NXD>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+template <int NX, int NU, int N, int NXD, class S>
+bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
@@ -258,7 +335,7 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD>& qp, const OcpQpSolution<NX, NU
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
 // beyond.
-template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_>
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_, class Structure = MheQpGeneral>
 class OcpQpForwardRiccati {
  public:
   static constexpr int NX = NX_;   // states (incl. appended parameters)
@@ -266,7 +343,7 @@ class OcpQpForwardRiccati {
   static constexpr int N = N_;     // intervals of a full window
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
-  using Qp = MheQp<NX, NU, N, NXD>;
+  using Qp = MheQp<NX, NU, N, NXD, Structure>;
   using Solution = OcpQpSolution<NX, NV, N>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
@@ -390,7 +467,7 @@ class OcpQpForwardRiccati {
   // With fixing_ it includes the held components' A_k(:, i) c_i.
   template <class Lin>
   VecX noise_offset(const Qp& qp, const Lin& lin, int k) const {
-    VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.W[k]);
+    VecX e = lin.b[k] - lin.rw[k].cwiseQuotient(qp.noise_weight(k));
     if (fixing_) {
       for (int i = 0; i < NX; ++i)
         if (fix_[k][i] != 0) qp.add_A_column(k, i, fix_value(qp, k, i), e);
@@ -413,7 +490,7 @@ class OcpQpForwardRiccati {
     MatXX P = qp.Q[0];
     if (barrier_) P.diagonal() += ipm().dQ[0];
     for (int k = 0; k < n; ++k) {
-      const VecX& wd = qp.W[k];
+      const VecX& wd = qp.noise_weight(k);
       if (!(wd.minCoeff() > 0.0)) return false;
       // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
       // left operand and is formed column by column as combinations of its
@@ -437,7 +514,7 @@ class OcpQpForwardRiccati {
       L = f.MM.template topLeftCorner<NXI, NXI>();
       L.template topLeftCorner<NX, NX>() += P;
       L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
-      L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
+      if constexpr (Qp::kCrossTerms) L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
       if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
       if (!cholesky_in_place(L)) return false;
       MatZZ& Li = f.Li;
@@ -460,7 +537,8 @@ class OcpQpForwardRiccati {
         Pt_last_ = f.Pt;
       }
       if (k == 0) Pt0_ = f.Pt;
-      P = f.Pt + qp.Q[k + 1];
+      P = f.Pt;
+      qp.add_Q(k + 1, P);
       if (barrier_) P.diagonal() += ipm().dQ[k + 1];
     }
     Pn_ = P;
@@ -524,7 +602,7 @@ class OcpQpForwardRiccati {
   // columns i are out of G_k; M_k's row and column i are e_i then, so they
   // change component i of the result only, which set_fixed() overwrites.
   VecXi gain_times(const Qp& qp, int k, const VecX& d) const {
-    const VecX wd = qp.W[k].cwiseProduct(d);
+    const VecX wd = qp.noise_weight(k).cwiseProduct(d);
     VecXi c;
     c.template head<NX>() = qp.At_times(k, wd);
     c.template tail<NU>() = qp.But_times(k, wd);
@@ -537,7 +615,7 @@ class OcpQpForwardRiccati {
   template <class Lin>
   VecX pt_next(const Qp& qp, const Lin& lin, int k, const VecX& pt_prev) {
     h_[k] = stage_solve(k, stage_gradient(lin, k, pt_prev));
-    return qp.W[k].cwiseProduct(stage_map(qp, k, h_[k])) - pte_[k];
+    return qp.noise_weight(k).cwiseProduct(stage_map(qp, k, h_[k])) - pte_[k];
   }
 
   // The linear terms of the stages before the last (prepare()'s part of the
@@ -579,7 +657,7 @@ class OcpQpForwardRiccati {
       du = xi.template tail<NU>();
       dw = sol.x[k + 1] - lin.b[k] - qp.A_times(k, sol.x[k]) - qp.Bu_times(k, du);
       // Stationarity in w: rw + W dw + pi = 0.
-      sol.pi[k] = -(lin.rw[k] + qp.W[k].cwiseProduct(dw));
+      sol.pi[k] = -(lin.rw[k] + qp.noise_weight(k).cwiseProduct(dw));
     }
     for (int k = n + 1; k <= N; ++k) sol.x[k] = sol.x[n];
     for (int k = n; k < N; ++k) {
@@ -608,7 +686,7 @@ class OcpQpForwardRiccati {
       VecXi g;
       g << p, VecU::Zero();
       r.dh[k] = stage_solve(k, g);
-      p = qp.W[k].cwiseProduct(stage_map(qp, k, r.dh[k]));
+      p = qp.noise_weight(k).cwiseProduct(stage_map(qp, k, r.dh[k]));
     }
     r.dx[n] = -(p + gx[n]);
     cholesky_solve_in_place(Pn_, r.dx[n]);
@@ -742,7 +820,7 @@ class OcpQpForwardRiccati {
       const VecX dw = resp().dx[k + 1] - qp.A_times(k, resp().dx[k]) - qp.Bu_times(k, du);
       sol.u[k].template head<NU>() += du;
       sol.u[k].template tail<NX>() += dw;
-      sol.pi[k] -= qp.W[k].cwiseProduct(dw);
+      sol.pi[k] -= qp.noise_weight(k).cwiseProduct(dw);
     }
     for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
     if (!within_bounds(qp, sol)) return false;
@@ -905,20 +983,20 @@ class OcpQpForwardRiccati {
     for (int k = 0; k <= n; ++k) {
       VecX& gx = ipm().step.q[k];
       gx = qp.q[k] - ipm().ll[k] + ipm().lu[k];
-      gx.noalias() += qp.Q[k] * ipm().xc[k];
+      gx += qp.Q_times(k, ipm().xc[k]);
       if (k < n) {
         const auto du = ipm().uc[k].template head<NU>();
         const auto dw = ipm().uc[k].template tail<NX>();
-        gx.noalias() += qp.Su[k].transpose() * du;
+        if constexpr (Qp::kCrossTerms) gx.noalias() += qp.Su[k].transpose() * du;
         gx += qp.At_times(k, ipm().pic[k]);
         // Stationarity in u and w (B = [Bu, I], R = blkdiag(Ru, diag(W))).
         VecU& gu = ipm().step.ru[k];
         gu = qp.ru[k];
         gu.noalias() += qp.Ru[k] * du;
-        gu.noalias() += qp.Su[k] * ipm().xc[k];
+        if constexpr (Qp::kCrossTerms) gu.noalias() += qp.Su[k] * ipm().xc[k];
         gu += qp.But_times(k, ipm().pic[k]);
         VecX& gw = ipm().step.rw[k];
-        gw = qp.rw[k] + qp.W[k].cwiseProduct(dw) + ipm().pic[k];
+        gw = qp.rw[k] + qp.noise_weight(k).cwiseProduct(dw) + ipm().pic[k];
         rs = std::max({rs, gu.cwiseAbs().maxCoeff(), gw.cwiseAbs().maxCoeff()});
         VecX& e = ipm().step.b[k];
         e = qp.b[k] - ipm().xc[k + 1] + dw + qp.A_times(k, ipm().xc[k]) + qp.Bu_times(k, du);
@@ -973,11 +1051,11 @@ class OcpQpForwardRiccati {
     double g = 1.0;
     for (int k = 0; k <= n_; ++k) {
       VecX gx = qp.q[k];
-      gx.noalias() += qp.Q[k] * ipm().xc[k];
+      gx += qp.Q_times(k, ipm().xc[k]);
       g = std::max(g, gx.cwiseAbs().maxCoeff());
       if (k < n_) {
         VecU gu = qp.ru[k];
-        gu.noalias() += qp.Su[k] * ipm().xc[k];
+        if constexpr (Qp::kCrossTerms) gu.noalias() += qp.Su[k] * ipm().xc[k];
         g = std::max({g, gu.cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
       }
     }
@@ -1144,9 +1222,9 @@ class OcpQpForwardRiccati {
   // Component i of node k's gradient of the Lagrangian without the bound
   // terms: Q x + q + Su'du + A'pi_k - pi_{k-1}.
   double lagrangian_gradient(const Qp& qp, const Solution& sol, int k, int i) const {
-    double g = qp.q[k](i) + qp.Q[k].row(i).dot(sol.x[k]);
+    double g = qp.q[k](i) + qp.Q_row_dot(k, i, sol.x[k]);
     if (k < n_) {
-      g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
+      if constexpr (Qp::kCrossTerms) g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
       g += qp.A[k].col(i).dot(sol.pi[k].template head<NXD>());
       if (i >= NXD) g += sol.pi[k](i);
     }
