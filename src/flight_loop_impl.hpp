@@ -102,14 +102,6 @@ Eigen::Matrix<double, M::kNx, 1> estimator_state(const State& x_si, double KF, d
 // One sample is one NMHE interval (validate() holds nmhe_every at 1).
 constexpr double kSampleS = NmheModel::kIntervalS;
 
-// The first failure of a chain of calls (setters, then the solver).
-nmpc::SolverStatus first_failure(std::initializer_list<nmpc::SolverStatus> statuses) {
-  for (nmpc::SolverStatus st : statuses) {
-    if (st != nmpc::SolverStatus::kSuccess) return st;
-  }
-  return nmpc::SolverStatus::kSuccess;
-}
-
 // dz/dt in F_E of a state (ZYX Euler angles, body velocities).
 double vertical_speed(const State& x) {
   return -std::sin(x[7]) * x[3] + std::sin(x[6]) * std::cos(x[7]) * x[4] + std::cos(x[6]) * std::cos(x[7]) * x[5];
@@ -398,7 +390,7 @@ nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::prepare_high(int ahead) {
   od << x[9], x[10], x[11], out_.command[3], out_.low_share[0], out_.low_share[1], out_.low_share[2],
       out_.disturbance_estimate[0], out_.disturbance_estimate[1];
   nmpc::SolverStatus st =
-      first_failure({high_.set_parameters(typename HighSolver::VecP(out_.KF_estimate)), high_.set_online_data(od)});
+      detail::first_failure({high_.set_parameters(typename HighSolver::VecP(out_.KF_estimate)), high_.set_online_data(od)});
   // Stage k tracks the set-point due k intervals ahead (the mission is known in
   // advance, so the controller sees a step coming over its horizon).
   typename HighSolver::VecY y;
@@ -418,12 +410,12 @@ nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::prepare_high(int ahead) {
   // prepare()): node k is then set-point k + ahead (sample = interval), the last held.
   for (int k = 0; k < HModel::kN; ++k) {
     for (int i = 0; i < 3; ++i) y(i) = setpoints_m_[std::min(k + ahead, HModel::kN)][i];
-    st = first_failure({st, high_.set_reference(k, y)});
+    st = detail::first_failure({st, high_.set_reference(k, y)});
   }
   typename HighSolver::VecYN yN;
   for (int i = 0; i < HModel::kNyN; ++i) yN(i) = HModel::kTerminalReference[i];
   for (int i = 0; i < 3; ++i) yN(i) = setpoints_m_[HModel::kN][i];
-  st = first_failure({st, high_.set_terminal_reference(yN)});
+  st = detail::first_failure({st, high_.set_terminal_reference(yN)});
   return st == nmpc::SolverStatus::kSuccess ? high_.preparation() : st;
 }
 

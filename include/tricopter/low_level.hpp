@@ -14,6 +14,7 @@
 
 #include <array>
 #include <cmath>
+#include <initializer_list>
 
 #include "nmpc/rti.hpp"
 #include "nmpc/steady_state.hpp"
@@ -23,6 +24,15 @@
 
 namespace tricopter {
 namespace detail {
+
+// The first failure of a chain of calls (setters, then the solver); every
+// call of the list has run, so each setter's rejection is in its status.
+inline nmpc::SolverStatus first_failure(std::initializer_list<nmpc::SolverStatus> statuses) {
+  for (nmpc::SolverStatus st : statuses) {
+    if (st != nmpc::SolverStatus::kSuccess) return st;
+  }
+  return nmpc::SolverStatus::kSuccess;
+}
 
 template <class V>
 bool all_finite(const V& v) {
@@ -185,10 +195,8 @@ class LowLevelController {
     }
     typename Solver::VecYN yN = Solver::VecYN::Zero();
     for (int i = 0; i < 3; ++i) yN(i) = in.attitude_rad[i];
-    nmpc::SolverStatus st = solver_.set_parameters(p);
-    if (st == nmpc::SolverStatus::kSuccess) st = solver_.set_online_data(od);
-    if (st == nmpc::SolverStatus::kSuccess) st = solver_.set_reference(y);
-    if (st == nmpc::SolverStatus::kSuccess) st = solver_.set_terminal_reference(yN);
+    const nmpc::SolverStatus st = detail::first_failure({solver_.set_parameters(p), solver_.set_online_data(od),
+                                                          solver_.set_reference(y), solver_.set_terminal_reference(yN)});
     return st == nmpc::SolverStatus::kSuccess ? solver_.preparation() : st;
   }
 
