@@ -38,6 +38,7 @@
 #include <limits>
 
 #include "nmpc/memory_layout.hpp"
+#include "nmpc/model_traits.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_forward_riccati.hpp"
 #include "nmpc/rk4.hpp"
@@ -129,11 +130,8 @@ enum class MheArrival {
 template <class Model, class Integrator = Rk4Integrator<Model>>
 class MheSolver {
  public:
-  static constexpr int NX = Model::kNx;
-  static constexpr int NU = Model::kNu;
-  static constexpr int NY = Model::kNy;
-  static constexpr int NYN = Model::kNyN;
-  static constexpr int N = Model::kN;
+  using Types = OcpTypes<Model, double>;  // the estimator computes in double
+  static constexpr int NX = Types::NX, NU = Types::NU, NY = Types::NY, NYN = Types::NYN, N = Types::N;
   static constexpr int NPAR = Model::kNumParameterStates;  // estimated parameters: the last NPAR states
 
   static_assert(Model::kIsEstimator, "MheSolver needs a model of kind estimator");
@@ -141,12 +139,12 @@ class MheSolver {
   static_assert(NY == NYN + NU, "MheSolver: stage outputs must be [the sensors' (kNyN); the measured controls']");
   static_assert(NPAR >= 0 && NPAR <= NX, "MheSolver: kNumParameterStates out of range");
 
-  using VecX = Eigen::Matrix<double, NX, 1>;
-  using VecU = Eigen::Matrix<double, NU, 1>;
-  using VecY = Eigen::Matrix<double, NY, 1>;
-  using VecYN = Eigen::Matrix<double, NYN, 1>;
+  using VecX = typename Types::VecX;
+  using VecU = typename Types::VecU;
+  using VecY = typename Types::VecY;
+  using VecYN = typename Types::VecYN;
   using VecPar = Eigen::Matrix<double, NPAR, 1>;
-  using MatXX = Eigen::Matrix<double, NX, NX>;
+  using MatXX = typename Types::MatXX;
   // The parameter states' dynamics (identity) are implicit in the QP.
   static constexpr int NXD = NX - NPAR;
 
@@ -394,8 +392,8 @@ class MheSolver {
     const int m = estimate_node();
     double f = 0.5 * (X_[0] - xbar_).dot(PL_ * (X_[0] - xbar_));
     VecY y;
-    Eigen::Matrix<double, NY, NX> yx = Eigen::Matrix<double, NY, NX>::Zero();
-    Eigen::Matrix<double, NY, NU> yu = Eigen::Matrix<double, NY, NU>::Zero();
+    typename Types::MatYX yx = Types::MatYX::Zero();
+    typename Types::MatYU yu = Types::MatYU::Zero();
     for (int k = 0; k < m; ++k) {
       Model::stage_output(X_[k].data(), U_[k].data(), nullptr, nullptr, y.data(), yx.data(), yu.data());
       const VecY r = y - stage_measurement(k);
@@ -404,7 +402,7 @@ class MheSolver {
       f += 0.5 * wk.dot(Wp_.cwiseProduct(wk));
     }
     VecYN yN;
-    Eigen::Matrix<double, NYN, NX> ynx = Eigen::Matrix<double, NYN, NX>::Zero();
+    typename Types::MatYNX ynx = Types::MatYNX::Zero();
     Model::terminal_output(X_[m].data(), nullptr, nullptr, yN.data(), ynx.data());
     const VecYN rN = yN - zy_[m];
     return f + 0.5 * rN.dot(VN_.cwiseProduct(rN));
@@ -456,8 +454,8 @@ class MheSolver {
   }
 
  private:
-  using VecP = Eigen::Matrix<double, Model::kNp, 1>;
-  using VecOd = Eigen::Matrix<double, Model::kNod, 1>;
+  using VecP = typename Types::VecP;
+  using VecOd = typename Types::VecOd;
   inline static const VecP kNoP = VecP::Zero();
   inline static const VecOd kNoOd = VecOd::Zero();
 
@@ -657,7 +655,7 @@ class MheSolver {
     }
   }
   // Q_k = Jx'VJx, Su_k = Ju'VJx, Ru_k = Ju'VJu (the noise weight stays diag(W)).
-  void stage_hessian(int k, const Eigen::Matrix<double, NY, NX>& jx, const Eigen::Matrix<double, NY, NU>& ju) {
+  void stage_hessian(int k, const typename Types::MatYX& jx, const typename Types::MatYU& ju) {
     node_hessian<NY>(k, kYx, jx, V_);
     qp_.Ru[k].setZero();
     add_gauss_newton<NY>(kYu, ju, V_, qp_.Ru[k]);
@@ -667,7 +665,7 @@ class MheSolver {
     }
   }
   // q_k = Jx'V res, ru_k = Ju'V res for the stage residual res = y - z.
-  void stage_gradients(int k, const Eigen::Matrix<double, NY, NX>& jx, const Eigen::Matrix<double, NY, NU>& ju,
+  void stage_gradients(int k, const typename Types::MatYX& jx, const typename Types::MatYU& ju,
                        const VecY& res) {
     qp_.q[k].setZero();
     add_gradient<NY>(kYx, jx, V_, res, qp_.q[k]);
@@ -718,9 +716,9 @@ class MheSolver {
   VecX arrival_q_;
   VecY y_last_;
   VecYN yN_;
-  Eigen::Matrix<double, NY, NX> Jx_last_;
-  Eigen::Matrix<double, NY, NU> Ju_last_;
-  Eigen::Matrix<double, NYN, NX> JNx_;
+  typename Types::MatYX Jx_last_;
+  typename Types::MatYU Ju_last_;
+  typename Types::MatYNX JNx_;
   Qp qp_;
   // The linearisation's workspace (preparation() only) and the QP solution
   // (feedback() only: it is applied there and not read after) share one
@@ -736,11 +734,11 @@ class MheSolver {
     Integrator integrator;
     VecX x_next;
     VecY y;
-    Eigen::Matrix<double, NY, NX> Jx;
-    Eigen::Matrix<double, NY, NU> Ju;
+    typename Types::MatYX Jx;
+    typename Types::MatYU Ju;
     // The discretisation's Jacobians (the QP keeps their first NXD rows).
     MatXX A;
-    Eigen::Matrix<double, NX, NU> Bu;
+    typename Types::MatXU Bu;
 
     template <class V>
     static void layout(V& v) {

@@ -21,6 +21,7 @@
 #include <utility>
 
 #include "nmpc/memory_layout.hpp"
+#include "nmpc/model_traits.hpp"
 #include "nmpc/scalar_traits.hpp"
 
 namespace nmpc {
@@ -66,21 +67,18 @@ struct SensitivityPattern {
 template <class Model>
 class Rk4Integrator {
  public:
-  static constexpr int NX = Model::kNx;
-  static constexpr int NU = Model::kNu;
-  static constexpr int NP = Model::kNp;
-  static constexpr int NOD = Model::kNod;
+  using Types = ModelTypes<Model>;
+  using Scalar = typename Types::Scalar;
+  static constexpr int NX = Types::NX, NU = Types::NU, NP = Types::NP, NOD = Types::NOD;
+  using VecX = typename Types::VecX;
+  using VecU = typename Types::VecU;
+  using VecP = typename Types::VecP;
+  using VecOd = typename Types::VecOd;
+  using MatXX = typename Types::MatXX;
+  using MatXU = typename Types::MatXU;
+  using MatXP = typename Types::MatXP;
   static constexpr int kSteps = Model::kIntegratorSteps;
   static constexpr double kIntervalS = Model::kIntervalS;
-  using Scalar = ModelScalar<Model>;
-
-  using VecX = Eigen::Matrix<Scalar, NX, 1>;
-  using VecU = Eigen::Matrix<Scalar, NU, 1>;
-  using VecP = Eigen::Matrix<Scalar, NP, 1>;
-  using VecOd = Eigen::Matrix<Scalar, NOD, 1>;
-  using MatXX = Eigen::Matrix<Scalar, NX, NX>;
-  using MatXU = Eigen::Matrix<Scalar, NX, NU>;
-  using MatXP = Eigen::Matrix<Scalar, NX, NP>;
 
   Rk4Integrator() {
     // The generated Jacobians write their structural non-zeros only.

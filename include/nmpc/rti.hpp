@@ -32,6 +32,7 @@
 #include <utility>
 
 #include "nmpc/memory_layout.hpp"
+#include "nmpc/model_traits.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_active_set.hpp"
 #include "nmpc/rk4.hpp"
@@ -140,21 +141,16 @@ using RtiDefaultQpSolver = OcpQpActiveSetRiccati<Model::kNx, Model::kNu, Model::
 template <class Model, class QpSolver = RtiDefaultQpSolver<Model>, class Integrator = Rk4Integrator<Model>>
 class RtiSolver {
  public:
-  using Scalar = ModelScalar<Model>;
-  static constexpr int NX = Model::kNx;
-  static constexpr int NU = Model::kNu;
-  static constexpr int NP = Model::kNp;
-  static constexpr int NOD = Model::kNod;
-  static constexpr int NY = Model::kNy;
-  static constexpr int NYN = Model::kNyN;
-  static constexpr int N = Model::kN;
-
-  using VecX = Eigen::Matrix<Scalar, NX, 1>;
-  using VecU = Eigen::Matrix<Scalar, NU, 1>;
-  using VecP = Eigen::Matrix<Scalar, NP, 1>;
-  using VecOd = Eigen::Matrix<Scalar, NOD, 1>;
-  using VecY = Eigen::Matrix<Scalar, NY, 1>;
-  using VecYN = Eigen::Matrix<Scalar, NYN, 1>;
+  using Types = OcpTypes<Model>;
+  using Scalar = typename Types::Scalar;
+  static constexpr int NX = Types::NX, NU = Types::NU, NP = Types::NP, NOD = Types::NOD;
+  static constexpr int NY = Types::NY, NYN = Types::NYN, N = Types::N;
+  using VecX = typename Types::VecX;
+  using VecU = typename Types::VecU;
+  using VecP = typename Types::VecP;
+  using VecOd = typename Types::VecOd;
+  using VecY = typename Types::VecY;
+  using VecYN = typename Types::VecYN;
   using Qp = typename QpSolver::Qp;
   using QpSolution = OcpQpSolution<NX, NU, N, Qp::kStateBounds, Scalar>;
   static_assert(std::is_same_v<typename Qp::Scalar, Scalar>, "the QP solver computes in the Model's scalar");
@@ -443,9 +439,9 @@ class RtiSolver {
     VecX x_next;
     VecY y, residual, Wr;
     VecYN yN, residualN, WrN;
-    Eigen::Matrix<Scalar, NY, NX> Jx, WJx;
-    Eigen::Matrix<Scalar, NY, NU> Ju, WJu;
-    Eigen::Matrix<Scalar, NYN, NX> JNx, WJNx;
+    typename Types::MatYX Jx, WJx;
+    typename Types::MatYU Ju, WJu;
+    typename Types::MatYNX JNx, WJNx;
 
     template <class V>
     static void layout(V& v) {
@@ -486,8 +482,8 @@ class RtiSolver {
   VecP p_;
   VecU lbu_, ubu_;
   VecX lbx_, ubx_;
-  Eigen::Matrix<Scalar, NY, 1> W_;
-  Eigen::Matrix<Scalar, NYN, 1> WN_;
+  VecY W_;
+  VecYN WN_;
 
   // Workspace.
   Qp qp_;

@@ -18,6 +18,7 @@
 // derivatives that must vanish), weights > 0, bounds from the model.
 #pragma once
 
+#include "nmpc/model_traits.hpp"
 #include "nmpc/scalar_traits.hpp"
 #include "nmpc/small_cholesky.hpp"
 
@@ -40,12 +41,14 @@ struct SteadyStateResult {
 template <class Model, int NR>
 class SteadyStateTarget {
  public:
-  static constexpr int NX = Model::kNx;
-  static constexpr int NU = Model::kNu;
-  using VecX = Eigen::Matrix<double, NX, 1>;
-  using VecU = Eigen::Matrix<double, NU, 1>;
-  using VecP = Eigen::Matrix<double, Model::kNp, 1>;
-  using VecOd = Eigen::Matrix<double, Model::kNod, 1>;
+  // Computes in double whatever the Model's scalar (a target is found once per
+  // reference change, not per step).
+  using Types = ModelTypes<Model, double>;
+  static constexpr int NX = Types::NX, NU = Types::NU;
+  using VecX = typename Types::VecX;
+  using VecU = typename Types::VecU;
+  using VecP = typename Types::VecP;
+  using VecOd = typename Types::VecOd;
   using ModelScalarT = ModelScalar<Model>;
   static constexpr double kDefaultTolerance = Precision<ModelScalarT>::kSteadyStateTolerance;
 
