@@ -89,9 +89,10 @@ State sensed(const State& measured, const State& otherwise) {
 // The NMHE's state (solver units) of a state [SI], the two coefficients and
 // the disturbances.
 template <class M>
-Eigen::Matrix<double, M::kNx, 1> estimator_state(const State& x_si, double KF, double Ktau, const Disturbance& d) {
+typename nmpc::ModelTypes<M, double>::VecX estimator_state(const State& x_si, double KF, double Ktau,
+                                                            const Disturbance& d) {
   using EModel = M;
-  Eigen::Matrix<double, M::kNx, 1> x;
+  typename nmpc::ModelTypes<M, double>::VecX x;
   for (int i = 0; i < 12; ++i) x(i) = x_si[i] / EModel::kStateScale[i];
   x(kKF) = KF / EModel::kStateScale[kKF];
   x(kKtau) = Ktau / EModel::kStateScale[kKtau];
@@ -422,7 +423,7 @@ nmpc::SolverStatus BasicFlightLoop<EModel, HM, LM>::prepare_high(int ahead) {
 template <class EModel, class HM, class LM>
 void BasicFlightLoop<EModel, HM, LM>::feedback_high() {
   // The loop's estimate (double), in the controller's scalar.
-  const typename HighSolver::VecX x0 = Eigen::Map<const Eigen::Matrix<double, HM::kNx, 1>>(out_.state_estimate.data())
+  const typename HighSolver::VecX x0 = Eigen::Map<const typename nmpc::ModelTypes<HM, double>::VecX>(out_.state_estimate.data())
                                            .template cast<typename HighSolver::Scalar>();
   nmpc::SolverStatus st = feedback_first() && high_.prepared() ? nmpc::SolverStatus::kSuccess : prepare_high(0);
   if (st == nmpc::SolverStatus::kSuccess) st = high_.feedback(x0);

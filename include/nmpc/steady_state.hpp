@@ -130,8 +130,8 @@ class SteadyStateTarget {
     } else {
       const Eigen::Matrix<ModelScalarT, NX, 1> xs = x.template cast<ModelScalarT>();
       const Eigen::Matrix<ModelScalarT, NU, 1> us = u.template cast<ModelScalarT>();
-      const Eigen::Matrix<ModelScalarT, Model::kNp, 1> ps = p.template cast<ModelScalarT>();
-      const Eigen::Matrix<ModelScalarT, Model::kNod, 1> ods = od.template cast<ModelScalarT>();
+      const typename ModelTypes<Model>::VecP ps = p.template cast<ModelScalarT>();
+      const typename ModelTypes<Model>::VecOd ods = od.template cast<ModelScalarT>();
       Model::dynamics_jacobian(xs.data(), us.data(), ps.data(), ods.data(), fs_.data(), fxs_.data(), fus_.data(),
                                fps_.data());
       f_ = fs_.template cast<double>();

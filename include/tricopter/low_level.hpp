@@ -51,13 +51,13 @@ bool all_finite(const V& v) {
 // The arguments in the controller's scalar (a float controller's are
 // widened), the result double.
 template <class Model, class X, class P, class Od>
-Eigen::Matrix<double, Model::kNu, 1> offset_free_input_reference(const X& x_rest_s, const P& p_s, const Od& od_s,
-                                                                 const Od& od_undisturbed_s,
-                                                                 const std::array<bool, Model::kNu>& free) {
-  const Eigen::Matrix<double, Model::kNx, 1> x_rest = x_rest_s.template cast<double>();
-  const Eigen::Matrix<double, Model::kNp, 1> p = p_s.template cast<double>();
-  const Eigen::Matrix<double, Model::kNod, 1> od = od_s.template cast<double>(),
-                                              od_undisturbed = od_undisturbed_s.template cast<double>();
+typename nmpc::ModelTypes<Model, double>::VecU offset_free_input_reference(const X& x_rest_s, const P& p_s,
+                                                                           const Od& od_s, const Od& od_undisturbed_s,
+                                                                           const std::array<bool, Model::kNu>& free) {
+  using Types = nmpc::ModelTypes<Model, double>;
+  const typename Types::VecX x_rest = x_rest_s.template cast<double>();
+  const typename Types::VecP p = p_s.template cast<double>();
+  const typename Types::VecOd od = od_s.template cast<double>(), od_undisturbed = od_undisturbed_s.template cast<double>();
   using Target = nmpc::SteadyStateTarget<Model, 3>;
   typename Target::VecU nominal, weight;
   for (int i = 0; i < Model::kNu; ++i) {
