@@ -114,6 +114,8 @@ function(_nmpc_generated_libraries name suffix solver)
   add_library(${model} STATIC ${out}/${name}_model.hpp ${out}/${name}_model.cpp)
   target_include_directories(${model} PUBLIC
     $<BUILD_INTERFACE:${out}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/${name}>)
+  # The double models' state-dependent sin and cos: nmpc/sin_cos.hpp.
+  target_link_libraries(${model} PRIVATE nmpc_engine)
   # Generated code is straight-line arithmetic: no exceptions, no RTTI, no heap.
   target_compile_options(${model} PRIVATE -fno-exceptions -fno-rtti)
   set_target_properties(${model} PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -124,9 +124,11 @@ std::string variable_block(const std::string& what, const std::string& size,
          string_array("k" + what + "Units", size, field(vars, &Variable::unit));
 }
 
+// The model functions' state-dependent trigonometry goes through the engine's
+// sin_cos (printer.hpp).
 std::string function(const std::string& signature, const std::vector<Assignment>& body,
-                     const std::vector<const SymbolVector*>& inputs, Scalar scalar) {
-  return "void Model::" + signature + " {\n" + print_function_body(body, inputs, scalar) + "}\n\n";
+                     const std::vector<const SymbolVector*>& inputs, Scalar scalar, const SymbolVector& state) {
+  return "void Model::" + signature + " {\n" + print_function_body(body, inputs, scalar, &state) + "}\n\n";
 }
 
 std::string params(const std::vector<std::string>& names, Scalar scalar) {
@@ -290,9 +292,8 @@ std::vector<GeneratedFile> model_files(const OcpDescription& ocp, const Symbolic
     << "};\n\n}  // namespace " << ns << "\n";
 
   std::ostringstream c;
-  c << banner << "#include \"" << ocp.name << "_model.hpp\"\n\n#include <cmath>\n\n"
-    << "namespace " << ns << " {\n\n"
-    << function("dynamics(" + params({"in_x", "in_u", "in_p", "in_od", "out_f"}, scalar) + ")", f, all, scalar)
+  c << "namespace " << ns << " {\n\n"
+    << function("dynamics(" + params({"in_x", "in_u", "in_p", "in_od", "out_f"}, scalar) + ")", f, all, scalar, sp.x)
     << "void Model::dynamics_jacobian(" +
            params({"in_x", "in_u", "in_p", "in_od", "out_f", "out_f_x", "out_f_u", "out_f_p"}, scalar) + ") {\n"
     << "  " << T << " c[kNumIntervalConstants > 0 ? kNumIntervalConstants : 1];\n"
@@ -304,12 +305,16 @@ std::vector<GeneratedFile> model_files(const OcpDescription& ocp, const Symbolic
            params({"in_x", "in_u", "in_p", "in_od", "in_c", "out_f", "out_f_x", "out_f_u", "out_f_p"}, scalar) + ") {\n"
     << hoisted.main << "}\n\n"
     << function("stage_output(" + params({"in_x", "in_u", "in_p", "in_od", "out_y", "out_y_x",
-                                          "out_y_u"}, scalar) + ")", y, all, scalar)
+                                          "out_y_u"}, scalar) + ")", y, all, scalar, sp.x)
     << function("terminal_output(" + params({"in_x", "in_p", "in_od", "out_y", "out_y_x"}, scalar) + ")",
-                yN, terminal, scalar)
+                yN, terminal, scalar, sp.x)
     << "}  // namespace " << ns << "\n";
+  const std::string body = c.str();
+  const std::string includes = "#include \"" + ocp.name + "_model.hpp\"\n\n#include <cmath>\n" +
+                               (uses_sin_cos(body) ? std::string("\n#include \"") + kSinCosHeader + "\"\n" : "") +
+                               "\n";
 
-  return {{ocp.name + "_model.hpp", h.str()}, {ocp.name + "_model.cpp", c.str()}};
+  return {{ocp.name + "_model.hpp", h.str()}, {ocp.name + "_model.cpp", banner + includes + body}};
 }
 
 }  // namespace

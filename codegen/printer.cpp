@@ -8,6 +8,7 @@
 #include <cmath>
 #include <functional>
 #include <map>
+#include <memory>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -215,8 +216,11 @@ class Dag {
 class CsePrinter {
  public:
   // `external`: nodes computed elsewhere, printed as the given name.
-  CsePrinter(const Dag& dag, Scalar scalar, std::map<int, std::string> external = {})
-      : dag_(dag), scalar_(scalar), temp_of_(std::move(external)) {}
+  // `engine_trig`: whether sin and cos of a node are printed as one
+  // nmpc::sin_cos (printer.hpp); none: std::sin and std::cos.
+  CsePrinter(const Dag& dag, Scalar scalar, std::map<int, std::string> external = {},
+             std::function<bool(int)> engine_trig = {})
+      : dag_(dag), scalar_(scalar), temp_of_(std::move(external)), engine_trig_(std::move(engine_trig)) {}
 
   void count(int id) {
     if (id == kNone) return;
@@ -277,6 +281,9 @@ class CsePrinter {
       case Node::Kind::kProduct: return print_product(n);
       case Node::Kind::kPower: return print_power(n.args[0], n.args[1], false);
       case Node::Kind::kFunction: {
+        if ((n.name == "sin" || n.name == "cos") && n.args.size() == 1 && engine_trig_ && engine_trig_(n.args[0])) {
+          return {sin_cos_pair(n.args[0]) + (n.name == "sin" ? ".sin" : ".cos"), false};
+        }
         static const std::map<std::string, std::string> names = {
             {"sin", "std::sin"},     {"cos", "std::cos"},   {"tan", "std::tan"},   {"asin", "std::asin"},
             {"acos", "std::acos"},   {"atan", "std::atan"}, {"atan2", "std::atan2"}, {"exp", "std::exp"},
@@ -341,10 +348,23 @@ class CsePrinter {
 
   std::string lit(double v) const { return format_literal(v, scalar_); }
 
+  // The name of the nmpc::SinCos of node `arg`, declared with the temporaries
+  // where first needed.
+  std::string sin_cos_pair(int arg) {
+    auto it = sin_cos_of_.find(arg);
+    if (it != sin_cos_of_.end()) return it->second;
+    const std::string a = print(arg).text;
+    const std::string name = "sc" + std::to_string(sin_cos_of_.size());
+    temps_ += "  const nmpc::SinCos " + name + " = nmpc::sin_cos(" + a + ");\n";
+    return sin_cos_of_.emplace(arg, name).first->second;
+  }
+
   const Dag& dag_;
   Scalar scalar_;
   std::map<int, int> uses_;
   std::map<int, std::string> temp_of_;
+  std::function<bool(int)> engine_trig_;
+  std::map<int, std::string> sin_cos_of_;
   std::string temps_;
   int temps_count_ = 0;
   std::set<std::string> used_symbols_;
@@ -353,7 +373,7 @@ class CsePrinter {
 // Whether each node depends on any of `symbols` (memoised over the DAG).
 class Dependence {
  public:
-  Dependence(const Dag& dag, const std::set<std::string>& symbols) : dag_(dag), symbols_(symbols) {}
+  Dependence(const Dag& dag, std::set<std::string> symbols) : dag_(dag), symbols_(std::move(symbols)) {}
   bool operator()(int id) {
     if (id == kNone) return false;
     auto it = memo_.find(id);
@@ -367,7 +387,7 @@ class Dependence {
 
  private:
   const Dag& dag_;
-  const std::set<std::string>& symbols_;
+  std::set<std::string> symbols_;
   std::map<int, bool> memo_;
 };
 
@@ -400,6 +420,8 @@ std::string format_literal(double value, Scalar scalar) {
   if (s.find_first_of(".en") == std::string::npos) s += ".0";
   return s + "f";
 }
+
+bool uses_sin_cos(const std::string& body) { return body.find("nmpc::sin_cos(") != std::string::npos; }
 
 const char* scalar_name(Scalar scalar) { return scalar == Scalar::kFloat ? "float" : "double"; }
 
@@ -437,11 +459,23 @@ std::vector<std::pair<double, int>> convert_all(Dag& dag, const std::vector<Assi
   return values;
 }
 
+// The engine's sin_cos for the double models' trigonometry of `state`
+// (scalar code evaluating both kernels inline; the L-NMPC's sin and cos of
+// phi and theta at every integrator stage): none for float models, whose
+// std::sin/std::cos are the single-precision ones, and none for trigonometry
+// free of the state, which the integrator hoists per interval.
+std::function<bool(int)> engine_trig_of(const Dag& dag, const SymbolVector* state, Scalar scalar) {
+  if (state == nullptr || scalar != Scalar::kDouble) return {};
+  auto depends = std::make_shared<Dependence>(
+      dag, std::set<std::string>(state->local_names.begin(), state->local_names.end()));
+  return [depends](int id) { return (*depends)(id); };
+}
+
 std::string print_assignments(const Dag& dag, const std::vector<Assignment>& assignments,
                               const std::vector<std::pair<double, int>>& values,
                               const std::vector<const SymbolVector*>& inputs, Scalar scalar,
-                              std::map<int, std::string> external = {}) {
-  CsePrinter printer(dag, scalar, std::move(external));
+                              std::map<int, std::string> external = {}, const SymbolVector* state = nullptr) {
+  CsePrinter printer(dag, scalar, std::move(external), engine_trig_of(dag, state, scalar));
   for (const auto& v : values) printer.count(v.second);
   std::string lines;
   for (size_t i = 0; i < assignments.size(); ++i) {
@@ -453,10 +487,11 @@ std::string print_assignments(const Dag& dag, const std::vector<Assignment>& ass
 }  // namespace
 
 std::string print_function_body(const std::vector<Assignment>& assignments,
-                                const std::vector<const SymbolVector*>& inputs, Scalar scalar) {
+                                const std::vector<const SymbolVector*>& inputs, Scalar scalar,
+                                const SymbolVector* state) {
   Dag dag;
   const auto values = convert_all(dag, assignments);
-  return print_assignments(dag, assignments, values, inputs, scalar);
+  return print_assignments(dag, assignments, values, inputs, scalar, {}, state);
 }
 
 HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
@@ -498,7 +533,7 @@ HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
     if (in != &varying) constant_inputs.push_back(in);
   }
   out.constants = print_assignments(dag, constant_assignments, constant_values, constant_inputs, scalar);
-  out.main = print_assignments(dag, assignments, values, inputs, scalar, external);
+  out.main = print_assignments(dag, assignments, values, inputs, scalar, external, &varying);
   return out;
 }
 

@@ -23,14 +23,24 @@ struct Assignment {
 // Scalar::kFloat every local and temporary is a float and every literal a
 // float literal (format_literal), so the std:: functions take their float
 // overloads: single-precision arithmetic throughout.
+// With `state` and Scalar::kDouble, sin(a) and cos(a) of an argument that
+// depends on the state are printed as one `nmpc::sin_cos(a)` (the engine's
+// inline pair, nmpc/sin_cos.hpp: the file must include kSinCosHeader where
+// the body uses it, uses_sin_cos()).
 std::string print_function_body(const std::vector<Assignment>& assignments,
                                 const std::vector<const SymbolVector*>& inputs,
-                                Scalar scalar = Scalar::kDouble);
+                                Scalar scalar = Scalar::kDouble, const SymbolVector* state = nullptr);
+
+inline constexpr const char* kSinCosHeader = "nmpc/sin_cos.hpp";
+// Whether a printed body calls nmpc::sin_cos.
+bool uses_sin_cos(const std::string& body);
 
 // Bodies of a function split for loop-invariant code motion: `constants`
 // computes every maximal subexpression that does not depend on `varying` into
 // out_c[0..count), `main` reads them from in_c (the integrator calls the first
-// once per shooting interval, where u, p and od are constant).
+// once per shooting interval, where u, p and od are constant). The trigonometry
+// left in `main` depends on `varying`: printed as print_function_body's with
+// state = varying.
 struct HoistedBodies {
   std::string constants;
   std::string main;
