@@ -180,8 +180,17 @@ class Dag {
     } else {
       nb = as_node({cb, nb});
     }
+    // b^-n (n = 2, 3) as (b^-1)^n: one division, shared with b^-1 where the
+    // expressions have both (the L-NMPC's 1/cos(theta) and 1/cos(theta)^2).
+    if (numeric_exponent && (n == -2.0 || n == -3.0)) {
+      Node inverse{Node::Kind::kPower, {}, 0, {}, {}, {}};
+      inverse.args = {nb, as_node({-1.0, kNone})};
+      inverse.key = "^(" + nodes_[nb].key + "," + nodes_[inverse.args[1]].key + ")";
+      nb = intern(std::move(inverse));
+    }
     Node p{Node::Kind::kPower, {}, 0, {}, {}, {}};
-    p.args = {nb, as_node(convert(e.op(1)))};
+    p.args = {nb, as_node(numeric_exponent && (n == -2.0 || n == -3.0) ? std::pair<double, int>{-n, kNone}
+                                                                         : convert(e.op(1)))};
     p.key = "^(" + nodes_[p.args[0]].key + "," + nodes_[p.args[1]].key + ")";
     return {outer, intern(std::move(p))};
   }

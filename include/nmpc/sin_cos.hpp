@@ -75,46 +75,63 @@ inline constexpr double kRoundShift = 0x1.8p52;
 inline constexpr double kQuarterPi = 0x1.921fb54442d18p-1;
 }  // namespace sin_cos_detail
 
-// {sin(x), cos(x)}; see the file comment for the method and its accuracy.
-inline SinCos sin_cos(double x) {
-  using namespace sin_cos_detail;
-  // The negated comparison also sends NaN to libm; so goes 0 (the sign of -0).
-  if (!(std::fabs(x) <= kSinCosReducedMax) || x == 0.0) return {std::sin(x), std::cos(x)};
-  double r = x, lo = 0.0;
-  std::uint32_t q = 0;
-  // The attitude range needs no reduction (a branch the models' angles
-  // predict): its latency would precede both kernels.
-  if (!(std::fabs(x) <= kQuarterPi)) {
-    const double k = (x * kTwoOverPi + kRoundShift) - kRoundShift;
-    q = static_cast<std::uint32_t>(static_cast<std::int32_t>(k));
-    // r + lo = x - k (P1 + P2 + P3): the two subtractions' rounding errors
-    // kept (two-sum), so a near multiple of pi/2 keeps its relative accuracy.
-    const double t = x - k * kHalfPi1;  // exact
-    const double u2 = k * kHalfPi2;     // exact
-    const double a = t - u2;
-    const double a_t = a - t;
-    const double e1 = (t - (a - a_t)) - (u2 + a_t);
-    const double u3 = k * kHalfPi3;
-    r = a - u3;
-    const double r_a = r - a;
-    lo = e1 + ((a - (r - r_a)) - (u3 + r_a));
-  }
-  // sin(r + lo) = sin r + lo cos r and cos(r + lo) = cos r - lo sin r to
-  // first order; lo < 2^-52 |r|, so cos r ~ 1 - z/2 and sin r ~ r suffice.
-  // The polynomials in Estrin's scheme (pairs, then z^2 and z^4): half
-  // Horner's latency.
+namespace sin_cos_detail {
+// sin and cos of r + lo, |r| <= pi/4 (a little beyond after rounding k),
+// |lo| < 2^-52 |r|. sin(r + lo) = sin r + lo cos r and cos(r + lo) = cos r -
+// lo sin r to first order, with cos r ~ 1 - z/2 and sin r ~ r. The
+// polynomials in Estrin's scheme (pairs, then z^2 and z^4): half Horner's
+// latency. sin takes the sign of r: -0 stays -0 (r + tiny would round to +0),
+// and no double in the range reduces to 0.
+template <bool kCorrection>
+inline SinCos kernels(double r, double lo) {
   const double z = r * r;
   const double z2 = z * z;
   const double z4 = z2 * z2;
   const double hz = 0.5 * z;
   const double sp = (kSin0 + z * kSin1) + z2 * (kSin2 + z * kSin3) + z4 * (kSin4 + z * kSin5);
   const double cp = (kCos0 + z * kCos1) + z2 * (kCos2 + z * kCos3) + z4 * (kCos4 + z * kCos5);
-  const double s = r + ((r * z) * sp + (lo - lo * hz));
   const double w = 1.0 - hz;
-  const double c = w + ((((1.0 - w) - hz) - r * lo) + z2 * cp);
+  if constexpr (kCorrection) {
+    const double s = r + ((r * z) * sp + (lo - lo * hz));
+    const double c = w + ((((1.0 - w) - hz) - r * lo) + z2 * cp);
+    return {std::copysign(s, r), c};
+  } else {
+    const double s = r + (r * z) * sp;
+    const double c = w + (((1.0 - w) - hz) + z2 * cp);
+    return {std::copysign(s, r), c};
+  }
+}
+
+// Out of line and cold: the libm fallback's call would otherwise make every
+// caller save registers and align its stack on the fast path too.
+[[gnu::cold, gnu::noinline]] inline SinCos libm_sin_cos(double x) { return {std::sin(x), std::cos(x)}; }
+}  // namespace sin_cos_detail
+
+// {sin(x), cos(x)}; see the file comment for the method and its accuracy.
+inline SinCos sin_cos(double x) {
+  using namespace sin_cos_detail;
+  const double ax = std::fabs(x);
+  // The attitude range needs no reduction (a branch the models' angles
+  // predict: its latency would precede both kernels).
+  if (ax <= kQuarterPi) return kernels<false>(x, 0.0);
+  // The negated comparison also sends NaN to libm.
+  if (!(ax <= kSinCosReducedMax)) return libm_sin_cos(x);
+  const double k = (x * kTwoOverPi + kRoundShift) - kRoundShift;
+  // r + lo = x - k (P1 + P2 + P3): the two subtractions' rounding errors kept
+  // (two-sum), so a near multiple of pi/2 keeps its relative accuracy.
+  const double t = x - k * kHalfPi1;  // exact
+  const double u2 = k * kHalfPi2;     // exact
+  const double a = t - u2;
+  const double a_t = a - t;
+  const double e1 = (t - (a - a_t)) - (u2 + a_t);
+  const double u3 = k * kHalfPi3;
+  const double r = a - u3;
+  const double r_a = r - a;
+  const SinCos sc = kernels<true>(r, e1 + ((a - (r - r_a)) - (u3 + r_a)));
   // Quadrant q = k mod 4: (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s).
-  const double sin_abs = (q & 1U) ? c : s;
-  const double cos_abs = (q & 1U) ? s : c;
+  const auto q = static_cast<std::uint32_t>(static_cast<std::int32_t>(k));
+  const double sin_abs = (q & 1U) ? sc.cos : sc.sin;
+  const double cos_abs = (q & 1U) ? sc.sin : sc.cos;
   return {(q & 2U) ? -sin_abs : sin_abs, ((q + 1U) & 2U) ? -cos_abs : cos_abs};
 }
 
