@@ -113,12 +113,83 @@ class Dag {
       std::map<int, double> varying_terms, free_terms;
       for (const auto& [n, c] : by_node) (depends(n) ? varying_terms : free_terms)[n] += c;
       if (!varying_terms.empty() && free_terms.size() + (constant != 0.0 ? 1 : 0) >= 2) {
-        const auto [c, n] = make_sum(free_terms, constant);
+        const auto [c, n] = factor_sum(free_terms, constant);
         varying_terms[n] += c;
-        return make_sum(varying_terms, 0.0);
+        return factor_sum(varying_terms, 0.0);
       }
     }
-    return make_sum(by_node, constant);
+    return factor_sum(by_node, constant);
+  }
+
+  // A term's factors: a product's (coefficient 1: convert_product moves the
+  // coefficient out), else the node itself.
+  std::vector<int> factors_of(int n) const {
+    const Node& t = nodes_[n];
+    if (t.kind == Node::Kind::kProduct && t.value == 1.0) return t.args;
+    return {n};
+  }
+
+  // The product of `factors` as a node (kNone: the empty product, 1).
+  int make_product(std::vector<int> factors) {
+    if (factors.empty()) return kNone;
+    if (factors.size() == 1) return factors[0];
+    std::sort(factors.begin(), factors.end(), [this](int a, int b) { return nodes_[a].key < nodes_[b].key; });
+    Node p{Node::Kind::kProduct, {}, 0, {}, {}, {}};
+    p.value = 1.0;
+    p.args = factors;
+    p.key = "*(";
+    for (int f : factors) p.key += nodes_[f].key + ",";
+    p.key += ")";
+    return intern(std::move(p));
+  }
+
+  // make_sum with common factors pulled out, greedily: the factor shared by
+  // the most terms (ties: the least key, so the result is canonical) times
+  // the sum of those terms' cofactors, repeated until no factor is shared.
+  // Expanded sums of products repeat the state's trigonometric factors
+  // (the L-NMPC's sin(phi) tan(theta) q + cos(phi) tan(theta) r): factored,
+  // each is multiplied once and the cofactor sums are shared between f and
+  // its Jacobian.
+  std::pair<double, int> factor_sum(const std::map<int, double>& by_node, double constant) {
+    std::map<int, int> shared;  // factor -> terms containing it
+    for (const auto& [n, c] : by_node) {
+      if (c == 0.0) continue;
+      std::vector<int> f = factors_of(n);
+      std::sort(f.begin(), f.end());
+      f.erase(std::unique(f.begin(), f.end()), f.end());
+      for (int x : f) ++shared[x];
+    }
+    int best = kNone;
+    for (const auto& [f, count] : shared) {
+      if (count < 2) continue;
+      if (best == kNone || count > shared[best] || (count == shared[best] && nodes_[f].key < nodes_[best].key)) best = f;
+    }
+    if (best == kNone) return make_sum(by_node, constant);
+    std::map<int, double> with, without;
+    double with_constant = 0.0;
+    for (const auto& [n, c] : by_node) {
+      if (c == 0.0) continue;
+      std::vector<int> f = factors_of(n);
+      const auto it = std::find(f.begin(), f.end(), best);
+      if (it == f.end()) {
+        without[n] += c;
+        continue;
+      }
+      f.erase(it);
+      const int rest = make_product(std::move(f));
+      if (rest == kNone) with_constant += c;
+      else with[rest] += c;
+    }
+    const auto [ci, ni] = factor_sum(with, with_constant);
+    if (ci != 0.0) {
+      std::vector<int> f = {best};
+      if (ni != kNone) {
+        const std::vector<int> g = factors_of(ni);
+        f.insert(f.end(), g.begin(), g.end());
+      }
+      without[make_product(std::move(f))] += ci;
+    }
+    return factor_sum(without, constant);
   }
 
   // sum_n c_n node(n) + constant, as (sign, node) with the first term positive.
