@@ -223,6 +223,15 @@ class Rk4Integrator {
      ...);
   }
 
+  // out = x + a k element by element, in scalar loads: k was just written by
+  // the generated model, one scalar store per entry, and a vector load
+  // spanning several stores is not forwarded from them (it waits until they
+  // reach the cache), on the stages' critical path x -> f(x) -> x
+  // (nmpc-bench preparation: H-NMPC 18.23 -> 17.39 us, L-NMPC 19.70 -> 18.92).
+  static EIGEN_ALWAYS_INLINE void add_scaled(VecX& out, const VecX& x, Scalar a, const VecX& k) {
+    for (int i = 0; i < NX; ++i) out.coeffRef(i) = x.coeff(i) + a * k.coeff(i);
+  }
+
   template <bool kParams>
   void run(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next, MatXX& A,
            MatXU& B, MatXP* P) {
@@ -235,12 +244,12 @@ class Rk4Integrator {
     Sp_.setZero();
     for (int s = 0; s < kSteps; ++s) {
       stage<kParams>(xi, u, p, od, Sx_, Su_, Sp_, k1_, Kx1_, Ku1_, Kp1_);
-      xt_ = xi + (Scalar(0.5) * h) * k1_;
+      add_scaled(xt_, xi, Scalar(0.5) * h, k1_);
       Sxt_ = Sx_ + (Scalar(0.5) * h) * Kx1_;
       Sut_ = Su_ + (Scalar(0.5) * h) * Ku1_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp1_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xt_ = xi + (Scalar(0.5) * h) * k2_;
+      add_scaled(xt_, xi, Scalar(0.5) * h, k2_);
       Sxt_ = Sx_ + (Scalar(0.5) * h) * Kx2_;
       Sut_ = Su_ + (Scalar(0.5) * h) * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp2_;
@@ -250,7 +259,7 @@ class Rk4Integrator {
       Ku1_ += Scalar(2) * Ku2_;
       if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xt_ = xi + h * k2_;
+      add_scaled(xt_, xi, h, k2_);
       Sxt_ = Sx_ + h * Kx2_;
       Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
