@@ -229,15 +229,7 @@ class Dag {
       }
     }
     if (factors.empty()) return {coeff, kNone};
-    if (factors.size() == 1) return {coeff, factors[0]};
-    std::sort(factors.begin(), factors.end(), [this](int a, int b) { return nodes_[a].key < nodes_[b].key; });
-    Node p{Node::Kind::kProduct, {}, 0, {}, {}, {}};
-    p.value = 1.0;
-    p.args = factors;
-    p.key = "*(";
-    for (int f : factors) p.key += nodes_[f].key + ",";
-    p.key += ")";
-    return {coeff, intern(std::move(p))};
+    return {coeff, make_product(std::move(factors))};
   }
 
   std::pair<double, int> convert_power(const ex& e) {

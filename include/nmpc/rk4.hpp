@@ -223,7 +223,8 @@ class Rk4Integrator {
      ...);
   }
 
-  // out = x + a k element by element, in scalar loads: k was just written by
+  // out = x + a k element by element, in scalar loads (so also the step's
+  // final x + h/6 (k1 + 2 k2 + 2 k3 + k4)): k was just written by
   // the generated model, one scalar store per entry, and a vector load
   // spanning several stores is not forwarded from them (it waits until they
   // reach the cache), on the stages' critical path x -> f(x) -> x
@@ -254,7 +255,7 @@ class Rk4Integrator {
       Sut_ = Su_ + (Scalar(0.5) * h) * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp2_;
       // Accumulate the weighted sum as we go: k1 + 2 k2 (+ 2 k3 + k4 below).
-      k1_ += Scalar(2) * k2_;
+      add_scaled(k1_, k1_, Scalar(2), k2_);
       Kx1_ += Scalar(2) * Kx2_;
       Ku1_ += Scalar(2) * Ku2_;
       if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
@@ -263,12 +264,12 @@ class Rk4Integrator {
       Sxt_ = Sx_ + h * Kx2_;
       Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
-      k1_ += Scalar(2) * k2_;
+      add_scaled(k1_, k1_, Scalar(2), k2_);
       Kx1_ += Scalar(2) * Kx2_;
       Ku1_ += Scalar(2) * Ku2_;
       if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xi += (h / Scalar(6)) * (k1_ + k2_);
+      for (int i = 0; i < NX; ++i) xi.coeffRef(i) += (h / Scalar(6)) * (k1_.coeff(i) + k2_.coeff(i));
       Sx_ += (h / Scalar(6)) * (Kx1_ + Kx2_);
       Su_ += (h / Scalar(6)) * (Ku1_ + Ku2_);
       if constexpr (kParams && NP > 0) Sp_ += (h / Scalar(6)) * (Kp1_ + Kp2_);

@@ -24,7 +24,10 @@
 //     leading terms are rounded once.
 //  3. The quadrant k mod 4 swaps and negates the pair.
 // Accuracy (tests/engine/test_sin_cos.cpp, against long double over dense
-// sweeps): within 1 ulp of the exact value for |x| <= kSinCosReducedMax.
+// sweeps): within 1 ulp of the exact value for |x| <= kSinCosReducedMax
+// (measured: at most 0.85 ulp, libm's ~0.5, in the -march=native build, where
+// GCC contracts products and sums into FMAs; the reduction's products are
+// exact with or without contraction).
 // Beyond that, and for NaN and infinities, std::sin and std::cos are returned.
 //
 // Precondition: round-to-nearest (the default; the reduction rounds k with the
