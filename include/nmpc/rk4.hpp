@@ -175,11 +175,26 @@ class Rk4Integrator {
                              fx_.data(), fu_.data(), fp_.data());
     Kx.setZero();
     add_fx_times<kPatternX>(Sx, Kx, std::make_index_sequence<Model::kFxNnz>{});
-    Ku.template leftCols<NU>() = fu_;
+    set_nonzeros<Model::kFuNnz, Model::kFuRows, Model::kFuCols>(fu_, Ku);
     add_fx_times<kPatternU>(Su, Ku, std::make_index_sequence<Model::kFxNnz>{});
     if constexpr (kParams && NP > 0) {
-      Kp.template leftCols<NP>() = fp_;
+      set_nonzeros<Model::kFpNnz, Model::kFpRows, Model::kFpCols>(fp_, Kp);
       add_fx_times<kPatternP>(Sp, Kp, std::make_index_sequence<Model::kFxNnz>{});
+    }
+  }
+
+  // out = [J 0]. A sparse J (at most half its entries structural non-zeros)
+  // over its non-zeros in scalar loads: the model just wrote them one scalar
+  // store each (see add_scaled()); a dense one as a block copy, fewer
+  // instructions (nmpc-bench preparation, scalar copies: L-NMPC's f_u, 12 of
+  // 24, 18.19 -> 17.80 us; H-NMPC's, 18 of 24, 17.18 -> 18.33 us).
+  template <int NNZ, const auto& Rows, const auto& Cols, class MatJ, class MatOut>
+  static EIGEN_ALWAYS_INLINE void set_nonzeros(const MatJ& J, MatOut& out) {
+    if constexpr (2 * NNZ <= MatJ::SizeAtCompileTime) {
+      out.setZero();
+      for (int k = 0; k < NNZ; ++k) out(Rows[k], Cols[k]) = J(Rows[k], Cols[k]);
+    } else {
+      out.template leftCols<MatJ::ColsAtCompileTime>() = J;
     }
   }
 
