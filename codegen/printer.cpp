@@ -8,6 +8,7 @@
 #include <cmath>
 #include <functional>
 #include <map>
+#include <memory>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -112,12 +113,83 @@ class Dag {
       std::map<int, double> varying_terms, free_terms;
       for (const auto& [n, c] : by_node) (depends(n) ? varying_terms : free_terms)[n] += c;
       if (!varying_terms.empty() && free_terms.size() + (constant != 0.0 ? 1 : 0) >= 2) {
-        const auto [c, n] = make_sum(free_terms, constant);
+        const auto [c, n] = factor_sum(free_terms, constant);
         varying_terms[n] += c;
-        return make_sum(varying_terms, 0.0);
+        return factor_sum(varying_terms, 0.0);
       }
     }
-    return make_sum(by_node, constant);
+    return factor_sum(by_node, constant);
+  }
+
+  // A term's factors: a product's (coefficient 1: convert_product moves the
+  // coefficient out), else the node itself.
+  std::vector<int> factors_of(int n) const {
+    const Node& t = nodes_[n];
+    if (t.kind == Node::Kind::kProduct && t.value == 1.0) return t.args;
+    return {n};
+  }
+
+  // The product of `factors` as a node (kNone: the empty product, 1).
+  int make_product(std::vector<int> factors) {
+    if (factors.empty()) return kNone;
+    if (factors.size() == 1) return factors[0];
+    std::sort(factors.begin(), factors.end(), [this](int a, int b) { return nodes_[a].key < nodes_[b].key; });
+    Node p{Node::Kind::kProduct, {}, 0, {}, {}, {}};
+    p.value = 1.0;
+    p.args = factors;
+    p.key = "*(";
+    for (int f : factors) p.key += nodes_[f].key + ",";
+    p.key += ")";
+    return intern(std::move(p));
+  }
+
+  // make_sum with common factors pulled out, greedily: the factor shared by
+  // the most terms (ties: the least key, so the result is canonical) times
+  // the sum of those terms' cofactors, repeated until no factor is shared.
+  // Expanded sums of products repeat the state's trigonometric factors
+  // (the L-NMPC's sin(phi) tan(theta) q + cos(phi) tan(theta) r): factored,
+  // each is multiplied once and the cofactor sums are shared between f and
+  // its Jacobian.
+  std::pair<double, int> factor_sum(const std::map<int, double>& by_node, double constant) {
+    std::map<int, int> shared;  // factor -> terms containing it
+    for (const auto& [n, c] : by_node) {
+      if (c == 0.0) continue;
+      std::vector<int> f = factors_of(n);
+      std::sort(f.begin(), f.end());
+      f.erase(std::unique(f.begin(), f.end()), f.end());
+      for (int x : f) ++shared[x];
+    }
+    int best = kNone;
+    for (const auto& [f, count] : shared) {
+      if (count < 2) continue;
+      if (best == kNone || count > shared[best] || (count == shared[best] && nodes_[f].key < nodes_[best].key)) best = f;
+    }
+    if (best == kNone) return make_sum(by_node, constant);
+    std::map<int, double> with, without;
+    double with_constant = 0.0;
+    for (const auto& [n, c] : by_node) {
+      if (c == 0.0) continue;
+      std::vector<int> f = factors_of(n);
+      const auto it = std::find(f.begin(), f.end(), best);
+      if (it == f.end()) {
+        without[n] += c;
+        continue;
+      }
+      f.erase(it);
+      const int rest = make_product(std::move(f));
+      if (rest == kNone) with_constant += c;
+      else with[rest] += c;
+    }
+    const auto [ci, ni] = factor_sum(with, with_constant);
+    if (ci != 0.0) {
+      std::vector<int> f = {best};
+      if (ni != kNone) {
+        const std::vector<int> g = factors_of(ni);
+        f.insert(f.end(), g.begin(), g.end());
+      }
+      without[make_product(std::move(f))] += ci;
+    }
+    return factor_sum(without, constant);
   }
 
   // sum_n c_n node(n) + constant, as (sign, node) with the first term positive.
@@ -157,15 +229,7 @@ class Dag {
       }
     }
     if (factors.empty()) return {coeff, kNone};
-    if (factors.size() == 1) return {coeff, factors[0]};
-    std::sort(factors.begin(), factors.end(), [this](int a, int b) { return nodes_[a].key < nodes_[b].key; });
-    Node p{Node::Kind::kProduct, {}, 0, {}, {}, {}};
-    p.value = 1.0;
-    p.args = factors;
-    p.key = "*(";
-    for (int f : factors) p.key += nodes_[f].key + ",";
-    p.key += ")";
-    return {coeff, intern(std::move(p))};
+    return {coeff, make_product(std::move(factors))};
   }
 
   std::pair<double, int> convert_power(const ex& e) {
@@ -179,8 +243,17 @@ class Dag {
     } else {
       nb = as_node({cb, nb});
     }
+    // b^-n (n = 2, 3) as (b^-1)^n: one division, shared with b^-1 where the
+    // expressions have both (the L-NMPC's 1/cos(theta) and 1/cos(theta)^2).
+    if (numeric_exponent && (n == -2.0 || n == -3.0)) {
+      Node inverse{Node::Kind::kPower, {}, 0, {}, {}, {}};
+      inverse.args = {nb, as_node({-1.0, kNone})};
+      inverse.key = "^(" + nodes_[nb].key + "," + nodes_[inverse.args[1]].key + ")";
+      nb = intern(std::move(inverse));
+    }
     Node p{Node::Kind::kPower, {}, 0, {}, {}, {}};
-    p.args = {nb, as_node(convert(e.op(1)))};
+    p.args = {nb, as_node(numeric_exponent && (n == -2.0 || n == -3.0) ? std::pair<double, int>{-n, kNone}
+                                                                         : convert(e.op(1)))};
     p.key = "^(" + nodes_[p.args[0]].key + "," + nodes_[p.args[1]].key + ")";
     return {outer, intern(std::move(p))};
   }
@@ -215,8 +288,11 @@ class Dag {
 class CsePrinter {
  public:
   // `external`: nodes computed elsewhere, printed as the given name.
-  CsePrinter(const Dag& dag, Scalar scalar, std::map<int, std::string> external = {})
-      : dag_(dag), scalar_(scalar), temp_of_(std::move(external)) {}
+  // `engine_trig`: whether sin and cos of a node are printed as one
+  // nmpc::sin_cos (printer.hpp); none: std::sin and std::cos.
+  CsePrinter(const Dag& dag, Scalar scalar, std::map<int, std::string> external = {},
+             std::function<bool(int)> engine_trig = {})
+      : dag_(dag), scalar_(scalar), temp_of_(std::move(external)), engine_trig_(std::move(engine_trig)) {}
 
   void count(int id) {
     if (id == kNone) return;
@@ -277,6 +353,9 @@ class CsePrinter {
       case Node::Kind::kProduct: return print_product(n);
       case Node::Kind::kPower: return print_power(n.args[0], n.args[1], false);
       case Node::Kind::kFunction: {
+        if ((n.name == "sin" || n.name == "cos") && n.args.size() == 1 && engine_trig_ && engine_trig_(n.args[0])) {
+          return {sin_cos_pair(n.args[0]) + (n.name == "sin" ? ".sin" : ".cos"), false};
+        }
         static const std::map<std::string, std::string> names = {
             {"sin", "std::sin"},     {"cos", "std::cos"},   {"tan", "std::tan"},   {"asin", "std::asin"},
             {"acos", "std::acos"},   {"atan", "std::atan"}, {"atan2", "std::atan2"}, {"exp", "std::exp"},
@@ -341,10 +420,23 @@ class CsePrinter {
 
   std::string lit(double v) const { return format_literal(v, scalar_); }
 
+  // The name of the nmpc::SinCos of node `arg`, declared with the temporaries
+  // where first needed.
+  std::string sin_cos_pair(int arg) {
+    auto it = sin_cos_of_.find(arg);
+    if (it != sin_cos_of_.end()) return it->second;
+    const std::string a = print(arg).text;
+    const std::string name = "sc" + std::to_string(sin_cos_of_.size());
+    temps_ += "  const nmpc::SinCos " + name + " = nmpc::sin_cos(" + a + ");\n";
+    return sin_cos_of_.emplace(arg, name).first->second;
+  }
+
   const Dag& dag_;
   Scalar scalar_;
   std::map<int, int> uses_;
   std::map<int, std::string> temp_of_;
+  std::function<bool(int)> engine_trig_;
+  std::map<int, std::string> sin_cos_of_;
   std::string temps_;
   int temps_count_ = 0;
   std::set<std::string> used_symbols_;
@@ -353,7 +445,7 @@ class CsePrinter {
 // Whether each node depends on any of `symbols` (memoised over the DAG).
 class Dependence {
  public:
-  Dependence(const Dag& dag, const std::set<std::string>& symbols) : dag_(dag), symbols_(symbols) {}
+  Dependence(const Dag& dag, std::set<std::string> symbols) : dag_(dag), symbols_(std::move(symbols)) {}
   bool operator()(int id) {
     if (id == kNone) return false;
     auto it = memo_.find(id);
@@ -367,7 +459,7 @@ class Dependence {
 
  private:
   const Dag& dag_;
-  const std::set<std::string>& symbols_;
+  std::set<std::string> symbols_;
   std::map<int, bool> memo_;
 };
 
@@ -400,6 +492,8 @@ std::string format_literal(double value, Scalar scalar) {
   if (s.find_first_of(".en") == std::string::npos) s += ".0";
   return s + "f";
 }
+
+bool uses_sin_cos(const std::string& body) { return body.find("nmpc::sin_cos(") != std::string::npos; }
 
 const char* scalar_name(Scalar scalar) { return scalar == Scalar::kFloat ? "float" : "double"; }
 
@@ -437,11 +531,23 @@ std::vector<std::pair<double, int>> convert_all(Dag& dag, const std::vector<Assi
   return values;
 }
 
+// The engine's sin_cos for the double models' trigonometry of `state`
+// (scalar code evaluating both kernels inline; the L-NMPC's sin and cos of
+// phi and theta at every integrator stage): none for float models, whose
+// std::sin/std::cos are the single-precision ones, and none for trigonometry
+// free of the state, which the integrator hoists per interval.
+std::function<bool(int)> engine_trig_of(const Dag& dag, const SymbolVector* state, Scalar scalar) {
+  if (state == nullptr || scalar != Scalar::kDouble) return {};
+  auto depends = std::make_shared<Dependence>(
+      dag, std::set<std::string>(state->local_names.begin(), state->local_names.end()));
+  return [depends](int id) { return (*depends)(id); };
+}
+
 std::string print_assignments(const Dag& dag, const std::vector<Assignment>& assignments,
                               const std::vector<std::pair<double, int>>& values,
                               const std::vector<const SymbolVector*>& inputs, Scalar scalar,
-                              std::map<int, std::string> external = {}) {
-  CsePrinter printer(dag, scalar, std::move(external));
+                              std::map<int, std::string> external = {}, const SymbolVector* state = nullptr) {
+  CsePrinter printer(dag, scalar, std::move(external), engine_trig_of(dag, state, scalar));
   for (const auto& v : values) printer.count(v.second);
   std::string lines;
   for (size_t i = 0; i < assignments.size(); ++i) {
@@ -453,10 +559,11 @@ std::string print_assignments(const Dag& dag, const std::vector<Assignment>& ass
 }  // namespace
 
 std::string print_function_body(const std::vector<Assignment>& assignments,
-                                const std::vector<const SymbolVector*>& inputs, Scalar scalar) {
+                                const std::vector<const SymbolVector*>& inputs, Scalar scalar,
+                                const SymbolVector* state) {
   Dag dag;
   const auto values = convert_all(dag, assignments);
-  return print_assignments(dag, assignments, values, inputs, scalar);
+  return print_assignments(dag, assignments, values, inputs, scalar, {}, state);
 }
 
 HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
@@ -498,7 +605,7 @@ HoistedBodies print_hoisted_bodies(const std::vector<Assignment>& assignments,
     if (in != &varying) constant_inputs.push_back(in);
   }
   out.constants = print_assignments(dag, constant_assignments, constant_values, constant_inputs, scalar);
-  out.main = print_assignments(dag, assignments, values, inputs, scalar, external);
+  out.main = print_assignments(dag, assignments, values, inputs, scalar, external, &varying);
   return out;
 }
 

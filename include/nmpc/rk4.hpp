@@ -173,11 +173,26 @@ class Rk4Integrator {
                              fx_.data(), fu_.data(), fp_.data());
     Kx.setZero();
     add_fx_times<kPatternX>(Sx, Kx, std::make_index_sequence<Model::kFxNnz>{});
-    Ku.template leftCols<NU>() = fu_;
+    set_nonzeros<Model::kFuNnz, Model::kFuRows, Model::kFuCols>(fu_, Ku);
     add_fx_times<kPatternU>(Su, Ku, std::make_index_sequence<Model::kFxNnz>{});
     if constexpr (kParams && NP > 0) {
-      Kp.template leftCols<NP>() = fp_;
+      set_nonzeros<Model::kFpNnz, Model::kFpRows, Model::kFpCols>(fp_, Kp);
       add_fx_times<kPatternP>(Sp, Kp, std::make_index_sequence<Model::kFxNnz>{});
+    }
+  }
+
+  // out = [J 0]. A sparse J (at most half its entries structural non-zeros)
+  // over its non-zeros in scalar loads: the model just wrote them one scalar
+  // store each (see add_scaled()); a dense one as a block copy, fewer
+  // instructions (nmpc-bench preparation, scalar copies: L-NMPC's f_u, 12 of
+  // 24, 18.19 -> 17.80 us; H-NMPC's, 18 of 24, 17.18 -> 18.33 us).
+  template <int NNZ, const auto& Rows, const auto& Cols, class MatJ, class MatOut>
+  static EIGEN_ALWAYS_INLINE void set_nonzeros(const MatJ& J, MatOut& out) {
+    if constexpr (2 * NNZ <= MatJ::SizeAtCompileTime) {
+      out.setZero();
+      for (int k = 0; k < NNZ; ++k) out(Rows[k], Cols[k]) = J(Rows[k], Cols[k]);
+    } else {
+      out.template leftCols<MatJ::ColsAtCompileTime>() = J;
     }
   }
 
@@ -221,6 +236,16 @@ class Rk4Integrator {
      ...);
   }
 
+  // out = x + a k element by element, in scalar loads (so also the step's
+  // final x + h/6 (k1 + 2 k2 + 2 k3 + k4)): k was just written by
+  // the generated model, one scalar store per entry, and a vector load
+  // spanning several stores is not forwarded from them (it waits until they
+  // reach the cache), on the stages' critical path x -> f(x) -> x
+  // (nmpc-bench preparation: H-NMPC 18.23 -> 17.39 us, L-NMPC 19.70 -> 18.92).
+  static EIGEN_ALWAYS_INLINE void add_scaled(VecX& out, const VecX& x, Scalar a, const VecX& k) {
+    for (int i = 0; i < NX; ++i) out.coeffRef(i) = x.coeff(i) + a * k.coeff(i);
+  }
+
   template <bool kParams>
   void run(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next, MatXX& A,
            MatXU& B, MatXP* P) {
@@ -233,31 +258,31 @@ class Rk4Integrator {
     Sp_.setZero();
     for (int s = 0; s < kSteps; ++s) {
       stage<kParams>(xi, u, p, od, Sx_, Su_, Sp_, k1_, Kx1_, Ku1_, Kp1_);
-      xt_ = xi + (Scalar(0.5) * h) * k1_;
+      add_scaled(xt_, xi, Scalar(0.5) * h, k1_);
       Sxt_ = Sx_ + (Scalar(0.5) * h) * Kx1_;
       Sut_ = Su_ + (Scalar(0.5) * h) * Ku1_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp1_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xt_ = xi + (Scalar(0.5) * h) * k2_;
+      add_scaled(xt_, xi, Scalar(0.5) * h, k2_);
       Sxt_ = Sx_ + (Scalar(0.5) * h) * Kx2_;
       Sut_ = Su_ + (Scalar(0.5) * h) * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp2_;
       // Accumulate the weighted sum as we go: k1 + 2 k2 (+ 2 k3 + k4 below).
-      k1_ += Scalar(2) * k2_;
+      add_scaled(k1_, k1_, Scalar(2), k2_);
       Kx1_ += Scalar(2) * Kx2_;
       Ku1_ += Scalar(2) * Ku2_;
       if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xt_ = xi + h * k2_;
+      add_scaled(xt_, xi, h, k2_);
       Sxt_ = Sx_ + h * Kx2_;
       Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
-      k1_ += Scalar(2) * k2_;
+      add_scaled(k1_, k1_, Scalar(2), k2_);
       Kx1_ += Scalar(2) * Kx2_;
       Ku1_ += Scalar(2) * Ku2_;
       if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
-      xi += (h / Scalar(6)) * (k1_ + k2_);
+      for (int i = 0; i < NX; ++i) xi.coeffRef(i) += (h / Scalar(6)) * (k1_.coeff(i) + k2_.coeff(i));
       Sx_ += (h / Scalar(6)) * (Kx1_ + Kx2_);
       Su_ += (h / Scalar(6)) * (Ku1_ + Ku2_);
       if constexpr (kParams && NP > 0) Sp_ += (h / Scalar(6)) * (Kp1_ + Kp2_);
