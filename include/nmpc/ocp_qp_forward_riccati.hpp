@@ -244,10 +244,57 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
   }
 }
 
+// Primal-dual solution of an MheQp: that of its general form
+// (OcpQpSolution<NX, NU + NX, N>, the same conventions) without the
+// control-bound multipliers, which are zero (an MheQp has no control bounds;
+// the NMHE's: 10 560 B). to_ocp_qp() writes the general form (for checks
+// against a general solver or a dense KKT solve).
+template <int NX_, int NV_, int N_>
+struct MheQpSolution {
+  static constexpr int NX = NX_, NV = NV_, N = N_;
+  std::array<Eigen::Matrix<double, NX, 1>, N + 1> x;
+  std::array<Eigen::Matrix<double, NV, 1>, N> u;  // [du; dw]
+  std::array<Eigen::Matrix<double, NX, 1>, N> pi;
+  std::array<Eigen::Matrix<double, NX, 1>, N + 1> lam_lbx, lam_ubx;
+
+  MheQpSolution() { setZero(); }
+  // Uninitialised (no zero fill), for storage that a QP solve overwrites
+  // before it is read (MheSolver's workspace).
+  struct Uninitialized {};
+  explicit MheQpSolution(Uninitialized) {}
+  void setZero() {
+    for (auto& v : x) v.setZero();
+    for (auto& v : u) v.setZero();
+    for (auto& v : pi) v.setZero();
+    for (auto& v : lam_lbx) v.setZero();
+    for (auto& v : lam_ubx) v.setZero();
+  }
+
+  // Bytes per data member (memory_layout.hpp).
+  template <class V>
+  static void layout(V& v) {
+    layout_member<decltype(x)>(v, "x");
+    layout_member<decltype(u)>(v, "u");
+    layout_member<decltype(pi)>(v, "pi");
+    layout_group(v, "lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
+  }
+};
+
+// The general form of an MheQpSolution (control-bound multipliers zero).
+template <int NX, int NV, int N>
+void to_ocp_qp(const MheQpSolution<NX, NV, N>& m, OcpQpSolution<NX, NV, N>& sol) {
+  sol.setZero();
+  sol.x = m.x;
+  sol.u = m.u;
+  sol.pi = m.pi;
+  sol.lam_lbx = m.lam_lbx;
+  sol.lam_ubx = m.lam_ubx;
+}
+
 // primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
 // max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
 template <int NX, int NU, int N, int NXD, class S>
-bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const MheQpSolution<NX, NU + NX, N>& sol, double tol) {
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
@@ -344,7 +391,7 @@ class OcpQpForwardRiccati {
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
   using Qp = MheQp<NX, NU, N, NXD, Structure>;
-  using Solution = OcpQpSolution<NX, NV, N>;
+  using Solution = MheQpSolution<NX, NV, N>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
 
@@ -863,10 +910,6 @@ class OcpQpForwardRiccati {
         if (!(x >= lb - tol * scale(lb)) || !(x <= ub + tol * scale(ub))) return false;
       }
     }
-    for (int k = 0; k < N; ++k) {
-      sol.lam_lbu[k].setZero();
-      sol.lam_ubu[k].setZero();
-    }
     return true;
   }
 
@@ -1208,10 +1251,6 @@ class OcpQpForwardRiccati {
         }
       }
       if (!changed) {
-        for (int k = 0; k < N; ++k) {
-          sol.lam_lbu[k].setZero();
-          sol.lam_ubu[k].setZero();
-        }
         polished_ = true;
         return true;
       }
@@ -1249,8 +1288,6 @@ class OcpQpForwardRiccati {
         sol.u[k].setZero();
         sol.pi[k].setZero();
       }
-      sol.lam_lbu[k].setZero();
-      sol.lam_ubu[k].setZero();
     }
     for_each_side(qp, [&](int k, int i, double s, double, double, double lam) {
       (s > 0 ? sol.lam_lbx[k] : sol.lam_ubx[k])(i) = lam;

@@ -101,11 +101,13 @@ int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>&, const
 
 // The dense KKT check (tests/support/dense_qp.hpp) on the general form of qp.
 template <int NX, int NU, int N, int NXD, class S>
-void expect_exact(const nmpc::MheQp<NX, NU, N, NXD, S>& qp, const nmpc::OcpQpSolution<NX, NU + NX, N>& sol,
+void expect_exact(const nmpc::MheQp<NX, NU, N, NXD, S>& qp, const nmpc::MheQpSolution<NX, NU + NX, N>& sol,
                   const std::string& what) {
   static nmpc::OcpQp<NX, NU + NX, N> general;
+  static nmpc::OcpQpSolution<NX, NU + NX, N> general_sol;
   nmpc::to_ocp_qp(qp, general);
-  nmpc::test::expectExactSolution(general, sol, what);
+  nmpc::to_ocp_qp(sol, general_sol);
+  nmpc::test::expectExactSolution(general, general_sol, what);
 }
 
 std::string name(const char* what, int n, std::uint64_t seed) {
