@@ -182,6 +182,14 @@ class MheSolver {
       if (kYx.start[i + 1] > kYx.start[i] && kYu.start[i + 1] > kYu.start[i]) return true;
     return false;
   }
+  // The first state with a min or max in the Model (NX if none): the states
+  // from it on may be bounded (set_state_bounds()).
+  static constexpr int first_bounded_state() {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < NX; ++i)
+      if (Model::kStateMin[i] > -inf || Model::kStateMax[i] < inf) return i;
+    return NX;
+  }
 
  public:
   // The QP's structure from the generated output patterns: Q_k = Jx'VJx of
@@ -190,10 +198,14 @@ class MheSolver {
   // each measure one state; the shipped pendulum's accelerometer does not),
   // and Su_k is stored only if some output depends on both states and controls.
   // The noise weight is every stage's (kProcessNoiseWeight): stored once.
-  using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row(), has_cross_terms(), true>;
+  // Only the states from the Model's first bounded one on may be bounded (the
+  // NMHE's 6 parameter states; in generator order the parameters come last).
+  using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row(), has_cross_terms(), true,
+                                     NX - first_bounded_state()>;
   using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD, QpStructure>;
   using Qp = typename QpSolver::Qp;
   using QpSolution = typename QpSolver::Solution;
+  static constexpr int kFirstBoundedState = Qp::kBoundFirst;
 
   // Whether preparation() moves the window on by one sample (the default) or
   // linearises the same window again at the current estimate (a further
@@ -266,8 +278,15 @@ class MheSolver {
     return assign_bounds(lb, ub, zmin_, zmax_);
   }
   // Bounds on every node's state, solver units; +-inf for none. From the next
-  // preparation() on.
+  // preparation() on. Only the states from kFirstBoundedState on may be
+  // bounded (those from the Model's first state with a min or max: a
+  // compile-time property, as RtiSolver's kStateBounds); a finite bound
+  // before it is kInvalidInput.
   SolverStatus set_state_bounds(const VecX& lb, const VecX& ub) {
+    constexpr int b0 = kFirstBoundedState;
+    if (!(lb.template head<b0>().array() == -std::numeric_limits<double>::infinity()).all() ||
+        !(ub.template head<b0>().array() == std::numeric_limits<double>::infinity()).all())
+      return SolverStatus::kInvalidInput;
     return assign_bounds(lb, ub, lbx_, ubx_);
   }
   // Arrival prior of the window's first node (solver units), used from the next
@@ -585,8 +604,8 @@ class MheSolver {
     arrival_q_.noalias() = PL_ * (X_[0] - xbar_);
     if (n >= 2) qp_.q[0] += arrival_q_;
     for (int k = 0; k <= n; ++k) {
-      qp_.lbx[k] = lbx_ - X_[k];
-      qp_.ubx[k] = ubx_ - X_[k];
+      qp_.lbx[k] = (lbx_ - X_[k]).template tail<Qp::NB>();
+      qp_.ubx[k] = (ubx_ - X_[k]).template tail<Qp::NB>();
     }
     if (n < N) neutral_stage(n);  // the stage the window has just taken over from the tail
     return finite && yN_.allFinite();

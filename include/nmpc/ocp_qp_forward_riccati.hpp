@@ -56,12 +56,19 @@ namespace nmpc {
 // and Su is not stored (no output depends on both states and controls, as
 // the NMHE's: 17 280 B less); read it through dense_Su(). With kSharedW
 // the noise weight is the same at every stage and stored once, in W[0]
-// (4 176 B less); read it through noise_weight(k).
-template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false>
+// (4 176 B less); read it through noise_weight(k). With BoundedStates = nb
+// >= 0 only the trailing nb states may be bounded (an estimator's parameter
+// states; the generator knows which states have a min or max): lbx, ubx,
+// the solution's bound multipliers and the interior point's slacks,
+// multipliers and barrier terms hold those nb components (the NMHE's 6 of
+// 18); read the bounds through lower(k, i), upper(k, i). The default (-1)
+// lets every state be bounded.
+template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false, int BoundedStates = -1>
 struct MheQpStructure {
   static constexpr bool kDiagonalQ = DiagonalQ;
   static constexpr bool kCrossTerms = CrossTerms;
   static constexpr bool kSharedW = SharedW;
+  static constexpr int kBoundedStates = BoundedStates;
 };
 using MheQpGeneral = MheQpStructure<false, true, false>;
 
@@ -76,13 +83,18 @@ struct MheQp {
   static constexpr bool kDiagonalQ = Structure::kDiagonalQ;
   static constexpr bool kCrossTerms = Structure::kCrossTerms;
   static constexpr bool kSharedW = Structure::kSharedW;
+  // The states that may be bounded: kBoundFirst..NX-1.
+  static constexpr int NB = Structure::kBoundedStates < 0 ? NX : Structure::kBoundedStates;
+  static constexpr int kBoundFirst = NX - NB;
   static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
+  static_assert(NB >= 0 && NB <= NX, "MheQp: BoundedStates out of range");
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
   using MatXU = Eigen::Matrix<double, NX, NU>;
   using MatUX = Eigen::Matrix<double, NU, NX>;
   using MatUU = Eigen::Matrix<double, NU, NU>;
+  using VecB = Eigen::Matrix<double, NB, 1>;  // the boundable components
 
   std::array<Eigen::Matrix<double, NXD, NX>, N> A;  // rows 0..NXD-1 of A_k
   std::array<Eigen::Matrix<double, NXD, NU>, N> Bu;  // rows 0..NXD-1 of Bu_k
@@ -96,9 +108,17 @@ struct MheQp {
   std::array<VecX, N + 1> q;
   std::array<VecU, N> ru;
   std::array<VecX, N> rw;
-  std::array<VecX, N + 1> lbx, ubx;
+  std::array<VecB, N + 1> lbx, ubx;  // components kBoundFirst..NX-1
 
   MheQp() { clear(); }
+
+  // The bounds of state component i of node k (+-inf where none may be).
+  double lower(int k, int i) const {
+    return i >= kBoundFirst ? lbx[k](i - kBoundFirst) : -std::numeric_limits<double>::infinity();
+  }
+  double upper(int k, int i) const {
+    return i >= kBoundFirst ? ubx[k](i - kBoundFirst) : std::numeric_limits<double>::infinity();
+  }
 
   // A_k x, A_k'y, Bu_k u, Bu_k'y with the implicit rows.
   VecX A_times(int k, const VecX& x) const {
@@ -218,7 +238,7 @@ struct MheQp {
     layout_member<decltype(Ru)>(v, "Ru");
     layout_member<decltype(W)>(v, "W");
     layout_group(v, "q, ru, rw", sizeof(q) + sizeof(ru) + sizeof(rw));
-    layout_group(v, "lbx, ubx", 2 * sizeof(lbx));
+    layout_group(v, NB < NX ? "lbx, ubx (boundable states)" : "lbx, ubx", 2 * sizeof(lbx));
   }
 };
 
@@ -239,23 +259,24 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
   for (int k = 0; k <= N; ++k) {
     qp.Q[k] = m.dense_Q(k);
     qp.q[k] = m.q[k];
-    qp.lbx[k] = m.lbx[k];
-    qp.ubx[k] = m.ubx[k];
+    qp.lbx[k].template tail<MheQp<NX, NU, N, NXD, S>::NB>() = m.lbx[k];
+    qp.ubx[k].template tail<MheQp<NX, NU, N, NXD, S>::NB>() = m.ubx[k];
   }
 }
 
 // Primal-dual solution of an MheQp: that of its general form
 // (OcpQpSolution<NX, NU + NX, N>, the same conventions) without the
 // control-bound multipliers, which are zero (an MheQp has no control bounds;
-// the NMHE's: 10 560 B). to_ocp_qp() writes the general form (for checks
-// against a general solver or a dense KKT solve).
-template <int NX_, int NV_, int N_>
+// the NMHE's: 10 560 B), and the state-bound multipliers those of the
+// boundable states, the trailing NB (MheQp::NB). to_ocp_qp() writes the
+// general form (for checks against a general solver or a dense KKT solve).
+template <int NX_, int NV_, int N_, int NB_ = NX_>
 struct MheQpSolution {
-  static constexpr int NX = NX_, NV = NV_, N = N_;
+  static constexpr int NX = NX_, NV = NV_, N = N_, NB = NB_;
   std::array<Eigen::Matrix<double, NX, 1>, N + 1> x;
   std::array<Eigen::Matrix<double, NV, 1>, N> u;  // [du; dw]
   std::array<Eigen::Matrix<double, NX, 1>, N> pi;
-  std::array<Eigen::Matrix<double, NX, 1>, N + 1> lam_lbx, lam_ubx;
+  std::array<Eigen::Matrix<double, NB, 1>, N + 1> lam_lbx, lam_ubx;  // components NX-NB..NX-1
 
   MheQpSolution() { setZero(); }
   // Uninitialised (no zero fill), for storage that a QP solve overwrites
@@ -280,21 +301,25 @@ struct MheQpSolution {
   }
 };
 
-// The general form of an MheQpSolution (control-bound multipliers zero).
-template <int NX, int NV, int N>
-void to_ocp_qp(const MheQpSolution<NX, NV, N>& m, OcpQpSolution<NX, NV, N>& sol) {
+// The general form of an MheQpSolution (the multipliers it does not hold zero).
+template <int NX, int NV, int N, int NB>
+void to_ocp_qp(const MheQpSolution<NX, NV, N, NB>& m, OcpQpSolution<NX, NV, N>& sol) {
   sol.setZero();
   sol.x = m.x;
   sol.u = m.u;
   sol.pi = m.pi;
-  sol.lam_lbx = m.lam_lbx;
-  sol.lam_ubx = m.lam_ubx;
+  for (int k = 0; k <= N; ++k) {
+    sol.lam_lbx[k].template tail<NB>() = m.lam_lbx[k];
+    sol.lam_ubx[k].template tail<NB>() = m.lam_ubx[k];
+  }
 }
 
 // primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
 // max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
 template <int NX, int NU, int N, int NXD, class S>
-bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const MheQpSolution<NX, NU + NX, N>& sol, double tol) {
+bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp,
+                     const MheQpSolution<NX, NU + NX, N, MheQp<NX, NU, N, NXD, S>::NB>& sol, double tol) {
+  constexpr int NB = MheQp<NX, NU, N, NXD, S>::NB;
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
@@ -308,7 +333,7 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const MheQpSolution<NX,
     if (!(e.cwiseAbs().maxCoeff() <= tol * eq_scale)) return false;  // NaN fails
   }
   for (int k = 0; k <= N; ++k) {
-    if (!detail::within_bounds(qp.lbx[k], sol.x[k], qp.ubx[k], tol * bnd_scale)) return false;
+    if (!detail::within_bounds(qp.lbx[k], sol.x[k].template tail<NB>(), qp.ubx[k], tol * bnd_scale)) return false;
   }
   return true;
 }
@@ -391,7 +416,9 @@ class OcpQpForwardRiccati {
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
   using Qp = MheQp<NX, NU, N, NXD, Structure>;
-  using Solution = MheQpSolution<NX, NV, N>;
+  static constexpr int NB = Qp::NB;  // boundable states, from B0
+  static constexpr int B0 = Qp::kBoundFirst;
+  using Solution = MheQpSolution<NX, NV, N, NB>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
 
@@ -535,7 +562,7 @@ class OcpQpForwardRiccati {
     const int n = n_;
     StageScratch& f = stage_ws_.use_first();
     MatXX P = qp.Q[0];
-    if (barrier_) P.diagonal() += ipm().dQ[0];
+    if (barrier_) P.diagonal().template tail<NB>() += ipm().dQ[0];
     for (int k = 0; k < n; ++k) {
       const VecX& wd = qp.noise_weight(k);
       if (!(wd.minCoeff() > 0.0)) return false;
@@ -586,7 +613,7 @@ class OcpQpForwardRiccati {
       if (k == 0) Pt0_ = f.Pt;
       P = f.Pt;
       qp.add_Q(k + 1, P);
-      if (barrier_) P.diagonal() += ipm().dQ[k + 1];
+      if (barrier_) P.diagonal().template tail<NB>() += ipm().dQ[k + 1];
     }
     Pn_ = P;
     if (fixing_) hold_fixed(qp, n, Pn_, ipm().step.q[n], nullptr);
@@ -595,7 +622,7 @@ class OcpQpForwardRiccati {
 
   // The bound component i of node k is held at (polish).
   double fix_value(const Qp& qp, int k, int i) const {
-    return fix_[k][i] < 0 ? qp.lbx[k](i) : qp.ubx[k](i);
+    return fix_[k][i] < 0 ? qp.lower(k, i) : qp.upper(k, i);
   }
 
   // Takes node k's held components out of the symmetric matrix H (whose
@@ -625,7 +652,7 @@ class OcpQpForwardRiccati {
   VecXi stage_gradient(const Lin& lin, int k, const VecX& pt_prev) const {
     VecXi g;
     g.template head<NX>() = pt_prev + lin.q[k];
-    if (barrier_) g.template head<NX>() += ipm().dq[k];
+    if (barrier_) g.template segment<NB>(B0) += ipm().dq[k];
     g.template tail<NU>() = lin.ru[k];
     return g;
   }
@@ -683,7 +710,7 @@ class OcpQpForwardRiccati {
   bool riccati(const Qp& qp, const Lin& lin, Solution& sol) {
     const int n = n_;
     VecX pn = lin.q[n];
-    if (barrier_) pn += ipm().dq[n];
+    if (barrier_) pn.template tail<NB>() += ipm().dq[n];
     if (n > 0) {
       const int k = n - 1;
       e_[k] = noise_offset(qp, lin, k);
@@ -754,8 +781,8 @@ class OcpQpForwardRiccati {
     columns_ = 0;
     bounded_fit_ = true;
     for (int k = 0; k <= n_; ++k) {
-      for (int i = 0; i < NX; ++i) {
-        const double lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+      for (int i = B0; i < NX; ++i) {
+        const double lb = qp.lower(k, i), ub = qp.upper(k, i);
         if (!std::isfinite(lb) && !std::isfinite(ub)) continue;
         if (m_ == MaxBounded) {
           bounded_fit_ = false;
@@ -794,7 +821,7 @@ class OcpQpForwardRiccati {
       xu_[c] = sol.x[node_[c]](comp_[c]);
       nu_[c] = 0.0;
     }
-    const auto bound = [&](int c) { return side_[c] < 0 ? qp.lbx[node_[c]](comp_[c]) : qp.ubx[node_[c]](comp_[c]); };
+    const auto bound = [&](int c) { return side_[c] < 0 ? qp.lower(node_[c], comp_[c]) : qp.upper(node_[c], comp_[c]); };
     for (int it = 0; it < max_active_set_iterations_; ++it) {
       // The active set implied by the current values and multipliers: add the
       // violated bounds, drop those with a wrong-signed multiplier (lower:
@@ -807,7 +834,7 @@ class OcpQpForwardRiccati {
       }
       bool changed = false;
       for (int c = 0; c < m; ++c) {
-        const double lb = qp.lbx[node_[c]](comp_[c]), ub = qp.ubx[node_[c]](comp_[c]);
+        const double lb = qp.lower(node_[c], comp_[c]), ub = qp.upper(node_[c], comp_[c]);
         if (side_[c] == 0) {
           if (z_[c] < lb - tol * scale(lb)) side_[c] = -1, changed = true;
           else if (z_[c] > ub + tol * scale(ub)) side_[c] = 1, changed = true;
@@ -872,8 +899,8 @@ class OcpQpForwardRiccati {
     for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
     if (!within_bounds(qp, sol)) return false;
     for (int c = 0; c < m; ++c) {
-      if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c]) = std::max(0.0, nu_[c]);
-      if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c]) = std::max(0.0, -nu_[c]);
+      if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c] - B0) = std::max(0.0, nu_[c]);
+      if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c] - B0) = std::max(0.0, -nu_[c]);
     }
     return true;
   }
@@ -905,8 +932,8 @@ class OcpQpForwardRiccati {
       sol.lam_lbx[k].setZero();
       sol.lam_ubx[k].setZero();
       if (k > n_) continue;
-      for (int i = 0; i < NX; ++i) {
-        const double x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+      for (int i = B0; i < NX; ++i) {
+        const double x = sol.x[k](i), lb = qp.lower(k, i), ub = qp.upper(k, i);
         if (!(x >= lb - tol * scale(lb)) || !(x <= ub + tol * scale(ub))) return false;
       }
     }
@@ -928,8 +955,8 @@ class OcpQpForwardRiccati {
   // The bounds of component i of node k as the interior point uses them
   // (narrow intervals widened about their middle by delta_).
   void ipm_bounds(const Qp& qp, int k, int i, double& lb, double& ub) const {
-    lb = qp.lbx[k](i);
-    ub = qp.ubx[k](i);
+    lb = qp.lower(k, i);
+    ub = qp.upper(k, i);
     if (ub - lb < 2.0 * delta_) {
       const double mid = 0.5 * (lb + ub);
       lb = mid - delta_;
@@ -938,15 +965,16 @@ class OcpQpForwardRiccati {
   }
 
   // Calls f(k, i, s, bound, t, lam) for every present side of every bounded
-  // component of nodes 0..n (t, lam the slack and multiplier, by reference).
+  // component i of nodes 0..n (t, lam the slack and multiplier, by reference;
+  // the interior point's per-bound arrays are indexed by i - B0).
   template <class F>
   void for_each_side(const Qp& qp, F&& f) {
     for (int k = 0; k <= n_; ++k) {
-      for (int i = 0; i < NX; ++i) {
+      for (int i = B0; i < NX; ++i) {
         double lb, ub;
         ipm_bounds(qp, k, i, lb, ub);
-        if (lb > -kInf) f(k, i, 1.0, lb, ipm().tl[k](i), ipm().ll[k](i));
-        if (ub < kInf) f(k, i, -1.0, ub, ipm().tu[k](i), ipm().lu[k](i));
+        if (lb > -kInf) f(k, i, 1.0, lb, ipm().tl[k](i - B0), ipm().ll[k](i - B0));
+        if (ub < kInf) f(k, i, -1.0, ub, ipm().tu[k](i - B0), ipm().lu[k](i - B0));
       }
     }
   }
@@ -971,8 +999,8 @@ class OcpQpForwardRiccati {
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
       const double x = ipm().xc[k](i), rp = s * (x - bnd) - t;
       const double rc = complementarity_rhs(k, i, s, rp, t, lam, corrector);
-      ipm().dQ[k](i) += lam / t;
-      ipm().dq[k](i) += s * (rc + lam * rp) / t;
+      ipm().dQ[k](i - B0) += lam / t;
+      ipm().dq[k](i - B0) += s * (rc + lam * rp) / t;
     });
   }
 
@@ -1025,7 +1053,8 @@ class OcpQpForwardRiccati {
     double rs = 0.0, re = 0.0, rb = 0.0, rcm = 0.0, sum = 0.0;
     for (int k = 0; k <= n; ++k) {
       VecX& gx = ipm().step.q[k];
-      gx = qp.q[k] - ipm().ll[k] + ipm().lu[k];
+      gx.template head<B0>() = qp.q[k].template head<B0>();
+      gx.template tail<NB>() = qp.q[k].template tail<NB>() - ipm().ll[k] + ipm().lu[k];
       gx += qp.Q_times(k, ipm().xc[k]);
       if (k < n) {
         const auto du = ipm().uc[k].template head<NU>();
@@ -1071,20 +1100,22 @@ class OcpQpForwardRiccati {
       ipm().tu[k].setOnes();
       ipm().ll[k].setZero();
       ipm().lu[k].setZero();
-      for (int i = 0; i < NX; ++i) {
+      for (int i = B0; i < NX; ++i) {
         double lb, ub;
         ipm_bounds(qp, k, i, lb, ub);
         const bool hl = lb > -kInf, hu = ub < kInf;
         double& x = ipm().xc[k](i);
+        double& tl = ipm().tl[k](i - B0);
+        double& tu = ipm().tu[k](i - B0);
         if (hl && hu && ub - lb <= 2.0 * s0) {
           x = 0.5 * (lb + ub);
-          ipm().tl[k](i) = ipm().tu[k](i) = std::max(0.5 * (ub - lb), 1e-2 * s0);
+          tl = tu = std::max(0.5 * (ub - lb), 1e-2 * s0);
           continue;
         }
         if (hl) x = std::max(x, lb + s0);
         if (hu) x = std::min(x, ub - s0);
-        if (hl) ipm().tl[k](i) = x - lb;
-        if (hu) ipm().tu[k](i) = ub - x;
+        if (hl) tl = x - lb;
+        if (hu) tu = ub - x;
       }
     }
     for (int k = 0; k < n_; ++k) {
@@ -1120,8 +1151,8 @@ class OcpQpForwardRiccati {
         scale_stat_ = std::max({scale_stat_, qp.ru[k].cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
         scale_eq_ = std::max(scale_eq_, qp.b[k].cwiseAbs().maxCoeff());
       }
-      for (int i = 0; i < NX; ++i) {
-        const double lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+      for (int i = B0; i < NX; ++i) {
+        const double lb = qp.lower(k, i), ub = qp.upper(k, i);
         if (!(lb <= ub) || lb == kInf || ub == -kInf) return QpStatus::kInfeasible;
         if (std::isfinite(lb)) scale_bnd_ = std::max(scale_bnd_, std::fabs(lb));
         if (std::isfinite(ub)) scale_bnd_ = std::max(scale_bnd_, std::fabs(ub));
@@ -1202,7 +1233,7 @@ class OcpQpForwardRiccati {
     for_each_side(qp, [&](int k, int i, double s, double, double t, double lam) {
       if (!(lam > t)) return;
       // A widened interval's two sides: the larger multiplier's.
-      if (s < 0 && fix_[k][i] < 0 && ipm().ll[k](i) >= lam) return;
+      if (s < 0 && fix_[k][i] < 0 && ipm().ll[k](i - B0) >= lam) return;
       fix_[k][i] = s > 0 ? -1 : 1;
     });
     const double tol = bound_tolerance_, lam_tol = bound_tolerance_ * scale_stat_;
@@ -1228,8 +1259,8 @@ class OcpQpForwardRiccati {
         sol.lam_ubx[k].setZero();
       }
       for (int k = 0; k <= n_; ++k) {
-        for (int i = 0; i < NX; ++i) {
-          const double lb = qp.lbx[k](i), ub = qp.ubx[k](i), x = sol.x[k](i);
+        for (int i = B0; i < NX; ++i) {
+          const double lb = qp.lower(k, i), ub = qp.upper(k, i), x = sol.x[k](i);
           signed char& f = fix_[k][i];
           if (f == 0) {
             if (x < lb - tol * scale(lb)) f = -1, changed = true;
@@ -1241,12 +1272,12 @@ class OcpQpForwardRiccati {
           const double net = lagrangian_gradient(qp, sol, k, i);
           if (!std::isfinite(net)) return false;  // a NaN would pass the sign test
           if (ub - lb < 2.0 * delta_) {  // an equality: either sign
-            sol.lam_lbx[k](i) = std::max(net, 0.0);
-            sol.lam_ubx[k](i) = std::max(-net, 0.0);
+            sol.lam_lbx[k](i - B0) = std::max(net, 0.0);
+            sol.lam_ubx[k](i - B0) = std::max(-net, 0.0);
           } else if (f * net > lam_tol) {  // lower: net >= 0, upper: net <= 0
             f = 0, changed = true;
           } else {
-            (f < 0 ? sol.lam_lbx[k](i) : sol.lam_ubx[k](i)) = std::max(-f * net, 0.0);
+            (f < 0 ? sol.lam_lbx[k](i - B0) : sol.lam_ubx[k](i - B0)) = std::max(-f * net, 0.0);
           }
         }
       }
@@ -1290,14 +1321,14 @@ class OcpQpForwardRiccati {
       }
     }
     for_each_side(qp, [&](int k, int i, double s, double, double, double lam) {
-      (s > 0 ? sol.lam_lbx[k] : sol.lam_ubx[k])(i) = lam;
+      (s > 0 ? sol.lam_lbx[k] : sol.lam_ubx[k])(i - B0) = lam;
     });
     for (int k = 0; k <= n; ++k) {
-      for (int i = 0; i < NX; ++i) {
-        if (!(qp.ubx[k](i) - qp.lbx[k](i) < 2.0 * delta_)) continue;
-        const double net = sol.lam_lbx[k](i) - sol.lam_ubx[k](i);
-        sol.lam_lbx[k](i) = std::max(net, 0.0);
-        sol.lam_ubx[k](i) = std::max(-net, 0.0);
+      for (int j = 0; j < NB; ++j) {
+        if (!(qp.ubx[k](j) - qp.lbx[k](j) < 2.0 * delta_)) continue;
+        const double net = sol.lam_lbx[k](j) - sol.lam_ubx[k](j);
+        sol.lam_lbx[k](j) = std::max(net, 0.0);
+        sol.lam_ubx[k](j) = std::max(-net, 0.0);
       }
     }
   }
@@ -1381,7 +1412,8 @@ class OcpQpForwardRiccati {
     Eigen::Matrix<double, MaxBounded, MaxBounded> R, Gram;
   };
   struct InteriorPointData {
-    std::array<VecX, N + 1> dQ, dq, xc, tl, tu, ll, lu;
+    std::array<Eigen::Matrix<double, NB, 1>, N + 1> dQ, dq, tl, tu, ll, lu;  // components B0..NX-1
+    std::array<VecX, N + 1> xc;
     std::array<VecV, N> uc;
     std::array<VecX, N> pic;
     StepData step;

@@ -663,6 +663,18 @@ TEST(MheSolver, RefusesInvalidMeasurementsAndHoldsTheEstimate) {
   EXPECT_LT((mhe.state_si().head<3>() - Eigen::Vector3d(s.truth[0], s.truth[1], s.truth[2])).norm(), 0.1);
   // Bad bounds and priors are refused.
   EXPECT_EQ(mhe.set_state_bounds(Mhe::VecX::Constant(1.0), Mhe::VecX::Constant(0.0)), SolverStatus::kInvalidInput);
+  // Only the states with a min or max in the Model (its parameter states, the
+  // last 6) may be bounded: the QP stores no bounds for the others.
+  static_assert(Mhe::kFirstBoundedState == Model::kNx - 6, "the NMHE's bounded states are K_F, K_tau, disturbances");
+  Mhe::VecX lbx = Mhe::VecX::Constant(-INFINITY), ubx = Mhe::VecX::Constant(INFINITY);
+  lbx(Mhe::kFirstBoundedState - 1) = -1e3;
+  EXPECT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kInvalidInput);
+  lbx(Mhe::kFirstBoundedState - 1) = -INFINITY;
+  ubx(Mhe::kFirstBoundedState - 1) = 1e3;
+  EXPECT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kInvalidInput);
+  ubx(Mhe::kFirstBoundedState - 1) = INFINITY;
+  EXPECT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kSuccess);
+  EXPECT_EQ(mhe.state_lower_bound(), lbx);
   EXPECT_EQ(mhe.set_arrival_prior(Mhe::VecX::Constant(std::nan(""))), SolverStatus::kInvalidInput);
 }
 

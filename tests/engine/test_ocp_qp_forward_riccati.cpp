@@ -75,9 +75,8 @@ void random_mhe_qp(Qp<NX, NU, N>& qp, std::uint64_t seed, int n) {
 // Bounds on the last `count` state components of every node 0..n, a fraction
 // inside the range of the unconstrained solution, so that some nodes must move
 // to them: lower ones, or both sides.
-template <int NX, int NU, int N>
-void bound_components(Qp<NX, NU, N>& qp, const Solution<NX, NU, N>& unconstrained, int n, int count,
-                      double fraction, bool both) {
+template <int NX, int NU, int N, class Sol>
+void bound_components(Qp<NX, NU, N>& qp, const Sol& unconstrained, int n, int count, double fraction, bool both) {
   for (int i = NX - count; i < NX; ++i) {
     double lo = INFINITY, hi = -INFINITY;
     for (int k = 0; k <= n; ++k) {
@@ -92,16 +91,17 @@ void bound_components(Qp<NX, NU, N>& qp, const Solution<NX, NU, N>& unconstraine
 }
 
 template <int NX, int NU, int N, int MB, int NXD, class S>
-int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>&, const Solution<NX, NU, N>& sol) {
+int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>&,
+                  const typename nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>::Solution& sol) {
   int active = 0;
   for (int k = 0; k <= N; ++k)
-    for (int i = 0; i < NX; ++i) active += sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0;
+    for (int j = 0; j < sol.NB; ++j) active += sol.lam_lbx[k](j) > 0.0 || sol.lam_ubx[k](j) > 0.0;
   return active;
 }
 
 // The dense KKT check (tests/support/dense_qp.hpp) on the general form of qp.
-template <int NX, int NU, int N, int NXD, class S>
-void expect_exact(const nmpc::MheQp<NX, NU, N, NXD, S>& qp, const nmpc::MheQpSolution<NX, NU + NX, N>& sol,
+template <int NX, int NU, int N, int NXD, class S, int NB>
+void expect_exact(const nmpc::MheQp<NX, NU, N, NXD, S>& qp, const nmpc::MheQpSolution<NX, NU + NX, N, NB>& sol,
                   const std::string& what) {
   static nmpc::OcpQp<NX, NU + NX, N> general;
   static nmpc::OcpQpSolution<NX, NU + NX, N> general_sol;
@@ -231,7 +231,8 @@ TEST(OcpQpForwardRiccati, InteriorPointIsExact) {
 // A QP with MheQp's structure (implicit identity rows, NXD < NX; diagonal
 // Q_k of nodes 1..N with MheQpStructure's kDiagonalQ), from the general one
 // `full` that has it: A_k, Bu_k by their first NXD rows, Q_k by its
-// diagonal, Su_k not at all without kCrossTerms.
+// diagonal, Su_k not at all without kCrossTerms, the bounds of the
+// boundable states only (MheQp::NB).
 template <class StructuredQp>
 void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
   constexpr int kNxd = StructuredQp::NXD;
@@ -253,8 +254,8 @@ void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
       qp.Q[k] = full.Q[k];
     }
     qp.q[k] = full.q[k];
-    qp.lbx[k] = full.lbx[k];
-    qp.ubx[k] = full.ubx[k];
+    qp.lbx[k] = full.lbx[k].template tail<StructuredQp::NB>();
+    qp.ubx[k] = full.ubx[k].template tail<StructuredQp::NB>();
   }
 }
 
@@ -270,7 +271,7 @@ void structured_qp_is_exact(std::uint64_t seed0, const char* what) {
   using Structured = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, 2 * (kSn + 1), NXD, Structure>;
   static Qp<kSx, kSu, kSn> full;
   static typename Structured::Qp qp;
-  static Solution<kSx, kSu, kSn> sol;
+  static typename Structured::Solution sol;
   static Structured solver;
   for (std::uint64_t seed = 1; seed <= 4; ++seed) {
     const int n = seed % 2 == 0 ? kSn - 2 : kSn;
@@ -333,6 +334,14 @@ TEST(OcpQpForwardRiccati, WithoutCrossTermsIsExactOnEveryPath) {
 // And one noise weight for every stage, stored once, as the NMHE's QP.
 TEST(OcpQpForwardRiccati, SharedNoiseWeightIsExactOnEveryPath) {
   structured_qp_is_exact<kSx - 2, nmpc::MheQpStructure<true, false, true>>(6400, "shared W");
+}
+
+// And bounds, their multipliers and the interior point's per-bound data
+// stored for the two boundable states only (the bounded ones), as the NMHE's.
+TEST(OcpQpForwardRiccati, BoundableStatesOnlyAreExactOnEveryPath) {
+  using Structure = nmpc::MheQpStructure<true, false, true, 2>;
+  static_assert(nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, 2 * (kSn + 1), kSx - 2, Structure>::Qp::NB == 2);
+  structured_qp_is_exact<kSx - 2, Structure>(6500, "boundable states");
 }
 
 TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
