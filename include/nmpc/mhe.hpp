@@ -202,7 +202,9 @@ class MheSolver {
   // NMHE's 6 parameter states; in generator order the parameters come last).
   using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row(), has_cross_terms(), true,
                                      NX - first_bounded_state()>;
-  using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD, QpStructure>;
+  // The active set holds up to 62 bounded components and as many active
+  // bounds as fit in the storage it shares with the interior point (0).
+  using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD, QpStructure, 0>;
   using Qp = typename QpSolver::Qp;
   using QpSolution = typename QpSolver::Solution;
   static constexpr int kFirstBoundedState = Qp::kBoundFirst;

@@ -385,7 +385,10 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp,
 // linearisation point sits on (where the last step ended on a bound) and
 // starts the iteration from them, so that solve() computes only those of
 // bounds that become active anew. It needs at most MaxBounded bounded state
-// components in the window and max_active_set_iterations iterations.
+// components in the window, at most kMaxActive of them active at once
+// (MaxActive, or with MaxActive = 0 as many as the active set's matrices
+// hold in the storage they share with the interior point's data, at most
+// MaxBounded: the NMHE's 43 of 62) and max_active_set_iterations iterations.
 //
 // State bounds, interior point. Otherwise, or if a factorisation failed, or
 // without a prepare() since the last solve(), Mehrotra's predictor-corrector
@@ -407,7 +410,8 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp,
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
 // beyond.
-template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_, class Structure = MheQpGeneral>
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_, class Structure = MheQpGeneral,
+          int MaxActive = MaxBounded>
 class OcpQpForwardRiccati {
  public:
   static constexpr int NX = NX_;   // states (incl. appended parameters)
@@ -798,17 +802,22 @@ class OcpQpForwardRiccati {
       }
     }
     for (int c = 0; c < m_; ++c)
-      if (side_[c] != 0) add_column(qp, c);
+      if (side_[c] != 0 && !add_column(qp, c)) {
+        bounded_fit_ = false;  // more predicted active bounds than columns
+        return;
+      }
   }
 
   // The response to bound c's multiplier, at every bounded component: column
-  // column_[c] of R_.
-  void add_column(const Qp& qp, int c) {
+  // column_[c] of R_. False if R_ is full (kMaxActive columns).
+  bool add_column(const Qp& qp, int c) {
+    if (columns_ == kMaxActive) return false;
     for (auto& g : resp().gx) g.setZero();
     resp().gx[node_[c]](comp_[c]) = -1.0;
     response(qp, resp().gx, node_[c]);
     for (int r = 0; r < m_; ++r) R_()(r, columns_) = resp().dx[node_[r]](comp_[r]);
     column_[c] = columns_++;
+    return true;
   }
 
   // The primal-dual active-set iteration of the class comment, from the
@@ -850,7 +859,7 @@ class OcpQpForwardRiccati {
       int na = 0;
       for (int c = 0; c < m; ++c) {
         if (side_[c] == 0) continue;
-        if (column_[c] < 0) add_column(qp, c);
+        if (column_[c] < 0 && !add_column(qp, c)) return false;
         active_[na++] = c;
       }
       for (int c = 0; c < m; ++c) nu_[c] = 0.0;
@@ -1408,15 +1417,28 @@ class OcpQpForwardRiccati {
   // the interior point in one solve(), which starts cold), so they share
   // storage (shared_workspace.hpp): predict_active_set() and
   // interior_point() switch.
-  struct ActiveSetMatrices {
-    Eigen::Matrix<double, MaxBounded, MaxBounded> R, Gram;
-  };
   struct InteriorPointData {
     std::array<Eigen::Matrix<double, NB, 1>, N + 1> dQ, dq, tl, tu, ll, lu;  // components B0..NX-1
     std::array<VecX, N + 1> xc;
     std::array<VecV, N> uc;
     std::array<VecX, N> pic;
     StepData step;
+  };
+  // Columns of R_ (and Gram_'s size): MaxActive, or (0) as many as fit in
+  // the interior point's side of the shared storage, at most MaxBounded.
+  static constexpr int fitting_columns() {
+    int c = 1;
+    while (c < MaxBounded && (MaxBounded + c + 1) * (c + 1) * int(sizeof(double)) <= int(sizeof(InteriorPointData))) ++c;
+    return c;
+  }
+
+ public:
+  static constexpr int kMaxActive = MaxActive > 0 ? std::min(MaxActive, MaxBounded) : fitting_columns();
+
+ private:
+  struct ActiveSetMatrices {
+    Eigen::Matrix<double, MaxBounded, kMaxActive> R;
+    Eigen::Matrix<double, kMaxActive, kMaxActive> Gram;
   };
   struct WorkspaceNames {
     static constexpr const char* kFirst = "active set: R, Gram";
@@ -1426,8 +1448,8 @@ class OcpQpForwardRiccati {
 
   // The shared workspace's two sides (see ws_); reading the one not in use
   // is a precondition violation.
-  Eigen::Matrix<double, MaxBounded, MaxBounded>& R_() { return ws_.first().R; }
-  Eigen::Matrix<double, MaxBounded, MaxBounded>& Gram_() { return ws_.first().Gram; }
+  Eigen::Matrix<double, MaxBounded, kMaxActive>& R_() { return ws_.first().R; }
+  Eigen::Matrix<double, kMaxActive, kMaxActive>& Gram_() { return ws_.first().Gram; }
   InteriorPointData& ipm() { return ws_.second(); }
   const InteriorPointData& ipm() const { return ws_.second(); }
   // Polish: the components held at a bound (-1 lower, +1 upper, 0 free).

@@ -90,9 +90,9 @@ void bound_components(Qp<NX, NU, N>& qp, const Sol& unconstrained, int n, int co
   }
 }
 
-template <int NX, int NU, int N, int MB, int NXD, class S>
-int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>&,
-                  const typename nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>::Solution& sol) {
+template <int NX, int NU, int N, int MB, int NXD, class S, int MA>
+int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S, MA>&,
+                  const typename nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S, MA>::Solution& sol) {
   int active = 0;
   for (int k = 0; k <= N; ++k)
     for (int j = 0; j < sol.NB; ++j) active += sol.lam_lbx[k](j) > 0.0 || sol.lam_ubx[k](j) > 0.0;
@@ -226,6 +226,35 @@ TEST(OcpQpForwardRiccati, InteriorPointIsExact) {
   // The NMHE's size, 6 bounded components per node as the NMHE has.
   interior_point_is_exact<kNx, kNu, kN>(77, kN, 6, true);
   interior_point_is_exact<kNx, kNu, kN>(78, 12, 6, false);
+}
+
+// The active set's response columns capped (MaxActive): with more bounds
+// active than it holds the interior point solves the QP; with MaxActive = 0
+// it holds as many as fit beside the interior point's data, here enough.
+TEST(OcpQpForwardRiccati, ActiveBoundsBeyondTheColumnsTakeTheInteriorPoint) {
+  constexpr int kMb = 2 * (kSn + 1);
+  using Capped = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, kMb, kSx, nmpc::MheQpGeneral, 1>;
+  using Fitted = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, kMb, kSx, nmpc::MheQpGeneral, 0>;
+  static_assert(Capped::kMaxActive == 1, "MaxActive given");
+  static_assert(Fitted::kMaxActive > 1 && Fitted::kMaxActive <= kMb, "MaxActive fitted");
+  static_assert(Solver<kSx, kSu, kSn>::kMaxActive == kMb, "the default: every bounded component");
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  static Capped capped;
+  static Fitted fitted;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    bounded_instance(qp, sol, solver, 5600 + seed, kSn, 2, true);
+    ASSERT_TRUE(fitted.prepare(qp, kSn));
+    ASSERT_EQ(fitted.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(fitted.last_path(), Fitted::Path::kActiveSet);
+    EXPECT_GT(active_bounds(fitted, sol), 1);
+    expect_exact(qp, sol, name("fitted columns", kSn, seed));
+    ASSERT_TRUE(capped.prepare(qp, kSn));
+    ASSERT_EQ(capped.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(capped.last_path(), Capped::Path::kInteriorPoint);
+    expect_exact(qp, sol, name("capped columns", kSn, seed));
+  }
 }
 
 // A QP with MheQp's structure (implicit identity rows, NXD < NX; diagonal
