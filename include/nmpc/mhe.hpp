@@ -184,6 +184,22 @@ class MheSolver {
   }
   // The first state with a min or max in the Model (NX if none): the states
   // from it on may be bounded (set_state_bounds()).
+  // The column profile of A_k's first NXD rows: the transitive closure of
+  // the generated f_x pattern (rk4.hpp's SensitivityPattern; any Runge-Kutta
+  // or explicit Euler integrator's sensitivities stay inside it).
+  static constexpr std::array<int, NX> a_column_heights() {
+    const auto p = SensitivityPattern<Model, NX>::closure(true, std::array<std::uint16_t, 0>{}, std::array<std::uint16_t, 0>{});
+    std::array<int, NX> h{};
+    for (int j = 0; j < NX; ++j)
+      for (int i = 0; i < NXD; ++i)
+        if (p[static_cast<std::size_t>(i * NX + j)]) h[j] = i + 1;
+    return h;
+  }
+  // As a type (MheQpColumnProfile<h...>), the same for every Model with
+  // the same f_x pattern.
+  template <std::size_t... J>
+  static MheQpColumnProfile<a_column_heights()[J]...> a_profile(std::index_sequence<J...>);
+  using AProfile = decltype(a_profile(std::make_index_sequence<NX>{}));
   static constexpr int first_bounded_state() {
     constexpr double inf = std::numeric_limits<double>::infinity();
     for (int i = 0; i < NX; ++i)
@@ -200,8 +216,9 @@ class MheSolver {
   // The noise weight is every stage's (kProcessNoiseWeight): stored once.
   // Only the states from the Model's first bounded one on may be bounded (the
   // NMHE's 6 parameter states; in generator order the parameters come last).
+  // A_k is stored by the column profile of f_x's closure.
   using QpStructure = MheQpStructure<kYx.one_per_row() && kYNx.one_per_row(), has_cross_terms(), true,
-                                     NX - first_bounded_state()>;
+                                     NX - first_bounded_state(), AProfile>;
   // The active set holds up to 62 bounded components and as many active
   // bounds as fit in the storage it shares with the interior point (0).
   using QpSolver = OcpQpForwardRiccati<NX, NU, N, 2 * (N + 1), NXD, QpStructure, 0>;
@@ -520,7 +537,7 @@ class MheSolver {
   // A stage after the newest node: x_{k+1} = x_k + w_k at no cost, so it
   // follows the newest node and leaves the solution of the window unchanged.
   void neutral_stage(int k) {
-    qp_.A[k].setIdentity();
+    qp_.set_A(k, MatXX::Identity());
     qp_.Bu[k].setZero();
     qp_.b[k].setZero();
     qp_.clear_Q(k + 1);
@@ -581,7 +598,7 @@ class MheSolver {
     auto& Ju = lin.Ju;
     for (int k = 0; k < n; ++k) {
       lin.integrator.integrate(X_[k], U_[k], kNoP, kNoOd, x_next, lin.A, lin.Bu);
-      qp_.A[k] = lin.A.template topRows<NXD>();
+      qp_.set_A(k, lin.A);
       qp_.Bu[k] = lin.Bu.template topRows<NXD>();
       qp_.b[k].setZero();
       // The noise w_k = x_{k+1} - F(x_k, u_k) is linearised where it is
@@ -597,7 +614,7 @@ class MheSolver {
         Jx_last_ = Jx;
         Ju_last_ = Ju;
       }
-      finite = finite && qp_.A[k].allFinite() && qp_.Bu[k].allFinite() && x_next.allFinite() && y.allFinite();
+      finite = finite && qp_.A_finite(k) && qp_.Bu[k].allFinite() && x_next.allFinite() && y.allFinite();
     }
     Model::terminal_output(X_[n].data(), nullptr, nullptr, yN_.data(), JNx_.data());
     node_hessian<NYN>(n, kYNx, JNx_, VN_);

@@ -18,6 +18,8 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <type_traits>
+#include <utility>
 
 #include "nmpc/mehrotra.hpp"
 #include "nmpc/memory_layout.hpp"
@@ -62,13 +64,28 @@ namespace nmpc {
 // the solution's bound multipliers and the interior point's slacks,
 // multipliers and barrier terms hold those nb components (the NMHE's 6 of
 // 18); read the bounds through lower(k, i), upper(k, i). The default (-1)
-// lets every state be bounded.
-template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false, int BoundedStates = -1>
+// lets every state be bounded. AProfile: the column profile of A_k's
+// stored rows, a type with static constexpr std::array<int, NX> kHeight:
+// column j's entries below row kHeight[j] are zero and not stored (the
+// NMHE's: the transitive closure of the generated f_x pattern that
+// rk4.hpp's sensitivities keep, 147 of 12 x 18 entries, 16 560 B less);
+// every column of the diagonal must reach it (kHeight[j] > j for j < NXD).
+// The default, MheQpDenseA, stores whole columns; MheQpColumnProfile<h...>
+// is the profile of heights h. Read and write A_k through A_times(),
+// At_times(), add_A_column(), A_column_dot(), A_rows(), dense_A(), set_A().
+struct MheQpDenseA {};
+template <int... H>
+struct MheQpColumnProfile {
+  static constexpr std::array<int, sizeof...(H)> kHeight{{H...}};
+};
+template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false, int BoundedStates = -1,
+          class AProfile = MheQpDenseA>
 struct MheQpStructure {
   static constexpr bool kDiagonalQ = DiagonalQ;
   static constexpr bool kCrossTerms = CrossTerms;
   static constexpr bool kSharedW = SharedW;
   static constexpr int kBoundedStates = BoundedStates;
+  using AColumnProfile = AProfile;
 };
 using MheQpGeneral = MheQpStructure<false, true, false>;
 
@@ -88,6 +105,34 @@ struct MheQp {
   static constexpr int kBoundFirst = NX - NB;
   static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
   static_assert(NB >= 0 && NB <= NX, "MheQp: BoundedStates out of range");
+
+ private:
+  static constexpr std::array<int, NX> a_heights() {
+    std::array<int, NX> h{};
+    for (int j = 0; j < NX; ++j) {
+      if constexpr (std::is_same_v<typename Structure::AColumnProfile, MheQpDenseA>) h[j] = NXD;
+      else h[j] = Structure::AColumnProfile::kHeight[j];
+    }
+    return h;
+  }
+  static constexpr bool a_heights_valid() {
+    for (int j = 0; j < NX; ++j) {
+      if (a_heights()[j] < 0 || a_heights()[j] > NXD || (j < NXD && a_heights()[j] <= j)) return false;
+    }
+    return true;
+  }
+  static_assert(a_heights_valid(), "MheQp: A's column profile must lie in NXD rows and contain the diagonal");
+  static constexpr std::array<int, NX + 1> a_offsets() {
+    std::array<int, NX + 1> o{};
+    for (int j = 0; j < NX; ++j) o[j + 1] = o[j] + a_heights()[j];
+    return o;
+  }
+
+ public:
+  // A_k's stored rows: column j's first kAHeight[j] entries at kAOffset[j].
+  static constexpr std::array<int, NX> kAHeight = a_heights();
+  static constexpr std::array<int, NX + 1> kAOffset = a_offsets();
+  static constexpr int kANnz = kAOffset[NX];
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
@@ -96,7 +141,7 @@ struct MheQp {
   using MatUU = Eigen::Matrix<double, NU, NU>;
   using VecB = Eigen::Matrix<double, NB, 1>;  // the boundable components
 
-  std::array<Eigen::Matrix<double, NXD, NX>, N> A;  // rows 0..NXD-1 of A_k
+  std::array<Eigen::Matrix<double, kANnz, 1>, N> A;  // rows 0..NXD-1 of A_k by its column profile
   std::array<Eigen::Matrix<double, NXD, NU>, N> Bu;  // rows 0..NXD-1 of Bu_k
   std::array<VecX, N> b;
   // Dense Q_k: all nodes' (Q[N] the newest node's), or with kDiagonalQ node 0's only.
@@ -120,16 +165,18 @@ struct MheQp {
     return i >= kBoundFirst ? ubx[k](i - kBoundFirst) : std::numeric_limits<double>::infinity();
   }
 
-  // A_k x, A_k'y, Bu_k u, Bu_k'y with the implicit rows.
+  // A_k x, A_k'y, Bu_k u, Bu_k'y with the implicit rows (A_k column by
+  // column over its profile, each a fixed-size segment).
   VecX A_times(int k, const VecX& x) const {
     VecX y;
-    y.template head<NXD>().noalias() = A[k] * x;
+    y.template head<NXD>().setZero();
+    add_A_times(k, x, y, std::make_index_sequence<NX>{});
     y.template tail<NXC>() = x.template tail<NXC>();
     return y;
   }
   VecX At_times(int k, const VecX& y) const {
     VecX r;
-    r.noalias() = A[k].transpose() * y.template head<NXD>();
+    At_times(k, y, r, std::make_index_sequence<NX>{});
     r.template tail<NXC>() += y.template tail<NXC>();
     return r;
   }
@@ -146,19 +193,58 @@ struct MheQp {
   }
   // Column i of A_k, times c, added to e.
   void add_A_column(int k, int i, double c, VecX& e) const {
-    e.template head<NXD>() += c * A[k].col(i);
+    e.head(kAHeight[i]) += c * A_column(k, i);
     if (i >= NXD) e(i) += c;
   }
+  // Column i of A_k's stored rows dotted with the first NXD entries of v.
+  double A_column_dot(int k, int i, const VecX& v) const { return A_column(k, i).dot(v.head(kAHeight[i])); }
+  // Rows 0..NXD-1 of A_k into the NXD x NX block `out` (zeros below the profile).
+  template <class Block>
+  void A_rows(int k, Block&& out) const {
+    for (int j = 0; j < NX; ++j) {
+      out.col(j).head(kAHeight[j]) = A_column(k, j);
+      out.col(j).tail(NXD - kAHeight[j]).setZero();
+    }
+  }
+  // A_k = rows 0..NXD-1 of `a` (NXD or more rows, NX columns); its entries
+  // below the profile are dropped (they must be zero).
+  template <class M>
+  void set_A(int k, const M& a) {
+    for (int j = 0; j < NX; ++j) A[k].segment(kAOffset[j], kAHeight[j]) = a.col(j).head(kAHeight[j]);
+  }
+  bool A_finite(int k) const { return A[k].allFinite(); }
   // The full A_k and Bu_k.
   MatXX dense_A(int k) const {
     MatXX a = MatXX::Identity();
-    a.template topRows<NXD>() = A[k];
+    A_rows(k, a.template topRows<NXD>());
     return a;
   }
   MatXU dense_Bu(int k) const {
     MatXU b = MatXU::Zero();
     b.template topRows<NXD>() = Bu[k];
     return b;
+  }
+
+  // Column j of A_k's stored rows.
+  auto A_column(int k, int j) const { return A[k].segment(kAOffset[j], kAHeight[j]); }
+  template <std::size_t... J>
+  void add_A_times(int k, const VecX& x, VecX& y, std::index_sequence<J...>) const {
+    (add_A_column_times<int(J)>(k, x(int(J)), y), ...);
+  }
+  template <int J>
+  void add_A_column_times(int k, double c, VecX& y) const {
+    constexpr int h = kAHeight[J];
+    if constexpr (h > 0) y.template head<h>() += c * A[k].template segment<h>(kAOffset[J]);
+  }
+  template <std::size_t... J>
+  void At_times(int k, const VecX& y, VecX& r, std::index_sequence<J...>) const {
+    ((r(int(J)) = column_dot<int(J)>(k, y)), ...);
+  }
+  template <int J>
+  double column_dot(int k, const VecX& y) const {
+    constexpr int h = kAHeight[J];
+    if constexpr (h > 0) return A[k].template segment<h>(kAOffset[J]).dot(y.template head<h>());
+    return 0.0;
   }
 
   // Q_k with its structure: P += Q_k, Q_k x, row i of Q_k times x, the dense Q_k,
@@ -229,7 +315,7 @@ struct MheQp {
   // Bytes per data member (memory_layout.hpp).
   template <class V>
   static void layout(V& v) {
-    layout_member<decltype(A)>(v, "A");
+    layout_member<decltype(A)>(v, kANnz < NXD * NX ? "A (column profile)" : "A");
     layout_member<decltype(Bu)>(v, "Bu");
     layout_member<decltype(b)>(v, "b");
     layout_member<decltype(Q)>(v, kDiagonalQ ? "Q (node 0)" : "Q");
@@ -575,7 +661,7 @@ class OcpQpForwardRiccati {
       // columns, which vectorises (a transposed left operand would make each
       // entry a strided dot product); the NX-row operands are padded to NXP
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
-      f.C.template topLeftCorner<NXD, NX>() = qp.A[k];
+      qp.A_rows(k, f.C.template topLeftCorner<NXD, NX>());
       f.C.template block<NXD, NU>(0, NX) = qp.Bu[k];
       f.C.template block<NX - NXD, NXI>(NXD, 0).setZero();
       for (int i = NXD; i < NX; ++i) f.C(i, i) = 1.0;
@@ -1304,7 +1390,7 @@ class OcpQpForwardRiccati {
     double g = qp.q[k](i) + qp.Q_row_dot(k, i, sol.x[k]);
     if (k < n_) {
       if constexpr (Qp::kCrossTerms) g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
-      g += qp.A[k].col(i).dot(sol.pi[k].template head<NXD>());
+      g += qp.A_column_dot(k, i, sol.pi[k]);
       if (i >= NXD) g += sol.pi[k](i);
     }
     if (k > 0) g -= sol.pi[k - 1](i);

@@ -666,6 +666,8 @@ TEST(MheSolver, RefusesInvalidMeasurementsAndHoldsTheEstimate) {
   // Only the states with a min or max in the Model (its parameter states, the
   // last 6) may be bounded: the QP stores no bounds for the others.
   static_assert(Mhe::kFirstBoundedState == Model::kNx - 6, "the NMHE's bounded states are K_F, K_tau, disturbances");
+  // A_k stored by the column profile of f_x's closure (147 of 12 x 18 entries).
+  static_assert(Mhe::Qp::kANnz == 147, "the NMHE's A_k profile");
   Mhe::VecX lbx = Mhe::VecX::Constant(-INFINITY), ubx = Mhe::VecX::Constant(INFINITY);
   lbx(Mhe::kFirstBoundedState - 1) = -1e3;
   EXPECT_EQ(mhe.set_state_bounds(lbx, ubx), SolverStatus::kInvalidInput);

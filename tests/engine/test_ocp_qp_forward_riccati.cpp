@@ -45,13 +45,13 @@ void random_mhe_qp(Qp<NX, NU, N>& qp, std::uint64_t seed, int n) {
   for (int k = 0; k < N; ++k) {
     for (int i = 0; i < NX; ++i) qp.W[k](i) = 1.0 + 4.0 * (1.0 + uni(rng));
     if (k >= n) {  // neutral: x_{k+1} = x_k + w_k at no cost
-      qp.A[k].setIdentity();
+      qp.set_A(k, Eigen::Matrix<double, NX, NX>::Identity());
       qp.Ru[k].setIdentity();
       continue;
     }
     Eigen::Matrix<double, NX, NX> a;
     rnd(a);
-    qp.A[k] = Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a;
+    qp.set_A(k, Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a);
     rnd(qp.Bu[k]);
     // Stage Hessian [Q Su'; Su Ru] = J'J + diag, positive definite in u.
     Eigen::Matrix<double, 8, NX + NU> J;
@@ -266,7 +266,7 @@ template <class StructuredQp>
 void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
   constexpr int kNxd = StructuredQp::NXD;
   for (int k = 0; k < kSn; ++k) {
-    qp.A[k] = full.A[k].template topRows<kNxd>();
+    qp.set_A(k, full.dense_A(k));
     qp.Bu[k] = full.Bu[k].template topRows<kNxd>();
     qp.b[k] = full.b[k];
     if constexpr (StructuredQp::kCrossTerms) qp.Su[k] = full.Su[k];
@@ -306,8 +306,12 @@ void structured_qp_is_exact(std::uint64_t seed0, const char* what) {
     const int n = seed % 2 == 0 ? kSn - 2 : kSn;
     random_mhe_qp<kSx, kSu, kSn>(full, seed0 + seed, n);
     for (int k = 0; k < kSn; ++k) {
-      full.A[k].template bottomRows<kSx - NXD>().setZero();
-      for (int i = NXD; i < kSx; ++i) full.A[k](i, i) = 1.0;
+      Eigen::Matrix<double, kSx, kSx> a = full.dense_A(k);
+      a.template bottomRows<kSx - NXD>().setZero();
+      for (int i = NXD; i < kSx; ++i) a(i, i) = 1.0;
+      for (int j = 0; j < kSx; ++j)  // zero below the column profile
+        for (int i = Structured::Qp::kAHeight[j]; i < NXD; ++i) a(i, j) = 0.0;
+      full.set_A(k, a);
       full.Bu[k].template bottomRows<kSx - NXD>().setZero();
     }
     if constexpr (Structure::kDiagonalQ) {
@@ -371,6 +375,14 @@ TEST(OcpQpForwardRiccati, BoundableStatesOnlyAreExactOnEveryPath) {
   using Structure = nmpc::MheQpStructure<true, false, true, 2>;
   static_assert(nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, 2 * (kSn + 1), kSx - 2, Structure>::Qp::NB == 2);
   structured_qp_is_exact<kSx - 2, Structure>(6500, "boundable states");
+}
+
+// And A_k stored by a column profile (the NMHE's: f_x's closure), each
+// column of A's stored rows cut at its own height.
+TEST(OcpQpForwardRiccati, AColumnProfileIsExactOnEveryPath) {
+  using Structure = nmpc::MheQpStructure<true, false, true, 2, nmpc::MheQpColumnProfile<1, 3, 3, 2, 0>>;
+  static_assert(nmpc::MheQp<kSx, kSu, kSn, kSx - 2, Structure>::kANnz == 9, "the profile's entries");
+  structured_qp_is_exact<kSx - 2, Structure>(6600, "A column profile");
 }
 
 TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
