@@ -36,6 +36,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
