@@ -122,17 +122,22 @@ struct OcpQp {
 // - lam_lbx_k + lam_ubx_k = 0 (in u_k: R_k u_k + S_k x_k + r_k + B_k' pi_k
 // - lam_lbu_k + lam_ubu_k = 0). pi_k = dJ*/db_k; lam_* >= 0, zero for absent
 // bounds and, with x0_fixed, for x_0. See ocp_qp_ipm.hpp. Without
-// StateBounds (that of the OcpQp) lam_lbx, lam_ubx are empty.
-template <int NX_, int NU_, int N_, bool StateBounds_ = true, class Scalar_ = double>
+// StateBounds (that of the OcpQp) lam_lbx, lam_ubx are empty. For QPs that
+// bound fewer variables (the MHE's MheQpSolution, ocp_qp_forward_riccati.hpp):
+// lam_lbx, lam_ubx hold the last NB state components only, and without
+// ControlBounds lam_lbu, lam_ubu are empty.
+template <int NX_, int NU_, int N_, bool StateBounds_ = true, class Scalar_ = double, int NB_ = NX_,
+          bool ControlBounds_ = true>
 struct OcpQpSolution {
   using Scalar = Scalar_;
-  static constexpr int NX = NX_, NU = NU_, N = N_;
+  static constexpr int NX = NX_, NU = NU_, N = N_, NB = NB_;
   static constexpr bool kStateBounds = StateBounds_;
+  static constexpr bool kControlBounds = ControlBounds_;
   std::array<Eigen::Matrix<Scalar, NX, 1>, N + 1> x;
   std::array<Eigen::Matrix<Scalar, NU, 1>, N> u;
   std::array<Eigen::Matrix<Scalar, NX, 1>, N> pi;
-  std::array<Eigen::Matrix<Scalar, NX, 1>, StateBounds_ ? N + 1 : 0> lam_lbx, lam_ubx;
-  std::array<Eigen::Matrix<Scalar, NU, 1>, N> lam_lbu, lam_ubu;
+  std::array<Eigen::Matrix<Scalar, NB, 1>, StateBounds_ ? N + 1 : 0> lam_lbx, lam_ubx;  // components NX-NB..NX-1
+  std::array<Eigen::Matrix<Scalar, NU, 1>, ControlBounds_ ? N : 0> lam_lbu, lam_ubu;
 
   OcpQpSolution() { setZero(); }
   // Uninitialised (no zero fill), for storage that a QP solve overwrites
@@ -156,7 +161,7 @@ struct OcpQpSolution {
     layout_member<decltype(u)>(v, "u");
     layout_member<decltype(pi)>(v, "pi");
     if constexpr (kStateBounds) layout_group(v, "lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
-    layout_group(v, "lam_lbu, lam_ubu", 2 * sizeof(lam_lbu));
+    if constexpr (kControlBounds) layout_group(v, "lam_lbu, lam_ubu", 2 * sizeof(lam_lbu));
   }
 };
 

@@ -356,36 +356,8 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
 // the NMHE's: 10 560 B), and the state-bound multipliers those of the
 // boundable states, the trailing NB (MheQp::NB). to_ocp_qp() writes the
 // general form (for checks against a general solver or a dense KKT solve).
-template <int NX_, int NV_, int N_, int NB_ = NX_>
-struct MheQpSolution {
-  static constexpr int NX = NX_, NV = NV_, N = N_, NB = NB_;
-  std::array<Eigen::Matrix<double, NX, 1>, N + 1> x;
-  std::array<Eigen::Matrix<double, NV, 1>, N> u;  // [du; dw]
-  std::array<Eigen::Matrix<double, NX, 1>, N> pi;
-  std::array<Eigen::Matrix<double, NB, 1>, N + 1> lam_lbx, lam_ubx;  // components NX-NB..NX-1
-
-  MheQpSolution() { setZero(); }
-  // Uninitialised (no zero fill), for storage that a QP solve overwrites
-  // before it is read (MheSolver's workspace).
-  struct Uninitialized {};
-  explicit MheQpSolution(Uninitialized) {}
-  void setZero() {
-    for (auto& v : x) v.setZero();
-    for (auto& v : u) v.setZero();
-    for (auto& v : pi) v.setZero();
-    for (auto& v : lam_lbx) v.setZero();
-    for (auto& v : lam_ubx) v.setZero();
-  }
-
-  // Bytes per data member (memory_layout.hpp).
-  template <class V>
-  static void layout(V& v) {
-    layout_member<decltype(x)>(v, "x");
-    layout_member<decltype(u)>(v, "u");
-    layout_member<decltype(pi)>(v, "pi");
-    layout_group(v, "lam_lbx, lam_ubx", 2 * sizeof(lam_lbx));
-  }
-};
+template <int NX, int NV, int N, int NB = NX>
+using MheQpSolution = OcpQpSolution<NX, NV, N, true, double, NB, false>;
 
 // The general form of an MheQpSolution (the multipliers it does not hold zero).
 template <int NX, int NV, int N, int NB>
