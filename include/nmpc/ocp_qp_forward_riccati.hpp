@@ -18,6 +18,8 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <type_traits>
+#include <utility>
 
 #include "nmpc/mehrotra.hpp"
 #include "nmpc/memory_layout.hpp"
@@ -56,12 +58,34 @@ namespace nmpc {
 // and Su is not stored (no output depends on both states and controls, as
 // the NMHE's: 17 280 B less); read it through dense_Su(). With kSharedW
 // the noise weight is the same at every stage and stored once, in W[0]
-// (4 176 B less); read it through noise_weight(k).
-template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false>
+// (4 176 B less); read it through noise_weight(k). With BoundedStates = nb
+// >= 0 only the trailing nb states may be bounded (an estimator's parameter
+// states; the generator knows which states have a min or max): lbx, ubx,
+// the solution's bound multipliers and the interior point's slacks,
+// multipliers and barrier terms hold those nb components (the NMHE's 6 of
+// 18); read the bounds through lower(k, i), upper(k, i). The default (-1)
+// lets every state be bounded. AProfile: the column profile of A_k's
+// stored rows, a type with static constexpr std::array<int, NX> kHeight:
+// column j's entries below row kHeight[j] are zero and not stored (the
+// NMHE's: the transitive closure of the generated f_x pattern that
+// rk4.hpp's sensitivities keep, 147 of 12 x 18 entries, 16 560 B less);
+// every column of the diagonal must reach it (kHeight[j] > j for j < NXD).
+// The default, MheQpDenseA, stores whole columns; MheQpColumnProfile<h...>
+// is the profile of heights h. Read and write A_k through A_times(),
+// At_times(), add_A_column(), A_column_dot(), A_rows(), dense_A(), set_A().
+struct MheQpDenseA {};
+template <int... H>
+struct MheQpColumnProfile {
+  static constexpr std::array<int, sizeof...(H)> kHeight{{H...}};
+};
+template <bool DiagonalQ, bool CrossTerms = true, bool SharedW = false, int BoundedStates = -1,
+          class AProfile = MheQpDenseA>
 struct MheQpStructure {
   static constexpr bool kDiagonalQ = DiagonalQ;
   static constexpr bool kCrossTerms = CrossTerms;
   static constexpr bool kSharedW = SharedW;
+  static constexpr int kBoundedStates = BoundedStates;
+  using AColumnProfile = AProfile;
 };
 using MheQpGeneral = MheQpStructure<false, true, false>;
 
@@ -76,15 +100,48 @@ struct MheQp {
   static constexpr bool kDiagonalQ = Structure::kDiagonalQ;
   static constexpr bool kCrossTerms = Structure::kCrossTerms;
   static constexpr bool kSharedW = Structure::kSharedW;
+  // The states that may be bounded: kBoundFirst..NX-1.
+  static constexpr int NB = Structure::kBoundedStates < 0 ? NX : Structure::kBoundedStates;
+  static constexpr int kBoundFirst = NX - NB;
   static_assert(NXD >= 0 && NXD <= NX, "MheQp: NXD out of range");
+  static_assert(NB >= 0 && NB <= NX, "MheQp: BoundedStates out of range");
+
+ private:
+  static constexpr std::array<int, NX> a_heights() {
+    std::array<int, NX> h{};
+    for (int j = 0; j < NX; ++j) {
+      if constexpr (std::is_same_v<typename Structure::AColumnProfile, MheQpDenseA>) h[j] = NXD;
+      else h[j] = Structure::AColumnProfile::kHeight[j];
+    }
+    return h;
+  }
+  static constexpr bool a_heights_valid() {
+    for (int j = 0; j < NX; ++j) {
+      if (a_heights()[j] < 0 || a_heights()[j] > NXD || (j < NXD && a_heights()[j] <= j)) return false;
+    }
+    return true;
+  }
+  static_assert(a_heights_valid(), "MheQp: A's column profile must lie in NXD rows and contain the diagonal");
+  static constexpr std::array<int, NX + 1> a_offsets() {
+    std::array<int, NX + 1> o{};
+    for (int j = 0; j < NX; ++j) o[j + 1] = o[j] + a_heights()[j];
+    return o;
+  }
+
+ public:
+  // A_k's stored rows: column j's first kAHeight[j] entries at kAOffset[j].
+  static constexpr std::array<int, NX> kAHeight = a_heights();
+  static constexpr std::array<int, NX + 1> kAOffset = a_offsets();
+  static constexpr int kANnz = kAOffset[NX];
   using VecX = Eigen::Matrix<double, NX, 1>;
   using VecU = Eigen::Matrix<double, NU, 1>;
   using MatXX = Eigen::Matrix<double, NX, NX>;
   using MatXU = Eigen::Matrix<double, NX, NU>;
   using MatUX = Eigen::Matrix<double, NU, NX>;
   using MatUU = Eigen::Matrix<double, NU, NU>;
+  using VecB = Eigen::Matrix<double, NB, 1>;  // the boundable components
 
-  std::array<Eigen::Matrix<double, NXD, NX>, N> A;  // rows 0..NXD-1 of A_k
+  std::array<Eigen::Matrix<double, kANnz, 1>, N> A;  // rows 0..NXD-1 of A_k by its column profile
   std::array<Eigen::Matrix<double, NXD, NU>, N> Bu;  // rows 0..NXD-1 of Bu_k
   std::array<VecX, N> b;
   // Dense Q_k: all nodes' (Q[N] the newest node's), or with kDiagonalQ node 0's only.
@@ -96,20 +153,30 @@ struct MheQp {
   std::array<VecX, N + 1> q;
   std::array<VecU, N> ru;
   std::array<VecX, N> rw;
-  std::array<VecX, N + 1> lbx, ubx;
+  std::array<VecB, N + 1> lbx, ubx;  // components kBoundFirst..NX-1
 
   MheQp() { clear(); }
 
-  // A_k x, A_k'y, Bu_k u, Bu_k'y with the implicit rows.
+  // The bounds of state component i of node k (+-inf where none may be).
+  double lower(int k, int i) const {
+    return i >= kBoundFirst ? lbx[k](i - kBoundFirst) : -std::numeric_limits<double>::infinity();
+  }
+  double upper(int k, int i) const {
+    return i >= kBoundFirst ? ubx[k](i - kBoundFirst) : std::numeric_limits<double>::infinity();
+  }
+
+  // A_k x, A_k'y, Bu_k u, Bu_k'y with the implicit rows (A_k column by
+  // column over its profile, each a fixed-size segment).
   VecX A_times(int k, const VecX& x) const {
     VecX y;
-    y.template head<NXD>().noalias() = A[k] * x;
+    y.template head<NXD>().setZero();
+    add_A_times(k, x, y, std::make_index_sequence<NX>{});
     y.template tail<NXC>() = x.template tail<NXC>();
     return y;
   }
   VecX At_times(int k, const VecX& y) const {
     VecX r;
-    r.noalias() = A[k].transpose() * y.template head<NXD>();
+    At_times(k, y, r, std::make_index_sequence<NX>{});
     r.template tail<NXC>() += y.template tail<NXC>();
     return r;
   }
@@ -126,19 +193,58 @@ struct MheQp {
   }
   // Column i of A_k, times c, added to e.
   void add_A_column(int k, int i, double c, VecX& e) const {
-    e.template head<NXD>() += c * A[k].col(i);
+    e.head(kAHeight[i]) += c * A_column(k, i);
     if (i >= NXD) e(i) += c;
   }
+  // Column i of A_k's stored rows dotted with the first NXD entries of v.
+  double A_column_dot(int k, int i, const VecX& v) const { return A_column(k, i).dot(v.head(kAHeight[i])); }
+  // Rows 0..NXD-1 of A_k into the NXD x NX block `out` (zeros below the profile).
+  template <class Block>
+  void A_rows(int k, Block&& out) const {
+    for (int j = 0; j < NX; ++j) {
+      out.col(j).head(kAHeight[j]) = A_column(k, j);
+      out.col(j).tail(NXD - kAHeight[j]).setZero();
+    }
+  }
+  // A_k = rows 0..NXD-1 of `a` (NXD or more rows, NX columns); its entries
+  // below the profile are dropped (they must be zero).
+  template <class M>
+  void set_A(int k, const M& a) {
+    for (int j = 0; j < NX; ++j) A[k].segment(kAOffset[j], kAHeight[j]) = a.col(j).head(kAHeight[j]);
+  }
+  bool A_finite(int k) const { return A[k].allFinite(); }
   // The full A_k and Bu_k.
   MatXX dense_A(int k) const {
     MatXX a = MatXX::Identity();
-    a.template topRows<NXD>() = A[k];
+    A_rows(k, a.template topRows<NXD>());
     return a;
   }
   MatXU dense_Bu(int k) const {
     MatXU b = MatXU::Zero();
     b.template topRows<NXD>() = Bu[k];
     return b;
+  }
+
+  // Column j of A_k's stored rows.
+  auto A_column(int k, int j) const { return A[k].segment(kAOffset[j], kAHeight[j]); }
+  template <std::size_t... J>
+  void add_A_times(int k, const VecX& x, VecX& y, std::index_sequence<J...>) const {
+    (add_A_column_times<int(J)>(k, x(int(J)), y), ...);
+  }
+  template <int J>
+  void add_A_column_times(int k, double c, VecX& y) const {
+    constexpr int h = kAHeight[J];
+    if constexpr (h > 0) y.template head<h>() += c * A[k].template segment<h>(kAOffset[J]);
+  }
+  template <std::size_t... J>
+  void At_times(int k, const VecX& y, VecX& r, std::index_sequence<J...>) const {
+    ((r(int(J)) = column_dot<int(J)>(k, y)), ...);
+  }
+  template <int J>
+  double column_dot(int k, const VecX& y) const {
+    constexpr int h = kAHeight[J];
+    if constexpr (h > 0) return A[k].template segment<h>(kAOffset[J]).dot(y.template head<h>());
+    return 0.0;
   }
 
   // Q_k with its structure: P += Q_k, Q_k x, row i of Q_k times x, the dense Q_k,
@@ -209,7 +315,7 @@ struct MheQp {
   // Bytes per data member (memory_layout.hpp).
   template <class V>
   static void layout(V& v) {
-    layout_member<decltype(A)>(v, "A");
+    layout_member<decltype(A)>(v, kANnz < NXD * NX ? "A (column profile)" : "A");
     layout_member<decltype(Bu)>(v, "Bu");
     layout_member<decltype(b)>(v, "b");
     layout_member<decltype(Q)>(v, kDiagonalQ ? "Q (node 0)" : "Q");
@@ -218,7 +324,7 @@ struct MheQp {
     layout_member<decltype(Ru)>(v, "Ru");
     layout_member<decltype(W)>(v, "W");
     layout_group(v, "q, ru, rw", sizeof(q) + sizeof(ru) + sizeof(rw));
-    layout_group(v, "lbx, ubx", 2 * sizeof(lbx));
+    layout_group(v, NB < NX ? "lbx, ubx (boundable states)" : "lbx, ubx", 2 * sizeof(lbx));
   }
 };
 
@@ -239,15 +345,39 @@ void to_ocp_qp(const MheQp<NX, NU, N, NXD, S>& m, OcpQp<NX, NU + NX, N>& qp) {
   for (int k = 0; k <= N; ++k) {
     qp.Q[k] = m.dense_Q(k);
     qp.q[k] = m.q[k];
-    qp.lbx[k] = m.lbx[k];
-    qp.ubx[k] = m.ubx[k];
+    qp.lbx[k].template tail<MheQp<NX, NU, N, NXD, S>::NB>() = m.lbx[k];
+    qp.ubx[k].template tail<MheQp<NX, NU, N, NXD, S>::NB>() = m.ubx[k];
+  }
+}
+
+// Primal-dual solution of an MheQp: that of its general form
+// (OcpQpSolution<NX, NU + NX, N>, the same conventions) without the
+// control-bound multipliers, which are zero (an MheQp has no control bounds;
+// the NMHE's: 10 560 B), and the state-bound multipliers those of the
+// boundable states, the trailing NB (MheQp::NB). to_ocp_qp() writes the
+// general form (for checks against a general solver or a dense KKT solve).
+template <int NX, int NV, int N, int NB = NX>
+using MheQpSolution = OcpQpSolution<NX, NV, N, true, double, NB, false>;
+
+// The general form of an MheQpSolution (the multipliers it does not hold zero).
+template <int NX, int NV, int N, int NB>
+void to_ocp_qp(const MheQpSolution<NX, NV, N, NB>& m, OcpQpSolution<NX, NV, N>& sol) {
+  sol.setZero();
+  sol.x = m.x;
+  sol.u = m.u;
+  sol.pi = m.pi;
+  for (int k = 0; k <= N; ++k) {
+    sol.lam_lbx[k].template tail<NB>() = m.lam_lbx[k];
+    sol.lam_ubx[k].template tail<NB>() = m.lam_ubx[k];
   }
 }
 
 // primal_feasible() (ocp_qp.hpp) of an MheQp: the dynamics within tol times
 // max(1, |b|) and the state bounds within tol times max(1, |finite bound|).
 template <int NX, int NU, int N, int NXD, class S>
-bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const OcpQpSolution<NX, NU + NX, N>& sol, double tol) {
+bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp,
+                     const MheQpSolution<NX, NU + NX, N, MheQp<NX, NU, N, NXD, S>::NB>& sol, double tol) {
+  constexpr int NB = MheQp<NX, NU, N, NXD, S>::NB;
   double eq_scale = 1.0, bnd_scale = 1.0;
   for (int k = 0; k < N; ++k) eq_scale = std::max(eq_scale, qp.b[k].cwiseAbs().maxCoeff());
   for (int k = 0; k <= N; ++k) {
@@ -261,7 +391,7 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const OcpQpSolution<NX,
     if (!(e.cwiseAbs().maxCoeff() <= tol * eq_scale)) return false;  // NaN fails
   }
   for (int k = 0; k <= N; ++k) {
-    if (!detail::within_bounds(qp.lbx[k], sol.x[k], qp.ubx[k], tol * bnd_scale)) return false;
+    if (!detail::within_bounds(qp.lbx[k], sol.x[k].template tail<NB>(), qp.ubx[k], tol * bnd_scale)) return false;
   }
   return true;
 }
@@ -313,7 +443,10 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const OcpQpSolution<NX,
 // linearisation point sits on (where the last step ended on a bound) and
 // starts the iteration from them, so that solve() computes only those of
 // bounds that become active anew. It needs at most MaxBounded bounded state
-// components in the window and max_active_set_iterations iterations.
+// components in the window, at most kMaxActive of them active at once
+// (MaxActive, or with MaxActive = 0 as many as the active set's matrices
+// hold in the storage they share with the interior point's data, at most
+// MaxBounded: the NMHE's 43 of 62) and max_active_set_iterations iterations.
 //
 // State bounds, interior point. Otherwise, or if a factorisation failed, or
 // without a prepare() since the last solve(), Mehrotra's predictor-corrector
@@ -335,7 +468,8 @@ bool primal_feasible(const MheQp<NX, NU, N, NXD, S>& qp, const OcpQpSolution<NX,
 // Solution conventions as OcpQpIpm's (ocp_qp_ipm.hpp): x, u (= [du; dw]), pi
 // and the state-bound multipliers on the first n stages; x_k = x_n and u_k = 0
 // beyond.
-template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_, class Structure = MheQpGeneral>
+template <int NX_, int NU_, int N_, int MaxBounded = 2 * (N_ + 1), int NXD = NX_, class Structure = MheQpGeneral,
+          int MaxActive = MaxBounded>
 class OcpQpForwardRiccati {
  public:
   static constexpr int NX = NX_;   // states (incl. appended parameters)
@@ -344,7 +478,9 @@ class OcpQpForwardRiccati {
   static constexpr int NV = NU + NX;  // QP stage controls [u; w]
   static constexpr int NXI = NX + NU;  // eliminated per stage: [x_k; u_k]
   using Qp = MheQp<NX, NU, N, NXD, Structure>;
-  using Solution = OcpQpSolution<NX, NV, N>;
+  static constexpr int NB = Qp::NB;  // boundable states, from B0
+  static constexpr int B0 = Qp::kBoundFirst;
+  using Solution = MheQpSolution<NX, NV, N, NB>;
 
   enum class Path { kNone, kRiccati, kActiveSet, kInteriorPoint };
 
@@ -488,7 +624,7 @@ class OcpQpForwardRiccati {
     const int n = n_;
     StageScratch& f = stage_ws_.use_first();
     MatXX P = qp.Q[0];
-    if (barrier_) P.diagonal() += ipm().dQ[0];
+    if (barrier_) P.diagonal().template tail<NB>() += ipm().dQ[0];
     for (int k = 0; k < n; ++k) {
       const VecX& wd = qp.noise_weight(k);
       if (!(wd.minCoeff() > 0.0)) return false;
@@ -497,7 +633,7 @@ class OcpQpForwardRiccati {
       // columns, which vectorises (a transposed left operand would make each
       // entry a strided dot product); the NX-row operands are padded to NXP
       // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
-      f.C.template topLeftCorner<NXD, NX>() = qp.A[k];
+      qp.A_rows(k, f.C.template topLeftCorner<NXD, NX>());
       f.C.template block<NXD, NU>(0, NX) = qp.Bu[k];
       f.C.template block<NX - NXD, NXI>(NXD, 0).setZero();
       for (int i = NXD; i < NX; ++i) f.C(i, i) = 1.0;
@@ -539,7 +675,7 @@ class OcpQpForwardRiccati {
       if (k == 0) Pt0_ = f.Pt;
       P = f.Pt;
       qp.add_Q(k + 1, P);
-      if (barrier_) P.diagonal() += ipm().dQ[k + 1];
+      if (barrier_) P.diagonal().template tail<NB>() += ipm().dQ[k + 1];
     }
     Pn_ = P;
     if (fixing_) hold_fixed(qp, n, Pn_, ipm().step.q[n], nullptr);
@@ -548,7 +684,7 @@ class OcpQpForwardRiccati {
 
   // The bound component i of node k is held at (polish).
   double fix_value(const Qp& qp, int k, int i) const {
-    return fix_[k][i] < 0 ? qp.lbx[k](i) : qp.ubx[k](i);
+    return fix_[k][i] < 0 ? qp.lower(k, i) : qp.upper(k, i);
   }
 
   // Takes node k's held components out of the symmetric matrix H (whose
@@ -578,7 +714,7 @@ class OcpQpForwardRiccati {
   VecXi stage_gradient(const Lin& lin, int k, const VecX& pt_prev) const {
     VecXi g;
     g.template head<NX>() = pt_prev + lin.q[k];
-    if (barrier_) g.template head<NX>() += ipm().dq[k];
+    if (barrier_) g.template segment<NB>(B0) += ipm().dq[k];
     g.template tail<NU>() = lin.ru[k];
     return g;
   }
@@ -636,7 +772,7 @@ class OcpQpForwardRiccati {
   bool riccati(const Qp& qp, const Lin& lin, Solution& sol) {
     const int n = n_;
     VecX pn = lin.q[n];
-    if (barrier_) pn += ipm().dq[n];
+    if (barrier_) pn.template tail<NB>() += ipm().dq[n];
     if (n > 0) {
       const int k = n - 1;
       e_[k] = noise_offset(qp, lin, k);
@@ -707,8 +843,8 @@ class OcpQpForwardRiccati {
     columns_ = 0;
     bounded_fit_ = true;
     for (int k = 0; k <= n_; ++k) {
-      for (int i = 0; i < NX; ++i) {
-        const double lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+      for (int i = B0; i < NX; ++i) {
+        const double lb = qp.lower(k, i), ub = qp.upper(k, i);
         if (!std::isfinite(lb) && !std::isfinite(ub)) continue;
         if (m_ == MaxBounded) {
           bounded_fit_ = false;
@@ -724,17 +860,22 @@ class OcpQpForwardRiccati {
       }
     }
     for (int c = 0; c < m_; ++c)
-      if (side_[c] != 0) add_column(qp, c);
+      if (side_[c] != 0 && !add_column(qp, c)) {
+        bounded_fit_ = false;  // more predicted active bounds than columns
+        return;
+      }
   }
 
   // The response to bound c's multiplier, at every bounded component: column
-  // column_[c] of R_.
-  void add_column(const Qp& qp, int c) {
+  // column_[c] of R_. False if R_ is full (kMaxActive columns).
+  bool add_column(const Qp& qp, int c) {
+    if (columns_ == kMaxActive) return false;
     for (auto& g : resp().gx) g.setZero();
     resp().gx[node_[c]](comp_[c]) = -1.0;
     response(qp, resp().gx, node_[c]);
     for (int r = 0; r < m_; ++r) R_()(r, columns_) = resp().dx[node_[r]](comp_[r]);
     column_[c] = columns_++;
+    return true;
   }
 
   // The primal-dual active-set iteration of the class comment, from the
@@ -747,7 +888,7 @@ class OcpQpForwardRiccati {
       xu_[c] = sol.x[node_[c]](comp_[c]);
       nu_[c] = 0.0;
     }
-    const auto bound = [&](int c) { return side_[c] < 0 ? qp.lbx[node_[c]](comp_[c]) : qp.ubx[node_[c]](comp_[c]); };
+    const auto bound = [&](int c) { return side_[c] < 0 ? qp.lower(node_[c], comp_[c]) : qp.upper(node_[c], comp_[c]); };
     for (int it = 0; it < max_active_set_iterations_; ++it) {
       // The active set implied by the current values and multipliers: add the
       // violated bounds, drop those with a wrong-signed multiplier (lower:
@@ -760,7 +901,7 @@ class OcpQpForwardRiccati {
       }
       bool changed = false;
       for (int c = 0; c < m; ++c) {
-        const double lb = qp.lbx[node_[c]](comp_[c]), ub = qp.ubx[node_[c]](comp_[c]);
+        const double lb = qp.lower(node_[c], comp_[c]), ub = qp.upper(node_[c], comp_[c]);
         if (side_[c] == 0) {
           if (z_[c] < lb - tol * scale(lb)) side_[c] = -1, changed = true;
           else if (z_[c] > ub + tol * scale(ub)) side_[c] = 1, changed = true;
@@ -776,7 +917,7 @@ class OcpQpForwardRiccati {
       int na = 0;
       for (int c = 0; c < m; ++c) {
         if (side_[c] == 0) continue;
-        if (column_[c] < 0) add_column(qp, c);
+        if (column_[c] < 0 && !add_column(qp, c)) return false;
         active_[na++] = c;
       }
       for (int c = 0; c < m; ++c) nu_[c] = 0.0;
@@ -825,8 +966,8 @@ class OcpQpForwardRiccati {
     for (int k = n_ + 1; k <= N; ++k) sol.x[k] = sol.x[n_];
     if (!within_bounds(qp, sol)) return false;
     for (int c = 0; c < m; ++c) {
-      if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c]) = std::max(0.0, nu_[c]);
-      if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c]) = std::max(0.0, -nu_[c]);
+      if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c] - B0) = std::max(0.0, nu_[c]);
+      if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c] - B0) = std::max(0.0, -nu_[c]);
     }
     return true;
   }
@@ -858,14 +999,10 @@ class OcpQpForwardRiccati {
       sol.lam_lbx[k].setZero();
       sol.lam_ubx[k].setZero();
       if (k > n_) continue;
-      for (int i = 0; i < NX; ++i) {
-        const double x = sol.x[k](i), lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+      for (int i = B0; i < NX; ++i) {
+        const double x = sol.x[k](i), lb = qp.lower(k, i), ub = qp.upper(k, i);
         if (!(x >= lb - tol * scale(lb)) || !(x <= ub + tol * scale(ub))) return false;
       }
-    }
-    for (int k = 0; k < N; ++k) {
-      sol.lam_lbu[k].setZero();
-      sol.lam_ubu[k].setZero();
     }
     return true;
   }
@@ -885,8 +1022,8 @@ class OcpQpForwardRiccati {
   // The bounds of component i of node k as the interior point uses them
   // (narrow intervals widened about their middle by delta_).
   void ipm_bounds(const Qp& qp, int k, int i, double& lb, double& ub) const {
-    lb = qp.lbx[k](i);
-    ub = qp.ubx[k](i);
+    lb = qp.lower(k, i);
+    ub = qp.upper(k, i);
     if (ub - lb < 2.0 * delta_) {
       const double mid = 0.5 * (lb + ub);
       lb = mid - delta_;
@@ -895,15 +1032,16 @@ class OcpQpForwardRiccati {
   }
 
   // Calls f(k, i, s, bound, t, lam) for every present side of every bounded
-  // component of nodes 0..n (t, lam the slack and multiplier, by reference).
+  // component i of nodes 0..n (t, lam the slack and multiplier, by reference;
+  // the interior point's per-bound arrays are indexed by i - B0).
   template <class F>
   void for_each_side(const Qp& qp, F&& f) {
     for (int k = 0; k <= n_; ++k) {
-      for (int i = 0; i < NX; ++i) {
+      for (int i = B0; i < NX; ++i) {
         double lb, ub;
         ipm_bounds(qp, k, i, lb, ub);
-        if (lb > -kInf) f(k, i, 1.0, lb, ipm().tl[k](i), ipm().ll[k](i));
-        if (ub < kInf) f(k, i, -1.0, ub, ipm().tu[k](i), ipm().lu[k](i));
+        if (lb > -kInf) f(k, i, 1.0, lb, ipm().tl[k](i - B0), ipm().ll[k](i - B0));
+        if (ub < kInf) f(k, i, -1.0, ub, ipm().tu[k](i - B0), ipm().lu[k](i - B0));
       }
     }
   }
@@ -928,8 +1066,8 @@ class OcpQpForwardRiccati {
     for_each_side(qp, [&](int k, int i, double s, double bnd, double t, double lam) {
       const double x = ipm().xc[k](i), rp = s * (x - bnd) - t;
       const double rc = complementarity_rhs(k, i, s, rp, t, lam, corrector);
-      ipm().dQ[k](i) += lam / t;
-      ipm().dq[k](i) += s * (rc + lam * rp) / t;
+      ipm().dQ[k](i - B0) += lam / t;
+      ipm().dq[k](i - B0) += s * (rc + lam * rp) / t;
     });
   }
 
@@ -982,7 +1120,8 @@ class OcpQpForwardRiccati {
     double rs = 0.0, re = 0.0, rb = 0.0, rcm = 0.0, sum = 0.0;
     for (int k = 0; k <= n; ++k) {
       VecX& gx = ipm().step.q[k];
-      gx = qp.q[k] - ipm().ll[k] + ipm().lu[k];
+      gx.template head<B0>() = qp.q[k].template head<B0>();
+      gx.template tail<NB>() = qp.q[k].template tail<NB>() - ipm().ll[k] + ipm().lu[k];
       gx += qp.Q_times(k, ipm().xc[k]);
       if (k < n) {
         const auto du = ipm().uc[k].template head<NU>();
@@ -1028,20 +1167,22 @@ class OcpQpForwardRiccati {
       ipm().tu[k].setOnes();
       ipm().ll[k].setZero();
       ipm().lu[k].setZero();
-      for (int i = 0; i < NX; ++i) {
+      for (int i = B0; i < NX; ++i) {
         double lb, ub;
         ipm_bounds(qp, k, i, lb, ub);
         const bool hl = lb > -kInf, hu = ub < kInf;
         double& x = ipm().xc[k](i);
+        double& tl = ipm().tl[k](i - B0);
+        double& tu = ipm().tu[k](i - B0);
         if (hl && hu && ub - lb <= 2.0 * s0) {
           x = 0.5 * (lb + ub);
-          ipm().tl[k](i) = ipm().tu[k](i) = std::max(0.5 * (ub - lb), 1e-2 * s0);
+          tl = tu = std::max(0.5 * (ub - lb), 1e-2 * s0);
           continue;
         }
         if (hl) x = std::max(x, lb + s0);
         if (hu) x = std::min(x, ub - s0);
-        if (hl) ipm().tl[k](i) = x - lb;
-        if (hu) ipm().tu[k](i) = ub - x;
+        if (hl) tl = x - lb;
+        if (hu) tu = ub - x;
       }
     }
     for (int k = 0; k < n_; ++k) {
@@ -1077,8 +1218,8 @@ class OcpQpForwardRiccati {
         scale_stat_ = std::max({scale_stat_, qp.ru[k].cwiseAbs().maxCoeff(), qp.rw[k].cwiseAbs().maxCoeff()});
         scale_eq_ = std::max(scale_eq_, qp.b[k].cwiseAbs().maxCoeff());
       }
-      for (int i = 0; i < NX; ++i) {
-        const double lb = qp.lbx[k](i), ub = qp.ubx[k](i);
+      for (int i = B0; i < NX; ++i) {
+        const double lb = qp.lower(k, i), ub = qp.upper(k, i);
         if (!(lb <= ub) || lb == kInf || ub == -kInf) return QpStatus::kInfeasible;
         if (std::isfinite(lb)) scale_bnd_ = std::max(scale_bnd_, std::fabs(lb));
         if (std::isfinite(ub)) scale_bnd_ = std::max(scale_bnd_, std::fabs(ub));
@@ -1159,7 +1300,7 @@ class OcpQpForwardRiccati {
     for_each_side(qp, [&](int k, int i, double s, double, double t, double lam) {
       if (!(lam > t)) return;
       // A widened interval's two sides: the larger multiplier's.
-      if (s < 0 && fix_[k][i] < 0 && ipm().ll[k](i) >= lam) return;
+      if (s < 0 && fix_[k][i] < 0 && ipm().ll[k](i - B0) >= lam) return;
       fix_[k][i] = s > 0 ? -1 : 1;
     });
     const double tol = bound_tolerance_, lam_tol = bound_tolerance_ * scale_stat_;
@@ -1185,8 +1326,8 @@ class OcpQpForwardRiccati {
         sol.lam_ubx[k].setZero();
       }
       for (int k = 0; k <= n_; ++k) {
-        for (int i = 0; i < NX; ++i) {
-          const double lb = qp.lbx[k](i), ub = qp.ubx[k](i), x = sol.x[k](i);
+        for (int i = B0; i < NX; ++i) {
+          const double lb = qp.lower(k, i), ub = qp.upper(k, i), x = sol.x[k](i);
           signed char& f = fix_[k][i];
           if (f == 0) {
             if (x < lb - tol * scale(lb)) f = -1, changed = true;
@@ -1198,20 +1339,16 @@ class OcpQpForwardRiccati {
           const double net = lagrangian_gradient(qp, sol, k, i);
           if (!std::isfinite(net)) return false;  // a NaN would pass the sign test
           if (ub - lb < 2.0 * delta_) {  // an equality: either sign
-            sol.lam_lbx[k](i) = std::max(net, 0.0);
-            sol.lam_ubx[k](i) = std::max(-net, 0.0);
+            sol.lam_lbx[k](i - B0) = std::max(net, 0.0);
+            sol.lam_ubx[k](i - B0) = std::max(-net, 0.0);
           } else if (f * net > lam_tol) {  // lower: net >= 0, upper: net <= 0
             f = 0, changed = true;
           } else {
-            (f < 0 ? sol.lam_lbx[k](i) : sol.lam_ubx[k](i)) = std::max(-f * net, 0.0);
+            (f < 0 ? sol.lam_lbx[k](i - B0) : sol.lam_ubx[k](i - B0)) = std::max(-f * net, 0.0);
           }
         }
       }
       if (!changed) {
-        for (int k = 0; k < N; ++k) {
-          sol.lam_lbu[k].setZero();
-          sol.lam_ubu[k].setZero();
-        }
         polished_ = true;
         return true;
       }
@@ -1225,7 +1362,7 @@ class OcpQpForwardRiccati {
     double g = qp.q[k](i) + qp.Q_row_dot(k, i, sol.x[k]);
     if (k < n_) {
       if constexpr (Qp::kCrossTerms) g += qp.Su[k].col(i).dot(sol.u[k].template head<NU>());
-      g += qp.A[k].col(i).dot(sol.pi[k].template head<NXD>());
+      g += qp.A_column_dot(k, i, sol.pi[k]);
       if (i >= NXD) g += sol.pi[k](i);
     }
     if (k > 0) g -= sol.pi[k - 1](i);
@@ -1249,18 +1386,16 @@ class OcpQpForwardRiccati {
         sol.u[k].setZero();
         sol.pi[k].setZero();
       }
-      sol.lam_lbu[k].setZero();
-      sol.lam_ubu[k].setZero();
     }
     for_each_side(qp, [&](int k, int i, double s, double, double, double lam) {
-      (s > 0 ? sol.lam_lbx[k] : sol.lam_ubx[k])(i) = lam;
+      (s > 0 ? sol.lam_lbx[k] : sol.lam_ubx[k])(i - B0) = lam;
     });
     for (int k = 0; k <= n; ++k) {
-      for (int i = 0; i < NX; ++i) {
-        if (!(qp.ubx[k](i) - qp.lbx[k](i) < 2.0 * delta_)) continue;
-        const double net = sol.lam_lbx[k](i) - sol.lam_ubx[k](i);
-        sol.lam_lbx[k](i) = std::max(net, 0.0);
-        sol.lam_ubx[k](i) = std::max(-net, 0.0);
+      for (int j = 0; j < NB; ++j) {
+        if (!(qp.ubx[k](j) - qp.lbx[k](j) < 2.0 * delta_)) continue;
+        const double net = sol.lam_lbx[k](j) - sol.lam_ubx[k](j);
+        sol.lam_lbx[k](j) = std::max(net, 0.0);
+        sol.lam_ubx[k](j) = std::max(-net, 0.0);
       }
     }
   }
@@ -1340,14 +1475,28 @@ class OcpQpForwardRiccati {
   // the interior point in one solve(), which starts cold), so they share
   // storage (shared_workspace.hpp): predict_active_set() and
   // interior_point() switch.
-  struct ActiveSetMatrices {
-    Eigen::Matrix<double, MaxBounded, MaxBounded> R, Gram;
-  };
   struct InteriorPointData {
-    std::array<VecX, N + 1> dQ, dq, xc, tl, tu, ll, lu;
+    std::array<Eigen::Matrix<double, NB, 1>, N + 1> dQ, dq, tl, tu, ll, lu;  // components B0..NX-1
+    std::array<VecX, N + 1> xc;
     std::array<VecV, N> uc;
     std::array<VecX, N> pic;
     StepData step;
+  };
+  // Columns of R_ (and Gram_'s size): MaxActive, or (0) as many as fit in
+  // the interior point's side of the shared storage, at most MaxBounded.
+  static constexpr int fitting_columns() {
+    int c = 1;
+    while (c < MaxBounded && (MaxBounded + c + 1) * (c + 1) * int(sizeof(double)) <= int(sizeof(InteriorPointData))) ++c;
+    return c;
+  }
+
+ public:
+  static constexpr int kMaxActive = MaxActive > 0 ? std::min(MaxActive, MaxBounded) : fitting_columns();
+
+ private:
+  struct ActiveSetMatrices {
+    Eigen::Matrix<double, MaxBounded, kMaxActive> R;
+    Eigen::Matrix<double, kMaxActive, kMaxActive> Gram;
   };
   struct WorkspaceNames {
     static constexpr const char* kFirst = "active set: R, Gram";
@@ -1357,8 +1506,8 @@ class OcpQpForwardRiccati {
 
   // The shared workspace's two sides (see ws_); reading the one not in use
   // is a precondition violation.
-  Eigen::Matrix<double, MaxBounded, MaxBounded>& R_() { return ws_.first().R; }
-  Eigen::Matrix<double, MaxBounded, MaxBounded>& Gram_() { return ws_.first().Gram; }
+  Eigen::Matrix<double, MaxBounded, kMaxActive>& R_() { return ws_.first().R; }
+  Eigen::Matrix<double, kMaxActive, kMaxActive>& Gram_() { return ws_.first().Gram; }
   InteriorPointData& ipm() { return ws_.second(); }
   const InteriorPointData& ipm() const { return ws_.second(); }
   // Polish: the components held at a bound (-1 lower, +1 upper, 0 free).

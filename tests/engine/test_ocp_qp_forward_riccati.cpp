@@ -45,13 +45,13 @@ void random_mhe_qp(Qp<NX, NU, N>& qp, std::uint64_t seed, int n) {
   for (int k = 0; k < N; ++k) {
     for (int i = 0; i < NX; ++i) qp.W[k](i) = 1.0 + 4.0 * (1.0 + uni(rng));
     if (k >= n) {  // neutral: x_{k+1} = x_k + w_k at no cost
-      qp.A[k].setIdentity();
+      qp.set_A(k, Eigen::Matrix<double, NX, NX>::Identity());
       qp.Ru[k].setIdentity();
       continue;
     }
     Eigen::Matrix<double, NX, NX> a;
     rnd(a);
-    qp.A[k] = Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a;
+    qp.set_A(k, Eigen::Matrix<double, NX, NX>::Identity() + 0.1 * a);
     rnd(qp.Bu[k]);
     // Stage Hessian [Q Su'; Su Ru] = J'J + diag, positive definite in u.
     Eigen::Matrix<double, 8, NX + NU> J;
@@ -75,9 +75,8 @@ void random_mhe_qp(Qp<NX, NU, N>& qp, std::uint64_t seed, int n) {
 // Bounds on the last `count` state components of every node 0..n, a fraction
 // inside the range of the unconstrained solution, so that some nodes must move
 // to them: lower ones, or both sides.
-template <int NX, int NU, int N>
-void bound_components(Qp<NX, NU, N>& qp, const Solution<NX, NU, N>& unconstrained, int n, int count,
-                      double fraction, bool both) {
+template <int NX, int NU, int N, class Sol>
+void bound_components(Qp<NX, NU, N>& qp, const Sol& unconstrained, int n, int count, double fraction, bool both) {
   for (int i = NX - count; i < NX; ++i) {
     double lo = INFINITY, hi = -INFINITY;
     for (int k = 0; k <= n; ++k) {
@@ -91,21 +90,24 @@ void bound_components(Qp<NX, NU, N>& qp, const Solution<NX, NU, N>& unconstraine
   }
 }
 
-template <int NX, int NU, int N, int MB, int NXD, class S>
-int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S>&, const Solution<NX, NU, N>& sol) {
+template <int NX, int NU, int N, int MB, int NXD, class S, int MA>
+int active_bounds(const nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S, MA>&,
+                  const typename nmpc::OcpQpForwardRiccati<NX, NU, N, MB, NXD, S, MA>::Solution& sol) {
   int active = 0;
   for (int k = 0; k <= N; ++k)
-    for (int i = 0; i < NX; ++i) active += sol.lam_lbx[k](i) > 0.0 || sol.lam_ubx[k](i) > 0.0;
+    for (int j = 0; j < sol.NB; ++j) active += sol.lam_lbx[k](j) > 0.0 || sol.lam_ubx[k](j) > 0.0;
   return active;
 }
 
 // The dense KKT check (tests/support/dense_qp.hpp) on the general form of qp.
-template <int NX, int NU, int N, int NXD, class S>
-void expect_exact(const nmpc::MheQp<NX, NU, N, NXD, S>& qp, const nmpc::OcpQpSolution<NX, NU + NX, N>& sol,
+template <int NX, int NU, int N, int NXD, class S, int NB>
+void expect_exact(const nmpc::MheQp<NX, NU, N, NXD, S>& qp, const nmpc::MheQpSolution<NX, NU + NX, N, NB>& sol,
                   const std::string& what) {
   static nmpc::OcpQp<NX, NU + NX, N> general;
+  static nmpc::OcpQpSolution<NX, NU + NX, N> general_sol;
   nmpc::to_ocp_qp(qp, general);
-  nmpc::test::expectExactSolution(general, sol, what);
+  nmpc::to_ocp_qp(sol, general_sol);
+  nmpc::test::expectExactSolution(general, general_sol, what);
 }
 
 std::string name(const char* what, int n, std::uint64_t seed) {
@@ -226,15 +228,45 @@ TEST(OcpQpForwardRiccati, InteriorPointIsExact) {
   interior_point_is_exact<kNx, kNu, kN>(78, 12, 6, false);
 }
 
+// The active set's response columns capped (MaxActive): with more bounds
+// active than it holds the interior point solves the QP; with MaxActive = 0
+// it holds as many as fit beside the interior point's data, here enough.
+TEST(OcpQpForwardRiccati, ActiveBoundsBeyondTheColumnsTakeTheInteriorPoint) {
+  constexpr int kMb = 2 * (kSn + 1);
+  using Capped = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, kMb, kSx, nmpc::MheQpGeneral, 1>;
+  using Fitted = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, kMb, kSx, nmpc::MheQpGeneral, 0>;
+  static_assert(Capped::kMaxActive == 1, "MaxActive given");
+  static_assert(Fitted::kMaxActive > 1 && Fitted::kMaxActive <= kMb, "MaxActive fitted");
+  static_assert(Solver<kSx, kSu, kSn>::kMaxActive == kMb, "the default: every bounded component");
+  static Qp<kSx, kSu, kSn> qp;
+  static Solution<kSx, kSu, kSn> sol;
+  static Solver<kSx, kSu, kSn> solver;
+  static Capped capped;
+  static Fitted fitted;
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    bounded_instance(qp, sol, solver, 5600 + seed, kSn, 2, true);
+    ASSERT_TRUE(fitted.prepare(qp, kSn));
+    ASSERT_EQ(fitted.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(fitted.last_path(), Fitted::Path::kActiveSet);
+    EXPECT_GT(active_bounds(fitted, sol), 1);
+    expect_exact(qp, sol, name("fitted columns", kSn, seed));
+    ASSERT_TRUE(capped.prepare(qp, kSn));
+    ASSERT_EQ(capped.solve(qp, sol), nmpc::QpStatus::kSuccess);
+    EXPECT_EQ(capped.last_path(), Capped::Path::kInteriorPoint);
+    expect_exact(qp, sol, name("capped columns", kSn, seed));
+  }
+}
+
 // A QP with MheQp's structure (implicit identity rows, NXD < NX; diagonal
 // Q_k of nodes 1..N with MheQpStructure's kDiagonalQ), from the general one
 // `full` that has it: A_k, Bu_k by their first NXD rows, Q_k by its
-// diagonal, Su_k not at all without kCrossTerms.
+// diagonal, Su_k not at all without kCrossTerms, the bounds of the
+// boundable states only (MheQp::NB).
 template <class StructuredQp>
 void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
   constexpr int kNxd = StructuredQp::NXD;
   for (int k = 0; k < kSn; ++k) {
-    qp.A[k] = full.A[k].template topRows<kNxd>();
+    qp.set_A(k, full.dense_A(k));
     qp.Bu[k] = full.Bu[k].template topRows<kNxd>();
     qp.b[k] = full.b[k];
     if constexpr (StructuredQp::kCrossTerms) qp.Su[k] = full.Su[k];
@@ -251,8 +283,8 @@ void copy_structured(const Qp<kSx, kSu, kSn>& full, StructuredQp& qp) {
       qp.Q[k] = full.Q[k];
     }
     qp.q[k] = full.q[k];
-    qp.lbx[k] = full.lbx[k];
-    qp.ubx[k] = full.ubx[k];
+    qp.lbx[k] = full.lbx[k].template tail<StructuredQp::NB>();
+    qp.ubx[k] = full.ubx[k].template tail<StructuredQp::NB>();
   }
 }
 
@@ -268,14 +300,18 @@ void structured_qp_is_exact(std::uint64_t seed0, const char* what) {
   using Structured = nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, 2 * (kSn + 1), NXD, Structure>;
   static Qp<kSx, kSu, kSn> full;
   static typename Structured::Qp qp;
-  static Solution<kSx, kSu, kSn> sol;
+  static typename Structured::Solution sol;
   static Structured solver;
   for (std::uint64_t seed = 1; seed <= 4; ++seed) {
     const int n = seed % 2 == 0 ? kSn - 2 : kSn;
     random_mhe_qp<kSx, kSu, kSn>(full, seed0 + seed, n);
     for (int k = 0; k < kSn; ++k) {
-      full.A[k].template bottomRows<kSx - NXD>().setZero();
-      for (int i = NXD; i < kSx; ++i) full.A[k](i, i) = 1.0;
+      Eigen::Matrix<double, kSx, kSx> a = full.dense_A(k);
+      a.template bottomRows<kSx - NXD>().setZero();
+      for (int i = NXD; i < kSx; ++i) a(i, i) = 1.0;
+      for (int j = 0; j < kSx; ++j)  // zero below the column profile
+        for (int i = Structured::Qp::kAHeight[j]; i < NXD; ++i) a(i, j) = 0.0;
+      full.set_A(k, a);
       full.Bu[k].template bottomRows<kSx - NXD>().setZero();
     }
     if constexpr (Structure::kDiagonalQ) {
@@ -331,6 +367,22 @@ TEST(OcpQpForwardRiccati, WithoutCrossTermsIsExactOnEveryPath) {
 // And one noise weight for every stage, stored once, as the NMHE's QP.
 TEST(OcpQpForwardRiccati, SharedNoiseWeightIsExactOnEveryPath) {
   structured_qp_is_exact<kSx - 2, nmpc::MheQpStructure<true, false, true>>(6400, "shared W");
+}
+
+// And bounds, their multipliers and the interior point's per-bound data
+// stored for the two boundable states only (the bounded ones), as the NMHE's.
+TEST(OcpQpForwardRiccati, BoundableStatesOnlyAreExactOnEveryPath) {
+  using Structure = nmpc::MheQpStructure<true, false, true, 2>;
+  static_assert(nmpc::OcpQpForwardRiccati<kSx, kSu, kSn, 2 * (kSn + 1), kSx - 2, Structure>::Qp::NB == 2);
+  structured_qp_is_exact<kSx - 2, Structure>(6500, "boundable states");
+}
+
+// And A_k stored by a column profile (the NMHE's: f_x's closure), each
+// column of A's stored rows cut at its own height.
+TEST(OcpQpForwardRiccati, AColumnProfileIsExactOnEveryPath) {
+  using Structure = nmpc::MheQpStructure<true, false, true, 2, nmpc::MheQpColumnProfile<1, 3, 3, 2, 0>>;
+  static_assert(nmpc::MheQp<kSx, kSu, kSn, kSx - 2, Structure>::kANnz == 9, "the profile's entries");
+  structured_qp_is_exact<kSx - 2, Structure>(6600, "A column profile");
 }
 
 TEST(OcpQpForwardRiccati, InteriorPointWithoutBoundsIsOneNewtonStep) {
