@@ -37,12 +37,12 @@
 #include <cmath>
 #include <limits>
 
+#include "nmpc/dense_kernels.hpp"
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_forward_riccati.hpp"
 #include "nmpc/rk4.hpp"
 #include "nmpc/shared_workspace.hpp"
-#include "nmpc/small_cholesky.hpp"
 #include "nmpc/status.hpp"
 
 namespace nmpc {

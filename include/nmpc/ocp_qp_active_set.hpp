@@ -58,13 +58,13 @@
 #include <cmath>
 #include <type_traits>
 
+#include "nmpc/dense_kernels.hpp"
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"
 #include "nmpc/scalar_traits.hpp"
 #include "nmpc/packed_lower.hpp"
 #include "nmpc/shared_workspace.hpp"
-#include "nmpc/small_cholesky.hpp"
 
 namespace nmpc {
 

@@ -19,13 +19,13 @@
 #include <cmath>
 #include <limits>
 
+#include "nmpc/dense_kernels.hpp"
 #include "nmpc/mehrotra.hpp"
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"  // OcpQpIpmOptions: the interior point's parameters
 #include "nmpc/packed_lower.hpp"
 #include "nmpc/shared_workspace.hpp"
-#include "nmpc/small_cholesky.hpp"
 
 namespace nmpc {
 
@@ -445,20 +445,6 @@ class OcpQpForwardRiccati {
 
   static double scale(double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; }
 
-  // Li = L^{-1} for L from cholesky_in_place (lower triangle), row by row so
-  // that the inner loops run along contiguous columns of Li.
-  static void lower_triangular_inverse(const MatZZ& L, MatZZ& Li) {
-    Li.setIdentity();
-    for (int k = 0; k < NXI; ++k) {
-      const double inv = 1.0 / L(k, k);
-      for (int j = 0; j <= k; ++j) Li(k, j) *= inv;
-      for (int i = k + 1; i < NXI; ++i) {
-        const double l = L(i, k);
-        for (int j = 0; j <= k; ++j) Li(i, j) -= l * Li(k, j);
-      }
-    }
-  }
-
   // The linear data (q, r, b) of the QP come from `lin`: the QP itself, or
   // the interior point's residuals (StepData); the matrices always from qp.
 
@@ -787,17 +773,8 @@ class OcpQpForwardRiccati {
         for (int b = 0; b < na; ++b) G(a, b) = R_()(active_[a], column_[active_[b]]);
         rhs[a] = bound(active_[a]) - xu_[active_[a]];
       }
-      if (!cholesky_in_place_dynamic(G, na)) return false;
-      for (int a = 0; a < na; ++a) {  // G nu = rhs by the factor
-        double v = rhs[a];
-        for (int b = 0; b < a; ++b) v -= G(a, b) * rhs[b];
-        rhs[a] = v / G(a, a);
-      }
-      for (int a = na - 1; a >= 0; --a) {
-        double v = rhs[a];
-        for (int b = a + 1; b < na; ++b) v -= G(b, a) * rhs[b];
-        rhs[a] = v / G(a, a);
-      }
+      if (!cholesky_in_place(G, na)) return false;
+      cholesky_solve_in_place(G, na, rhs);  // G nu = rhs
       for (int a = 0; a < na; ++a) nu_[active_[a]] = rhs[a];
     }
     return false;
@@ -827,24 +804,6 @@ class OcpQpForwardRiccati {
     for (int c = 0; c < m; ++c) {
       if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c]) = std::max(0.0, nu_[c]);
       if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c]) = std::max(0.0, -nu_[c]);
-    }
-    return true;
-  }
-
-  // Cholesky of the leading na x na block of a bounded dynamic matrix.
-  template <class M>
-  static bool cholesky_in_place_dynamic(M& A, int na) {
-    for (int j = 0; j < na; ++j) {
-      double d = A(j, j);
-      for (int k = 0; k < j; ++k) d -= A(j, k) * A(j, k);
-      if (!(d > 0.0)) return false;
-      const double l = std::sqrt(d);
-      A(j, j) = l;
-      for (int i = j + 1; i < na; ++i) {
-        double v = A(i, j);
-        for (int k = 0; k < j; ++k) v -= A(i, k) * A(j, k);
-        A(i, j) = v / l;
-      }
     }
     return true;
   }
@@ -1272,8 +1231,8 @@ class OcpQpForwardRiccati {
   std::array<VecX, N> e_, pte_;
   // Stage workspace of factorise(), NX rows padded to NXP (zero rows, set
   // when it is constructed in the shared block).
-  static constexpr int NXP = (NX + 7) / 8 * 8;
-  static constexpr int NXIP = (NXI + 7) / 8 * 8;
+  static constexpr int NXP = simd_padded<double>(NX);
+  static constexpr int NXIP = simd_padded<double>(NXI);
   struct StageScratch {
     StageScratch() {
       C.setZero();

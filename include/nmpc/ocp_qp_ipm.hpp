@@ -63,6 +63,7 @@
 #include <cmath>
 #include <limits>
 
+#include "nmpc/dense_kernels.hpp"  // the reciprocal-diagonal Cholesky and its solves
 #include "nmpc/mehrotra.hpp"
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
@@ -341,58 +342,13 @@ class OcpQpIpm {
     }
   }
 
-  // Cholesky factor L of a in place, stored as its strictly lower part with
-  // the reciprocals of its diagonal on the diagonal (no division in the
-  // substitutions) and a zero strict upper part (which solve_lower's column
-  // updates rely on). Fails on a pivot that is not positive or not finite,
-  // which also catches NaN.
-  template <int M>
-  static bool cholesky(Eigen::Matrix<Scalar, M, M>& a) {
-    for (int j = 0; j < M; ++j) {
-      const Scalar d = a(j, j);
-      if (!(d > Scalar(0) && d < kInf)) return false;
-      const Scalar inv = Scalar(1) / std::sqrt(d);
-      a.col(j) *= inv;  // rows above j are scratch until zeroed below
-      a(j, j) = inv;
-      for (int c = j + 1; c < M; ++c) a.col(c) -= a(c, j) * a.col(j);
-    }
-    for (int j = 1; j < M; ++j) a.col(j).head(j).setZero();
-    return true;
-  }
-  // v := L^{-1} v.
-  template <int M>
-  static void solve_lower(const Eigen::Matrix<Scalar, M, M>& l, Eigen::Matrix<Scalar, M, 1>& v) {
-    for (int j = 0; j < M; ++j) {
-      const Scalar t = v(j) * l(j, j);
-      v -= t * l.col(j);  // also hits v(j), which is set next
-      v(j) = t;
-    }
-  }
-  // v := L^{-T} v.
-  template <int M>
-  static void solve_lower_t(const Eigen::Matrix<Scalar, M, M>& l, Eigen::Matrix<Scalar, M, 1>& v) {
-    for (int j = M - 1; j >= 0; --j) {
-      Scalar s = v(j);
-      for (int r = j + 1; r < M; ++r) s -= l(r, j) * v(r);
-      v(j) = s * l(j, j);
-    }
-  }
-  // y := y L^{-T} (the columns of y' are right-hand sides).
-  template <int R, int M>
-  static void solve_lower_right(const Eigen::Matrix<Scalar, M, M>& l, Eigen::Matrix<Scalar, R, M>& y) {
-    for (int j = 0; j < M; ++j) {
-      y.col(j) *= l(j, j);
-      for (int c = j + 1; c < M; ++c) y.col(c) -= l(c, j) * y.col(j);
-    }
-  }
-
   OcpQpIpmOptions options_;
   OcpQpIpmStats stats_;
 
   // Riccati factors. P_[k]: cost-to-go Hessian at x_k, packed (symmetric;
   // P_[0] only without x0_fixed, and then overwritten by its Cholesky factor,
-  // lower-triangular). L_[k]: Cholesky
-  // factor, stored as cholesky() says, of R_k + B_k' P_{k+1} B_k (+ barrier).
+  // lower-triangular). L_[k]: Cholesky factor, with the reciprocal diagonal
+  // (dense_kernels.hpp), of R_k + B_k' P_{k+1} B_k (+ barrier).
   // Yt_[k] = (S_k + B_k' P_{k+1} A_k)' L_k^{-T}. Then P_k = Q_k + A_k' P_{k+1}
   // A_k - Yt_k Yt_k' (+ barrier) and du_k = -L_k^{-T} (Yt_k' dx_k + v_k).
   std::array<PackedLower<NX, Scalar>, N + 1> P_;
@@ -652,9 +608,9 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::factorize(const Qp& qp, Solution& sol
       Yt = qp.S[k].transpose();
       add_product_t(Yt, A, PB, 1.0);
     }
-    if (!cholesky(L)) return false;
+    if (!cholesky_reciprocal_in_place(L)) return false;
     if (!x_free) break;
-    solve_lower_right(L, Yt);
+    solve_lower_right_reciprocal(L, Yt);
     add_product(Pk, Yt, Yt.transpose(), -1.0);
     if constexpr (kStateBounds) {
       if (has_xb_[k]) Pk.diagonal() += x_barrier(x_block(qp, sol, k));
@@ -666,7 +622,7 @@ bool OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::factorize(const Qp& qp, Solution& sol
     P_[k].pack(Pk);
   }
   if (!qp.x0_fixed) {  // P holds P_0
-    if (!cholesky(P)) return false;
+    if (!cholesky_reciprocal_in_place(P)) return false;
     P_[0].pack(P);
   }
   return true;
@@ -705,7 +661,7 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::solve_lq(const Qp& qp, Solution& sol,
     v = rgu_[k];
     if (bounds && has_ub_[k]) add_bound_gradient(u_block(qp, sol, k), du_aff_[k], rhs, v);
     v.noalias() += qp.B[k].transpose().lazyProduct(w);
-    solve_lower(L_[k], v);
+    solve_lower_reciprocal(L_[k], v);
     if (k == 0 && qp.x0_fixed) break;
     VecX& p = k > 0 ? dpi[k - 1] : p0_;
     p = rgx_[k];
@@ -722,14 +678,14 @@ void OcpQpIpm<NX_, NU_, N_, SH_, SB_, S_>::solve_lq(const Qp& qp, Solution& sol,
   } else {
     dx[0] = -p0_;
     P_[0].unpack_lower(P);
-    solve_lower(P, dx[0]);
-    solve_lower_t(P, dx[0]);
+    solve_lower_reciprocal(P, dx[0]);
+    solve_lower_t_reciprocal(P, dx[0]);
   }
   for (int k = 0; k < N; ++k) {
     const bool x_free = k > 0 || !qp.x0_fixed;
     du[k] = -du[k];
     if (x_free) du[k].noalias() -= Yt_[k].transpose().lazyProduct(dx[k]);
-    solve_lower_t(L_[k], du[k]);
+    solve_lower_t_reciprocal(L_[k], du[k]);
     dx[k + 1] = rb_[k];
     if (x_free) add_product(dx[k + 1], qp.A[k], dx[k], 1.0);
     add_product(dx[k + 1], qp.B[k], du[k], 1.0);

@@ -20,6 +20,7 @@
 #include <type_traits>
 #include <utility>
 
+#include "nmpc/dense_kernels.hpp"  // the padding rule
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/scalar_traits.hpp"
 
@@ -151,10 +152,8 @@ class Rk4Integrator {
   // operation is scalar code over padding and structural zeros alike, so the
   // column-major layout and the pattern are kept (the Cortex-M7 L-NMPC:
   // 1 097 640 -> 733 120 instructions a step, median of the replay).
-  static constexpr bool kSimd = Eigen::internal::packet_traits<Scalar>::Vectorizable;
-  static constexpr int padded(int c) {
-    return !kSimd ? c : c <= 1 ? c : c <= 2 ? 2 : c <= 4 ? 4 : (c + 7) / 8 * 8;
-  }
+  static constexpr bool kSimd = kSimdScalar<Scalar>;
+  static constexpr int padded(int c) { return simd_padded<Scalar>(c); }
   template <int C>
   using Sens = Eigen::Matrix<Scalar, NX, padded(C), (kSimd && padded(C) > 1 ? Eigen::RowMajor : Eigen::ColMajor)>;
   // Row-major up to 8 states (one packet per row); the NMHE's 14 (padded to

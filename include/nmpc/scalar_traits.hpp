@@ -3,7 +3,7 @@
 // A generated Model names its scalar with `using Scalar = float;` (nmpc-codegen,
 // the OCP file's `scalar: float`); a Model without it is double (every model
 // generated before the option, and the hand-written ones of the tests). The
-// controllers' engine (rk4.hpp, ocp_qp*.hpp, small_cholesky.hpp, rti.hpp and
+// controllers' engine (rk4.hpp, ocp_qp*.hpp, dense_kernels.hpp, rti.hpp and
 // the C API) computes in that scalar; the estimator (mhe.hpp) is double only.
 //
 // The tolerances are per precision, not scaled from one formula: the double

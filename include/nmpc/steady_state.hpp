@@ -19,7 +19,7 @@
 #pragma once
 
 #include "nmpc/scalar_traits.hpp"
-#include "nmpc/small_cholesky.hpp"
+#include "nmpc/dense_kernels.hpp"
 
 #include <Eigen/Core>
 
