@@ -135,6 +135,40 @@ void lower_triangular_inverse(const Eigen::Matrix<Scalar, M, M>& L, Eigen::Matri
   }
 }
 
+// The Cholesky factor, its inverse and a right solve at once, for a Riccati
+// stage that needs all three (OcpQpForwardRiccati: L_k^{-1} and Y_k' =
+// W C L_k^{-T}), in one right-looking pass of whole-column operations over
+// the stacked matrix Z = [A; B] (one vector operation per packet of Z's MP + R
+// rows, fixed sizes, no triangular trip counts):
+//  - in: rows 0..MP-1: the lower triangle of the M x M SPD matrix A (the
+//    strict upper part and the rows M..MP-1 are not read as data; the
+//    padding rows must be zero); rows MP..MP+R-1: B (R x M).
+//  - out: rows 0..M-1 hold L (A = L L') below the diagonal, 1 / L(j, j) on
+//    it and L^{-T} above it, so that their transpose's lower triangle is
+//    exactly L^{-1}; rows MP..: B L^{-T}.
+// L^{-T} is formed in the strict upper part as the right solve of the
+// identity, I L^{-T}: its column c has non-zeros in rows <= c only, which
+// are the rows that the factorisation no longer needs once it has passed
+// them; each pass j clears row j right of the diagonal (what the
+// elimination left there) before that row starts holding L^{-T}.
+// MP: the padded row count (simd_padded()), >= M. Returns false on a pivot
+// that is not positive and finite (NaN included), Z then partly overwritten.
+template <int M, int MP, int R, class Scalar>
+bool cholesky_with_inverse_in_place(Eigen::Matrix<Scalar, MP + R, M>& Z) {
+  static_assert(MP >= M, "cholesky_with_inverse_in_place: MP < M");
+  constexpr Scalar kInf = std::numeric_limits<Scalar>::infinity();
+  for (int j = 0; j < M; ++j) {
+    const Scalar d = Z(j, j);
+    if (!(d > Scalar(0) && d < kInf)) return false;
+    const Scalar s = Scalar(1) / std::sqrt(d);
+    Z.col(j) *= s;
+    Z(j, j) = s;  // L^{-1}(j, j): the identity's unit, scaled
+    for (int c = j + 1; c < M; ++c) Z(j, c) = Scalar(0);
+    for (int c = j + 1; c < M; ++c) Z.col(c) -= Z(c, j) * Z.col(j);
+  }
+  return true;
+}
+
 // --- Reciprocal-diagonal factor (see the header comment).
 
 // A = L L' in place, right-looking by columns (each step one column scale and

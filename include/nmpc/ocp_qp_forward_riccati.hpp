@@ -439,7 +439,10 @@ class OcpQpForwardRiccati {
   using VecV = Eigen::Matrix<double, NV, 1>;
   using MatXX = typename Qp::MatXX;
   using VecXi = Eigen::Matrix<double, NXI, 1>;
-  using MatZZ = Eigen::Matrix<double, NXI, NXI>;
+  // factorise()'s operands of NX and NXI rows, padded to whole SIMD packets.
+  static constexpr int NXP = simd_padded<double>(NX);
+  static constexpr int NXIP = simd_padded<double>(NXI);
+  using Stacked = Eigen::Matrix<double, NXIP + NXP, NXI>;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
   static constexpr MehrotraPolicy kMehrotra{1e-3, 1e-12, 1.0 - 1e-10};
 
@@ -461,6 +464,27 @@ class OcpQpForwardRiccati {
     return e;
   }
 
+  // The lower triangle of C'WC (C' as Ct, inner dimension NXD) into Z's top
+  // block, by column blocks B of 8 from row 8 B down (the strict upper part
+  // of the diagonal blocks gets values too, unread).
+  template <class Z, int... B>
+  static void lower_product(const Eigen::Matrix<double, NXIP, NXD>& Ct, const Eigen::Matrix<double, NXD, NXI>& WC,
+                            Z& z, std::integer_sequence<int, B...>) {
+    ((z.template block<NXIP - 8 * B, std::min(8, NXI - 8 * B)>(8 * B, 8 * B).noalias() =
+          Ct.template middleRows<NXIP - 8 * B>(8 * B).lazyProduct(
+              WC.template middleCols<std::min(8, NXI - 8 * B)>(8 * B))),
+     ...);
+  }
+  // The lower triangle of the leading NX x NX block of Yt Yt' into YY, by
+  // column blocks as lower_product().
+  template <class Y, int... B>
+  static void lower_gram(const Y& Yt, Eigen::Matrix<double, NXP, NX>& YY, std::integer_sequence<int, B...>) {
+    ((YY.template block<NXP - 8 * B, std::min(8, NX - 8 * B)>(8 * B, 8 * B).noalias() =
+          Yt.template middleRows<NXP - 8 * B>(8 * B).lazyProduct(
+              Yt.template middleRows<std::min(8, NX - 8 * B)>(8 * B).transpose())),
+     ...);
+  }
+
   // The matrices of the recursion over the first n_ stages (with the barrier
   // diagonal ipm().dQ added to Q_k when barrier_), the offsets e_k and
   // pte_k = (W - Y'Y) e_k of the stages before the last, Pt_last_ of the last.
@@ -478,44 +502,50 @@ class OcpQpForwardRiccati {
     for (int k = 0; k < n; ++k) {
       const VecX& wd = qp.noise_weight(k);
       if (!(wd.minCoeff() > 0.0)) return false;
-      // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
-      // left operand and is formed column by column as combinations of its
-      // columns, which vectorises (a transposed left operand would make each
-      // entry a strided dot product); the NX-row operands are padded to NXP
-      // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
-      f.C.template topLeftCorner<NXD, NX>() = qp.A[k];
-      f.C.template block<NXD, NU>(0, NX) = qp.Bu[k];
-      f.C.template block<NX - NXD, NXI>(NXD, 0).setZero();
-      for (int i = NXD; i < NX; ++i) f.C(i, i) = 1.0;
+      // C = [A_k Bu_k] is stored by its NXD dynamic rows Cd; its other rows
+      // are those of the identity (parameter states), so C'WC = Cd'Wd Cd +
+      // diag(w) on the parameter columns. Held components (fix_, the polish)
+      // take their columns out of C.
+      f.Ct.template topLeftCorner<NX, NXD>() = qp.A[k].transpose();
+      f.Ct.template block<NU, NXD>(NX, 0) = qp.Bu[k].transpose();
       if (fixing_) {
         for (int i = 0; i < NX; ++i)
-          if (fix_[k][i] != 0) f.C.col(i).setZero();
+          if (fix_[k][i] != 0) f.Ct.row(i).setZero();
       }
-      f.wd.template head<NX>() = wd;
-      f.WC = f.wd.asDiagonal() * f.C;
-      f.Ct = f.C.transpose();
-      // The padding rows of C are zero: the inner dimension is NX.
-      f.MM.noalias() = f.Ct.template leftCols<NX>().lazyProduct(f.WC.template topRows<NX>());
-      MatZZ& L = f.M;
-      L = f.MM.template topLeftCorner<NXI, NXI>();
-      L.template topLeftCorner<NX, NX>() += P;
-      L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
-      if constexpr (Qp::kCrossTerms) L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
-      if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
-      if (!cholesky_in_place(L)) return false;
-      MatZZ& Li = f.Li;
-      lower_triangular_inverse(L, Li);
-      Linv_[k].pack(Li);
-      // Y' = W C L^{-T}: column j combines the columns r <= j of WC (L^{-1} is
-      // lower triangular).
-      for (int j = 0; j < NXI; ++j) {
-        f.Yt.col(j) = Li(j, 0) * f.WC.col(0);
-        for (int r = 1; r <= j; ++r) f.Yt.col(j) += Li(j, r) * f.WC.col(r);
+      f.WC = wd.template head<NXD>().asDiagonal() * f.Ct.template topRows<NXI>().transpose();
+      // Z = [M; W C] for cholesky_with_inverse_in_place: M = H + C'WC, its
+      // lower triangle only (blocks of 8 columns from their diagonal down,
+      // column-major operands, which vectorise).
+      Stacked& Z = f.Z;
+      Z.setZero();
+      lower_product(f.Ct, f.WC, Z, std::make_integer_sequence<int, (NXI + 7) / 8>{});
+      auto M = Z.template topRows<NXI>();
+      M.template topLeftCorner<NX, NX>() += P;
+      M.template bottomRightCorner<NU, NU>() += qp.Ru[k];
+      if constexpr (Qp::kCrossTerms) M.template bottomLeftCorner<NU, NX>() += qp.Su[k];
+      Z.template middleRows<NXD>(NXIP) = f.WC;
+      for (int i = NXD; i < NX; ++i) {
+        if (fixing_ && fix_[k][i] != 0) continue;
+        M(i, i) += wd(i);
+        Z(NXIP + i, i) = wd(i);
       }
-      // Only the NX x NX block of Y'Y enters P (its padded rows vectorise).
-      f.YY.noalias() = f.Yt.lazyProduct(f.Yt.template topRows<NX>().transpose());
-      f.Pt = -f.YY.template topRows<NX>();
-      f.Pt.diagonal() += wd;
+      if (fixing_) {
+        // hold_fixed() reads whole columns: the upper triangle too.
+        for (int j = 0; j < NXI; ++j)
+          for (int i = j + 1; i < NXI; ++i) M(j, i) = M(i, j);
+        hold_fixed(qp, k, M, ipm().step.q[k], &ipm().step.ru[k]);
+      }
+      // L^{-1} (the transpose of Z's top block, lower triangle) and
+      // Y' = W C L^{-T} (Z's bottom rows).
+      if (!cholesky_with_inverse_in_place<NXI, NXIP, NXP>(Z)) return false;
+      Linv_[k].pack(Z.template topRows<NXI>().transpose());
+      // Only the NX x NX block of Y'Y enters P, symmetric: its lower triangle.
+      const auto Yt = Z.template bottomRows<NXP>();
+      lower_gram(Yt, f.YY, std::make_integer_sequence<int, (NX + 7) / 8>{});
+      for (int j = 0; j < NX; ++j) {
+        f.Pt(j, j) = wd(j) - f.YY(j, j);
+        for (int i = j + 1; i < NX; ++i) f.Pt(i, j) = f.Pt(j, i) = -f.YY(i, j);
+      }
       if (k + 1 < n) {
         e_[k] = noise_offset(qp, lin, k);
         pte_[k].noalias() = f.Pt * e_[k];
@@ -1229,22 +1259,14 @@ class OcpQpForwardRiccati {
   std::array<PackedLower<NXI, double>, N> Linv_;
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_, pte_;
-  // Stage workspace of factorise(), NX rows padded to NXP (zero rows, set
-  // when it is constructed in the shared block).
-  static constexpr int NXP = simd_padded<double>(NX);
-  static constexpr int NXIP = simd_padded<double>(NXI);
+  // Stage workspace of factorise(); Ct's padding rows are zero (set when it
+  // is constructed in the shared block), Z is cleared per stage.
   struct StageScratch {
-    StageScratch() {
-      C.setZero();
-      wd.setZero();
-    }
-    MatZZ M, Li;  // L_k and L_k^{-1} of the stage being factorised
-    Eigen::Matrix<double, NXP, NXIP> C, WC;  // [A B], W [A B], also padded to NXIP columns
-    Eigen::Matrix<double, NXP, NXI> Yt;  // Y_k'
-    Eigen::Matrix<double, NXIP, NXP> Ct;
-    Eigen::Matrix<double, NXIP, NXIP> MM;  // M_k, padded
-    Eigen::Matrix<double, NXP, NX> YY;
-    Eigen::Matrix<double, NXP, 1> wd;
+    StageScratch() { Ct.setZero(); }
+    Stacked Z;  // [M_k; W C_k] in, [L_k and L_k^{-T}; Y_k'] out (cholesky_with_inverse_in_place)
+    Eigen::Matrix<double, NXIP, NXD> Ct;  // C_k' (dynamic rows of C_k), padded
+    Eigen::Matrix<double, NXD, NXI> WC;  // W C_k (dynamic rows)
+    Eigen::Matrix<double, NXP, NX> YY;  // Y'Y, lower triangle
     MatXX Pt;  // W - Y'Y of the stage
   };
   // The responses' workspace (active set; dx also the interior point's
@@ -1260,7 +1282,7 @@ class OcpQpForwardRiccati {
   // (shared_workspace.hpp): factorise() switches to its scratch, resp() to
   // the responses.
   struct StageWorkspaceNames {
-    static constexpr const char* kFirst = "factorise() scratch: M, Li, C, WC, Yt, Ct, MM, YY, wd, Pt";
+    static constexpr const char* kFirst = "factorise() scratch: Z, Ct, WC, YY, Pt";
     static constexpr const char* kSecond = "responses: gx, dx, dh, dxi";
   };
   SharedWorkspace<StageScratch, Responses, StageWorkspaceNames> stage_ws_;

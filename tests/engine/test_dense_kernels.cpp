@@ -1,7 +1,8 @@
 // The dense kernel layer (dense_kernels.hpp) against Eigen's LLT and dense
 // inverses on random SPD matrices: both factor forms, the leading-block
 // variant, the solves and the triangular inverse, double and float, sizes
-// 1..24; failures on indefinite and NaN input; the padding rule.
+// 1..24; the fused Cholesky, inverse and right solve of the forward Riccati;
+// failures on indefinite and NaN input; the padding rule.
 #include <gtest/gtest.h>
 
 #include <Eigen/Cholesky>
@@ -90,6 +91,40 @@ void check_size() {
   EXPECT_LE((y - y_ref).cwiseAbs().maxCoeff(), tol);
 }
 
+// cholesky_with_inverse_in_place: L below the diagonal, L^{-1}' on and above
+// it, B L^{-T} below; padded rows, garbage in A's strict upper part.
+template <int M, int MP, class Scalar>
+void check_with_inverse() {
+  using Mat = Eigen::Matrix<Scalar, M, M>;
+  constexpr int R = 5;
+  const Scalar tol = tolerance<Scalar>();
+  const Mat a = random_spd<M, Scalar>();
+  const Mat l_ref = a.llt().matrixL();
+  const Mat li_ref = l_ref.inverse();
+  const Eigen::Matrix<Scalar, R, M> b = Eigen::Matrix<Scalar, R, M>::Random();
+  Eigen::Matrix<Scalar, MP + R, M> z = Eigen::Matrix<Scalar, MP + R, M>::Zero();
+  z.template topRows<M>() = a;
+  z.template topRows<M>().template triangularView<Eigen::StrictlyUpper>().setConstant(Scalar(3));
+  z.template bottomRows<R>() = b;
+  ASSERT_TRUE((nmpc::cholesky_with_inverse_in_place<M, MP, R>(z))) << "M = " << M;
+  const Mat top = z.template topRows<M>();
+  const Mat li = top.transpose().template triangularView<Eigen::Lower>();
+  EXPECT_LE((li - li_ref).cwiseAbs().maxCoeff(), tol) << "M = " << M;
+  for (int j = 0; j < M; ++j)
+    for (int i = j + 1; i < M; ++i) EXPECT_NEAR(top(i, j), l_ref(i, j), tol) << "M = " << M;
+  const Eigen::Matrix<Scalar, R, M> y_ref = b * li_ref.transpose();
+  EXPECT_LE((z.template bottomRows<R>() - y_ref).cwiseAbs().maxCoeff(), tol) << "M = " << M;
+  // The padding rows stay zero.
+  for (int i = M; i < MP; ++i) EXPECT_EQ(z.row(i).cwiseAbs().maxCoeff(), Scalar(0));
+  Eigen::Matrix<Scalar, MP + R, M> bad = Eigen::Matrix<Scalar, MP + R, M>::Zero();
+  bad.template topRows<M>() = a;
+  bad(M - 1, M - 1) = -Scalar(1);
+  EXPECT_FALSE((nmpc::cholesky_with_inverse_in_place<M, MP, R>(bad)));
+  bad.template topRows<M>() = a;
+  bad(0, 0) = std::numeric_limits<Scalar>::quiet_NaN();
+  EXPECT_FALSE((nmpc::cholesky_with_inverse_in_place<M, MP, R>(bad)));
+}
+
 template <class Scalar>
 void check_failures() {
   using Mat = Eigen::Matrix<Scalar, 4, 4>;
@@ -130,6 +165,15 @@ TEST(DenseKernels, MatchEigenFloat) {
   check_size<4, float>();
   check_size<9, float>();
   check_size<16, float>();
+}
+
+TEST(DenseKernels, CholeskyWithInverse) {
+  check_with_inverse<1, 1, double>();
+  check_with_inverse<3, 4, double>();
+  check_with_inverse<14, 16, double>();
+  check_with_inverse<22, 24, double>();
+  check_with_inverse<22, 22, double>();
+  check_with_inverse<9, 16, float>();
 }
 
 TEST(DenseKernels, RejectIndefiniteAndNaN) {
