@@ -517,7 +517,11 @@ class OcpQpForwardRiccati {
       // lower triangle only (blocks of 8 columns from their diagonal down,
       // column-major operands, which vectorise).
       Stacked& Z = f.Z;
-      Z.setZero();
+      // All of Z is written below but its rows of W C beyond the dynamic ones
+      // (zero but for the parameter diagonal) and the strict upper part of
+      // M, which is not read (finite: zero at construction, since then
+      // L^{-T} values).
+      Z.template bottomRows<NXP - NXD>().setZero();
       lower_product(f.Ct, f.WC, Z, std::make_integer_sequence<int, (NXI + 7) / 8>{});
       auto M = Z.template topRows<NXI>();
       M.template topLeftCorner<NX, NX>() += P;
@@ -1260,9 +1264,12 @@ class OcpQpForwardRiccati {
   std::array<VecXi, N> h_;
   std::array<VecX, N> e_, pte_;
   // Stage workspace of factorise(); Ct's padding rows are zero (set when it
-  // is constructed in the shared block), Z is cleared per stage.
+  // is constructed in the shared block).
   struct StageScratch {
-    StageScratch() { Ct.setZero(); }
+    StageScratch() {
+      Ct.setZero();
+      Z.setZero();
+    }
     Stacked Z;  // [M_k; W C_k] in, [L_k and L_k^{-T}; Y_k'] out (cholesky_with_inverse_in_place)
     Eigen::Matrix<double, NXIP, NXD> Ct;  // C_k' (dynamic rows of C_k), padded
     Eigen::Matrix<double, NXD, NXI> WC;  // W C_k (dynamic rows)
