@@ -38,13 +38,13 @@
 #include <limits>
 #include <utility>
 
+#include "nmpc/dense_kernels.hpp"
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/model_traits.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_forward_riccati.hpp"
 #include "nmpc/rk4.hpp"
 #include "nmpc/shared_workspace.hpp"
-#include "nmpc/small_cholesky.hpp"
 #include "nmpc/status.hpp"
 
 namespace nmpc {

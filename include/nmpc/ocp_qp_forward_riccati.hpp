@@ -21,13 +21,13 @@
 #include <type_traits>
 #include <utility>
 
+#include "nmpc/dense_kernels.hpp"
 #include "nmpc/mehrotra.hpp"
 #include "nmpc/memory_layout.hpp"
 #include "nmpc/ocp_qp.hpp"
 #include "nmpc/ocp_qp_ipm.hpp"  // OcpQpIpmOptions: the interior point's parameters
 #include "nmpc/packed_lower.hpp"
 #include "nmpc/shared_workspace.hpp"
-#include "nmpc/small_cholesky.hpp"
 
 namespace nmpc {
 
@@ -561,7 +561,7 @@ class OcpQpForwardRiccati {
   template <class V>
   static void layout(V& v) {
     layout_member<decltype(Linv_)>(v, "Linv_ (packed)");
-    layout_group(v, "h_, e_, pte_", sizeof(h_) + sizeof(e_) + sizeof(pte_));
+    layout_group(v, "h_, pte_", sizeof(h_) + sizeof(pte_));
     layout_member<decltype(stage_ws_)>(v, "stage_ws_");
     layout_group(v, "Pn_, Pt_last_, Pt0_", 3 * sizeof(Pn_));
     layout_group(v, "active set: indices, values", 5 * sizeof(node_) + 4 * sizeof(xu_));
@@ -575,25 +575,14 @@ class OcpQpForwardRiccati {
   using VecV = Eigen::Matrix<double, NV, 1>;
   using MatXX = typename Qp::MatXX;
   using VecXi = Eigen::Matrix<double, NXI, 1>;
-  using MatZZ = Eigen::Matrix<double, NXI, NXI>;
+  // factorise()'s operands of NX and NXI rows, padded to whole SIMD packets.
+  static constexpr int NXP = simd_padded<double>(NX);
+  static constexpr int NXIP = simd_padded<double>(NXI);
+  using Stacked = Eigen::Matrix<double, NXIP + NXP, NXI>;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
   static constexpr MehrotraPolicy kMehrotra{1e-3, 1e-12, 1.0 - 1e-10};
 
   static double scale(double v) { return std::isfinite(v) ? std::max(1.0, std::fabs(v)) : 1.0; }
-
-  // Li = L^{-1} for L from cholesky_in_place (lower triangle), row by row so
-  // that the inner loops run along contiguous columns of Li.
-  static void lower_triangular_inverse(const MatZZ& L, MatZZ& Li) {
-    Li.setIdentity();
-    for (int k = 0; k < NXI; ++k) {
-      const double inv = 1.0 / L(k, k);
-      for (int j = 0; j <= k; ++j) Li(k, j) *= inv;
-      for (int i = k + 1; i < NXI; ++i) {
-        const double l = L(i, k);
-        for (int j = 0; j <= k; ++j) Li(i, j) -= l * Li(k, j);
-      }
-    }
-  }
 
   // The linear data (q, r, b) of the QP come from `lin`: the QP itself, or
   // the interior point's residuals (StepData); the matrices always from qp.
@@ -611,8 +600,29 @@ class OcpQpForwardRiccati {
     return e;
   }
 
+  // The lower triangle of C'WC (C' as Ct, inner dimension NXD) into Z's top
+  // block, by column blocks B of 8 from row 8 B down (the strict upper part
+  // of the diagonal blocks gets values too, unread).
+  template <class Z, int... B>
+  static void lower_product(const Eigen::Matrix<double, NXIP, NXD>& Ct, const Eigen::Matrix<double, NXD, NXI>& WC,
+                            Z& z, std::integer_sequence<int, B...>) {
+    ((z.template block<NXIP - 8 * B, std::min(8, NXI - 8 * B)>(8 * B, 8 * B).noalias() =
+          Ct.template middleRows<NXIP - 8 * B>(8 * B).lazyProduct(
+              WC.template middleCols<std::min(8, NXI - 8 * B)>(8 * B))),
+     ...);
+  }
+  // The lower triangle of the leading NX x NX block of Yt Yt' into YY, by
+  // column blocks as lower_product().
+  template <class Y, int... B>
+  static void lower_gram(const Y& Yt, Eigen::Matrix<double, NXP, NX>& YY, std::integer_sequence<int, B...>) {
+    ((YY.template block<NXP - 8 * B, std::min(8, NX - 8 * B)>(8 * B, 8 * B).noalias() =
+          Yt.template middleRows<NXP - 8 * B>(8 * B).lazyProduct(
+              Yt.template middleRows<std::min(8, NX - 8 * B)>(8 * B).transpose())),
+     ...);
+  }
+
   // The matrices of the recursion over the first n_ stages (with the barrier
-  // diagonal ipm().dQ added to Q_k when barrier_), the offsets e_k and
+  // diagonal ipm().dQ added to Q_k when barrier_), the terms
   // pte_k = (W - Y'Y) e_k of the stages before the last, Pt_last_ of the last.
   // With fixing_ (the polish), the components fix_ of each node are held at
   // their bound: their columns of C and rows and columns of M are taken out
@@ -628,47 +638,56 @@ class OcpQpForwardRiccati {
     for (int k = 0; k < n; ++k) {
       const VecX& wd = qp.noise_weight(k);
       if (!(wd.minCoeff() > 0.0)) return false;
-      // M = H + C'WC; Y = L^{-1} C'W. Every product below has a column-major
-      // left operand and is formed column by column as combinations of its
-      // columns, which vectorises (a transposed left operand would make each
-      // entry a strided dot product); the NX-row operands are padded to NXP
-      // rows of whole SIMD packets (Eigen vectorises a 14-row column in pairs).
-      qp.A_rows(k, f.C.template topLeftCorner<NXD, NX>());
-      f.C.template block<NXD, NU>(0, NX) = qp.Bu[k];
-      f.C.template block<NX - NXD, NXI>(NXD, 0).setZero();
-      for (int i = NXD; i < NX; ++i) f.C(i, i) = 1.0;
+      // C = [A_k Bu_k] is stored by its NXD dynamic rows Cd; its other rows
+      // are those of the identity (parameter states), so C'WC = Cd'Wd Cd +
+      // diag(w) on the parameter columns. Held components (fix_, the polish)
+      // take their columns out of C.
+      qp.A_rows(k, f.Ct.template topLeftCorner<NX, NXD>().transpose());  // stored by its column profile
+      f.Ct.template block<NU, NXD>(NX, 0) = qp.Bu[k].transpose();
       if (fixing_) {
         for (int i = 0; i < NX; ++i)
-          if (fix_[k][i] != 0) f.C.col(i).setZero();
+          if (fix_[k][i] != 0) f.Ct.row(i).setZero();
       }
-      f.wd.template head<NX>() = wd;
-      f.WC = f.wd.asDiagonal() * f.C;
-      f.Ct = f.C.transpose();
-      // The padding rows of C are zero: the inner dimension is NX.
-      f.MM.noalias() = f.Ct.template leftCols<NX>().lazyProduct(f.WC.template topRows<NX>());
-      MatZZ& L = f.M;
-      L = f.MM.template topLeftCorner<NXI, NXI>();
-      L.template topLeftCorner<NX, NX>() += P;
-      L.template bottomRightCorner<NU, NU>() += qp.Ru[k];
-      if constexpr (Qp::kCrossTerms) L.template bottomLeftCorner<NU, NX>() += qp.Su[k];
-      if (fixing_) hold_fixed(qp, k, L, ipm().step.q[k], &ipm().step.ru[k]);
-      if (!cholesky_in_place(L)) return false;
-      MatZZ& Li = f.Li;
-      lower_triangular_inverse(L, Li);
-      Linv_[k].pack(Li);
-      // Y' = W C L^{-T}: column j combines the columns r <= j of WC (L^{-1} is
-      // lower triangular).
-      for (int j = 0; j < NXI; ++j) {
-        f.Yt.col(j) = Li(j, 0) * f.WC.col(0);
-        for (int r = 1; r <= j; ++r) f.Yt.col(j) += Li(j, r) * f.WC.col(r);
+      f.WC = wd.template head<NXD>().asDiagonal() * f.Ct.template topRows<NXI>().transpose();
+      // Z = [M; W C] for cholesky_with_inverse_in_place: M = H + C'WC, its
+      // lower triangle only (blocks of 8 columns from their diagonal down,
+      // column-major operands, which vectorise).
+      Stacked& Z = f.Z;
+      // All of Z is written below but its rows of W C beyond the dynamic ones
+      // (zero but for the parameter diagonal) and the strict upper part of
+      // M, which is not read (finite: zero at construction, since then
+      // L^{-T} values).
+      Z.template bottomRows<NXP - NXD>().setZero();
+      lower_product(f.Ct, f.WC, Z, std::make_integer_sequence<int, (NXI + 7) / 8>{});
+      auto M = Z.template topRows<NXI>();
+      M.template topLeftCorner<NX, NX>() += P;
+      M.template bottomRightCorner<NU, NU>() += qp.Ru[k];
+      if constexpr (Qp::kCrossTerms) M.template bottomLeftCorner<NU, NX>() += qp.Su[k];
+      Z.template middleRows<NXD>(NXIP) = f.WC;
+      for (int i = NXD; i < NX; ++i) {
+        if (fixing_ && fix_[k][i] != 0) continue;
+        M(i, i) += wd(i);
+        Z(NXIP + i, i) = wd(i);
       }
-      // Only the NX x NX block of Y'Y enters P (its padded rows vectorise).
-      f.YY.noalias() = f.Yt.lazyProduct(f.Yt.template topRows<NX>().transpose());
-      f.Pt = -f.YY.template topRows<NX>();
-      f.Pt.diagonal() += wd;
+      if (fixing_) {
+        // hold_fixed() reads whole columns: the upper triangle too.
+        for (int j = 0; j < NXI; ++j)
+          for (int i = j + 1; i < NXI; ++i) M(j, i) = M(i, j);
+        hold_fixed(qp, k, M, ipm().step.q[k], &ipm().step.ru[k]);
+      }
+      // L^{-1} (the transpose of Z's top block, lower triangle) and
+      // Y' = W C L^{-T} (Z's bottom rows).
+      if (!cholesky_with_inverse_in_place<NXI, NXIP, NXP>(Z)) return false;
+      Linv_[k].pack(Z.template topRows<NXI>().transpose());
+      // Only the NX x NX block of Y'Y enters P, symmetric: its lower triangle.
+      const auto Yt = Z.template bottomRows<NXP>();
+      lower_gram(Yt, f.YY, std::make_integer_sequence<int, (NX + 7) / 8>{});
+      for (int j = 0; j < NX; ++j) {
+        f.Pt(j, j) = wd(j) - f.YY(j, j);
+        for (int i = j + 1; i < NX; ++i) f.Pt(i, j) = f.Pt(j, i) = -f.YY(i, j);
+      }
       if (k + 1 < n) {
-        e_[k] = noise_offset(qp, lin, k);
-        pte_[k].noalias() = f.Pt * e_[k];
+        pte_[k].noalias() = f.Pt * noise_offset(qp, lin, k);
       } else {
         Pt_last_ = f.Pt;
       }
@@ -746,8 +765,9 @@ class OcpQpForwardRiccati {
   }
 
   // For P_k's linear term p_k = pt_prev + q_k: h_k = M_k^{-1} g_k and
-  // p~_k = G'g - (W - Y'Y) e = W C h_k - pte_k; returns p~_k. Needs e_[k]
-  // and pte_[k].
+  // p~_k = G'g - (W - Y'Y) e = W C h_k - pte_k; returns p~_k. Needs
+  // pte_[k] (e_k itself is not stored: noise_offset() forms it where it is
+  // needed, from the same linear data).
   template <class Lin>
   VecX pt_next(const Qp& qp, const Lin& lin, int k, const VecX& pt_prev) {
     h_[k] = stage_solve(k, stage_gradient(lin, k, pt_prev));
@@ -775,8 +795,7 @@ class OcpQpForwardRiccati {
     if (barrier_) pn.template tail<NB>() += ipm().dq[n];
     if (n > 0) {
       const int k = n - 1;
-      e_[k] = noise_offset(qp, lin, k);
-      pte_[k].noalias() = Pt_last_ * e_[k];
+      pte_[k].noalias() = Pt_last_ * noise_offset(qp, lin, k);
       const VecX pt = pt_next(qp, lin, k, pbase_);
       if (k == 0) pt0_ = pt;
       pn += pt;
@@ -785,7 +804,7 @@ class OcpQpForwardRiccati {
     cholesky_solve_in_place(Pn_, sol.x[n]);
     if (fixing_) set_fixed(qp, n, sol.x[n]);
     for (int k = n - 1; k >= 0; --k) {
-      const VecXi xi = gain_times(qp, k, sol.x[k + 1] - e_[k]) - h_[k];
+      const VecXi xi = gain_times(qp, k, sol.x[k + 1] - noise_offset(qp, lin, k)) - h_[k];
       sol.x[k] = xi.template head<NX>();
       if (fixing_) set_fixed(qp, k, sol.x[k]);
       auto du = sol.u[k].template head<NU>();
@@ -928,17 +947,8 @@ class OcpQpForwardRiccati {
         for (int b = 0; b < na; ++b) G(a, b) = R_()(active_[a], column_[active_[b]]);
         rhs[a] = bound(active_[a]) - xu_[active_[a]];
       }
-      if (!cholesky_in_place_dynamic(G, na)) return false;
-      for (int a = 0; a < na; ++a) {  // G nu = rhs by the factor
-        double v = rhs[a];
-        for (int b = 0; b < a; ++b) v -= G(a, b) * rhs[b];
-        rhs[a] = v / G(a, a);
-      }
-      for (int a = na - 1; a >= 0; --a) {
-        double v = rhs[a];
-        for (int b = a + 1; b < na; ++b) v -= G(b, a) * rhs[b];
-        rhs[a] = v / G(a, a);
-      }
+      if (!cholesky_in_place(G, na)) return false;
+      cholesky_solve_in_place(G, na, rhs);  // G nu = rhs
       for (int a = 0; a < na; ++a) nu_[active_[a]] = rhs[a];
     }
     return false;
@@ -968,24 +978,6 @@ class OcpQpForwardRiccati {
     for (int c = 0; c < m; ++c) {
       if (side_[c] < 0) sol.lam_lbx[node_[c]](comp_[c] - B0) = std::max(0.0, nu_[c]);
       if (side_[c] > 0) sol.lam_ubx[node_[c]](comp_[c] - B0) = std::max(0.0, -nu_[c]);
-    }
-    return true;
-  }
-
-  // Cholesky of the leading na x na block of a bounded dynamic matrix.
-  template <class M>
-  static bool cholesky_in_place_dynamic(M& A, int na) {
-    for (int j = 0; j < na; ++j) {
-      double d = A(j, j);
-      for (int k = 0; k < j; ++k) d -= A(j, k) * A(j, k);
-      if (!(d > 0.0)) return false;
-      const double l = std::sqrt(d);
-      A(j, j) = l;
-      for (int i = j + 1; i < na; ++i) {
-        double v = A(i, j);
-        for (int k = 0; k < j; ++k) v -= A(i, k) * A(j, k);
-        A(i, j) = v / l;
-      }
     }
     return true;
   }
@@ -1404,23 +1396,18 @@ class OcpQpForwardRiccati {
   // e_[k], pte_[k] its linear terms; Pn_ the Cholesky factor of P_n.
   std::array<PackedLower<NXI, double>, N> Linv_;
   std::array<VecXi, N> h_;
-  std::array<VecX, N> e_, pte_;
-  // Stage workspace of factorise(), NX rows padded to NXP (zero rows, set
-  // when it is constructed in the shared block).
-  static constexpr int NXP = (NX + 7) / 8 * 8;
-  static constexpr int NXIP = (NXI + 7) / 8 * 8;
+  std::array<VecX, N> pte_;
+  // Stage workspace of factorise(); Ct's padding rows are zero (set when it
+  // is constructed in the shared block).
   struct StageScratch {
     StageScratch() {
-      C.setZero();
-      wd.setZero();
+      Ct.setZero();
+      Z.setZero();
     }
-    MatZZ M, Li;  // L_k and L_k^{-1} of the stage being factorised
-    Eigen::Matrix<double, NXP, NXIP> C, WC;  // [A B], W [A B], also padded to NXIP columns
-    Eigen::Matrix<double, NXP, NXI> Yt;  // Y_k'
-    Eigen::Matrix<double, NXIP, NXP> Ct;
-    Eigen::Matrix<double, NXIP, NXIP> MM;  // M_k, padded
-    Eigen::Matrix<double, NXP, NX> YY;
-    Eigen::Matrix<double, NXP, 1> wd;
+    Stacked Z;  // [M_k; W C_k] in, [L_k and L_k^{-T}; Y_k'] out (cholesky_with_inverse_in_place)
+    Eigen::Matrix<double, NXIP, NXD> Ct;  // C_k' (dynamic rows of C_k), padded
+    Eigen::Matrix<double, NXD, NXI> WC;  // W C_k (dynamic rows)
+    Eigen::Matrix<double, NXP, NX> YY;  // Y'Y, lower triangle
     MatXX Pt;  // W - Y'Y of the stage
   };
   // The responses' workspace (active set; dx also the interior point's
@@ -1436,7 +1423,7 @@ class OcpQpForwardRiccati {
   // (shared_workspace.hpp): factorise() switches to its scratch, resp() to
   // the responses.
   struct StageWorkspaceNames {
-    static constexpr const char* kFirst = "factorise() scratch: M, Li, C, WC, Yt, Ct, MM, YY, wd, Pt";
+    static constexpr const char* kFirst = "factorise() scratch: Z, Ct, WC, YY, Pt";
     static constexpr const char* kSecond = "responses: gx, dx, dh, dxi";
   };
   SharedWorkspace<StageScratch, Responses, StageWorkspaceNames> stage_ws_;

@@ -20,7 +20,7 @@
 
 #include "nmpc/model_traits.hpp"
 #include "nmpc/scalar_traits.hpp"
-#include "nmpc/small_cholesky.hpp"
+#include "nmpc/dense_kernels.hpp"
 
 #include <Eigen/Core>
 
