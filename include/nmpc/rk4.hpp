@@ -245,6 +245,20 @@ class Rk4Integrator {
     for (int i = 0; i < NX; ++i) out.coeffRef(i) = x.coeff(i) + a * k.coeff(i);
   }
 
+  // K1 += 2 K2 over every coefficient (padding included) of two sensitivity
+  // matrices of one type, inlined always: GCC outlined Eigen's unrolled
+  // `Kx1_ += 2 * Kx2_` for the H-NMPC's 6 x 8 in one build and inlined it in
+  // another (nmpc-bench: H-NMPC preparation 18.2 vs 17.1 us, the call 3.8 %
+  // of its profile).
+  template <class Mat>
+  static EIGEN_ALWAYS_INLINE void add_twice(Mat& k1, const Mat& k2) {
+    constexpr int n = Mat::SizeAtCompileTime;
+    Scalar* a = k1.data();
+    const Scalar* b = k2.data();
+#pragma GCC unroll 64
+    for (int i = 0; i < n; ++i) a[i] += Scalar(2) * b[i];
+  }
+
   template <bool kParams>
   void run(const VecX& x, const VecU& u, const VecP& p, const VecOd& od, VecX& x_next, MatXX& A,
            MatXU& B, MatXP* P) {
@@ -268,18 +282,18 @@ class Rk4Integrator {
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp2_;
       // Accumulate the weighted sum as we go: k1 + 2 k2 (+ 2 k3 + k4 below).
       add_scaled(k1_, k1_, Scalar(2), k2_);
-      Kx1_ += Scalar(2) * Kx2_;
-      Ku1_ += Scalar(2) * Ku2_;
-      if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
+      add_twice(Kx1_, Kx2_);
+      add_twice(Ku1_, Ku2_);
+      if constexpr (kParams && NP > 0) add_twice(Kp1_, Kp2_);
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       add_scaled(xt_, xi, h, k2_);
       Sxt_ = Sx_ + h * Kx2_;
       Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
       add_scaled(k1_, k1_, Scalar(2), k2_);
-      Kx1_ += Scalar(2) * Kx2_;
-      Ku1_ += Scalar(2) * Ku2_;
-      if constexpr (kParams && NP > 0) Kp1_ += Scalar(2) * Kp2_;
+      add_twice(Kx1_, Kx2_);
+      add_twice(Ku1_, Ku2_);
+      if constexpr (kParams && NP > 0) add_twice(Kp1_, Kp2_);
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       for (int i = 0; i < NX; ++i) xi.coeffRef(i) += (h / Scalar(6)) * (k1_.coeff(i) + k2_.coeff(i));
       Sx_ += (h / Scalar(6)) * (Kx1_ + Kx2_);
