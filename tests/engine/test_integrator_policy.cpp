@@ -24,13 +24,15 @@ using nmpc::SolverStatus;
 template <class Model, int kSubsteps>
 class EulerIntegrator {
  public:
-  static constexpr int NX = Model::kNx, NU = Model::kNu, NP = Model::kNp, NOD = Model::kNod;
-  using VecX = Eigen::Matrix<double, NX, 1>;
-  using VecU = Eigen::Matrix<double, NU, 1>;
-  using VecP = Eigen::Matrix<double, NP, 1>;
-  using VecOd = Eigen::Matrix<double, NOD, 1>;
-  using MatXX = Eigen::Matrix<double, NX, NX>;
-  using MatXU = Eigen::Matrix<double, NX, NU>;
+  // A plugged integrator names its types from the same traits as the solvers.
+  using Types = nmpc::ModelTypes<Model, double>;
+  static constexpr int NX = Types::NX, NU = Types::NU, NP = Types::NP, NOD = Types::NOD;
+  using VecX = typename Types::VecX;
+  using VecU = typename Types::VecU;
+  using VecP = typename Types::VecP;
+  using VecOd = typename Types::VecOd;
+  using MatXX = typename Types::MatXX;
+  using MatXU = typename Types::MatXU;
   static constexpr double kH = Model::kIntervalS / kSubsteps;
 
   EulerIntegrator() {  // the generated Jacobians write their non-zeros only
