@@ -604,7 +604,7 @@ class OcpQpForwardRiccati {
   // block, by column blocks B of 8 from row 8 B down (the strict upper part
   // of the diagonal blocks gets values too, unread).
   template <class Z, int... B>
-  static void lower_product(const Eigen::Matrix<double, NXIP, NXD>& Ct, const Eigen::Matrix<double, NXD, NXI>& WC,
+  static EIGEN_ALWAYS_INLINE void lower_product(const Eigen::Matrix<double, NXIP, NXD>& Ct, const Eigen::Matrix<double, NXD, NXI>& WC,
                             Z& z, std::integer_sequence<int, B...>) {
     ((z.template block<NXIP - 8 * B, std::min(8, NXI - 8 * B)>(8 * B, 8 * B).noalias() =
           Ct.template middleRows<NXIP - 8 * B>(8 * B).lazyProduct(
@@ -614,7 +614,7 @@ class OcpQpForwardRiccati {
   // The lower triangle of the leading NX x NX block of Yt Yt' into YY, by
   // column blocks as lower_product().
   template <class Y, int... B>
-  static void lower_gram(const Y& Yt, Eigen::Matrix<double, NXP, NX>& YY, std::integer_sequence<int, B...>) {
+  static EIGEN_ALWAYS_INLINE void lower_gram(const Y& Yt, Eigen::Matrix<double, NXP, NX>& YY, std::integer_sequence<int, B...>) {
     ((YY.template block<NXP - 8 * B, std::min(8, NX - 8 * B)>(8 * B, 8 * B).noalias() =
           Yt.template middleRows<NXP - 8 * B>(8 * B).lazyProduct(
               Yt.template middleRows<std::min(8, NX - 8 * B)>(8 * B).transpose())),
