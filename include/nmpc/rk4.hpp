@@ -241,22 +241,18 @@ class Rk4Integrator {
   // spanning several stores is not forwarded from them (it waits until they
   // reach the cache), on the stages' critical path x -> f(x) -> x
   // (nmpc-bench preparation: H-NMPC 18.23 -> 17.39 us, L-NMPC 19.70 -> 18.92).
-  static EIGEN_ALWAYS_INLINE void add_scaled(VecX& out, const VecX& x, Scalar a, const VecX& k) {
-    for (int i = 0; i < NX; ++i) out.coeffRef(i) = x.coeff(i) + a * k.coeff(i);
-  }
-
-  // K1 += 2 K2 over every coefficient (padding included) of two sensitivity
-  // matrices of one type, inlined always: GCC outlined Eigen's unrolled
-  // `Kx1_ += 2 * Kx2_` for the H-NMPC's 6 x 8 in one build and inlined it in
-  // another (nmpc-bench: H-NMPC preparation 18.2 vs 17.1 us, the call 3.8 %
-  // of its profile).
+  // The same for the sensitivity matrices' K1 += 2 K2 (every coefficient,
+  // padding included), inlined always: GCC outlined Eigen's unrolled
+  // `Kx1_ += 2 * Kx2_` for the H-NMPC's 6 x 8 in one build (nmpc-bench:
+  // H-NMPC preparation 18.2 vs 17.1 us).
   template <class Mat>
-  static EIGEN_ALWAYS_INLINE void add_twice(Mat& k1, const Mat& k2) {
+  static EIGEN_ALWAYS_INLINE void add_scaled(Mat& out, const Mat& x, Scalar a, const Mat& k) {
     constexpr int n = Mat::SizeAtCompileTime;
-    Scalar* a = k1.data();
-    const Scalar* b = k2.data();
+    Scalar* o = out.data();
+    const Scalar* xd = x.data();
+    const Scalar* kd = k.data();
 #pragma GCC unroll 64
-    for (int i = 0; i < n; ++i) a[i] += Scalar(2) * b[i];
+    for (int i = 0; i < n; ++i) o[i] = xd[i] + a * kd[i];
   }
 
   template <bool kParams>
@@ -282,18 +278,18 @@ class Rk4Integrator {
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + (Scalar(0.5) * h) * Kp2_;
       // Accumulate the weighted sum as we go: k1 + 2 k2 (+ 2 k3 + k4 below).
       add_scaled(k1_, k1_, Scalar(2), k2_);
-      add_twice(Kx1_, Kx2_);
-      add_twice(Ku1_, Ku2_);
-      if constexpr (kParams && NP > 0) add_twice(Kp1_, Kp2_);
+      add_scaled(Kx1_, Kx1_, Scalar(2), Kx2_);
+      add_scaled(Ku1_, Ku1_, Scalar(2), Ku2_);
+      if constexpr (kParams && NP > 0) add_scaled(Kp1_, Kp1_, Scalar(2), Kp2_);
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       add_scaled(xt_, xi, h, k2_);
       Sxt_ = Sx_ + h * Kx2_;
       Sut_ = Su_ + h * Ku2_;
       if constexpr (kParams && NP > 0) Spt_ = Sp_ + h * Kp2_;
       add_scaled(k1_, k1_, Scalar(2), k2_);
-      add_twice(Kx1_, Kx2_);
-      add_twice(Ku1_, Ku2_);
-      if constexpr (kParams && NP > 0) add_twice(Kp1_, Kp2_);
+      add_scaled(Kx1_, Kx1_, Scalar(2), Kx2_);
+      add_scaled(Ku1_, Ku1_, Scalar(2), Ku2_);
+      if constexpr (kParams && NP > 0) add_scaled(Kp1_, Kp1_, Scalar(2), Kp2_);
       stage<kParams>(xt_, u, p, od, Sxt_, Sut_, Spt_, k2_, Kx2_, Ku2_, Kp2_);
       for (int i = 0; i < NX; ++i) xi.coeffRef(i) += (h / Scalar(6)) * (k1_.coeff(i) + k2_.coeff(i));
       Sx_ += (h / Scalar(6)) * (Kx1_ + Kx2_);
